@@ -1,0 +1,117 @@
+"""``croprow eval``: score central-row detections against label masks and write reports."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .categories import auto_categories, read_category_csv
+from .dataset import list_pairs, read_label, read_rgb
+from .groundtruth import central_row_from_label
+from .metrics import LineError, by_category, line_error, markdown_table, summarise
+from .tsm import RowLine
+
+
+def _load_predictions(path: Path) -> dict[str, RowLine | None]:
+    preds: dict[str, RowLine | None] = {}
+    with open(path) as fh:
+        for n, raw in enumerate(fh, 1):
+            if not raw.strip():
+                continue
+            try:
+                rec = json.loads(raw)
+                stem = Path(rec["image"]).stem
+            except (json.JSONDecodeError, KeyError, TypeError) as exc:
+                raise SystemExit(f"{path}:{n}: not a croprow detect record ({exc})") from None
+            if rec.get("lx1") is None or rec.get("lx2") is None or "width" not in rec:
+                preds[stem] = None
+            else:
+                preds[stem] = RowLine(rec["lx1"], rec["lx2"], rec["width"], rec["height"],
+                                      rec.get("confidence", 1.0), bool(rec.get("anchor_fallback")))
+    return preds
+
+
+def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    found = [e for e in errors if e.detected]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    axes[0].hist([e.dtheta_deg for e in found], bins=40, color="tab:green")
+    axes[0].set(xlabel="|Δθ| (deg)", ylabel="images", title="angle error")
+    axes[1].hist([e.dlx2_px for e in found], bins=40, color="tab:blue")
+    axes[1].set(xlabel="|ΔLx2| (px at 512 width)", title="bottom-point error")
+    names = list(cats)
+    y = np.arange(len(names))
+    axes[2].barh(y - 0.2, [cats[n]["dtheta_mean_deg"] or 0 for n in names], 0.4, label="Δθ mean (deg)")
+    axes[2].barh(y + 0.2, [(cats[n]["dlx2_mean_px"] or 0) / 5 for n in names], 0.4, label="ΔLx2 mean / 5 (px)")
+    axes[2].set_yticks(y, names, fontsize=8)
+    axes[2].legend(fontsize=8)
+    axes[2].set_title("per category")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None = None,
+                    categories_csv: Path | None = None, overlays: bool = False, progress: bool = True) -> dict:
+    """Detect (or read predictions), compare with the label-derived central row, write reports."""
+    from tqdm import tqdm
+
+    from .overlay import draw_overlay
+
+    out.mkdir(parents=True, exist_ok=True)
+    if overlays:
+        (out / "overlays").mkdir(exist_ok=True)
+    preds = _load_predictions(pred_path) if pred_path else None
+    cat_table = read_category_csv(categories_csv) if categories_csv else None
+    errors, per_image, missing_pred = [], [], 0
+    for img_p, lab_p, _ in tqdm(list_pairs(data), desc="eval", unit="img", disable=not progress, file=sys.stderr):
+        rgb = read_rgb(img_p)
+        h, w = rgb.shape[:2]
+        truth = central_row_from_label(read_label(lab_p))
+        if truth is None:
+            print(f"warning: {lab_p.name}: label has no row, image skipped", file=sys.stderr)
+            continue
+        truth = truth.scaled(w, h)
+        prob = None
+        if preds is not None:
+            if img_p.stem not in preds:
+                missing_pred += 1
+            pred = preds.get(img_p.stem)
+        else:
+            det = detector.detect(rgb)
+            pred, prob = det.line, det.prob
+        cats = ("all",) + (cat_table.get(img_p.stem, ("uncategorised",)) if cat_table is not None
+                           else auto_categories(rgb, truth))
+        err = line_error(img_p.stem, pred, truth, cats)
+        errors.append(err)
+        per_image.append({"image": img_p.name, "dtheta_deg": err.dtheta_deg, "dlx2_px": err.dlx2_px,
+                          "categories": list(cats), "truth": [truth.lx1, truth.lx2],
+                          "pred": None if pred is None else [pred.scaled(w, h).lx1, pred.scaled(w, h).lx2]})
+        if overlays:
+            img = draw_overlay(rgb, prob, pred.scaled(w, h) if pred else None, truth=truth,
+                               **({"params": detector.tsm} if detector else {}))
+            cv2.imwrite(str(out / "overlays" / f"{img_p.stem}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    if not errors:
+        raise SystemExit(f"{data}: no labelled images to evaluate")
+    if missing_pred:
+        print(f"warning: {missing_pred} images had no prediction in {pred_path}; counted as not detected",
+              file=sys.stderr)
+    overall = summarise(errors)
+    cats = by_category(errors)
+    md = f"# croprow eval — {data}\n\n" + markdown_table(cats) + (
+        f"\nΔLx2 in pixels of a {512} px wide image; ε normalised by the set's maxima "
+        f"(Δθmax {overall['theta_max_deg']:.2f}°, ΔLx2max {overall['lx2_max_px']:.1f} px).\n")
+    (out / "eval.md").write_text(md)
+    (out / "eval.json").write_text(json.dumps({"data": str(data), "overall": overall, "categories": cats}, indent=1))
+    with open(out / "per_image.jsonl", "w") as fh:
+        for rec in per_image:
+            fh.write(json.dumps(rec) + "\n")
+    _plot(out / "eval.png", errors, cats)
+    return {"overall": overall, "categories": cats, "markdown": md}

@@ -1,0 +1,88 @@
+"""The paper's crop-row metrics (sec. 4.4): Δθ, ΔLx2 at a reference width, ε and detection rate."""
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass
+
+import numpy as np
+
+from .tsm import RowLine
+
+REFERENCE_WIDTH = 512  # ΔLx2 is reported in pixels of a 512 px wide image, as in the paper
+
+
+@dataclass(frozen=True)
+class LineError:
+    name: str
+    dtheta_deg: float | None  # None when the detector found nothing
+    dlx2_px: float | None
+    categories: tuple[str, ...] = ()
+
+    @property
+    def detected(self) -> bool:
+        return self.dtheta_deg is not None
+
+
+def line_error(name: str, pred: RowLine | None, truth: RowLine, categories: tuple[str, ...] = ()) -> LineError:
+    """|Δθ| in degrees and |ΔLx2| in reference-width pixels; both lines must share an image size."""
+    if pred is None:
+        return LineError(name, None, None, categories)
+    pred = pred.scaled(truth.width, truth.height) if (pred.width, pred.height) != (truth.width, truth.height) else pred
+    dtheta = abs(pred.theta_deg - truth.theta_deg)
+    dlx2 = abs(pred.lx2 - truth.lx2) * REFERENCE_WIDTH / truth.width
+    return LineError(name, dtheta, dlx2, categories)
+
+
+def summarise(errors: list[LineError], theta_max: float | None = None, lx2_max: float | None = None) -> dict:
+    """Means, medians, p90s, detection rate and ε with explicit normalisers (default: the maxima)."""
+    n = len(errors)
+    found = [e for e in errors if e.detected]
+    out: dict = {"images": n, "detected": len(found), "detection_rate": (len(found) / n) if n else math.nan}
+    if not found:
+        out.update(dict.fromkeys(
+            ["dtheta_mean_deg", "dtheta_median_deg", "dtheta_p90_deg", "dlx2_mean_px", "dlx2_median_px",
+             "dlx2_p90_px", "epsilon", "theta_max_deg", "lx2_max_px"], None))
+        return out
+    th = np.array([e.dtheta_deg for e in found])
+    lx = np.array([e.dlx2_px for e in found])
+    tmax = theta_max if theta_max is not None else float(th.max())
+    lmax = lx2_max if lx2_max is not None else float(lx.max())
+    # Eq. (6); an undetected image counts as the maximum error in both terms
+    terms = [(e.dtheta_deg / tmax if tmax else 0) + (e.dlx2_px / lmax if lmax else 0) if e.detected else 2.0
+             for e in errors]
+    out.update(
+        dtheta_mean_deg=float(th.mean()), dtheta_median_deg=float(np.median(th)),
+        dtheta_p90_deg=float(np.percentile(th, 90)), dlx2_mean_px=float(lx.mean()),
+        dlx2_median_px=float(np.median(lx)), dlx2_p90_px=float(np.percentile(lx, 90)),
+        epsilon=float(1 - sum(terms) / (2 * n)), theta_max_deg=tmax, lx2_max_px=lmax,
+    )
+    return out
+
+
+def by_category(errors: list[LineError]) -> dict[str, dict]:
+    """summarise() per category (an image may carry several), with the whole set's normalisers."""
+    overall = summarise(errors)
+    groups: dict[str, list[LineError]] = defaultdict(list)
+    for e in errors:
+        for cat in e.categories:
+            groups[cat].append(e)
+    return {
+        cat: summarise(errs, overall.get("theta_max_deg"), overall.get("lx2_max_px"))
+        for cat, errs in sorted(groups.items())
+    }
+
+
+def markdown_table(rows: dict[str, dict]) -> str:
+    """A markdown table of summaries keyed by row name."""
+    head = "| set | images | detected | Δθ mean (°) | Δθ median | ΔLx2 mean (px@512) | ΔLx2 median | ε |\n"
+    head += "|---|---|---|---|---|---|---|---|\n"
+
+    def f(v, nd=2):
+        return "–" if v is None else f"{v:.{nd}f}"
+
+    for name, s in rows.items():
+        head += (f"| {name} | {s['images']} | {100 * s['detection_rate']:.1f} % | {f(s['dtheta_mean_deg'])} | "
+                 f"{f(s['dtheta_median_deg'])} | {f(s['dlx2_mean_px'])} | {f(s['dlx2_median_px'])} | "
+                 f"{f(s['epsilon'], 3)} |\n")
+    return head

@@ -1,0 +1,38 @@
+"""Debug overlay: row mask, TSM regions and the detected line drawn on the frame."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .tsm import RowLine, TSMParams
+
+
+def draw_overlay(rgb: np.ndarray, prob: np.ndarray | None, line: RowLine | None,
+                 params: TSMParams = TSMParams(), truth: RowLine | None = None) -> np.ndarray:
+    """An RGB image: mask tinted green, anchor strip and B–C triangle, line red (truth blue)."""
+    h, w = rgb.shape[:2]
+    out = rgb.copy()
+    if prob is not None:
+        m = cv2.resize(prob, (w, h), interpolation=cv2.INTER_LINEAR) > params.mask_threshold
+        out[m] = (0.45 * out[m] + 0.55 * np.array([40, 255, 40])).astype(np.uint8)
+    strip = int(params.strip_scale * h)
+    cv2.rectangle(out, (0, 0), (w - 1, strip), (255, 80, 80), 1)
+    b, c = int(params.begin * (w - 1)), int(params.cease * (w - 1))
+    t = max(1, int(round(w / 400)))
+    if line is not None:
+        ax = int(round(line.x_at(line.anchor_y)))
+        ay = int(round(line.anchor_y))
+        tri = np.array([[ax, ay], [b, h - 1], [c, h - 1]], np.int32)
+        cv2.polylines(out, [tri], True, (255, 255, 0), t)
+        cv2.line(out, (int(round(line.lx1)), 0), (int(round(line.lx2)), h - 1), (255, 0, 0), 2 * t)
+        label = f"theta {line.theta_deg:+.1f} deg  Lx2 {line.lx2:.0f}px  conf {line.confidence:.2f}"
+        if line.anchor_fallback:
+            label += "  preset anchor"
+    else:
+        label = "no row found"
+    if truth is not None:
+        cv2.line(out, (int(round(truth.lx1)), 0), (int(round(truth.lx2)), h - 1), (0, 120, 255), t)
+    scale = max(0.4, w / 1200)
+    cv2.putText(out, label, (6, h - 10), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3 * t, cv2.LINE_AA)
+    cv2.putText(out, label, (6, h - 10), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), t, cv2.LINE_AA)
+    return out

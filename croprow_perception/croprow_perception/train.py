@@ -1,0 +1,155 @@
+"""Training loop for the crop-row U-Net (CPU by default, CUDA when available)."""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .dataset import Augmenter, Sample, load_folder
+from .groundtruth import central_row_from_label
+from .metrics import line_error, summarise
+from .model_io import load_checkpoint, save_checkpoint, to_input
+from .tsm import TSMParams, triangle_scan
+from .unet import UNet, UNetConfig
+
+
+@dataclass
+class TrainConfig:
+    train_dir: str
+    val_dir: str | None
+    out_dir: str
+    epochs: int = 40
+    batch_size: int = 12
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    pos_weight: float = 4.0  # BCE weight of row pixels (rows are ~6 % of the image)
+    dice_weight: float = 1.0
+    base_channels: int = 8
+    depth: int = 4
+    input_size: int = 256
+    rgbd: bool = False
+    seed: int = 0
+    device: str = "auto"
+    threads: int = 0  # 0 = torch default
+
+
+def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:
+    bce = F.binary_cross_entropy_with_logits(logits, target, pos_weight=torch.tensor(pos_weight, device=logits.device))
+    p = torch.sigmoid(logits)
+    inter = (p * target).sum(dim=(1, 2, 3))
+    dice = 1 - (2 * inter + 1) / (p.sum(dim=(1, 2, 3)) + target.sum(dim=(1, 2, 3)) + 1)
+    return bce + dice_weight * dice.mean()
+
+
+def _batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None, rgbd: bool):
+    imgs, labs, deps = [], [], []
+    for i in idx:
+        s = samples[i]
+        img, lab, dep = (aug(s.image, s.label, s.depth) if aug else (s.image, s.label, s.depth))
+        imgs.append(img)
+        labs.append(lab)
+        deps.append(dep)
+    x = to_input(np.stack(imgs), np.stack(deps) if rgbd else None)
+    y = torch.from_numpy(np.stack(labs).astype(np.float32))[:, None]
+    return x, y
+
+
+@torch.inference_mode()
+def validate(model: UNet, samples: list[Sample], device: torch.device, rgbd: bool, tsm: TSMParams) -> dict:
+    """Pixel IoU and the paper's line metrics on a validation set."""
+    model.eval()
+    inter = union = 0.0
+    errors = []
+    for start in range(0, len(samples), 16):
+        chunk = samples[start : start + 16]
+        x, y = _batch(chunk, np.arange(len(chunk)), None, rgbd)
+        prob = torch.sigmoid(model(x.to(device))).cpu().numpy()[:, 0]
+        pred = prob > 0.5
+        lab = y.numpy()[:, 0] > 0.5
+        inter += float((pred & lab).sum())
+        union += float((pred | lab).sum())
+        for s, pm in zip(chunk, prob):
+            truth = central_row_from_label(s.label)
+            if truth is not None:
+                errors.append(line_error(s.name, triangle_scan(pm, tsm), truth))
+    stats = summarise(errors)
+    stats["iou"] = inter / max(union, 1.0)
+    return stats
+
+
+def _score(stats: dict) -> float:
+    """Model selection: paper metrics, each relative to our targets (1.5°, 10 px); misses count heavily."""
+    if not stats.get("detected"):
+        return math.inf
+    return stats["dtheta_mean_deg"] / 1.5 + stats["dlx2_mean_px"] / 10 + 10 * (1 - stats["detection_rate"])
+
+
+def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
+    """Train, validate each epoch, keep last.pt (resumable) and best.pt; returns the best stats."""
+    from tqdm import tqdm
+
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
+                          ("cpu" if cfg.device == "auto" else cfg.device))
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    train_set = load_folder(Path(cfg.train_dir), cfg.input_size, cfg.rgbd, progress)
+    val_set = load_folder(Path(cfg.val_dir), cfg.input_size, cfg.rgbd, progress) if cfg.val_dir else []
+    model = UNet(UNetConfig(4 if cfg.rgbd else 3, cfg.base_channels, cfg.depth, cfg.input_size)).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.1)
+    start_epoch, best, history = 0, math.inf, []
+    last = out / "last.pt"
+    if resume and last.is_file():
+        state = torch.load(last, map_location="cpu", weights_only=False)
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["opt"])
+        sched.load_state_dict(state["sched"])
+        start_epoch, best, history = state["epoch"] + 1, state["best"], state["history"]
+        rng = np.random.default_rng(cfg.seed + start_epoch)
+    aug = Augmenter(rng)
+    tsm = TSMParams()
+    best_stats: dict = {}
+    for epoch in range(start_epoch, cfg.epochs):
+        model.train()
+        order = rng.permutation(len(train_set))
+        t0, total = time.time(), 0.0
+        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not progress)
+        for step in bar:
+            x, y = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug, cfg.rgbd)
+            loss = _loss(model(x.to(device)), y.to(device), cfg.pos_weight, cfg.dice_weight)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += loss.item()
+            bar.set_postfix(loss=f"{total / (step + 1):.4f}")
+        record = {"epoch": epoch + 1, "loss": total / steps_per_epoch, "seconds": time.time() - t0}
+        if val_set:
+            stats = validate(model, val_set, device, cfg.rgbd, tsm)
+            record.update({k: stats[k] for k in ("iou", "dtheta_mean_deg", "dlx2_mean_px", "detection_rate")})
+            score = _score(stats)
+        else:
+            stats, score = {}, -epoch  # without validation the newest model is the best
+        history.append(record)
+        print(json.dumps(record), flush=True)
+        extra = {"train_config": asdict(cfg), "epoch": epoch + 1, "val": stats}
+        if score < best:
+            best, best_stats = score, stats
+            save_checkpoint(out / "best.pt", model, extra)
+        torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+                    "epoch": epoch, "best": best, "history": history}, last)
+        (out / "history.json").write_text(json.dumps(history, indent=1))
+    if not best_stats and (out / "best.pt").is_file():
+        best_stats = load_checkpoint(out / "best.pt")[1].get("val", {})
+    return best_stats

@@ -1,0 +1,219 @@
+"""Triangle Scan Method (de Silva et al. 2023, sec. 4.2) plus a sub-pixel line refinement.
+
+Pure numpy. Every hyperparameter is resolution independent: positions are fractions of the
+image width, heights fractions of the image height. Paper values (512 px): B = 190, C = 350,
+preset anchor 277, s = 0.2, anchor threshold 0.4·h.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TSMParams:
+    """Hyperparameters of the Triangle Scan Method (fractions of the image size)."""
+
+    strip_scale: float = 0.2  # s: anchor strip height h = s·H
+    anchor_threshold: float = 0.4  # peak column sum must reach this fraction of h
+    begin: float = 190 / 512  # B: left end of the bottom scan segment
+    cease: float = 350 / 512  # C: right end of the bottom scan segment
+    preset_anchor: float = 277 / 512  # anchor used when the strip has no strong column
+    anchor_min: float = 0.0  # Amin: anchor search range (authors' code)
+    anchor_max: float = 1.0  # Amax
+    anchor_shift_steps: int = 0  # authors' code: move the strip down by h this often before the preset
+    mask_threshold: float = 0.5  # probability above which a pixel belongs to a row
+    min_confidence: float = 0.05  # below this line score nothing is reported
+    wide_scan_below: float = 0.3  # beyond the paper: B..C winner weaker than this → scan the whole bottom edge
+    refine: bool = True  # fit the line to the mask pixels around the TSM answer
+    refine_band: float = 0.035  # half-width of the refinement band (fraction of width)
+    refine_iterations: int = 3
+
+    def __post_init__(self) -> None:
+        checks = {
+            "strip_scale": 0 < self.strip_scale <= 1,
+            "anchor_threshold": 0 <= self.anchor_threshold <= 1,
+            "begin": 0 <= self.begin < self.cease,
+            "cease": self.begin < self.cease <= 1,
+            "preset_anchor": 0 <= self.preset_anchor <= 1,
+            "anchor_min": 0 <= self.anchor_min < self.anchor_max,
+            "anchor_max": self.anchor_min < self.anchor_max <= 1,
+            "anchor_shift_steps": self.anchor_shift_steps >= 0,
+            "mask_threshold": 0 <= self.mask_threshold < 1,
+            "min_confidence": 0 <= self.min_confidence <= 1,
+            "wide_scan_below": 0 <= self.wide_scan_below <= 1,
+            "refine_band": 0 < self.refine_band < 0.5,
+            "refine_iterations": self.refine_iterations >= 1,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"invalid TSM parameter(s): {', '.join(f'{k}={getattr(self, k)!r}' for k in bad)}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def with_(self, **changes) -> "TSMParams":
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class RowLine:
+    """The central crop row in image pixels: x at the top edge (y = 0) and bottom edge (y = H-1)."""
+
+    lx1: float
+    lx2: float
+    width: int
+    height: int
+    confidence: float
+    anchor_fallback: bool
+    refined: bool = False
+    anchor_y: float = 0.0  # row of the anchor point actually used
+
+    @property
+    def theta_rad(self) -> float:
+        """Heading of the row relative to the image vertical, atan((Lx2 − Lx1)/H)."""
+        return math.atan((self.lx2 - self.lx1) / self.height)
+
+    @property
+    def theta_deg(self) -> float:
+        return math.degrees(self.theta_rad)
+
+    def x_at(self, y: float) -> float:
+        return self.lx1 + (self.lx2 - self.lx1) * y / (self.height - 1)
+
+    def scaled(self, width: int, height: int) -> "RowLine":
+        """The same line in an image of another size (e.g. network input → camera frame)."""
+        sx = width / self.width
+        return RowLine(
+            self.lx1 * sx, self.lx2 * sx, width, height, self.confidence, self.anchor_fallback,
+            self.refined, self.anchor_y * height / self.height,
+        )
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["theta_deg"] = self.theta_deg
+        return d
+
+
+def _plateau_centre(values: np.ndarray) -> tuple[int, float]:
+    """Index of the maximum; for a flat top, the middle of the run that holds the first maximum."""
+    peak = float(values.max())
+    first = int(values.argmax())
+    run = first
+    while run + 1 < values.size and values[run + 1] >= peak:
+        run += 1
+    return (first + run) // 2, peak
+
+
+def anchor_scan(mask: np.ndarray, p: TSMParams) -> tuple[float, float, bool]:
+    """Step 1: (anchor x, anchor y, used_preset) from column sums of the top strip."""
+    h_img, w_img = mask.shape
+    h = max(1, int(round(p.strip_scale * h_img)))
+    a_lo = int(round(p.anchor_min * (w_img - 1)))
+    a_hi = int(round(p.anchor_max * (w_img - 1))) + 1
+    for step in range(p.anchor_shift_steps + 1):
+        y0 = step * h
+        if y0 + h > h_img:
+            break
+        sums = mask[y0 : y0 + h, a_lo:a_hi].sum(axis=0)
+        idx, peak = _plateau_centre(sums)
+        if peak > p.anchor_threshold * h:
+            return float(a_lo + idx), float(y0), False
+    return p.preset_anchor * (w_img - 1), 0.0, True
+
+
+def line_scan(mask: np.ndarray, ax: float, ay: float, begin: float, cease: float) -> tuple[float, float]:
+    """Step 2: bottom point Lx2 maximising the mask sum along anchor→P, P on begin..cease; returns (x, score)."""
+    h_img, w_img = mask.shape
+    b = int(round(begin * (w_img - 1)))
+    c = int(round(cease * (w_img - 1)))
+    px = np.arange(b, c + 1, dtype=np.float32)  # candidate bottom points
+    ys = np.arange(int(ay), h_img, dtype=np.float32)  # one sample per image row
+    t = (ys - ay) / max(1.0, (h_img - 1 - ay))
+    xs = ax + (px[:, None] - ax) * t[None, :]
+    xi = np.clip(np.rint(xs).astype(np.intp), 0, w_img - 1)
+    sums = mask[ys.astype(np.intp)[None, :], xi].sum(axis=1)
+    idx, peak = _plateau_centre(sums)
+    return float(px[idx]), peak / ys.size
+
+
+def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams) -> tuple[float, float] | None:
+    """Least-squares fit x = a·y + b to per-row mask centroids inside a band around a line."""
+    h_img, w_img = mask.shape
+    r = max(2, int(round(p.refine_band * w_img)))
+    ys = np.arange(h_img)
+    offsets = np.arange(-r, r + 1)
+    top, bottom = lx_top, lx_bottom
+    for it in range(p.refine_iterations):
+        centre = top + (bottom - top) * ys / (h_img - 1)
+        cols = np.rint(centre)[:, None].astype(np.intp) + offsets[None, :]
+        valid = (cols >= 0) & (cols < w_img)
+        vals = np.where(valid, mask[ys[:, None], np.clip(cols, 0, w_img - 1)], 0.0).astype(np.float32)
+        mass = vals.sum(axis=1)
+        keep = mass > 0.5
+        if keep.sum() < max(8, h_img // 10):
+            return None
+        cx = (vals * cols).sum(axis=1)[keep] / mass[keep]
+        yk = ys[keep].astype(np.float64)
+        wk = np.minimum(mass[keep], 2.0 * r)  # rows where neighbours merge must not dominate
+        if it > 0:  # drop rows far from the previous fit (a neighbour row entering the band)
+            resid = np.abs(cx - (top + (bottom - top) * yk / (h_img - 1)))
+            wk = wk * (resid < max(1.5, 0.5 * r))
+            if wk.sum() <= 0:
+                return None
+        a, b = np.polyfit(yk, cx, 1, w=np.sqrt(wk))
+        top, bottom = float(b), float(a * (h_img - 1) + b)
+    return top, bottom
+
+
+def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams()) -> RowLine | None:
+    """Run TSM on a row-probability (or binary) mask of shape (H, W); None when no row is found."""
+    if prob.ndim != 2 or prob.shape[0] < 8 or prob.shape[1] < 8:
+        raise ValueError(f"mask must be a 2-D array of at least 8x8, got shape {prob.shape}")
+    mask = (prob > params.mask_threshold).astype(np.float32)
+    h_img, w_img = mask.shape
+    if not mask.any():
+        return None
+    ax, ay, fallback = anchor_scan(mask, params)
+    lx2, score = line_scan(mask, ax, ay, params.begin, params.cease)
+    if score < params.wide_scan_below:  # the row may meet the bottom edge outside B..C
+        wide_x, wide_score = line_scan(mask, ax, ay, 0.0, 1.0)
+        if wide_score > score:
+            lx2, score = wide_x, wide_score
+    if score < params.min_confidence:
+        return None
+    # extrapolate the anchor → Lx2 segment to the top edge so that Lx1 is always at y = 0
+    top = ax - (lx2 - ax) * ay / max(1.0, h_img - 1 - ay)
+    refined = False
+    if params.refine:
+        fit = refine_line(mask, top, lx2, params)
+        if fit is not None:
+            top, lx2 = fit
+            refined = True
+    return RowLine(top, lx2, w_img, h_img, min(1.0, score), fallback, refined, ay)
+
+
+@dataclass
+class ComplementaryFilter:
+    """First-order complementary filter over a sequence of lines (authors' code, for video)."""
+
+    gain: float = 0.6  # weight of the previous estimate, 0 = no filtering
+    max_gap: int = 5  # frames without a line before the filter forgets
+    _state: tuple[float, float] | None = field(default=None, repr=False)
+    _missed: int = field(default=0, repr=False)
+
+    def __call__(self, line: RowLine | None) -> RowLine | None:
+        if line is None:
+            self._missed += 1
+            if self._missed > self.max_gap:
+                self._state = None
+            return None
+        self._missed = 0
+        if self._state is None or self.gain <= 0:
+            self._state = (line.lx1, line.lx2)
+        else:
+            k = self.gain
+            self._state = (k * self._state[0] + (1 - k) * line.lx1, k * self._state[1] + (1 - k) * line.lx2)
+        return replace(line, lx1=self._state[0], lx2=self._state[1])
