@@ -5,23 +5,15 @@ import argparse
 import os
 import sys
 
-# glibc's default malloc made torch slow down by up to 9x on these machines; these settings fix it.
-MALLOC_TUNABLES = ("glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=4294967296:"
-                   "glibc.malloc.top_pad=268435456")
-
-
-def tuned_environment(env: dict | None = None) -> dict:
-    """A copy of the environment with the malloc tunables set (unless the user set their own)."""
-    env = dict(os.environ if env is None else env)
-    env.setdefault("GLIBC_TUNABLES", MALLOC_TUNABLES)
-    return env
+from croprow_msgs_py.dds import MALLOC_TUNABLES  # glibc's default malloc slowed torch up to 9x here
 
 
 def _reexec_with_tuned_malloc(argv: list[str]) -> None:
     """GLIBC_TUNABLES only act at process start, so restart once with them set (Linux only)."""
     if sys.platform.startswith("linux") and "GLIBC_TUNABLES" not in os.environ \
             and not os.environ.get("CROPROW_NO_REEXEC"):
-        os.execve(sys.executable, [sys.executable, "-m", "croprow_msgs_py.cli", *argv], tuned_environment())
+        env = dict(os.environ, GLIBC_TUNABLES=MALLOC_TUNABLES)
+        os.execve(sys.executable, [sys.executable, "-m", "croprow_msgs_py.cli", *argv], env)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -46,7 +38,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     _reexec_with_tuned_malloc(argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:  # everything after --ros-args goes to the nodes untouched
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i + 1:]
     args = build_parser().parse_args(argv)
+    args.ros_args = ros_args
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

@@ -8,19 +8,8 @@ import numpy as np
 import torch
 
 from .detector import CropRowDetector
+from .synthetic import field_image
 from .tsm import triangle_scan
-
-
-def synthetic_field(width: int = 1280, height: int = 720, seed: int = 0) -> np.ndarray:
-    """A field-like RGB frame: soil noise with green rows converging to a vanishing point."""
-    rng = np.random.default_rng(seed)
-    img = np.clip(rng.normal(110, 25, (height, width, 3)), 0, 255).astype(np.uint8)
-    img[..., 2] = (img[..., 2] * 0.8).astype(np.uint8)
-    vp = (width // 2, -height // 3)
-    for k in range(-4, 5):
-        bottom = width // 2 + k * width // 4
-        cv2.line(img, vp, (bottom, height), (60, 170, 50), max(4, width // 60))
-    return img
 
 
 def _times(fn, frames: int) -> np.ndarray:
@@ -36,7 +25,7 @@ def _times(fn, frames: int) -> np.ndarray:
 
 def bench_perception(model: str | None = None, frames: int = 60) -> dict:
     """Median/p90 ms for decode+resize+U-Net+TSM (1280x720 JPEG) and TSM alone, 1 and 2 threads."""
-    frame = synthetic_field()
+    frame = field_image()
     jpeg = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 90])[1]
     detector = CropRowDetector(model)
     prob = detector.segment(frame)

@@ -7,7 +7,7 @@ preset anchor 277, s = 0.2, anchor threshold 0.4·h.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 
@@ -16,20 +16,23 @@ import numpy as np
 class TSMParams:
     """Hyperparameters of the Triangle Scan Method (fractions of the image size)."""
 
-    strip_scale: float = 0.2  # s: anchor strip height h = s·H
-    anchor_threshold: float = 0.4  # peak column sum must reach this fraction of h
-    begin: float = 190 / 512  # B: left end of the bottom scan segment
-    cease: float = 350 / 512  # C: right end of the bottom scan segment
-    preset_anchor: float = 277 / 512  # anchor used when the strip has no strong column
-    anchor_min: float = 0.0  # Amin: anchor search range (authors' code)
-    anchor_max: float = 1.0  # Amax
-    anchor_shift_steps: int = 0  # authors' code: move the strip down by h this often before the preset
-    mask_threshold: float = 0.5  # probability above which a pixel belongs to a row
-    min_confidence: float = 0.05  # below this line score nothing is reported
-    wide_scan_below: float = 0.3  # beyond the paper: B..C winner weaker than this → scan the whole bottom edge
-    refine: bool = True  # fit the line to the mask pixels around the TSM answer
-    refine_band: float = 0.035  # half-width of the refinement band (fraction of width)
-    refine_iterations: int = 3
+    strip_scale: float = field(default=0.2, metadata={"doc": 's: anchor strip height h = s·H'})
+    anchor_threshold: float = field(default=0.4, metadata={"doc": 'peak column sum must reach this fraction of h'})
+    begin: float = field(default=190 / 512, metadata={"doc": 'B: left end of the bottom scan segment'})
+    cease: float = field(default=350 / 512, metadata={"doc": 'C: right end of the bottom scan segment'})
+    preset_anchor: float = field(
+        default=277 / 512, metadata={"doc": "anchor used when the strip has no strong column"})
+    anchor_min: float = field(default=0.0, metadata={"doc": "Amin: anchor search range (authors' code)"})
+    anchor_max: float = field(default=1.0, metadata={"doc": 'Amax: right end of the anchor search range'})
+    anchor_shift_steps: int = field(
+        default=0, metadata={"doc": "authors' code: move the strip down by h this often before the preset"})
+    mask_threshold: float = field(default=0.5, metadata={"doc": 'probability above which a pixel belongs to a row'})
+    min_confidence: float = field(default=0.05, metadata={"doc": 'below this line score nothing is reported'})
+    wide_scan_below: float = field(default=0.0, metadata={
+        "doc": "beyond the paper: B..C winner weaker than this → scan the whole bottom edge (0 = off)"})
+    refine: bool = field(default=True, metadata={"doc": 'fit the line to the mask pixels around the TSM answer'})
+    refine_band: float = field(default=0.035, metadata={"doc": 'half-width of the refinement band (fraction of width)'})
+    refine_iterations: int = field(default=3, metadata={"doc": "fit / reject-outliers rounds of the refinement"})
 
     def __post_init__(self) -> None:
         checks = {
@@ -53,6 +56,11 @@ class TSMParams:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def docs(cls) -> dict[str, str]:
+        """Field name → one-line description (used for CLI flags and ROS parameter descriptors)."""
+        return {f.name: f.metadata.get("doc", "") for f in fields(cls)}
 
     def with_(self, **changes) -> "TSMParams":
         return replace(self, **changes)

@@ -1,0 +1,28 @@
+"""Environment for the graph's processes: FastDDS profile, domain, malloc tunables."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+CONFIG_DIR = Path(__file__).resolve().parent / "config"
+PROFILES = {"loopback": CONFIG_DIR / "fastdds_loopback.xml", "network": CONFIG_DIR / "fastdds_network.xml"}
+MALLOC_TUNABLES = ("glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=4294967296:"
+                   "glibc.malloc.top_pad=268435456")
+
+
+def graph_environment(dds: str = "loopback", domain_id: int | None = None, base: dict | None = None) -> dict:
+    """Environment for a croprow process: the chosen FastDDS profile ('loopback', 'network' or
+    'system' = leave DDS settings alone), RMW_IMPLEMENTATION and the malloc tunables."""
+    env = dict(os.environ if base is None else base)
+    if dds != "system":
+        if dds not in PROFILES:
+            raise ValueError(f"unknown DDS profile {dds!r} (loopback, network or system)")
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(PROFILES[dds])
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(PROFILES[dds])
+        env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+        if dds == "loopback":
+            env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("GLIBC_TUNABLES", MALLOC_TUNABLES)
+    return env

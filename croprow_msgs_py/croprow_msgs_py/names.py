@@ -1,0 +1,30 @@
+"""The graph's contract: topic names, frame ids and encodings used by every node (no ROS import)."""
+from __future__ import annotations
+
+# --- topics ---------------------------------------------------------------------------------
+# realsense2_camera 4.x, default camera_namespace/camera_name "camera"/"camera"
+CAMERA_IMAGE = "/camera/camera/color/image_raw"
+CAMERA_COMPRESSED = "/camera/camera/color/image_raw/compressed"
+CAMERA_INFO = "/camera/camera/color/camera_info"
+LINE = "/croprow/line"  # geometry_msgs/PolygonStamped, see line_msg.py
+OVERLAY = "/croprow/debug/overlay"  # sensor_msgs/Image rgb8
+DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
+CMD_VEL = "/cmd_vel"  # geometry_msgs/TwistStamped (Clearpath Jazzy) or Twist by parameter
+ODOM = "/odom"  # nav_msgs/Odometry from the simulator (Husky: /a200_XXXX/platform/odom)
+CLOCK = "/clock"
+SIM_TRUTH = "/croprow/sim/ground_truth"  # geometry_msgs/Vector3Stamped: x = heading error (rad), y = lateral (m)
+SIM_READY = "/croprow/sim/ready"  # std_msgs/Header, lockstep hand-shake
+
+# --- frames (REP-103/105) --------------------------------------------------------------------
+CAMERA_OPTICAL_FRAME = "camera_color_optical_frame"
+BASE_FRAME = "base_link"
+ODOM_FRAME = "odom"
+
+# --- encodings -------------------------------------------------------------------------------
+SUPPORTED_IMAGE_ENCODINGS = ("rgb8", "bgr8", "mono8", "16UC1", "mono16")
+COMPRESSED_FORMATS = ("jpeg", "png")
+
+# node names (used by the launcher and for parameter files)
+PERCEPTION_NODE = "croprow_perception"
+CONTROLLER_NODE = "croprow_controller"
+SIM_NODE = "croprow_sim"

@@ -1,0 +1,38 @@
+"""Process entry for every croprow node: init, spin, clean shutdown on Ctrl-C/SIGTERM."""
+from __future__ import annotations
+
+import signal
+import sys
+from typing import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+
+class StartupError(RuntimeError):
+    """A node could not start (missing model, bad parameter); the message says why."""
+
+
+def run_node(factory: Callable[[], object], argv: list[str] | None = None, threads: int = 2) -> int:
+    """Create the node from ``factory`` and spin it; returns the process exit code."""
+    rclpy.init(args=sys.argv if argv is None else argv)
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    node = None
+    try:
+        node = factory()
+        executor = MultiThreadedExecutor(num_threads=threads)
+        executor.add_node(node)
+        executor.spin()
+        return 0
+    except StartupError as exc:
+        print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,139 @@
+"""``croprow topic list | echo | hz`` on plain rclpy (no ros2cli wheels exist)."""
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from collections import deque
+
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
+
+from . import names
+from .msgtypes import flatten, get_message, to_data
+
+_SENSORISH = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+def summarise(topic: str, type_str: str, msg):
+    """What echo prints: croprow lines decoded, images as one line, other messages as data."""
+    if type_str == "geometry_msgs/msg/PolygonStamped":
+        from .line_msg import CropRowLine, LineMessageError
+
+        try:
+            return CropRowLine.from_msg(msg).as_dict()
+        except LineMessageError:
+            pass
+    stamp = getattr(getattr(msg, "header", None), "stamp", None)
+    st = f"{stamp.sec}.{stamp.nanosec:09d}" if stamp is not None else None
+    if type_str == "sensor_msgs/msg/Image":
+        return {"stamp": st, "frame_id": msg.header.frame_id, "width": msg.width, "height": msg.height,
+                "encoding": msg.encoding, "step": msg.step, "bytes": len(msg.data)}
+    if type_str == "sensor_msgs/msg/CompressedImage":
+        return {"stamp": st, "frame_id": msg.header.frame_id, "format": msg.format, "bytes": len(msg.data)}
+    return to_data(msg)
+
+
+class _Graph:
+    def __init__(self, name: str) -> None:
+        rclpy.init(args=None)
+        self.node = rclpy.create_node(name, start_parameter_services=False)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+    def wait_for_type(self, topic: str, timeout: float) -> str | None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            types = dict(self.node.get_topic_names_and_types())
+            if topic in types and types[topic]:
+                return types[topic][0]
+            rclpy.spin_once(self.node, timeout_sec=0.1)
+        return None
+
+
+def list_topics(show_types: bool = True, wait: float = 1.5) -> list[tuple[str, str]]:
+    g = _Graph("croprow_topic_list")
+    try:
+        end = time.monotonic() + wait
+        while time.monotonic() < end:  # discovery takes a moment
+            rclpy.spin_once(g.node, timeout_sec=0.1)
+        return [(t, ", ".join(ts)) for t, ts in sorted(g.node.get_topic_names_and_types())]
+    finally:
+        g.close()
+
+
+def _resolve_type(g: _Graph, topic: str, type_str: str | None, wait: float) -> str:
+    type_str = type_str or g.wait_for_type(topic, wait)
+    if type_str is None:
+        known = ", ".join(t for t, _ in sorted(g.node.get_topic_names_and_types())) or "none"
+        raise SystemExit(f"topic {topic} not found within {wait:.0f} s (topics seen: {known})")
+    return type_str
+
+
+def echo(topic: str, type_str: str | None = None, count: int | None = None, as_csv: bool = False,
+         wait: float = 5.0, out=sys.stdout, reliable: bool = False) -> int:
+    """Print messages of ``topic`` (JSON lines, or CSV with a header); returns how many were printed."""
+    g = _Graph("croprow_topic_echo")
+    try:
+        type_str = _resolve_type(g, topic, type_str, wait)
+        cls = get_message(type_str)
+        printed = [0]
+        writer: list = []
+
+        def cb(msg):
+            if count is not None and printed[0] >= count:
+                return
+            data = summarise(topic, type_str, msg)
+            if as_csv:
+                flat = flatten(data) if isinstance(data, dict) else {"value": data}
+                if not writer:
+                    writer.append(csv.DictWriter(out, fieldnames=list(flat), extrasaction="ignore"))
+                    writer[0].writeheader()
+                writer[0].writerow(flat)
+            else:
+                out.write(json.dumps(data, default=str) + "\n")
+            out.flush()
+            printed[0] += 1
+
+        qos = QoSProfile(depth=10) if reliable else _SENSORISH
+        g.node.create_subscription(cls, topic, cb, qos)
+        while rclpy.ok() and (count is None or printed[0] < count):
+            rclpy.spin_once(g.node, timeout_sec=0.1)
+        return printed[0]
+    finally:
+        g.close()
+
+
+def hz(topic: str, type_str: str | None = None, window: int = 100, duration: float | None = None,
+       wait: float = 5.0, out=sys.stdout) -> dict:
+    """Print the receive rate of ``topic`` once a second; returns the last figures."""
+    g = _Graph("croprow_topic_hz")
+    try:
+        type_str = _resolve_type(g, topic, type_str, wait)
+        times: deque[float] = deque(maxlen=window)
+        g.node.create_subscription(get_message(type_str), topic, lambda _m: times.append(time.monotonic()),
+                                   _SENSORISH)
+        start = last_print = time.monotonic()
+        stats: dict = {}
+        while rclpy.ok() and (duration is None or time.monotonic() - start < duration):
+            rclpy.spin_once(g.node, timeout_sec=0.05)
+            now = time.monotonic()
+            if now - last_print >= 1.0 and len(times) > 1:
+                gaps = [b - a for a, b in zip(list(times)[:-1], list(times)[1:])]
+                mean = sum(gaps) / len(gaps)
+                stats = {"topic": topic, "rate_hz": 1 / mean if mean > 0 else 0.0, "min_s": min(gaps),
+                         "max_s": max(gaps), "window": len(times)}
+                out.write(f"average rate: {stats['rate_hz']:.2f} Hz  min {stats['min_s']:.4f} s  "
+                          f"max {stats['max_s']:.4f} s  window {len(times)}\n")
+                out.flush()
+                last_print = now
+        return stats
+    finally:
+        g.close()
+
+
+__all__ = ["list_topics", "echo", "hz", "summarise", "names"]

@@ -1,0 +1,74 @@
+"""Paper metrics and label-derived ground truth."""
+import math
+
+import numpy as np
+import pytest
+
+from croprow_perception.groundtruth import central_row_from_label
+from croprow_perception.metrics import by_category, line_error, markdown_table, summarise
+from croprow_perception.synthetic import converging_rows, row_mask
+from croprow_perception.tsm import RowLine
+
+
+def _line(lx1, lx2, w=512, h=512):
+    return RowLine(lx1, lx2, w, h, 1.0, False)
+
+
+def test_line_error_in_degrees_and_reference_pixels():
+    truth = _line(250, 260)
+    pred = _line(250, 270)
+    e = line_error("a", pred, truth)
+    expected = math.degrees(math.atan(20 / 512) - math.atan(10 / 512))
+    assert e.dtheta_deg == pytest.approx(expected)
+    assert e.dlx2_px == pytest.approx(10)
+    # a 256 px wide image: 5 px there are 10 px at the 512 px reference width
+    small = line_error("b", _line(125, 135, 256, 256), _line(125, 130, 256, 256))
+    assert small.dlx2_px == pytest.approx(10)
+
+
+def test_prediction_at_another_resolution_is_rescaled():
+    truth = _line(256, 256)
+    pred = _line(128, 128, 256, 256)
+    assert line_error("a", pred, truth).dlx2_px == pytest.approx(0)
+
+
+def test_summary_epsilon_and_detection_rate():
+    truth = _line(256, 256)
+    errs = [line_error("a", _line(256, 256), truth),  # perfect
+            line_error("b", _line(256, 266), truth),  # 10 px, some angle
+            line_error("c", None, truth)]  # missed
+    s = summarise(errs, theta_max=2.0, lx2_max=20.0)
+    assert s["detection_rate"] == pytest.approx(2 / 3)
+    th = math.degrees(math.atan(10 / 512))
+    assert s["dlx2_mean_px"] == pytest.approx(5)
+    assert s["dtheta_mean_deg"] == pytest.approx(th / 2)
+    terms = 0 + (th / 2.0 + 10 / 20.0) + 2.0
+    assert s["epsilon"] == pytest.approx(1 - terms / 6)
+    assert summarise([line_error("x", None, truth)])["dtheta_mean_deg"] is None
+
+
+def test_categories_share_normalisers_and_render():
+    truth = _line(256, 256)
+    errs = [line_error("a", _line(256, 260), truth, ("all", "sunny")),
+            line_error("b", _line(256, 280), truth, ("all", "cloudy"))]
+    cats = by_category(errs)
+    assert set(cats) == {"all", "sunny", "cloudy"}
+    assert cats["sunny"]["lx2_max_px"] == pytest.approx(24)
+    assert cats["sunny"]["dlx2_mean_px"] == pytest.approx(4)
+    md = markdown_table(cats)
+    assert "| sunny | 1 | 100.0 % |" in md
+
+
+def test_ground_truth_picks_row_nearest_bottom_centre_even_when_rows_touch():
+    w = h = 256
+    rows = converging_rows(w, h, centre_bottom=0.46, spacing=0.35, count=5, vanish=(0.5, 0.02))
+    label = (row_mask(w, h, rows, thickness=0.022) > 0).astype(np.uint8)
+    assert label[3:8].any()  # rows meet near the top
+    gt = central_row_from_label(label)
+    xt, xb = rows[2]
+    assert gt.lx2 == pytest.approx(xb, abs=1.0)
+    assert gt.lx1 == pytest.approx(xt, abs=2.0)
+
+
+def test_ground_truth_of_empty_label_is_none():
+    assert central_row_from_label(np.zeros((64, 64), np.uint8)) is None

@@ -1,0 +1,142 @@
+"""Triangle Scan Method on synthetic masks with known answers."""
+import math
+
+import numpy as np
+import pytest
+
+from croprow_perception.synthetic import converging_rows, row_mask
+from croprow_perception.tsm import ComplementaryFilter, RowLine, TSMParams, triangle_scan
+
+PLAIN = TSMParams(refine=False)
+
+
+@pytest.mark.parametrize("size", [(256, 256), (512, 512), (640, 360)])
+def test_vertical_central_row(size):
+    w, h = size
+    mask = row_mask(w, h, [(0.54 * (w - 1), 0.54 * (w - 1))])
+    line = triangle_scan(mask)
+    assert line is not None and not line.anchor_fallback
+    assert abs(line.lx1 - 0.54 * (w - 1)) < 1.0
+    assert abs(line.lx2 - 0.54 * (w - 1)) < 1.0
+    assert abs(line.theta_deg) < 0.3
+    assert line.confidence > 0.8
+
+
+# plain TSM takes the strip's column peak as the top point, a bias of slope·h/2 that refinement removes
+@pytest.mark.parametrize("params,tol,dtheta", [(TSMParams(), 0.6, 0.2), (PLAIN, 4.0, 1.0)])
+def test_slanted_row_among_neighbours(params, tol, dtheta):
+    w = h = 512
+    rows = converging_rows(w, h, centre_bottom=0.58, spacing=0.45, count=3)
+    mask = row_mask(w, h, rows)
+    line = triangle_scan(mask, params)
+    xt, xb = rows[1]
+    assert abs(line.lx2 - xb) < tol
+    assert abs(line.lx1 - xt) < tol * 2
+    truth = math.degrees(math.atan((xb - xt) / h))
+    assert abs(line.theta_deg - truth) < dtheta
+    assert line.refined == params.refine
+
+
+def test_refinement_beats_plain_tsm_on_a_sloped_row():
+    w = h = 512
+    errs = {}
+    for name, params in (("plain", PLAIN), ("refined", TSMParams())):
+        e = []
+        for xb in np.linspace(200, 340, 15):
+            xt = 277 + (xb - 277) * 0.2
+            line = triangle_scan(row_mask(w, h, [(xt, xb)]), params)
+            e.append(abs(line.lx2 - xb))
+        errs[name] = np.mean(e)
+    assert errs["refined"] < errs["plain"]
+
+
+def test_anchor_fallback_when_top_strip_is_empty():
+    w = h = 512
+    mask = row_mask(w, h, [(270.0, 300.0)], top=0.45)  # nothing in the top 20 %
+    line = triangle_scan(mask, PLAIN)
+    assert line.anchor_fallback
+    assert line.anchor_y == 0
+    # the preset anchor (277 at 512 px) is where the line starts
+    assert abs(line.lx1 - 277 / 512 * (w - 1)) < 1.0
+    # the authors' variant moves the strip down instead and finds the real row start
+    shifted = triangle_scan(mask, PLAIN.with_(anchor_shift_steps=3))
+    assert not shifted.anchor_fallback and shifted.anchor_y > 0
+    assert abs(shifted.lx2 - 300) < 3
+
+
+def test_weak_top_column_below_threshold_uses_preset():
+    w = h = 512
+    mask = row_mask(w, h, [(250.0, 300.0)])
+    strip = int(0.2 * h)
+    keep = int(0.3 * strip)  # only 30 % of the strip height is row: below the 0.4·h threshold
+    mask[keep:strip] = 0
+    assert triangle_scan(mask, PLAIN).anchor_fallback
+    assert not triangle_scan(mask, PLAIN.with_(anchor_threshold=0.2)).anchor_fallback
+
+
+@pytest.mark.parametrize("frac", [190 / 512, 350 / 512])
+@pytest.mark.parametrize("params,tol", [(PLAIN, 4.0), (TSMParams(), 1.0)])
+def test_rows_at_the_begin_and_cease_limits(frac, params, tol):
+    w = h = 512
+    xb = frac * (w - 1)
+    line = triangle_scan(row_mask(w, h, [(277.0, xb)]), params)
+    assert abs(line.lx2 - xb) < tol
+
+
+def test_row_outside_bc_is_clamped_by_plain_tsm_and_found_by_wide_scan():
+    w = h = 512
+    mask = row_mask(w, h, [(250.0, 80.0)])
+    plain = triangle_scan(mask, PLAIN)
+    assert plain is None or plain.lx2 >= 190 / 512 * (w - 1) - 1  # plain TSM cannot reach x = 80
+    wide = triangle_scan(mask, TSMParams(wide_scan_below=0.3))
+    assert abs(wide.lx2 - 80) < 3
+
+
+def test_empty_mask_and_noise_give_no_row():
+    assert triangle_scan(np.zeros((256, 256), np.float32)) is None
+    speckle = np.zeros((256, 256), np.float32)
+    speckle[::37, ::41] = 1.0
+    assert triangle_scan(speckle) is None
+
+
+def test_probabilities_are_thresholded():
+    w = h = 256
+    prob = row_mask(w, h, [(128.0, 128.0)]) * 0.9 + 0.3  # background 0.3 < 0.5
+    line = triangle_scan(prob)
+    assert abs(line.lx2 - 128) < 1
+
+
+def test_bad_inputs_raise():
+    with pytest.raises(ValueError, match="2-D"):
+        triangle_scan(np.zeros((10, 10, 3)))
+    with pytest.raises(ValueError, match="begin"):
+        TSMParams(begin=0.8, cease=0.3)
+    with pytest.raises(ValueError, match="strip_scale"):
+        TSMParams(strip_scale=0)
+
+
+def test_resolution_independent():
+    lines = []
+    for w, h in ((256, 256), (1024, 1024)):
+        rows = converging_rows(w, h, 0.55, 0.4, 3)
+        ln = triangle_scan(row_mask(w, h, rows))
+        lines.append((ln.lx2 / (w - 1), ln.theta_deg))
+    assert abs(lines[0][0] - lines[1][0]) < 0.005
+    assert abs(lines[0][1] - lines[1][1]) < 0.5
+
+
+def test_scaled_line_keeps_the_angle_in_a_squeezed_frame():
+    ln = RowLine(100.0, 150.0, 256, 256, 1.0, False)
+    big = ln.scaled(1280, 720)
+    assert big.lx2 == pytest.approx(750.0)
+    assert big.theta_deg == pytest.approx(math.degrees(math.atan(250 / 720)))
+
+
+def test_complementary_filter_smooths_and_forgets():
+    f = ComplementaryFilter(gain=0.5, max_gap=1)
+    a = RowLine(100.0, 100.0, 256, 256, 1.0, False)
+    b = RowLine(120.0, 120.0, 256, 256, 1.0, False)
+    assert f(a).lx2 == 100
+    assert f(b).lx2 == pytest.approx(110)
+    assert f(None) is None and f(None) is None  # gap longer than max_gap
+    assert f(b).lx2 == 120
