@@ -112,9 +112,13 @@ class SafetyMonitor:
         self.last_time: float | None = None
         self.bad_frames = 0
 
-    def observe(self, now: float, found: bool, confidence: float) -> bool:
-        """Record a line; returns whether it is usable for control."""
-        self.last_time = now
+    def observe(self, now: float, found: bool, confidence: float, stamp: float = 0.0) -> bool:
+        """Record a line; returns whether it is usable for control.
+
+        Age is measured from the source image's ``stamp`` (same clock as ``now``) so that perception
+        latency counts against the stale timeout; an unstamped line (0) counts from ``now``.
+        """
+        self.last_time = stamp if stamp > 0 else now
         good = found and confidence >= self.p.min_confidence and math.isfinite(confidence)
         self.bad_frames = 0 if good else self.bad_frames + 1
         return good

@@ -80,7 +80,7 @@ class ControllerNode(Node):
 
     def _halt(self, reason: str) -> None:
         """Zero velocity at once (a safety stop skips the acceleration limit) and say why, once."""
-        if reason != self.stop_reason:
+        if reason.split(" (")[0] != (self.stop_reason or "").split(" (")[0]:  # log each new cause once
             self.get_logger().warning(f"stopping: {reason}")
         self.stop_reason = reason
         self.law.reset()
@@ -96,7 +96,7 @@ class ControllerNode(Node):
         if not self.armed:
             return
         now = self._now()
-        usable = self.safety.observe(now, line.found, line.confidence)
+        usable = self.safety.observe(now, line.found, line.confidence, line.stamp)
         reason = self.safety.reason_to_stop(now)
         if reason:
             self._halt(reason)

@@ -8,6 +8,7 @@ import time
 from collections import deque
 
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
 
 from . import names
@@ -44,6 +45,15 @@ class _Graph:
     def close(self) -> None:
         self.node.destroy_node()
         rclpy.try_shutdown()
+
+    def spin_until(self, done, timeout: float | None = None) -> None:
+        """Spin until ``done()`` is true, ``timeout`` passes, or Ctrl-C/SIGTERM."""
+        end = None if timeout is None else time.monotonic() + timeout
+        try:
+            while rclpy.ok() and not done() and (end is None or time.monotonic() < end):
+                rclpy.spin_once(self.node, timeout_sec=0.05)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
 
     def wait_for_type(self, topic: str, timeout: float) -> str | None:
         end = time.monotonic() + timeout
@@ -101,8 +111,7 @@ def echo(topic: str, type_str: str | None = None, count: int | None = None, as_c
 
         qos = QoSProfile(depth=10) if reliable else _SENSORISH
         g.node.create_subscription(cls, topic, cb, qos)
-        while rclpy.ok() and (count is None or printed[0] < count):
-            rclpy.spin_once(g.node, timeout_sec=0.1)
+        g.spin_until(lambda: count is not None and printed[0] >= count)
         return printed[0]
     finally:
         g.close()
@@ -117,20 +126,23 @@ def hz(topic: str, type_str: str | None = None, window: int = 100, duration: flo
         times: deque[float] = deque(maxlen=window)
         g.node.create_subscription(get_message(type_str), topic, lambda _m: times.append(time.monotonic()),
                                    _SENSORISH)
-        start = last_print = time.monotonic()
+        last_print = [time.monotonic()]
         stats: dict = {}
-        while rclpy.ok() and (duration is None or time.monotonic() - start < duration):
-            rclpy.spin_once(g.node, timeout_sec=0.05)
+
+        def report() -> bool:
             now = time.monotonic()
-            if now - last_print >= 1.0 and len(times) > 1:
+            if now - last_print[0] >= 1.0 and len(times) > 1:
                 gaps = [b - a for a, b in zip(list(times)[:-1], list(times)[1:])]
                 mean = sum(gaps) / len(gaps)
-                stats = {"topic": topic, "rate_hz": 1 / mean if mean > 0 else 0.0, "min_s": min(gaps),
-                         "max_s": max(gaps), "window": len(times)}
+                stats.update(topic=topic, rate_hz=1 / mean if mean > 0 else 0.0, min_s=min(gaps),
+                             max_s=max(gaps), window=len(times))
                 out.write(f"average rate: {stats['rate_hz']:.2f} Hz  min {stats['min_s']:.4f} s  "
                           f"max {stats['max_s']:.4f} s  window {len(times)}\n")
                 out.flush()
-                last_print = now
+                last_print[0] = now
+            return False
+
+        g.spin_until(report, duration)
         return stats
     finally:
         g.close()

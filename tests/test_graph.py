@@ -1,0 +1,88 @@
+"""The real perception and controller nodes as separate processes over DDS, fed field images."""
+import io
+import math
+import time
+
+import cv2
+import numpy as np
+import pytest
+from geometry_msgs.msg import PolygonStamped, TwistStamped
+from sensor_msgs.msg import Image
+
+from croprow_msgs_py import names, qos
+from croprow_msgs_py.image_conv import numpy_to_image
+from croprow_msgs_py.launcher import Graph, NodeSpec
+from croprow_msgs_py.line_msg import CropRowLine
+
+from rosprobe import Probe
+
+
+class _Log(io.StringIO):
+    pass
+
+
+@pytest.fixture(scope="module")
+def graph():
+    log = _Log()
+    g = Graph([
+        NodeSpec("perception", "croprow_perception.node", ros_args=["-p", "threads:=1"]),
+        NodeSpec("controller", "croprow_control.node", ros_args=["-p", "armed_on_start:=true"]),
+    ], out=log)
+    g.start()
+    probe = Probe()
+    try:
+        yield g, probe, log
+    finally:
+        probe.close()
+        g.stop()
+
+
+def _field_frame(fixtures, x0: int) -> np.ndarray:
+    """A 640x360 camera-like frame cut from a real field image; x0 moves the central row sideways."""
+    img = cv2.cvtColor(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), cv2.COLOR_BGR2RGB)
+    return cv2.resize(img[:, x0:x0 + 240], (640, 360), interpolation=cv2.INTER_AREA)
+
+
+def _publish(probe, pub, frame, seconds: float, rate: float = 10.0) -> list:
+    stamps = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        now = probe.node.get_clock().now().to_msg()
+        pub.publish(numpy_to_image(frame, "rgb8", now, names.CAMERA_OPTICAL_FRAME))
+        stamps.append((now.sec, now.nanosec))
+        time.sleep(1 / rate)
+    return stamps
+
+
+def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtures):
+    g, probe, log = graph
+    lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+    cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
+    pub = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
+    probe.wait_for(lambda: pub.get_subscription_count() > 0 and g.poll() is None, 60,
+                   "the perception node to subscribe to the camera\n" + log.getvalue())
+
+    angular = {}
+    for side, x0 in (("row right of centre", 0), ("row left of centre", 80)):
+        frame = _field_frame(fixtures, x0)
+        n_lines = len(lines)
+        stamps = _publish(probe, pub, frame, 4.0)
+        probe.wait_for(lambda: len(lines) > n_lines + 5, 10, f"line messages ({side})\n" + log.getvalue())
+        new = [CropRowLine.from_msg(m) for _, m in lines[n_lines:]]
+        # every line carries the stamp and frame of the image it came from
+        assert all((ln.stamp_sec, ln.stamp_nanosec) in set(stamps) for ln in new)
+        assert all(ln.frame_id == names.CAMERA_OPTICAL_FRAME for ln in new)
+        assert sum(ln.found for ln in new) >= len(new) * 0.8
+        recent = [m.twist.angular.z for t, m in cmds[-10:]]
+        angular[side] = float(np.median(recent))
+        assert all(m.twist.linear.x > 0 for _, m in cmds[-5:]), "robot should drive while the row is seen"
+    assert angular["row right of centre"] < 0 < angular["row left of centre"], angular
+
+    last_image = time.monotonic()
+    probe.wait_for(lambda: any(t > last_image + 0.2 and m.twist.linear.x == 0 for t, m in cmds), 3,
+                   "a zero cmd_vel after the images stopped")
+    first_zero = min(t for t, m in cmds if t > last_image and m.twist.linear.x == 0 and m.twist.angular.z == 0)
+    assert first_zero - last_image <= 0.6
+    time.sleep(0.5)
+    assert all(m.twist.linear.x == 0 and m.twist.angular.z == 0 for t, m in cmds if t > first_zero)
+    assert g.poll() is None, log.getvalue()

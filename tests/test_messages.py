@@ -1,0 +1,110 @@
+"""Message contract: image conversions (with bad input) and the crop-row line encoding."""
+import math
+
+import cv2
+import numpy as np
+import pytest
+from sensor_msgs.msg import CompressedImage, Image
+
+from croprow_msgs_py.image_conv import (ImageConversionError, compressed_to_rgb, image_to_numpy, image_to_rgb,
+                                        numpy_to_image, rgb_to_compressed)
+from croprow_msgs_py.line_msg import CropRowLine, LineMessageError
+
+
+@pytest.fixture
+def rgb():
+    return np.random.default_rng(0).integers(0, 255, (9, 13, 3), dtype=np.uint8)
+
+
+def test_rgb_bgr_mono_round_trips(rgb):
+    assert np.array_equal(image_to_rgb(numpy_to_image(rgb, "rgb8")), rgb)
+    assert np.array_equal(image_to_rgb(numpy_to_image(np.ascontiguousarray(rgb[..., ::-1]), "bgr8")), rgb)
+    grey = rgb[..., 0].copy()
+    out = image_to_rgb(numpy_to_image(grey, "mono8"))
+    assert out.shape == (9, 13, 3) and np.array_equal(out[..., 1], grey)
+
+
+def test_padded_step_is_honoured(rgb):
+    msg = numpy_to_image(rgb, "rgb8")
+    padded = np.zeros((9, 13 * 3 + 5), np.uint8)
+    padded[:, :39] = rgb.reshape(9, 39)
+    msg.step = 44
+    msg.data = padded.tobytes()
+    assert np.array_equal(image_to_rgb(msg), rgb)
+
+
+def test_depth_16uc1_both_endians():
+    depth = np.arange(6 * 4, dtype=np.uint16).reshape(6, 4) * 1000
+    little = numpy_to_image(depth, "16UC1")
+    assert np.array_equal(image_to_numpy(little), depth)
+    big = Image(height=6, width=4, encoding="16UC1", is_bigendian=1, step=8)
+    big.data = depth.astype(">u2").tobytes()
+    out = image_to_numpy(big)
+    assert out.dtype.isnative and np.array_equal(out, depth)
+
+
+@pytest.mark.parametrize("mutate,match", [
+    (lambda m: setattr(m, "encoding", "yuv422_yuy2"), "unsupported image encoding"),
+    (lambda m: setattr(m, "data", bytes(10)), "data length 10"),
+    (lambda m: setattr(m, "step", 3), "step 3 is smaller"),
+    (lambda m: (setattr(m, "height", 0), setattr(m, "data", b"")), "empty image"),
+])
+def test_bad_images_raise_clear_errors(rgb, mutate, match):
+    msg = numpy_to_image(rgb, "rgb8")
+    mutate(msg)
+    with pytest.raises(ImageConversionError, match=match):
+        image_to_rgb(msg)
+
+
+def test_depth_is_not_a_colour_image():
+    with pytest.raises(ImageConversionError, match="not a colour image"):
+        image_to_rgb(numpy_to_image(np.zeros((4, 4), np.uint16), "16UC1"))
+
+
+def test_numpy_to_image_checks_shape():
+    with pytest.raises(ImageConversionError, match="does not fit"):
+        numpy_to_image(np.zeros((4, 4), np.uint8), "rgb8")
+
+
+@pytest.mark.parametrize("fmt", ["jpeg", "png"])
+def test_compressed_round_trip(rgb, fmt):
+    big = cv2.resize(rgb, (64, 48), interpolation=cv2.INTER_NEAREST)
+    out = compressed_to_rgb(rgb_to_compressed(big, fmt))
+    assert out.shape == big.shape
+    assert np.abs(out.astype(int) - big).mean() < (30 if fmt == "jpeg" else 0.01)
+
+
+@pytest.mark.parametrize("msg,match", [
+    (CompressedImage(format="jpeg", data=b""), "empty compressed"),
+    (CompressedImage(format="jpeg", data=b"definitely not a jpeg"), "could not be decoded"),
+    (CompressedImage(format="theora", data=b"xx"), "unsupported compressed format"),
+])
+def test_bad_compressed_images(msg, match):
+    with pytest.raises(ImageConversionError, match=match):
+        compressed_to_rgb(msg)
+
+
+def test_line_round_trip_is_lossless():
+    line = CropRowLine(12, 345, "cam", 640, 360, True, 301.25, 355.5, 0.875, True, 21.5)
+    back = CropRowLine.from_msg(line.to_msg())
+    assert back == line
+    assert back.theta_deg == pytest.approx(math.degrees(math.atan((355.5 - 301.25) / 360)))
+    assert back.offset == pytest.approx((355.5 - 319.5) / 640)
+
+
+def test_no_row_found_encoding():
+    none = CropRowLine(1, 2, "cam", 640, 360, False, latency_ms=5.0)
+    back = CropRowLine.from_msg(none.to_msg())
+    assert not back.found and math.isnan(back.lx1) and back.latency_ms == pytest.approx(5.0)
+    assert back.as_dict()["lx1"] is None
+
+
+def test_malformed_line_messages_are_rejected():
+    msg = CropRowLine(1, 2, "cam", 640, 360, True, 1.0, 2.0).to_msg()
+    msg.polygon.points = msg.polygon.points[:2]
+    with pytest.raises(LineMessageError, match="3 points"):
+        CropRowLine.from_msg(msg)
+    msg = CropRowLine(1, 2, "cam", 640, 360, True, 1.0, 2.0).to_msg()
+    msg.polygon.points[2].x = 0.0
+    with pytest.raises(LineMessageError, match="image size"):
+        CropRowLine.from_msg(msg)
