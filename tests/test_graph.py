@@ -14,7 +14,7 @@ from croprow_msgs_py.image_conv import numpy_to_image
 from croprow_msgs_py.launcher import Graph, NodeSpec
 from croprow_msgs_py.line_msg import CropRowLine
 
-from rosprobe import Probe
+from croprow_msgs_py.probe import Probe
 
 
 class _Log(io.StringIO):

@@ -120,7 +120,8 @@ def cmd_bench_graph(args: argparse.Namespace) -> int:
     from .graph_bench import bench_graph
 
     result = bench_graph(seconds=args.seconds, rate=args.rate)
-    print(json.dumps(result) if args.json else result["table"])
+    table = result.pop("table")
+    print(json.dumps(result) if args.json else table)
     return 0
 
 

@@ -183,8 +183,6 @@ def cmd_bench_perception(args: argparse.Namespace) -> int:
     from .bench import bench_perception
 
     result = bench_perception(args.model, frames=args.frames)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(result["table"])
+    table = result.pop("table")
+    print(json.dumps(result) if args.json else table)
     return 0

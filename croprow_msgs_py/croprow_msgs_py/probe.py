@@ -1,4 +1,4 @@
-"""A test-side rclpy participant: publish, record with receive times, wait for conditions."""
+"""A side participant for tools and tests: own rclpy context, node spinning in a thread."""
 from __future__ import annotations
 
 import threading
@@ -10,12 +10,13 @@ from rclpy.executors import SingleThreadedExecutor
 
 
 class Probe:
-    """Own context + node spinning in a background thread."""
+    """Publish, record messages with receive times, and wait for conditions."""
 
-    def __init__(self, name: str = "croprow_test_probe") -> None:
+    def __init__(self, name: str = "croprow_probe", parameter_overrides=None) -> None:
         self.context = Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node(name, context=self.context)
+        self.node = rclpy.create_node(name, context=self.context, start_parameter_services=False,
+                                      parameter_overrides=parameter_overrides or [])
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.records: dict[str, list] = {}
@@ -26,24 +27,32 @@ class Probe:
         try:
             while self.context.ok():
                 self.executor.spin_once(timeout_sec=0.05)
-        except Exception:  # shutdown races
+        except Exception:  # the context went away during shutdown
             pass
 
-    def record(self, msg_type, topic: str, qos) -> list:
-        """Subscribe and keep (monotonic receive time, message) pairs."""
+    def record(self, msg_type, topic: str, qos, clock: str = "monotonic") -> list:
+        """Subscribe and keep (receive time, message) pairs; clock 'monotonic' or 'wall'."""
         store = self.records.setdefault(topic, [])
-        self.node.create_subscription(msg_type, topic, lambda m: store.append((time.monotonic(), m)), qos)
+        now = time.monotonic if clock == "monotonic" else time.time
+        self.node.create_subscription(msg_type, topic, lambda m: store.append((now(), m)), qos)
         return store
 
     def wait_for(self, cond, timeout: float, what: str = "condition") -> None:
+        """Poll ``cond()`` until true; AssertionError naming ``what`` after ``timeout`` s."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if cond():
                 return
-            time.sleep(0.05)
+            time.sleep(0.02)
         raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
 
     def close(self) -> None:
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
         self._thread.join(timeout=2)
+
+    def __enter__(self) -> "Probe":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

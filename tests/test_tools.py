@@ -1,0 +1,120 @@
+"""Launcher and topic tools as a user runs them (subprocesses, real DDS)."""
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from geometry_msgs.msg import PolygonStamped
+
+from croprow_msgs_py import names, qos
+from croprow_msgs_py.dds import graph_environment
+from croprow_msgs_py.launcher import Graph, NodeSpec, param_file_args
+from croprow_msgs_py.line_msg import CropRowLine
+from croprow_msgs_py.probe import Probe
+
+CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+
+
+class _Out:
+    def __init__(self):
+        self.lines = []
+
+    def write(self, s):
+        self.lines.append(s)
+
+    def flush(self):
+        pass
+
+    def text(self):
+        return "".join(self.lines)
+
+
+def test_missing_model_stops_the_graph_with_a_clear_message(tmp_path):
+    out = _Out()
+    g = Graph([NodeSpec("perception", "croprow_perception.node",
+                        ros_args=["-p", f"model_path:={tmp_path / 'nope.pt'}"])], out=out)
+    code = g.run(duration=60)
+    assert code == 2
+    assert "model file not found" in out.text() and "[perception]" in out.text()
+
+
+def test_corrupt_model_file_is_reported(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"this is not a checkpoint")
+    out = _Out()
+    code = Graph([NodeSpec("perception", "croprow_perception.node", ros_args=["-p", f"model_path:={bad}"])],
+                 out=out).run(duration=60)
+    assert code == 2 and "not a readable torch checkpoint" in out.text()
+
+
+def test_params_file_is_validated(tmp_path):
+    good = tmp_path / "p.yaml"
+    good.write_text("/**:\n  ros__parameters:\n    linear_speed: 0.3\n")
+    assert param_file_args(good) == ["--params-file", str(good.resolve())]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("linear_speed: 0.3\n")
+    with pytest.raises(SystemExit, match="ros__parameters"):
+        param_file_args(bad)
+    with pytest.raises(SystemExit, match="not found"):
+        param_file_args(tmp_path / "missing.yaml")
+
+
+def test_launch_robot_forwards_params_and_stops_cleanly_on_sigint(tmp_path):
+    params = tmp_path / "p.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    linear_speed: 0.25\n    threads: 1\n")
+    proc = subprocess.Popen(CROPROW + ["launch", "robot", "--params", str(params), "--ros-args", "-p", "w2:=3.0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=graph_environment())
+    out = []
+    deadline = time.monotonic() + 90
+    for line in proc.stdout:
+        out.append(line)
+        if "[perception]" in line and "listening on" in line:
+            break
+        assert time.monotonic() < deadline, "".join(out)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    rest, _ = proc.communicate(timeout=30)
+    text = "".join(out) + rest
+    assert proc.returncode == 0, text
+    assert "V* = 0.25 m/s" in text and "w2 = 3.0" in text
+    assert "[launch] all nodes stopped (exit code 0)" in text
+
+
+def test_topic_list_and_echo_decode_the_line():
+    with Probe("croprow_test_talker") as probe:
+        pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+        line = CropRowLine(5, 6, "cam", 640, 360, True, 300.0, 340.0, 0.9, False, 12.0)
+        stop = []
+
+        def talk():
+            while not stop:
+                pub.publish(line.to_msg())
+                time.sleep(0.05)
+
+        import threading
+        t = threading.Thread(target=talk, daemon=True)
+        t.start()
+        try:
+            listed = subprocess.run(CROPROW + ["topic", "list", "--wait", "2"], capture_output=True, text=True,
+                                    timeout=60, env=graph_environment())
+            assert f"{names.LINE} [geometry_msgs/msg/PolygonStamped]" in listed.stdout, listed.stderr
+            echoed = subprocess.run(CROPROW + ["topic", "echo", names.LINE, "--once", "--reliable"],
+                                    capture_output=True, text=True, timeout=60, env=graph_environment())
+            rec = json.loads(echoed.stdout.strip().splitlines()[-1])
+            assert rec["found"] and rec["lx1"] == 300.0 and rec["confidence"] == 0.9
+            assert rec["theta_deg"] == pytest.approx(6.34, abs=0.01)
+            as_csv = subprocess.run(CROPROW + ["topic", "echo", names.LINE, "--count", "2", "--csv"],
+                                    capture_output=True, text=True, timeout=60, env=graph_environment())
+            rows = as_csv.stdout.strip().splitlines()
+            assert rows[0].startswith("stamp,frame_id,found,lx1") and len(rows) == 3
+        finally:
+            stop.append(1)
+            t.join()
+
+
+def test_echo_of_a_missing_topic_says_what_is_there():
+    res = subprocess.run(CROPROW + ["topic", "echo", "/no/such/topic", "--wait", "1"], capture_output=True,
+                         text=True, timeout=60, env=graph_environment())
+    assert res.returncode != 0 and "not found" in res.stderr
