@@ -57,7 +57,7 @@ def test_safety_stale_lost_and_recovery():
     assert "stale" in s.reason_to_stop(1.49)  # measured from the image stamp 0.98
     for t in (1.5, 1.55, 1.6):
         assert not s.observe(t, False, 0.0, stamp=t)
-    assert "lost" in s.reason_to_stop(1.61)
+    assert "lost" in s.reason_to_stop(1.61) and "(3 frames)" in s.reason_to_stop(1.61)
     assert s.observe(1.7, True, 0.9, stamp=1.7) and s.reason_to_stop(1.71) is None
     assert not s.observe(1.8, True, 0.1, stamp=1.8)  # low confidence counts as bad
     assert not s.observe(1.9, True, float("nan"), stamp=1.9)

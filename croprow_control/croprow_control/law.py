@@ -131,5 +131,5 @@ class SafetyMonitor:
         if age > self.p.stale_timeout:
             return f"crop-row line is stale ({age:.2f} s old > {self.p.stale_timeout:.2f} s)"
         if self.bad_frames >= self.p.max_bad_frames:
-            return f"crop row lost or low confidence for {self.bad_frames} frames"
+            return f"crop row lost or low confidence ({self.bad_frames} frames)"
         return None

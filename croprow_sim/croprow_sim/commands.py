@@ -1,0 +1,123 @@
+"""Verbs of the simulator: sim dataset, experiment servoing, bench sim, demo."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction) -> None:
+    s = sub.add_parser("sim", help="simulator tools").add_subparsers(dest="sim_verb", required=True)
+    p = s.add_parser("dataset", help="render image/label pairs in the CRDLD layout")
+    p.add_argument("--n", type=int, default=200, help="number of pairs")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--scenario", default=None, help="scenario YAML or name (default, hard)")
+    p.add_argument("--vary", action="store_true", help="randomise field, light and soil per image (for training)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--size", type=int, default=512, help="square output side, as CRDLD (0 = camera size)")
+    p.set_defaults(func=cmd_dataset)
+
+    p = s.add_parser("check", help="validate a scenario file and print it")
+    p.add_argument("scenario")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    p.set_defaults(func=cmd_check)
+
+    e = sub.add_parser("experiment", help="closed-loop experiments").add_subparsers(dest="exp", required=True)
+    p = e.add_parser("servoing", help="the paper's visual-servoing trials in the sim, full node graph")
+    p.add_argument("--trials", type=int, default=20)
+    p.add_argument("--scenario", default=None)
+    p.add_argument("--out", type=Path, default=Path("servoing_out"))
+    p.add_argument("--max-heading", type=float, default=20.0, help="largest initial heading (deg)")
+    p.add_argument("--video-trial", type=int, default=None, help="write camera.gif of this trial (0-based)")
+    p.set_defaults(func=cmd_servoing)
+
+    p = bench.add_parser("sim", help="rendered frames/s at the scenario's resolution")
+    p.add_argument("--scenario", default=None)
+    p.add_argument("--frames", type=int, default=90)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_bench_sim)
+
+    p = sub.add_parser("demo", help="one headless sim-in-the-loop trial: errors, plot and GIF")
+    p.add_argument("--out", type=Path, default=Path("demo_out"))
+    p.add_argument("--heading", type=float, default=15.0, help="initial heading (deg)")
+    p.add_argument("--scenario", default=None)
+    p.set_defaults(func=cmd_demo)
+
+
+def _scenario(name, overrides=()):
+    from .scenario import ScenarioError, load_scenario
+
+    try:
+        return load_scenario(name, list(overrides))
+    except ScenarioError as exc:
+        raise SystemExit(f"croprow: {exc}") from None
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    import yaml
+
+    print(yaml.safe_dump(_scenario(args.scenario, args.set).to_dict(), sort_keys=False))
+    return 0
+
+
+def cmd_dataset(args: argparse.Namespace) -> int:
+    from .dataset import write_dataset
+
+    n = write_dataset(_scenario(args.scenario), args.out, args.n, args.seed, args.vary, args.size)
+    print(f"wrote {n} image/label pairs to {args.out}", file=sys.stderr)
+    return 0
+
+
+def cmd_servoing(args: argparse.Namespace) -> int:
+    from .experiment import run_servoing
+
+    _scenario(args.scenario)  # validate before starting processes
+    summary = run_servoing(args.trials, args.scenario, args.out, args.max_heading, video_trial=args.video_trial)
+    print(json.dumps(summary, indent=1))
+    print(f"written: {args.out}/summary.json, trials.json, servoing.png", file=sys.stderr)
+    return 0
+
+
+def cmd_bench_sim(args: argparse.Namespace) -> int:
+    import time
+
+    import numpy as np
+
+    from .simulation import Simulation
+
+    sc = _scenario(args.scenario)
+    sim = Simulation(sc)
+    sim.reset(0.0, 0.0, 5.0)
+    sim.command(0.4, 0.05)
+    for _ in range(5):
+        sim.render()
+    times = []
+    for _ in range(args.frames):
+        t0 = time.perf_counter()
+        sim.render()
+        times.append(time.perf_counter() - t0)
+        sim.step(1 / sc.camera.rate)
+    sim.close()
+    t = np.array(times) * 1000
+    res = {"scenario": sc.name, "resolution": f"{sc.camera.width}x{sc.camera.height}",
+           "plants": len(sim.field.plants), "fps": float(1000 / np.median(t)), "ms_median": float(np.median(t)),
+           "ms_p90": float(np.percentile(t, 90))}
+    print(json.dumps(res) if args.json else
+          f"{res['scenario']}: {res['plants']} plants at {res['resolution']}: {res['fps']:.1f} frames/s "
+          f"(median {res['ms_median']:.1f} ms, p90 {res['ms_p90']:.1f} ms)")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .experiment import run_servoing
+
+    out = args.out
+    summary = run_servoing(2, args.scenario, out, max_heading=args.heading, video_trial=0)
+    print("\ncroprow demo — headless sim-in-the-loop visual servoing (2 trials, ±%.0f°)" % args.heading)
+    print(f"  mean |Δθ|     {summary['mean_abs_dtheta_deg']:.2f}°")
+    print(f"  mean |ΔL|     {summary['mean_abs_lateral_cm']:.2f} cm")
+    print(f"  settling      {summary['mean_settling_frames']} frames")
+    print(f"  departures    {summary['departures']}")
+    print(f"  written: {out}/servoing.png (traces), {out}/camera.gif (camera view + overlay), {out}/summary.json")
+    return 0

@@ -1,0 +1,130 @@
+"""Procedural crop-row field (paper Table 4 defaults); pure numpy.
+
+World frame: x along the rows (rows start at x = 0 and end at x = row_length), y to the left,
+z up. Row i's centre line is y = y_i + curvature·x²/2 (constant curvature, 1/m).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FieldParams:
+    """Every knob of the generated field; defaults follow the paper's Table 4."""
+
+    row_spacing: float = field(default=0.60, metadata={"doc": "m between row centre lines"})
+    plant_spacing: float = field(default=0.16, metadata={"doc": "m between seeds along a row"})
+    plant_jitter: float = field(default=0.02, metadata={"doc": "m standard deviation of plant position"})
+    plant_height: float = field(default=0.06, metadata={"doc": "m mean plant height (growth stage)"})
+    plant_height_spread: float = field(default=0.03, metadata={"doc": "m uniform ± spread of plant height"})
+    leaf_length: float = field(default=0.09, metadata={"doc": "m mean leaf length"})
+    row_length: float = field(default=6.0, metadata={"doc": "m length of every row"})
+    row_count: int = field(default=20, metadata={"doc": "number of rows"})
+    curvature: float = field(default=0.0, metadata={"doc": "1/m row curvature (0 = straight)"})
+    gap_probability: float = field(default=0.0, metadata={"doc": "chance that a gap (missing plants) starts at a seed"})
+    gap_length: float = field(default=0.5, metadata={"doc": "m mean length of a gap"})
+    weed_density: float = field(default=0.0, metadata={"doc": "weeds per m² between the rows"})
+    soil_color: tuple = field(default=(0.42, 0.36, 0.30), metadata={"doc": "RGB 0..1 mean soil colour"})
+    soil_roughness: float = field(default=0.5, metadata={"doc": "0..1 contrast of stones and clods in the soil texture"})
+    light_direction: tuple = field(default=(0.3, 0.4, -1.0), metadata={"doc": "direction of the sun light"})
+    light_intensity: float = field(default=0.8, metadata={"doc": "0..1 diffuse strength of the sun"})
+    shadows: bool = field(default=True, metadata={"doc": "cast shadows"})
+    ground_roughness: float = field(default=0.0, metadata={"doc": "deg amplitude of pitch/roll disturbances"})
+    seed: int = field(default=0, metadata={"doc": "random seed of the field"})
+
+    def __post_init__(self) -> None:
+        positive = ("row_spacing", "plant_spacing", "plant_height", "leaf_length", "row_length", "gap_length")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        nonneg = ("plant_jitter", "plant_height_spread", "weed_density", "ground_roughness")
+        for name in nonneg:
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.row_count < 1:
+            raise ValueError(f"row_count must be >= 1, got {self.row_count}")
+        if not 0 <= self.gap_probability <= 1:
+            raise ValueError(f"gap_probability must be within 0..1, got {self.gap_probability}")
+        if not 0 <= self.light_intensity <= 1 or not 0 <= self.soil_roughness <= 1:
+            raise ValueError("light_intensity and soil_roughness must be within 0..1")
+        if len(self.soil_color) != 3 or len(self.light_direction) != 3:
+            raise ValueError("soil_color and light_direction need 3 values")
+        if self.plant_height_spread >= self.plant_height:
+            raise ValueError("plant_height_spread must be smaller than plant_height")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def docs(cls) -> dict[str, str]:
+        return {f.name: f.metadata.get("doc", "") for f in fields(cls)}
+
+
+@dataclass
+class Plant:
+    x: float
+    y: float
+    yaw: float
+    height: float
+    leaf_length: float
+    leaves: int
+    weed: bool = False
+
+
+@dataclass
+class Field:
+    params: FieldParams
+    row_offsets: np.ndarray  # y_i of each row at x = 0
+    plants: list[Plant]
+
+    def row_y(self, i: int, x: np.ndarray | float) -> np.ndarray | float:
+        """Lateral position of row i's centre line at x."""
+        return self.row_offsets[i] + 0.5 * self.params.curvature * np.asarray(x) ** 2
+
+    def row_heading(self, x: float) -> float:
+        """Direction of every row at x (rad, world frame)."""
+        return float(np.arctan(self.params.curvature * x))
+
+    def nearest_row(self, x: float, y: float) -> int:
+        return int(np.argmin(np.abs(self.row_y(np.arange(len(self.row_offsets)), x) - y)))
+
+    @property
+    def central_row(self) -> int:
+        """The row the robot starts on (the one nearest y = 0)."""
+        return int(np.argmin(np.abs(self.row_offsets)))
+
+
+def generate_field(p: FieldParams = FieldParams()) -> Field:
+    """Sow the rows (with gaps and jitter) and scatter weeds; deterministic for a seed."""
+    rng = np.random.default_rng(p.seed)
+    offsets = (np.arange(p.row_count) - (p.row_count - 1) // 2) * p.row_spacing
+    plants: list[Plant] = []
+    n_seeds = int(p.row_length / p.plant_spacing) + 1
+    for i, y0 in enumerate(offsets):
+        gap_left = 0.0
+        for k in range(n_seeds):
+            x = k * p.plant_spacing
+            if gap_left > 0:
+                gap_left -= p.plant_spacing
+                continue
+            if p.gap_probability and rng.random() < p.gap_probability:
+                gap_left = rng.exponential(p.gap_length)
+                continue
+            px = x + rng.normal(0, p.plant_jitter)
+            py = y0 + 0.5 * p.curvature * px ** 2 + rng.normal(0, p.plant_jitter)
+            h = p.plant_height + rng.uniform(-p.plant_height_spread, p.plant_height_spread)
+            scale = h / p.plant_height
+            plants.append(Plant(px, py, rng.uniform(0, 2 * np.pi), h, p.leaf_length * scale * rng.uniform(0.8, 1.2),
+                                int(rng.integers(4, 7))))
+    if p.weed_density > 0:
+        area_x = (-1.0, p.row_length + 1.0)
+        area_y = (offsets[0] - p.row_spacing, offsets[-1] + p.row_spacing)
+        n = rng.poisson(p.weed_density * (area_x[1] - area_x[0]) * (area_y[1] - area_y[0]))
+        for _ in range(n):
+            wx, wy = rng.uniform(*area_x), rng.uniform(*area_y)
+            wy += 0.5 * p.curvature * wx ** 2
+            plants.append(Plant(wx, wy, rng.uniform(0, 2 * np.pi), 0.02, p.leaf_length * rng.uniform(0.2, 0.5),
+                                int(rng.integers(3, 6)), weed=True))
+    return Field(p, offsets.astype(float), plants)

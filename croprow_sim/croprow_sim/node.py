@@ -1,0 +1,209 @@
+"""Simulator node: renders the D435i view, publishes camera, odometry, /clock and ground truth,
+and drives the robot from cmd_vel. Optional lockstep makes results independent of CPU speed."""
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image
+
+from croprow_msgs_py import names, qos
+from croprow_msgs_py.image_conv import numpy_to_image
+from croprow_msgs_py.node_main import StartupError, run_node
+from croprow_msgs_py.params import Param, declare
+
+from .scenario import ScenarioError, load_scenario
+from .simulation import Simulation
+
+PARAMS: dict[str, Param] = {
+    "scenario": Param("", "scenario YAML file or name in croprow_sim/scenarios (empty = default)"),
+    "lockstep": Param(True, "publish the next frame only after perception and controller answered"),
+    "lockstep_timeout": Param(1.0, "wall seconds to wait for an answer before going on", 0.01, 60.0),
+    "start_x": Param(0.0, "start position along the row (m)"),
+    "start_lateral": Param(0.0, "start offset from the row, left positive (m)"),
+    "start_heading_deg": Param(0.0, "start heading relative to the row, left positive (deg)"),
+    "cmd_vel_stamped": Param(True, "cmd_vel is geometry_msgs/TwistStamped (false: Twist)"),
+    "stop_at_row_end": Param(True, "stop publishing frames when the row ends"),
+}
+
+
+def _stamp(t: float) -> Time:
+    sec = int(math.floor(t))
+    return Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+
+
+def camera_info(cam, stamp: Time) -> CameraInfo:
+    info = CameraInfo()
+    info.header.stamp = stamp
+    info.header.frame_id = names.CAMERA_OPTICAL_FRAME
+    info.width, info.height = cam.width, cam.height
+    info.distortion_model = "plumb_bob"
+    info.d = [0.0] * 5
+    K = cam.K
+    info.k = [float(v) for v in K.ravel()]
+    info.r = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
+    info.p = [K[0, 0], 0.0, K[0, 2], 0.0, 0.0, K[1, 1], K[1, 2], 0.0, 0.0, 0.0, 1.0, 0.0]
+    return info
+
+
+class SimNode(Node):
+    """Runs a Simulation in its own thread; embeddable (experiment runner) or standalone."""
+
+    def __init__(self, overrides: dict | None = None, autostart: bool = True, context=None) -> None:
+        super().__init__(names.SIM_NODE, context=context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in (overrides or {}).items()])
+        p = declare(self, PARAMS)
+        try:
+            self.scenario = load_scenario(p["scenario"] or None)
+        except ScenarioError as exc:
+            raise StartupError(str(exc)) from None
+        self.params = p
+        self.sim = Simulation(self.scenario)
+        self.sim.reset(p["start_x"], p["start_lateral"], p["start_heading_deg"])
+        self.period = 1.0 / self.scenario.camera.rate
+        self.image_pub = self.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
+        self.info_pub = self.create_publisher(CameraInfo, names.CAMERA_INFO, qos.CAMERA_PUB)
+        self.odom_pub = self.create_publisher(Odometry, names.ODOM, qos.RESULT)
+        self.truth_pub = self.create_publisher(Vector3Stamped, names.SIM_TRUTH, qos.RESULT)
+        self.clock_pub = self.create_publisher(Clock, names.CLOCK, qos.RESULT)
+        cmd_type = TwistStamped if p["cmd_vel_stamped"] else Twist
+        self.create_subscription(cmd_type, names.CMD_VEL, self._on_cmd, qos.CMD_VEL)
+        self.create_subscription(PolygonStamped, names.LINE, self._on_line, qos.RESULT)
+        self._answered = threading.Event()
+        self._cmd_after_line = threading.Event()
+        self._frame_stamp: tuple[int, int] | None = None
+        self._running = threading.Event()
+        self._stop = threading.Event()
+        self.frames = 0
+        self.on_frame = None  # callback(truth, line_found) after each frame was answered (experiment runner)
+        self.idle = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="croprow-sim", daemon=True)
+        self._publish_clock()
+        self.get_logger().info(
+            f"scenario {self.scenario.name}: {len(self.sim.field.plants)} plants, "
+            f"{self.scenario.camera.width}x{self.scenario.camera.height} @ {self.scenario.camera.rate} Hz, "
+            f"lockstep {'on' if p['lockstep'] else 'off'}")
+        if autostart:
+            self.start()
+
+    # --- ROS callbacks ---------------------------------------------------------------------
+    def _on_cmd(self, msg) -> None:
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        v, w = twist.linear.x, twist.angular.z
+        if not self.sim.command(v, w):
+            self.get_logger().warning(f"ignored malformed cmd_vel (v={v}, w={w})", throttle_duration_sec=2.0)
+            return
+        if self._answered.is_set():
+            self._cmd_after_line.set()
+
+    def _on_line(self, msg: PolygonStamped) -> None:
+        if (msg.header.stamp.sec, msg.header.stamp.nanosec) == self._frame_stamp:
+            self._line_found = len(msg.polygon.points) == 3 and math.isfinite(msg.polygon.points[0].x)
+            self._answered.set()
+
+    # --- simulation loop -------------------------------------------------------------------
+    def start(self) -> None:
+        self._running.set()
+        if not self._thread.is_alive():
+            self._thread.start()
+
+    def pause(self, wait: bool = True) -> None:
+        self._running.clear()
+        if wait and self._thread.is_alive():
+            self.idle.wait(10)
+
+    def _publish_clock(self) -> None:
+        self.clock_pub.publish(Clock(clock=_stamp(self.sim.time)))
+
+    def publish_frame(self) -> None:
+        """Render and publish the camera view, camera_info, odometry and ground truth at sim time."""
+        sim = self.sim
+        stamp = _stamp(sim.time)
+        self._frame_stamp = (stamp.sec, stamp.nanosec)
+        self._answered.clear()
+        self._cmd_after_line.clear()
+        self._line_found = False
+        rgb = sim.render()
+        self.image_pub.publish(numpy_to_image(rgb, "rgb8", stamp, names.CAMERA_OPTICAL_FRAME))
+        self.info_pub.publish(camera_info(sim.cam, stamp))
+        s = sim.robot.state
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = names.ODOM_FRAME
+        odom.child_frame_id = names.BASE_FRAME
+        odom.pose.pose.position.x, odom.pose.pose.position.y = s.x - sim.start[0], s.y - sim.start[1]
+        odom.pose.pose.orientation.z = math.sin(s.yaw / 2)
+        odom.pose.pose.orientation.w = math.cos(s.yaw / 2)
+        odom.twist.twist.linear.x, odom.twist.twist.angular.z = s.v, s.w
+        self.odom_pub.publish(odom)
+        truth = self.last_truth = sim.truth()
+        gt = Vector3Stamped()
+        gt.header.stamp = stamp
+        gt.header.frame_id = names.BASE_FRAME
+        gt.vector.x, gt.vector.y, gt.vector.z = truth.heading_error, truth.lateral, truth.distance
+        self.truth_pub.publish(gt)
+        self.frames += 1
+
+    def wait_for_answer(self) -> None:
+        """Lockstep: wait for the line of the current frame and, if a row was found, the cmd_vel."""
+        timeout = self.params["lockstep_timeout"]
+        if self._answered.wait(timeout) and self._line_found:
+            self._cmd_after_line.wait(min(timeout, 0.25))
+
+    def advance(self, seconds: float) -> None:
+        """Step the simulation (and /clock) without publishing frames."""
+        substeps = 3
+        for _ in range(max(1, int(round(seconds / self.period)))):
+            for _ in range(substeps):
+                self.sim.step(self.period / substeps, substeps=2)
+                self._publish_clock()
+
+    def _loop(self) -> None:
+        try:
+            self._run_loop()
+        finally:
+            self.sim.close()  # in the rendering thread
+
+    def _run_loop(self) -> None:
+        while not self._stop.is_set():
+            if not self._running.is_set():
+                self.idle.set()
+                self._running.wait(0.1)
+                continue
+            self.idle.clear()
+            if self.params["stop_at_row_end"] and self.sim.row_ended:
+                self._running.clear()
+                self.get_logger().info("row ended: simulation paused")
+                continue
+            t_wall = time.monotonic()
+            self.publish_frame()
+            if self.params["lockstep"]:
+                self.wait_for_answer()
+            if self.on_frame is not None:
+                self.on_frame(self.last_truth, self._line_found)
+            self.advance(self.period)
+            if not self.params["lockstep"]:
+                time.sleep(max(0.0, self.period - (time.monotonic() - t_wall)))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._running.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5)
+        else:
+            self.sim.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(SimNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,86 @@
+"""The simulation without ROS: field + robot + camera + renderer, stepped in fixed time."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import camera_pose
+from .field import generate_field
+from .labels import row_label_mask, tracking_errors
+from .robot import DiffDrive, GroundDisturbance, RobotState
+from .scenario import Scenario
+
+
+@dataclass
+class Truth:
+    heading_error: float  # rad, > 0 when the robot points left of the row
+    lateral: float  # m, > 0 when the robot is left of the row
+    distance: float  # m travelled along the row
+
+
+class Simulation:
+    """Deterministic field simulation; ``render=False`` skips MuJoCo (for pure-kinematics tests)."""
+
+    def __init__(self, scenario: Scenario, render: bool = True) -> None:
+        self.scenario = scenario
+        self.field = generate_field(scenario.field)
+        self.cam = scenario.camera
+        self.disturbance = GroundDisturbance(scenario.field.ground_roughness, scenario.field.seed)
+        self.renderer = None  # created on first render(): a GL context belongs to the thread that made it
+        self.can_render = render
+        self.row = self.field.central_row
+        self.reset()
+
+    def reset(self, x: float = 0.0, lateral: float = 0.0, heading_deg: float = 0.0) -> None:
+        """Put the robot at ``x`` on the central row, offset ``lateral`` m (left +), heading in degrees."""
+        y = float(self.field.row_y(self.row, x)) + lateral
+        yaw = self.field.row_heading(x) + math.radians(heading_deg)
+        self.robot = DiffDrive(self.scenario.robot, RobotState(x, y, yaw))
+        self.time = 0.0
+        self.odometer = 0.0
+        self.start = (x, y, yaw)
+
+    def command(self, v: float, w: float) -> bool:
+        return self.robot.command(v, w)
+
+    def step(self, dt: float, substeps: int = 4) -> None:
+        for _ in range(substeps):
+            s = self.robot.step(dt / substeps)
+            self.odometer += abs(s.v) * dt / substeps
+        self.time += dt
+
+    def camera(self) -> tuple[np.ndarray, np.ndarray]:
+        s = self.robot.state
+        pitch, roll = self.disturbance(self.odometer)
+        return camera_pose(self.cam, s.x, s.y, s.yaw, pitch, roll)
+
+    def render(self) -> np.ndarray:
+        """The camera view (call render and close from one thread)."""
+        if self.renderer is None:
+            if not self.can_render:
+                raise RuntimeError("this Simulation was created with render=False")
+            from .scene import FieldRenderer
+
+            self.renderer = FieldRenderer(self.field, self.cam)
+        s = self.robot.state
+        return self.renderer.render(*self.camera(), robot_xy_yaw=(s.x, s.y, s.yaw))
+
+    def label(self) -> np.ndarray:
+        return row_label_mask(self.field, self.cam, *self.camera())
+
+    def truth(self) -> Truth:
+        s = self.robot.state
+        he, lat = tracking_errors(self.field, self.row, s.x, s.y, s.yaw)
+        return Truth(he, lat, s.x - self.start[0])
+
+    @property
+    def row_ended(self) -> bool:
+        """The bottom of the view has reached the last 1.5 m of the row."""
+        return self.robot.state.x >= self.scenario.field.row_length - 1.5
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
