@@ -101,8 +101,9 @@ class ControllerNode(Node):
         if reason:
             self._halt(reason)
             return
-        if not usable:
-            return  # a single bad frame: keep the last command until max_bad_frames is reached
+        if not usable:  # a bad frame: repeat the last command until max_bad_frames is reached
+            self._publish(self.law.v, self.law.w)
+            return
         if self.stop_reason:
             self.get_logger().info("crop row found: following")
             self.stop_reason = None

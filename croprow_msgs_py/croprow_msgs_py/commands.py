@@ -53,6 +53,33 @@ def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction)
     q.add_argument("--wait", type=float, default=5.0)
     q.set_defaults(func=cmd_topic_hz)
 
+    bg = sub.add_parser("bag", help="rosbag2 tools: record, info, replay, detect").add_subparsers(
+        dest="bag_verb", required=True)
+    q = bg.add_parser("record", help="record live topics into a rosbag2 bag")
+    q.add_argument("out", type=Path)
+    q.add_argument("--topics", nargs="+", default=None, help="default: every topic discovered")
+    q.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
+    q.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
+    q.set_defaults(func=cmd_bag_record)
+    q = bg.add_parser("info", help="topics, types, counts and duration of a bag")
+    q.add_argument("bag", type=Path)
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(func=cmd_bag_info)
+    from .bag_replay import add_replay_args, run_replay
+
+    q = bg.add_parser("replay", help="publish a bag into the live graph with its original timing")
+    add_replay_args(q)
+    q.set_defaults(func=run_replay)
+    q = bg.add_parser("detect", help="offline perception on every image of a bag → new bag + summary")
+    q.add_argument("bag", type=Path)
+    q.add_argument("--out", type=Path, required=True, help="output bag folder")
+    q.add_argument("--topic", default=None, help="image topic (default: the bag's only image topic)")
+    q.add_argument("--overlays", action="store_true", help="also write the debug overlay topic")
+    q.add_argument("--storage", choices=["mcap", "sqlite3"], default=None, help="default: as the input")
+    q.add_argument("--model", default=None)
+    q.add_argument("--threads", type=int, default=None)
+    q.set_defaults(func=cmd_bag_detect)
+
     b = bench.add_parser("graph", help="camera stamp → cmd_vel latency and rate at 30 Hz over DDS")
     b.add_argument("--seconds", type=float, default=10.0)
     b.add_argument("--rate", type=float, default=30.0)
@@ -113,6 +140,52 @@ def cmd_topic_hz(args: argparse.Namespace) -> int:
     from .topic_tool import hz
 
     hz(args.topic, args.type, args.window, args.duration, args.wait)
+    return 0
+
+
+def _bag_errors(fn):
+    def wrapped(args):
+        from .bags import BagError
+
+        try:
+            return fn(args)
+        except BagError as exc:
+            print(f"croprow: {exc}", file=sys.stderr)
+            return 2
+    return wrapped
+
+
+@_bag_errors
+def cmd_bag_record(args: argparse.Namespace) -> int:
+    from .bags import record
+
+    record(args.out, args.topics, args.storage, args.duration)
+    return 0
+
+
+@_bag_errors
+def cmd_bag_info(args: argparse.Namespace) -> int:
+    from .bags import bag_info, format_info
+
+    info = bag_info(args.bag)
+    print(json.dumps(info, indent=1) if args.json else format_info(info))
+    return 0
+
+
+@_bag_errors
+def cmd_bag_detect(args: argparse.Namespace) -> int:
+    from croprow_perception.bag_detect import bag_detect
+    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.model_io import ModelLoadError
+
+    try:
+        detector = CropRowDetector(args.model, threads=args.threads)
+    except ModelLoadError as exc:
+        raise SystemExit(f"croprow: {exc}") from None
+    s = bag_detect(args.bag, args.out, args.topic, args.overlays, detector, args.storage)
+    print(json.dumps(s, indent=1))
+    print(f"{s['frames']} frames at {s['frames_per_s']:.1f} frames/s; rows found in {s['rows_found']}; "
+          f"written {args.out} (+ .jsonl, .csv, .png)", file=sys.stderr)
     return 0
 
 

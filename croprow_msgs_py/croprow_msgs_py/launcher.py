@@ -30,6 +30,16 @@ class NodeSpec:
         return cmd
 
 
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the launcher dies, so no node outlives it (Linux)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _pump(stream, prefix: str, out) -> None:
     for raw in iter(stream.readline, b""):
         out.write(f"[{prefix}] {raw.decode(errors='replace').rstrip()}\n")
@@ -49,7 +59,8 @@ class Graph:
     def start(self) -> None:
         for spec in self.nodes:
             proc = subprocess.Popen(spec.command(), env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL, start_new_session=True)
+                                    stdin=subprocess.DEVNULL, start_new_session=True,
+                                    preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
             self.procs[spec.name] = proc
             threading.Thread(target=_pump, args=(proc.stdout, spec.name, self.out), daemon=True).start()
             self.out.write(f"[launch] started {spec.name} (pid {proc.pid}): {' '.join(spec.command())}\n")

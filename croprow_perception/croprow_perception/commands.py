@@ -20,8 +20,9 @@ def _model_args(p: argparse.ArgumentParser) -> None:
 
 def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train the crop-row U-Net on a CRDLD-style folder")
-    p.add_argument("--data", type=Path, default=None,
-                   help="folder with image/ and label/ (or with train/ and test/); default ../shared/data/crdld_v1")
+    p.add_argument("--data", type=Path, action="append", default=None,
+                   help="folder with image/ and label/ (or with train/ and test/); repeat to mix data sets "
+                        "(e.g. real + sim); default ../shared/data/crdld_v1")
     p.add_argument("--val", type=Path, default=None, help="validation folder (default: DATA/../test or DATA/test)")
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (checkpoints, history)")
     p.add_argument("--epochs", type=int, default=30)
@@ -36,6 +37,7 @@ def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--export", type=Path, default=None, help="copy the best checkpoint here when done")
+    p.add_argument("--init", type=Path, default=None, help="start from this checkpoint (fine-tuning)")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("detect", help="detect the central crop row in images")
@@ -79,7 +81,9 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     from .train import TrainConfig, train
 
-    train_dir = _resolve_split(args.data, "train")
+    data = args.data or [None]
+    train_dirs = [_resolve_split(d, "train") for d in data]
+    train_dir = train_dirs[0]
     val_dir = args.val
     if val_dir is None:
         for cand in (train_dir.parent / "test", train_dir / "test"):
@@ -87,12 +91,12 @@ def cmd_train(args: argparse.Namespace) -> int:
                 val_dir = cand
                 break
     cfg = TrainConfig(
-        train_dir=str(train_dir), val_dir=str(val_dir) if val_dir else None, out_dir=str(args.out),
+        train_dir=[str(d) for d in train_dirs], val_dir=str(val_dir) if val_dir else None, out_dir=str(args.out),
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, base_channels=args.base_channels,
         depth=args.depth, input_size=args.input_size, rgbd=args.rgbd, seed=args.seed, device=args.device,
-        threads=args.threads,
+        threads=args.threads, init=str(args.init) if args.init else None,
     )
-    print(f"training on {train_dir} (validation: {val_dir or 'none'}) → {args.out}", file=sys.stderr)
+    print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}) → {args.out}", file=sys.stderr)
     best = train(cfg, resume=args.resume)
     print(json.dumps({k: best.get(k) for k in ("iou", "dtheta_mean_deg", "dlx2_mean_px", "detection_rate")}))
     if args.export:

@@ -21,7 +21,7 @@ from .unet import UNet, UNetConfig
 
 @dataclass
 class TrainConfig:
-    train_dir: str
+    train_dir: str | list[str]  # one folder or several (e.g. real + sim)
     val_dir: str | None
     out_dir: str
     epochs: int = 40
@@ -37,6 +37,7 @@ class TrainConfig:
     seed: int = 0
     device: str = "auto"
     threads: int = 0  # 0 = torch default
+    init: str | None = None  # start from this checkpoint's weights (fine-tuning)
 
 
 def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:
@@ -102,9 +103,15 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
-    train_set = load_folder(Path(cfg.train_dir), cfg.input_size, cfg.rgbd, progress)
+    dirs = [cfg.train_dir] if isinstance(cfg.train_dir, str) else list(cfg.train_dir)
+    train_set = [s for d in dirs for s in load_folder(Path(d), cfg.input_size, cfg.rgbd, progress)]
     val_set = load_folder(Path(cfg.val_dir), cfg.input_size, cfg.rgbd, progress) if cfg.val_dir else []
     model = UNet(UNetConfig(4 if cfg.rgbd else 3, cfg.base_channels, cfg.depth, cfg.input_size)).to(device)
+    if cfg.init:
+        init_model, _ = load_checkpoint(cfg.init)
+        if init_model.config != model.config:
+            raise ValueError(f"--init {cfg.init} has architecture {init_model.config}, not {model.config}")
+        model.load_state_dict(init_model.state_dict())
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.1)

@@ -12,10 +12,10 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.image_conv import numpy_to_image
+from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
 from croprow_msgs_py.node_main import StartupError, run_node
 from croprow_msgs_py.params import Param, declare
 
@@ -31,6 +31,7 @@ PARAMS: dict[str, Param] = {
     "start_heading_deg": Param(0.0, "start heading relative to the row, left positive (deg)"),
     "cmd_vel_stamped": Param(True, "cmd_vel is geometry_msgs/TwistStamped (false: Twist)"),
     "stop_at_row_end": Param(True, "stop publishing frames when the row ends"),
+    "publish_compressed": Param(False, "also publish JPEG CompressedImage on .../image_raw/compressed"),
 }
 
 
@@ -70,6 +71,8 @@ class SimNode(Node):
         self.period = 1.0 / self.scenario.camera.rate
         self.image_pub = self.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
         self.info_pub = self.create_publisher(CameraInfo, names.CAMERA_INFO, qos.CAMERA_PUB)
+        self.compressed_pub = self.create_publisher(CompressedImage, names.CAMERA_COMPRESSED, qos.CAMERA_PUB) \
+            if p["publish_compressed"] else None
         self.odom_pub = self.create_publisher(Odometry, names.ODOM, qos.RESULT)
         self.truth_pub = self.create_publisher(Vector3Stamped, names.SIM_TRUTH, qos.RESULT)
         self.clock_pub = self.create_publisher(Clock, names.CLOCK, qos.RESULT)
@@ -132,6 +135,8 @@ class SimNode(Node):
         self._line_found = False
         rgb = sim.render()
         self.image_pub.publish(numpy_to_image(rgb, "rgb8", stamp, names.CAMERA_OPTICAL_FRAME))
+        if self.compressed_pub is not None:
+            self.compressed_pub.publish(rgb_to_compressed(rgb, "jpeg", 85, stamp, names.CAMERA_OPTICAL_FRAME))
         self.info_pub.publish(camera_info(sim.cam, stamp))
         s = sim.robot.state
         odom = Odometry()

@@ -129,6 +129,7 @@ def build_mjcf(fld: Field, cam: CameraParams) -> tuple[str, dict[str, bytes]]:
     <rgba haze="0.75 0.80 0.88 1" fog="0.75 0.80 0.88 1"/>
   </visual>
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.62 0.72 0.86" rgb2="0.93 0.94 0.96" width="64" height="64"/>
     <texture name="soil" type="2d" file="soil.png"/>
     <material name="soil" texture="soil" texrepeat="30 30" specular="0" shininess="0" reflectance="0"/>
     <material name="leaf" specular="0.05" shininess="0.1"/>

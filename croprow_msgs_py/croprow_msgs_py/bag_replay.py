@@ -1,0 +1,114 @@
+"""Publish a bag into the live graph with its original timing (our ``ros2 bag play``)."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .bags import BagError, open_reader, select_connections
+
+
+def parse_remaps(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        old, sep, new = item.partition(":=")
+        if not sep or not old or not new:
+            raise BagError(f"remap {item!r} must look like /old:=/new")
+        out[old] = new
+    return out
+
+
+def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False, topics: list[str] | None = None,
+           remap: dict[str, str] | None = None, start_delay: float = 2.0, log=sys.stderr) -> int:
+    """Publish every message of ``bag`` (optionally only ``topics``); returns the number published."""
+    from rclpy.executors import ExternalShutdownException
+    from rosgraph_msgs.msg import Clock
+    from builtin_interfaces.msg import Time
+
+    from . import names, qos
+    from .msgtypes import UnknownTypeError, get_message
+    from .probe import Probe
+
+    if rate <= 0:
+        raise BagError("--rate must be > 0")
+    remap = remap or {}
+    reader = open_reader(bag)
+    probe = Probe("croprow_bag_replay")
+    published = 0
+    try:
+        conns = select_connections(reader, topics)
+        pubs = {}
+        for c in conns:
+            try:
+                cls = get_message(c.msgtype)
+            except UnknownTypeError:
+                print(f"warning: {c.topic}: message type {c.msgtype} is not installed; skipped", file=log)
+                continue
+            profile = qos.CAMERA_PUB if c.msgtype.startswith("sensor_msgs/msg/") and "Image" in c.msgtype else qos.RESULT
+            pubs[c.id] = probe.node.create_publisher(cls, remap.get(c.topic, c.topic), profile)
+        if not pubs:
+            raise BagError("nothing to publish")
+        clock_pub = probe.node.create_publisher(Clock, names.CLOCK, qos.RESULT) if clock else None
+        end = time.monotonic() + start_delay  # let subscribers discover the publishers
+        while time.monotonic() < end and not all(p.get_subscription_count() for p in pubs.values()):
+            time.sleep(0.05)
+        time.sleep(min(0.3, start_delay))
+        wanted = [c for c in conns if c.id in pubs]
+        while True:
+            t_bag0 = None
+            t_wall0 = time.monotonic()
+            for conn, stamp, data in reader.messages(connections=wanted):
+                if not probe.context.ok():
+                    return published
+                if t_bag0 is None:
+                    t_bag0 = stamp
+                due = t_wall0 + (stamp - t_bag0) / 1e9 / rate
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                if clock_pub is not None:
+                    clock_pub.publish(Clock(clock=Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000)))
+                pubs[conn.id].publish(bytes(data))
+                published += 1
+            if not loop:
+                break
+        time.sleep(0.5)  # let the last messages leave
+        return published
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return published
+    finally:
+        reader.close()
+        probe.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="croprow bag replay")
+    add_replay_args(ap)
+    args = ap.parse_args(argv)
+    return run_replay(args)
+
+
+def add_replay_args(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("bag", type=Path)
+    ap.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
+    ap.add_argument("--loop", action="store_true")
+    ap.add_argument("--clock", action="store_true", help="publish /clock from the bag (for use_sim_time)")
+    ap.add_argument("--topics", nargs="+", default=None)
+    ap.add_argument("--remap", nargs="+", default=[], metavar="OLD:=NEW")
+    ap.add_argument("--start-delay", type=float, default=2.0, help="at most this many seconds to wait for subscribers")
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    try:
+        n = replay(args.bag, args.rate, args.loop, args.clock, args.topics, parse_remaps(args.remap),
+                   args.start_delay)
+    except BagError as exc:
+        print(f"croprow: {exc}", file=sys.stderr)
+        return 2
+    print(f"published {n} messages from {args.bag}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

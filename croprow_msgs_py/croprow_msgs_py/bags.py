@@ -1,0 +1,223 @@
+"""rosbag2 files via the ``rosbags`` library: open/validate, info, record, replay."""
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+
+
+class BagError(RuntimeError):
+    """A bag cannot be read or written; the message says why."""
+
+
+def typestore():
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def storage_of(path: Path) -> str:
+    """'mcap' or 'sqlite3', from the bag folder's files."""
+    path = Path(path)
+    if path.is_file():
+        path = path.parent
+    return "mcap" if any(path.glob("*.mcap")) else "sqlite3"
+
+
+def open_reader(path: Path) -> Reader:
+    """Open a rosbag2 folder (or its .mcap/.db3 file's folder) for reading, with readable errors."""
+    path = Path(path)
+    if path.is_file() and path.suffix in (".mcap", ".db3"):
+        path = path.parent
+    if not path.exists():
+        raise BagError(f"bag not found: {path}")
+    if not (path / "metadata.yaml").is_file():
+        raise BagError(f"{path} is not a rosbag2 bag (no metadata.yaml)")
+    reader = Reader(path)
+    try:
+        reader.open()
+    except Exception as exc:  # rosbags raises its own and lower-level errors for corrupt files
+        raise BagError(f"bag {path} cannot be read: {exc.__class__.__name__}: {exc}") from None
+    return reader
+
+
+@dataclass
+class TopicInfo:
+    topic: str
+    msgtype: str
+    count: int
+
+
+def bag_info(path: Path) -> dict:
+    """What ``ros2 bag info`` shows: storage, duration, start/end, messages and topics."""
+    reader = open_reader(path)
+    try:
+        topics = {}
+        for c in reader.connections:
+            t = topics.setdefault(c.topic, TopicInfo(c.topic, c.msgtype, 0))
+            t.count += c.msgcount
+        start, end = reader.start_time, reader.end_time
+        storage = storage_of(path)
+        return {"path": str(path), "storage": storage, "messages": reader.message_count,
+                "duration_s": max(0, end - start) / 1e9 if reader.message_count else 0.0,
+                "start_ns": start if reader.message_count else None, "end_ns": end if reader.message_count else None,
+                "topics": [t.__dict__ for t in sorted(topics.values(), key=lambda t: t.topic)]}
+    finally:
+        reader.close()
+
+
+def format_info(info: dict) -> str:
+    lines = [f"Files:             {info['path']}", f"Storage id:        {info['storage']}",
+             f"Duration:          {info['duration_s']:.3f}s", f"Messages:          {info['messages']}",
+             "Topic information:"]
+    for t in info["topics"]:
+        lines.append(f"  Topic: {t['topic']} | Type: {t['msgtype']} | Count: {t['count']} | Serialization Format: cdr")
+    return "\n".join(lines)
+
+
+def select_connections(reader: Reader, topics: list[str] | None):
+    """Connections of ``topics`` (all when None); a missing topic raises BagError listing what exists."""
+    if not topics:
+        return list(reader.connections)
+    have = {c.topic for c in reader.connections}
+    missing = [t for t in topics if t not in have]
+    if missing:
+        raise BagError(f"topic(s) {', '.join(missing)} not in the bag; it has: {', '.join(sorted(have)) or 'nothing'}")
+    return [c for c in reader.connections if c.topic in topics]
+
+
+class BagWriter:
+    """A rosbag2 writer that only shows the bag under its final name once it is complete."""
+
+    def __init__(self, path: Path, storage: str = "mcap") -> None:
+        if storage not in STORAGES:
+            raise BagError(f"unknown storage {storage!r} (mcap or sqlite3)")
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f"output {self.path} exists already; choose another name or remove it")
+        self.partial = self.path.with_name(self.path.name + ".partial")
+        if self.partial.exists():
+            import shutil
+
+            shutil.rmtree(self.partial)
+        self.writer = Writer(self.partial, version=9, storage_plugin=STORAGES[storage])
+        self.writer.open()
+        self.store = typestore()
+        self.connections: dict[str, object] = {}
+        self.count = 0
+
+    def connection(self, topic: str, msgtype: str, msgdef: str | None = None, rihs01: str | None = None):
+        if topic not in self.connections:
+            kwargs = {"msgdef": msgdef, "rihs01": rihs01} if msgdef else {"typestore": self.store}
+            self.connections[topic] = self.writer.add_connection(topic, msgtype, **kwargs)
+        return self.connections[topic]
+
+    def write(self, topic: str, msgtype: str, stamp_ns: int, data: bytes, msgdef: str | None = None,
+              rihs01: str | None = None) -> None:
+        self.writer.write(self.connection(topic, msgtype, msgdef, rihs01), int(stamp_ns), data)
+        self.count += 1
+
+    def close(self) -> Path:
+        """Finish the bag and give it its final name."""
+        self.writer.close()
+        self.partial.rename(self.path)
+        # rosbags names the storage file after the folder: keep ros2 bag's convention after the rename
+        for f in self.path.iterdir():
+            if f.stem == self.partial.name and f.suffix in (".mcap", ".db3"):
+                target = self.path / f"{self.path.name}_0{f.suffix}"
+                f.rename(target)
+                meta = self.path / "metadata.yaml"
+                meta.write_text(meta.read_text().replace(f.name, target.name))
+        return self.path
+
+    def abort(self) -> None:
+        import shutil
+
+        try:
+            self.writer.close()
+        except Exception:
+            pass
+        shutil.rmtree(self.partial, ignore_errors=True)
+
+
+def record(out: Path, topics: list[str] | None, storage: str = "mcap", duration: float | None = None,
+           discovery: float = 2.0, log=sys.stderr, stop: threading.Event | None = None) -> int:
+    """Record live topics (all discovered when ``topics`` is None) until Ctrl-C, ``stop`` or ``duration``."""
+    from rclpy.executors import ExternalShutdownException
+
+    from .msgtypes import get_message
+    from .probe import Probe
+
+    import queue
+
+    writer = BagWriter(out, storage)  # written from this thread only (sqlite3 objects are thread-bound)
+    probe = Probe("croprow_bag_record")
+    pending: queue.SimpleQueue = queue.SimpleQueue()
+    subscribed: set[str] = set()
+    stop = stop or threading.Event()
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    def adapted_qos(topic: str) -> QoSProfile:
+        """Reliable when every publisher is reliable (lossless), else best effort (like ros2 bag)."""
+        pubs = probe.node.get_publishers_info_by_topic(topic)
+        reliable = bool(pubs) and all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+        return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+
+    def subscribe_new() -> None:
+        for topic, types in probe.node.get_topic_names_and_types():
+            if topic in subscribed or (topics and topic not in topics) or topic in ("/rosout", "/parameter_events"):
+                continue
+            try:
+                cls = get_message(types[0])
+            except LookupError:
+                print(f"warning: {topic}: type {types[0]} is not installed; not recorded", file=log)
+                subscribed.add(topic)
+                continue
+
+            def cb(data, _t=topic, _ty=types[0]):
+                pending.put((_t, _ty, time.time_ns(), data))
+
+            probe.node.create_subscription(cls, topic, cb, adapted_qos(topic), raw=True)
+            subscribed.add(topic)
+            print(f"recording {topic} [{types[0]}]", file=log)
+
+    def drain() -> None:
+        while True:
+            try:
+                writer.write(*pending.get_nowait())
+            except queue.Empty:
+                return
+
+    ok = False
+    try:
+        t0 = time.monotonic()
+        last_scan = 0.0
+        while not stop.is_set() and probe.context.ok() and (duration is None or time.monotonic() - t0 < duration):
+            if time.monotonic() - last_scan > 0.5:
+                subscribe_new()
+                last_scan = time.monotonic()
+            drain()
+            time.sleep(0.02)
+        ok = True
+    except (KeyboardInterrupt, ExternalShutdownException):
+        ok = True
+    finally:
+        stop.set()
+        probe.close()
+        if ok:
+            drain()  # nothing buffered is lost
+            writer.close()
+        else:
+            writer.abort()
+    if topics:
+        missing = [t for t in topics if t not in subscribed]
+        if missing:
+            print(f"warning: never saw topic(s) {', '.join(missing)}", file=log)
+    print(f"wrote {writer.count} messages to {out}", file=log)
+    return writer.count

@@ -1,0 +1,212 @@
+"""rosbag2 round trips over both storage formats, offline detection and bad bags."""
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PolygonStamped
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Image
+
+from croprow_msgs_py import names, qos
+from croprow_msgs_py.bag_replay import replay
+from croprow_msgs_py.bags import BagError, BagWriter, bag_info, open_reader, record
+from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
+from croprow_msgs_py.launcher import Graph, NodeSpec
+from croprow_msgs_py.line_msg import CropRowLine
+from croprow_msgs_py.probe import Probe
+
+CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+STORAGES = ["mcap", "sqlite3"]
+
+
+def field_frames(fixtures, n=6):
+    imgs = sorted((fixtures / "field" / "image").glob("*.jpg"))
+    out = []
+    for i in range(n):
+        bgr = cv2.imread(str(imgs[i % len(imgs)]))
+        out.append(cv2.cvtColor(cv2.resize(bgr, (640, 360)), cv2.COLOR_BGR2RGB))
+    return out
+
+
+def write_image_bag(path: Path, frames, storage: str, compressed: bool = False, extra=None) -> list[tuple]:
+    """A bag of camera frames at 10 Hz; returns the (sec, nanosec) stamps."""
+    w = BagWriter(path, storage)
+    stamps = []
+    for i, rgb in enumerate(frames):
+        t = 1_700_000_000 * 10**9 + i * 100_000_000
+        stamp = Time(sec=t // 10**9, nanosec=t % 10**9)
+        stamps.append((stamp.sec, stamp.nanosec))
+        if compressed:
+            msg = rgb_to_compressed(rgb, "jpeg", 90, stamp, names.CAMERA_OPTICAL_FRAME)
+            w.write(names.CAMERA_COMPRESSED, "sensor_msgs/msg/CompressedImage", t, serialize_message(msg))
+        else:
+            msg = numpy_to_image(rgb, "rgb8", stamp, names.CAMERA_OPTICAL_FRAME)
+            w.write(names.CAMERA_IMAGE, "sensor_msgs/msg/Image", t, serialize_message(msg))
+    for args in extra or []:
+        w.write(*args)
+    w.close()
+    return stamps
+
+
+@pytest.fixture(scope="module")
+def perception():
+    log = []
+
+    class Out:
+        def write(self, s):
+            log.append(s)
+
+        def flush(self):
+            pass
+
+    g = Graph([NodeSpec("perception", "croprow_perception.node", ros_args=["-p", "threads:=1"])], out=Out())
+    g.start()
+    probe = Probe("croprow_test_bags")
+    lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+    pub = probe.node.create_publisher(Image, "/croprow_test/warmup", qos.CAMERA_PUB)
+    probe.wait_for(lambda: probe.node.count_publishers(names.LINE) > 0, 60, "the perception node\n" + "".join(log))
+    time.sleep(1.0)
+    yield probe, lines
+    probe.close()
+    g.stop()
+    del pub
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_record_info_replay_into_live_perception(tmp_path, fixtures, storage, perception):
+    probe, lines = perception
+    frames = field_frames(fixtures, 6)
+    # record: a live publisher of camera frames
+    bag = tmp_path / f"rec_{storage}"
+    stop = threading.Event()
+    rec = threading.Thread(target=record, args=(bag, [names.CAMERA_IMAGE], storage), kwargs={"stop": stop})
+    rec.start()
+    pub = probe.node.create_publisher(Image, names.CAMERA_IMAGE + "_live", qos.CAMERA_PUB)
+    with Probe("croprow_test_camera") as cam:
+        cpub = cam.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
+        # the perception node of the fixture is one subscriber, the recorder the other
+        cam.wait_for(lambda: cpub.get_subscription_count() >= 2, 20, "the recorder to subscribe")
+        time.sleep(0.5)
+        sent = []
+        for i, rgb in enumerate(frames):
+            st = Time(sec=1000 + i, nanosec=0)
+            cpub.publish(numpy_to_image(rgb, "rgb8", st, names.CAMERA_OPTICAL_FRAME))
+            sent.append((st.sec, st.nanosec))
+            time.sleep(0.2)
+        time.sleep(1.0)
+    stop.set()
+    rec.join(timeout=10)
+    del pub
+    info = bag_info(bag)
+    assert info["storage"] == storage
+    assert {"topic": names.CAMERA_IMAGE, "msgtype": "sensor_msgs/msg/Image", "count": len(frames)} in info["topics"]
+    assert not (tmp_path / f"rec_{storage}.partial").exists()
+    # replay: the perception node answers every frame with a line carrying its stamp
+    n0 = len(lines)
+    assert replay(bag, rate=1.0) == len(frames)
+    probe.wait_for(lambda: len(lines) - n0 >= len(frames), 20,
+                   f"a line for every replayed frame (got {len(lines) - n0})")
+    got = {(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in lines[n0:]}
+    assert set(sent) <= got
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_bag_detect_equals_live_replay(tmp_path, fixtures, storage, perception):
+    probe, lines = perception
+    frames = field_frames(fixtures, 5)
+    bag = tmp_path / "cam"
+    stamps = write_image_bag(bag, frames, storage)
+    n0 = len(lines)
+    replay(bag, rate=1.0)
+    probe.wait_for(lambda: len(lines) - n0 >= len(frames), 20, "live lines")
+    live = {(m.header.stamp.sec, m.header.stamp.nanosec): CropRowLine.from_msg(m) for _, m in lines[n0:]}
+    out = tmp_path / "detected"
+    res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out), "--threads", "1", "--overlays"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "frames/s" in res.stderr
+    info = bag_info(out)
+    counts = {t["topic"]: t["count"] for t in info["topics"]}
+    assert counts == {names.CAMERA_IMAGE: 5, names.LINE: 5, names.OVERLAY: 5}
+    offline = [json.loads(x) for x in Path(f"{out}.jsonl").read_text().splitlines()]
+    assert Path(f"{out}.csv").is_file() and Path(f"{out}.png").is_file()
+    for st, rec in zip(stamps, offline):
+        ln = live[st]
+        assert rec["found"] == ln.found
+        if ln.found:
+            assert rec["lx1"] == pytest.approx(ln.lx1, abs=1e-2) and rec["lx2"] == pytest.approx(ln.lx2, abs=1e-2)
+
+
+def test_bad_bags_give_clear_errors(tmp_path, fixtures):
+    run = lambda *a: subprocess.run(CROPROW + list(a), capture_output=True, text=True, timeout=120)  # noqa: E731
+    # not a bag / missing
+    res = run("bag", "info", str(tmp_path / "missing"))
+    assert res.returncode == 2 and "bag not found" in res.stderr and "Traceback" not in res.stderr
+    (tmp_path / "notabag").mkdir()
+    res = run("bag", "info", str(tmp_path / "notabag"))
+    assert res.returncode == 2 and "no metadata.yaml" in res.stderr
+    # truncated: cut the storage file in half
+    good = tmp_path / "good"
+    write_image_bag(good, field_frames(fixtures, 3), "mcap", compressed=True)
+    data = next(good.glob("*.mcap"))
+    data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
+    res = run("bag", "detect", str(good), "--out", str(tmp_path / "o1"))
+    assert res.returncode == 2 and "cannot be read" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "o1").exists() and not (tmp_path / "o1.partial").exists()
+    # empty bag and a bag without images
+    empty = tmp_path / "empty"
+    BagWriter(empty, "mcap").close()
+    res = run("bag", "detect", str(empty), "--out", str(tmp_path / "o2"))
+    assert res.returncode == 2 and "no Image or CompressedImage topic" in res.stderr
+    noimg = tmp_path / "noimg"
+    w = BagWriter(noimg, "sqlite3")
+    w.write(names.LINE, "geometry_msgs/msg/PolygonStamped", 1, serialize_message(
+        CropRowLine(1, 0, "c", 640, 360, False).to_msg()))
+    w.close()
+    res = run("bag", "detect", str(noimg), "--out", str(tmp_path / "o3"))
+    assert res.returncode == 2 and f"it has: {names.LINE}" in res.stderr
+    assert not (tmp_path / "o3").exists()
+    # a missing topic names what is there
+    res = run("bag", "replay", str(noimg), "--topics", "/nope")
+    assert res.returncode == 2 and "/nope" in res.stderr and names.LINE in res.stderr
+    # an existing output is never overwritten
+    res = run("bag", "detect", str(good), "--out", str(noimg))
+    assert res.returncode == 2
+
+
+def test_unknown_message_type_is_skipped_with_a_warning(tmp_path, fixtures):
+    bag = tmp_path / "mixed"
+    msgdef = "int32 answer\n"
+    write_image_bag(bag, field_frames(fixtures, 2), "mcap", compressed=True,
+                    extra=[("/custom", "my_msgs/msg/Answer", 5, b"\x00\x01\x00\x00\x2a\x00\x00\x00", msgdef,
+                            "RIHS01_" + "ab" * 32)])
+    res = subprocess.run(CROPROW + ["bag", "replay", str(bag), "--start-delay", "0.2"], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0 and "my_msgs/msg/Answer is not installed; skipped" in res.stderr
+    out = tmp_path / "det"
+    res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out)], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    topics = {t["topic"] for t in bag_info(out)["topics"]}
+    assert "/custom" in topics and names.LINE in topics  # copied with its definition
+
+
+def test_corrupt_image_message_is_reported_and_skipped(tmp_path, fixtures):
+    bag = tmp_path / "badframe"
+    bad = Image(height=360, width=640, encoding="rgb8", step=1920)
+    bad.data = bytes(100)
+    write_image_bag(bag, field_frames(fixtures, 2), "sqlite3", extra=[
+        (names.CAMERA_IMAGE, "sensor_msgs/msg/Image", 1_800_000_000 * 10**9, serialize_message(bad))])
+    out = tmp_path / "det"
+    res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out)], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0 and "data length 100" in res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["frames"] == 3 and summary["bad_frames"] == 1
