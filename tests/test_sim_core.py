@@ -13,7 +13,7 @@ from croprow_sim.servo_metrics import TrialTrace, summarise_trials, trial_headin
 
 
 def test_field_defaults_follow_table_4():
-    f = generate_field(FieldParams(plant_jitter=0.0))
+    f = generate_field(FieldParams(plant_jitter=0.0, row_extension=0.0))
     p = f.params
     assert (p.row_spacing, p.plant_spacing, p.plant_height, p.row_length, p.row_count) == (0.6, 0.16, 0.06, 6.0, 20)
     assert len(f.row_offsets) == 20 and np.allclose(np.diff(f.row_offsets), 0.6)
@@ -23,7 +23,7 @@ def test_field_defaults_follow_table_4():
 
 
 def test_gaps_weeds_and_curvature():
-    f = generate_field(FieldParams(gap_probability=0.1, weed_density=5, curvature=0.05, seed=3))
+    f = generate_field(FieldParams(gap_probability=0.1, weed_density=5, curvature=0.05, seed=3, row_extension=0.0))
     crops = [pl for pl in f.plants if not pl.weed]
     assert len(crops) < 20 * 38 * 0.8  # gaps removed plants
     assert sum(pl.weed for pl in f.plants) > 100

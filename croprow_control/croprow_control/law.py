@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 @dataclass(frozen=True)
 class ControlParams:
-    alpha: float = field(default=1.0, metadata={"doc": "proportional gain α (rad/s per unit error)"})
+    alpha: float = field(default=3.0, metadata={"doc": "proportional gain α (rad/s per unit error)"})
     w1: float = field(default=1.0, metadata={"doc": "weight of the angle error Δθ (rad)"})
-    w2: float = field(default=2.0, metadata={"doc": "weight of the offset error ΔLx2 (fraction of width)"})
+    w2: float = field(default=2.5, metadata={"doc": "weight of the offset error ΔLx2 (fraction of width)"})
     linear_speed: float = field(default=0.4, metadata={"doc": "constant forward speed V* (m/s)"})
     ki: float = field(default=0.0, metadata={"doc": "integral gain on the combined error (0 = P only, as the paper)"})
     kd: float = field(default=0.0, metadata={"doc": "derivative gain on the combined error"})

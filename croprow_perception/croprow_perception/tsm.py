@@ -24,6 +24,8 @@ class TSMParams:
         default=277 / 512, metadata={"doc": "anchor used when the strip has no strong column"})
     anchor_min: float = field(default=0.0, metadata={"doc": "Amin: anchor search range (authors' code)"})
     anchor_max: float = field(default=1.0, metadata={"doc": 'Amax: right end of the anchor search range'})
+    anchor_candidates: int = field(default=1, metadata={
+        "doc": "beyond the paper: line-scan from this many column-sum peaks, keep the best line (1 = paper)"})
     anchor_shift_steps: int = field(
         default=0, metadata={"doc": "authors' code: move the strip down by h this often before the preset"})
     mask_threshold: float = field(default=0.5, metadata={"doc": 'probability above which a pixel belongs to a row'})
@@ -44,6 +46,7 @@ class TSMParams:
             "anchor_min": 0 <= self.anchor_min < self.anchor_max,
             "anchor_max": self.anchor_min < self.anchor_max <= 1,
             "anchor_shift_steps": self.anchor_shift_steps >= 0,
+            "anchor_candidates": self.anchor_candidates >= 1,
             "mask_threshold": 0 <= self.mask_threshold < 1,
             "min_confidence": 0 <= self.min_confidence <= 1,
             "wide_scan_below": 0 <= self.wide_scan_below <= 1,
@@ -115,21 +118,55 @@ def _plateau_centre(values: np.ndarray) -> tuple[int, float]:
     return (first + run) // 2, peak
 
 
-def anchor_scan(mask: np.ndarray, p: TSMParams) -> tuple[float, float, bool]:
-    """Step 1: (anchor x, anchor y, used_preset) from column sums of the top strip."""
+def _peaks(values: np.ndarray, count: int, separation: int) -> list[int]:
+    """Indices of up to ``count`` highest values at least ``separation`` apart (plateaus → centre)."""
+    order = np.argsort(-values, kind="stable")
+    chosen: list[int] = []
+    for i in order[: max(count * separation * 4, 64)]:
+        if values[i] <= 0 or len(chosen) == count:
+            break
+        if all(abs(int(i) - c) >= separation for c in chosen):
+            chosen.append(int(i))
+    out = []
+    for c in chosen:  # centre of the flat top around each peak
+        lo = hi = c
+        while lo > 0 and values[lo - 1] >= values[c]:
+            lo -= 1
+        while hi + 1 < values.size and values[hi + 1] >= values[c]:
+            hi += 1
+        out.append((lo + hi) // 2)
+    return out
+
+
+def anchor_scan(mask: np.ndarray, p: TSMParams) -> tuple[list[tuple[float, float, bool]], bool]:
+    """Step 1: anchor candidates (x, y, is_preset) from column sums of the top strip, and whether
+    no column reached the threshold (the paper's fallback condition).
+
+    Paper mode (``anchor_candidates`` = 1): the strongest column if it reaches the threshold, else
+    the preset anchor (optionally after shifting the strip down). With more candidates, the strongest
+    column peaks of the first strip that has any row pixels compete with the preset anchor; the line
+    scan decides.
+    """
     h_img, w_img = mask.shape
     h = max(1, int(round(p.strip_scale * h_img)))
     a_lo = int(round(p.anchor_min * (w_img - 1)))
     a_hi = int(round(p.anchor_max * (w_img - 1))) + 1
+    preset = (p.preset_anchor * (w_img - 1), 0.0, True)
+    candidates: list[tuple[float, float, bool]] = []
     for step in range(p.anchor_shift_steps + 1):
         y0 = step * h
         if y0 + h > h_img:
             break
         sums = mask[y0 : y0 + h, a_lo:a_hi].sum(axis=0)
-        idx, peak = _plateau_centre(sums)
-        if peak > p.anchor_threshold * h:
-            return float(a_lo + idx), float(y0), False
-    return p.preset_anchor * (w_img - 1), 0.0, True
+        if sums.max() > p.anchor_threshold * h:
+            if p.anchor_candidates == 1:
+                return [(float(a_lo + _peaks(sums, 1, 1)[0]), float(y0), False)], False
+            peaks = _peaks(sums, p.anchor_candidates, max(2, int(0.04 * w_img)))
+            return [(float(a_lo + i), float(y0), False) for i in peaks] + [preset], False
+        if not candidates and p.anchor_candidates > 1 and sums.max() > 0:
+            peaks = _peaks(sums, p.anchor_candidates, max(2, int(0.04 * w_img)))
+            candidates = [(float(a_lo + i), float(y0), False) for i in peaks]
+    return candidates + [preset], True
 
 
 def line_scan(mask: np.ndarray, ax: float, ay: float, begin: float, cease: float) -> tuple[float, float]:
@@ -184,12 +221,17 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams()) -> RowLine 
     h_img, w_img = mask.shape
     if not mask.any():
         return None
-    ax, ay, fallback = anchor_scan(mask, params)
-    lx2, score = line_scan(mask, ax, ay, params.begin, params.cease)
-    if score < params.wide_scan_below:  # the row may meet the bottom edge outside B..C
-        wide_x, wide_score = line_scan(mask, ax, ay, 0.0, 1.0)
-        if wide_score > score:
-            lx2, score = wide_x, wide_score
+    anchors, weak = anchor_scan(mask, params)
+    best = None
+    for ax, ay, is_preset in anchors:
+        lx2, score = line_scan(mask, ax, ay, params.begin, params.cease)
+        if score < params.wide_scan_below:  # the row may meet the bottom edge outside B..C
+            wide_x, wide_score = line_scan(mask, ax, ay, 0.0, 1.0)
+            if wide_score > score:
+                lx2, score = wide_x, wide_score
+        if best is None or score > best[2]:
+            best = (ax, lx2, score, ay, is_preset)
+    ax, lx2, score, ay, fallback = best
     if score < params.min_confidence:
         return None
     # extrapolate the anchor → Lx2 segment to the top edge so that Lx1 is always at y = 0

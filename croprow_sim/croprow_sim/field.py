@@ -20,7 +20,9 @@ class FieldParams:
     plant_height: float = field(default=0.06, metadata={"doc": "m mean plant height (growth stage)"})
     plant_height_spread: float = field(default=0.03, metadata={"doc": "m uniform ± spread of plant height"})
     leaf_length: float = field(default=0.09, metadata={"doc": "m mean leaf length"})
-    row_length: float = field(default=6.0, metadata={"doc": "m length of every row"})
+    row_length: float = field(default=6.0, metadata={"doc": "m of row a trial follows (paper: 6 m)"})
+    row_extension: float = field(default=12.0, metadata={
+        "doc": "m the rows continue past row_length, so that the field does not end inside the view (0 = end)"})
     row_count: int = field(default=20, metadata={"doc": "number of rows"})
     curvature: float = field(default=0.0, metadata={"doc": "1/m row curvature (0 = straight)"})
     gap_probability: float = field(default=0.0, metadata={"doc": "chance that a gap (missing plants) starts at a seed"})
@@ -39,7 +41,7 @@ class FieldParams:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        nonneg = ("plant_jitter", "plant_height_spread", "weed_density", "ground_roughness")
+        nonneg = ("plant_jitter", "plant_height_spread", "weed_density", "ground_roughness", "row_extension")
         for name in nonneg:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
@@ -101,7 +103,7 @@ def generate_field(p: FieldParams = FieldParams()) -> Field:
     rng = np.random.default_rng(p.seed)
     offsets = (np.arange(p.row_count) - (p.row_count - 1) // 2) * p.row_spacing
     plants: list[Plant] = []
-    n_seeds = int(p.row_length / p.plant_spacing) + 1
+    n_seeds = int((p.row_length + p.row_extension) / p.plant_spacing) + 1
     for i, y0 in enumerate(offsets):
         gap_left = 0.0
         for k in range(n_seeds):
@@ -119,7 +121,7 @@ def generate_field(p: FieldParams = FieldParams()) -> Field:
             plants.append(Plant(px, py, rng.uniform(0, 2 * np.pi), h, p.leaf_length * scale * rng.uniform(0.8, 1.2),
                                 int(rng.integers(4, 7))))
     if p.weed_density > 0:
-        area_x = (-1.0, p.row_length + 1.0)
+        area_x = (-1.0, p.row_length + p.row_extension + 1.0)
         area_y = (offsets[0] - p.row_spacing, offsets[-1] + p.row_spacing)
         n = rng.poisson(p.weed_density * (area_x[1] - area_x[0]) * (area_y[1] - area_y[0]))
         for _ in range(n):

@@ -15,7 +15,7 @@ def row_label_mask(fld: Field, cam: CameraParams, pos: np.ndarray, r_wo: np.ndar
     """uint8 {0,255} mask with every visible row drawn as a line, CRDLD style (6 px at 512 px width)."""
     mask = np.zeros((cam.height, cam.width), np.uint8)
     thick = max(1, int(round(thickness_at_512 * cam.width / 512)))
-    x = np.linspace(-2.0, fld.params.row_length, samples)
+    x = np.linspace(-2.0, fld.params.row_length + fld.params.row_extension, samples)
     for i in range(len(fld.row_offsets)):
         pts = np.stack([x, fld.row_y(i, x), np.zeros_like(x)], axis=1)
         uv, z = project(cam, pos, r_wo, pts)

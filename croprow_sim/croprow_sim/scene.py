@@ -116,7 +116,7 @@ def build_mjcf(fld: Field, cam: CameraParams) -> tuple[str, dict[str, bytes]]:
                          f'rgba="{_fmt(shadow_rgb)} 1" material="shade" contype="0" conaffinity="0" group="1"/>')
     diffuse = p.light_intensity
     ambient = 0.25 + 0.3 * (1 - p.light_intensity)
-    centre_x = p.row_length / 2
+    centre_x = (p.row_length + p.row_extension) / 2
     xml = f"""
 <mujoco model="croprow_field">
   <compiler angle="degree"/>
@@ -171,6 +171,13 @@ class FieldRenderer:
         self.options = mujoco.MjvOption()
         self.options.geomgroup[2] = 0  # the robot body is not in its own camera view
         self.triangles = int(self.model.mesh_facenum.sum())
+        # view culling: plant geoms (group 1) outside the camera's horizontal wedge get alpha 0,
+        # which MuJoCo leaves out of the scene (software rendering pays per triangle)
+        self._plants = np.nonzero(self.model.geom_group == 1)[0]
+        self._plant_xy = self.model.geom_pos[self._plants, :2].copy()
+        self._plant_alpha = self.model.geom_rgba[self._plants, 3].copy()
+        self._half_fov = math.radians(cam.hfov_deg) / 2
+        self.max_distance = 16.0
 
     def render(self, pos: np.ndarray, r_world_optical: np.ndarray, robot_xy_yaw=None) -> np.ndarray:
         """RGB uint8 (H, W, 3) seen from an optical-frame pose."""
@@ -180,6 +187,7 @@ class FieldRenderer:
         mj.mju_mat2Quat(quat, r_mj.ravel())
         self.data.mocap_pos[self._rig] = pos
         self.data.mocap_quat[self._rig] = quat
+        self._cull(pos, r_world_optical[:, 2])
         if robot_xy_yaw is not None:
             x, y, yaw = robot_xy_yaw
             self.data.mocap_pos[self._husky] = (x, y, 0)
@@ -188,6 +196,14 @@ class FieldRenderer:
         mj.mj_camlight(self.model, self.data)
         self.renderer.update_scene(self.data, camera="d435i", scene_option=self.options)
         return self.renderer.render().copy()
+
+    def _cull(self, pos: np.ndarray, optical_axis: np.ndarray) -> None:
+        fwd = optical_axis[:2] / max(1e-9, float(np.linalg.norm(optical_axis[:2])))
+        rel = self._plant_xy - pos[:2]
+        depth = rel @ fwd
+        lateral = np.abs(rel @ np.array([-fwd[1], fwd[0]]))
+        visible = (depth > 0.1) & (depth < self.max_distance) & (lateral < depth * math.tan(self._half_fov) + 0.6)
+        self.model.geom_rgba[self._plants, 3] = np.where(visible, self._plant_alpha, 0.0)
 
     def close(self) -> None:
         self.renderer.close()

@@ -77,8 +77,10 @@ class Simulation:
 
     @property
     def row_ended(self) -> bool:
-        """The bottom of the view has reached the last 1.5 m of the row."""
-        return self.robot.state.x >= self.scenario.field.row_length - 1.5
+        """The robot has driven the row's length (or, with no extension, the view reaches the end)."""
+        f = self.scenario.field
+        end = f.row_length if f.row_extension > 0 else f.row_length - 1.5
+        return self.robot.state.x >= end
 
     def close(self) -> None:
         if self.renderer is not None:
