@@ -13,6 +13,9 @@ export PYTHONDONTWRITEBYTECODE = 1
 setup: $(VENV)/.installed
 
 $(VENV)/.installed: pyproject.toml requirements.txt
+	@# headless MuJoCo rendering needs Mesa's EGL (present on these machines; installed when missing)
+	@ldconfig -p | grep -q 'libEGL.so.1' || (apt-get update -qq && apt-get install -y -qq libegl1 libgl1-mesa-dri) \
+		|| echo "warning: libEGL not found and could not be installed; the simulator will not render"
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip setuptools
 	$(if $(strip $(TORCH_REQ)),$(BIN)/pip install --quiet "$(TORCH_REQ)")

@@ -100,7 +100,7 @@ class RowController:
 @dataclass(frozen=True)
 class SafetyParams:
     stale_timeout: float = field(default=0.5, metadata={"doc": "seconds without a line before stopping"})
-    min_confidence: float = field(default=0.2, metadata={"doc": "lines below this confidence count as bad"})
+    min_confidence: float = field(default=0.1, metadata={"doc": "lines below this confidence count as bad"})
     max_bad_frames: int = field(default=5, metadata={"doc": "consecutive lost/low-confidence lines before stopping"})
 
 

@@ -16,6 +16,7 @@ def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction)
     p.add_argument("--vary", action="store_true", help="randomise field, light and soil per image (for training)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--size", type=int, default=512, help="square output side, as CRDLD (0 = camera size)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
     p.set_defaults(func=cmd_dataset)
 
     p = s.add_parser("check", help="validate a scenario file and print it")
@@ -64,7 +65,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 def cmd_dataset(args: argparse.Namespace) -> int:
     from .dataset import write_dataset
 
-    n = write_dataset(_scenario(args.scenario), args.out, args.n, args.seed, args.vary, args.size)
+    n = write_dataset(_scenario(args.scenario, args.set), args.out, args.n, args.seed, args.vary, args.size)
     print(f"wrote {n} image/label pairs to {args.out}", file=sys.stderr)
     return 0
 

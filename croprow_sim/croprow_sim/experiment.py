@@ -50,7 +50,7 @@ def frame_limit(scenario, speed: float = 0.4) -> int:
 
 def run_servoing(trials: int = 20, scenario: str | None = None, out: Path = Path("servoing_out"),
                  max_heading: float = 20.0, controller_args: list[str] | None = None, progress: bool = True,
-                 video_trial: int | None = None, log=sys.stderr) -> dict:
+                 video_trial: int | None = None, overrides: list[str] | None = None, log=sys.stderr) -> dict:
     """Run the trials; writes summary.json, trials.json, servoing.png (and a GIF for ``video_trial``)."""
     import rclpy
     from rclpy.context import Context
@@ -77,7 +77,8 @@ def run_servoing(trials: int = 20, scenario: str | None = None, out: Path = Path
                   env, out=log_file)
     ctx = Context()
     rclpy.init(context=ctx)
-    sim_node = SimNode({"scenario": str(scenario or "")}, autostart=False, context=ctx)
+    sim_node = SimNode({"scenario": str(scenario or ""), "scenario_set": ";".join(overrides or [])},
+                       autostart=False, context=ctx)
     executor = MultiThreadedExecutor(num_threads=3, context=ctx)
     executor.add_node(sim_node)
     spin = threading.Thread(target=executor.spin, daemon=True)

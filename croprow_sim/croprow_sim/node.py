@@ -24,6 +24,7 @@ from .simulation import Simulation
 
 PARAMS: dict[str, Param] = {
     "scenario": Param("", "scenario YAML file or name in croprow_sim/scenarios (empty = default)"),
+    "scenario_set": Param("", "overrides 'section.key=value;…' applied to the scenario"),
     "lockstep": Param(True, "publish the next frame only after perception and controller answered"),
     "lockstep_timeout": Param(1.0, "wall seconds to wait for an answer before going on", 0.01, 60.0),
     "start_x": Param(0.0, "start position along the row (m)"),
@@ -62,7 +63,8 @@ class SimNode(Node):
             Parameter(k, value=v) for k, v in (overrides or {}).items()])
         p = declare(self, PARAMS)
         try:
-            self.scenario = load_scenario(p["scenario"] or None)
+            sets = [x.strip() for x in p["scenario_set"].split(";") if x.strip()]
+            self.scenario = load_scenario(p["scenario"] or None, sets)
         except ScenarioError as exc:
             raise StartupError(str(exc)) from None
         self.params = p

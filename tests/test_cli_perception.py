@@ -1,0 +1,101 @@
+"""``croprow detect`` / ``eval`` as a user runs them, on fixture images and broken files."""
+import json
+import shutil
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+
+
+def run(*args, timeout=300):
+    return subprocess.run(CROPROW + [str(a) for a in args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def image_dir(tmp_path_factory, fixtures):
+    d = tmp_path_factory.mktemp("images")
+    for p in (fixtures / "field" / "image").glob("*.jpg"):
+        shutil.copy(p, d / p.name)
+    (d / "empty.jpg").write_bytes(b"")
+    (d / "notes.png").write_text("this is not an image")
+    cv2.imwrite(str(d / "sliver.png"), np.zeros((4, 300, 3), np.uint8))
+    return d
+
+
+def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tmp_path):
+    out = tmp_path / "results.jsonl"
+    res = run("detect", image_dir, "--out", out, "--overlays", tmp_path / "ov")
+    assert res.returncode == 0, res.stderr
+    recs = {r["image"].split("/")[-1]: r for r in map(json.loads, out.read_text().splitlines())}
+    assert len(recs) == 8
+    for name in ("0.jpg", "17.jpg", "60.jpg", "120.jpg", "201.jpg"):
+        r = recs[name]
+        assert {"lx1", "lx2", "theta_deg", "confidence", "anchor_fallback", "latency_ms"} <= set(r)
+        assert "error" not in r and r["lx2"] is not None and 0 <= r["lx2"] < r["width"]
+        assert (tmp_path / "ov" / name.replace(".jpg", ".png")).is_file()
+    assert "empty file" in recs["empty.jpg"]["error"] and recs["empty.jpg"]["lx1"] is None
+    assert "not a decodable image" in recs["notes.png"]["error"]
+    assert "too small" in recs["sliver.png"]["error"]
+    assert "3 unreadable" in res.stderr
+
+
+def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path):
+    from croprow_perception.groundtruth import central_row_from_label
+    from croprow_perception.dataset import read_label
+
+    out = tmp_path / "r.jsonl"
+    assert run("detect", fixtures / "field" / "image", "--out", out).returncode == 0
+    errs = []
+    for r in map(json.loads, out.read_text().splitlines()):
+        stem = r["image"].split("/")[-1].split(".")[0]
+        truth = central_row_from_label(read_label(fixtures / "field" / "label" / f"{stem}.png")).scaled(
+            r["width"], r["height"])
+        errs.append(abs(r["lx2"] - truth.lx2) * 512 / r["width"])
+    assert np.median(errs) < 15, errs
+
+
+def test_missing_or_corrupt_model_fails_with_a_clear_message(fixtures, tmp_path):
+    res = run("detect", fixtures / "field" / "image", "--model", tmp_path / "none.pt")
+    assert res.returncode != 0 and "model file not found" in res.stderr and "Traceback" not in res.stderr
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"\x00" * 64)
+    res = run("detect", fixtures / "field" / "image", "--model", bad)
+    assert res.returncode != 0 and "not a readable torch checkpoint" in res.stderr
+
+
+def test_eval_runs_detection_and_writes_reports(fixtures, tmp_path):
+    res = run("eval", "--data", fixtures / "field", "--out", tmp_path / "ev", "--overlays")
+    assert res.returncode == 0, res.stderr
+    report = json.loads((tmp_path / "ev" / "eval.json").read_text())
+    assert report["overall"]["images"] == 5 and report["overall"]["detection_rate"] == 1.0
+    assert "all" in report["categories"] and any(k.startswith("auto:") for k in report["categories"])
+    assert "| all | 5 |" in (tmp_path / "ev" / "eval.md").read_text()
+    assert (tmp_path / "ev" / "eval.png").stat().st_size > 5000
+    assert len(list((tmp_path / "ev" / "overlays").glob("*.png"))) == 5
+
+
+def test_eval_of_given_predictions_with_categories(fixtures, tmp_path):
+    from croprow_perception.dataset import read_label
+    from croprow_perception.groundtruth import central_row_from_label
+
+    preds = tmp_path / "p.jsonl"
+    lines = []
+    for lab in sorted((fixtures / "field" / "label").glob("*.png")):
+        t = central_row_from_label(read_label(lab)).scaled(320, 320)
+        shift = 5.0 if lab.stem == "0" else 0.0  # 5 px at 320 wide = 8 px at 512
+        rec = {"image": f"x/{lab.stem}.jpg", "width": 320, "height": 320, "lx1": t.lx1, "lx2": t.lx2 + shift}
+        lines.append(rec if lab.stem != "201" else {"image": "x/201.jpg", "lx1": None, "lx2": None})  # one miss
+    preds.write_text("\n".join(map(json.dumps, lines)) + "\n")
+    cats = tmp_path / "cats.csv"
+    cats.write_text("name,category\n0,c\n17,c,g\n60,d\n")
+    res = run("eval", "--data", fixtures / "field", "--pred", preds, "--categories", cats, "--out", tmp_path / "e")
+    assert res.returncode == 0, res.stderr
+    rep = json.loads((tmp_path / "e" / "eval.json").read_text())
+    assert rep["overall"]["detection_rate"] == pytest.approx(0.8)
+    assert rep["overall"]["dlx2_mean_px"] == pytest.approx(8.0 / 4, abs=0.01)
+    assert rep["categories"]["small crops"]["images"] == 2 and rep["categories"]["sunny"]["images"] == 1
+    assert rep["categories"]["uncategorised"]["images"] == 2
