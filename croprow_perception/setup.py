@@ -1,20 +1,8 @@
-"""colcon (ament_python) build of croprow_perception for robots with ROS 2 Jazzy from apt; pip users use ../pyproject.toml."""
-from setuptools import find_packages, setup
+"""colcon build of croprow_perception (ROS 2 Jazzy from apt); see ../ament_setup.py."""
+import sys
+from pathlib import Path
 
-package_name = "croprow_perception"
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from ament_setup import setup_package  # noqa: E402
 
-setup(
-    name=package_name,
-    version="0.1.0",
-    packages=find_packages(exclude=["test"]),
-    data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
-    ],
-    package_data={package_name: ["models/*.pt", "config/*.xml", "scenarios/*.yaml"]},
-    include_package_data=True,
-    install_requires=["setuptools"],
-    zip_safe=False,
-    license="Apache-2.0",
-    entry_points={"console_scripts": ["croprow_perception_node = croprow_perception.node:main"]},
-)
+setup_package("croprow_perception", "U-Net + Triangle Scan Method crop-row detection and its ROS 2 node", {"croprow_perception_node": "croprow_perception.node:main"})

@@ -1,7 +1,6 @@
 """Process entry for every croprow node: init, spin, clean shutdown on Ctrl-C/SIGTERM."""
 from __future__ import annotations
 
-import signal
 import sys
 from typing import Callable
 
@@ -15,8 +14,7 @@ class StartupError(RuntimeError):
 
 def run_node(factory: Callable[[], object], argv: list[str] | None = None, threads: int = 2) -> int:
     """Create the node from ``factory`` and spin it; returns the process exit code."""
-    rclpy.init(args=sys.argv if argv is None else argv)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    rclpy.init(args=sys.argv if argv is None else argv)  # rclpy's own handlers cover SIGINT and SIGTERM
     node = None
     try:
         node = factory()

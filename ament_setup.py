@@ -1,0 +1,27 @@
+"""Shared colcon (ament_python) setup of the four ROS packages; each package's setup.py calls it.
+
+pip users install everything with ../pyproject.toml instead; this is for robots with ROS 2 from apt.
+"""
+from __future__ import annotations
+
+from setuptools import find_packages, setup
+
+
+def setup_package(name: str, description: str, scripts: dict[str, str]) -> None:
+    """setup() for package folder ``name`` with console ``scripts`` (script name → module:function)."""
+    setup(
+        name=name,
+        version="0.1.0",
+        description=description,
+        packages=find_packages(exclude=["test"]),
+        data_files=[
+            ("share/ament_index/resource_index/packages", ["resource/" + name]),
+            ("share/" + name, ["package.xml"]),
+        ],
+        package_data={name: ["models/*.pt", "models/*.md", "config/*.xml", "scenarios/*.yaml"]},
+        include_package_data=True,
+        install_requires=["setuptools"],
+        zip_safe=False,
+        license="Apache-2.0",
+        entry_points={"console_scripts": [f"{k} = {v}" for k, v in scripts.items()]},
+    )
