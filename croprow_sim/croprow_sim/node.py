@@ -26,7 +26,7 @@ PARAMS: dict[str, Param] = {
     "scenario": Param("", "scenario YAML file or name in croprow_sim/scenarios (empty = default)"),
     "scenario_set": Param("", "overrides 'section.key=value;…' applied to the scenario"),
     "lockstep": Param(True, "publish the next frame only after perception and controller answered"),
-    "lockstep_timeout": Param(1.0, "wall seconds to wait for an answer before going on", 0.01, 60.0),
+    "lockstep_timeout": Param(0.4, "wall seconds to wait for an answer before going on", 0.01, 60.0),
     "start_x": Param(0.0, "start position along the row (m)"),
     "start_lateral": Param(0.0, "start offset from the row, left positive (m)"),
     "start_heading_deg": Param(0.0, "start heading relative to the row, left positive (deg)"),
@@ -105,8 +105,7 @@ class SimNode(Node):
         if not self.sim.command(v, w):
             self.get_logger().warning(f"ignored malformed cmd_vel (v={v}, w={w})", throttle_duration_sec=2.0)
             return
-        if self._answered.is_set():
-            self._cmd_after_line.set()
+        self._cmd_after_line.set()  # any command after the frame went out answers it (callback order varies)
 
     def _on_line(self, msg: PolygonStamped) -> None:
         if (msg.header.stamp.sec, msg.header.stamp.nanosec) == self._frame_stamp:
@@ -162,7 +161,7 @@ class SimNode(Node):
         """Lockstep: wait for the line of the current frame and, if a row was found, the cmd_vel."""
         timeout = self.params["lockstep_timeout"]
         if self._answered.wait(timeout) and self._line_found:
-            self._cmd_after_line.wait(min(timeout, 0.25))
+            self._cmd_after_line.wait(min(timeout, 0.15))
 
     def advance(self, seconds: float) -> None:
         """Step the simulation (and /clock) without publishing frames."""

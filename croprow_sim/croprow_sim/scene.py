@@ -177,7 +177,7 @@ class FieldRenderer:
         self._plant_xy = self.model.geom_pos[self._plants, :2].copy()
         self._plant_alpha = self.model.geom_rgba[self._plants, 3].copy()
         self._half_fov = math.radians(cam.hfov_deg) / 2
-        self.max_distance = 16.0
+        self.max_distance = 12.0  # m; farther plants cover few pixels near the top edge
 
     def render(self, pos: np.ndarray, r_world_optical: np.ndarray, robot_xy_yaw=None) -> np.ndarray:
         """RGB uint8 (H, W, 3) seen from an optical-frame pose."""
