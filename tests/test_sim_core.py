@@ -117,3 +117,12 @@ def test_render_matches_labels(tmp_path):
     green = (rgb[..., 1].astype(int) - rgb[..., 0] > 40)
     # plants sit on the labelled rows: far more green on the label lines than off them
     assert green[label].mean() > 4 * green[~label].mean()
+
+
+def test_gif_writer(tmp_path):
+    from croprow_sim.experiment import write_gif
+
+    frames = [np.full((36, 64, 3), i * 20, np.uint8) for i in range(9)]
+    write_gif(tmp_path / "a.gif", frames, every=3, width=32)
+    data = (tmp_path / "a.gif").read_bytes()
+    assert data[:6] in (b"GIF87a", b"GIF89a") and len(data) > 100

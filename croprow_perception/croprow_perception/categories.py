@@ -33,7 +33,7 @@ def read_category_csv(path: Path) -> dict[str, tuple[str, ...]]:
 
 
 def auto_categories(rgb: np.ndarray, truth: RowLine) -> tuple[str, ...]:
-    """Descriptive tags from the image and the true line: crop cover, light, shadow, pose."""
+    """Descriptive tags from the image and the true line: crop cover, strong shadow, pose."""
     img = rgb.astype(np.int16)
     exg = 2 * img[..., 1] - img[..., 0] - img[..., 2]
     green = float((exg > 25).mean())
@@ -41,8 +41,7 @@ def auto_categories(rgb: np.ndarray, truth: RowLine) -> tuple[str, ...]:
     value = hsv[..., 2].astype(np.float32)
     dark = float((value < 0.45 * np.median(value)).mean())
     tags = ["auto: small crops" if green < 0.15 else ("auto: large crops" if green > 0.35 else "auto: medium crops")]
-    tags.append("auto: bright" if value.mean() > 130 else "auto: dim")
-    if dark > 0.12:
+    if dark > 0.05:
         tags.append("auto: strong shadows")
     if abs(truth.theta_deg) > 5:
         tags.append("auto: heading > 5°")

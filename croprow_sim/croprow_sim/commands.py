@@ -42,6 +42,7 @@ def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction)
     p = sub.add_parser("demo", help="one headless sim-in-the-loop trial: errors, plot and GIF")
     p.add_argument("--out", type=Path, default=Path("demo_out"))
     p.add_argument("--heading", type=float, default=15.0, help="initial heading (deg)")
+    p.add_argument("--row-length", type=float, default=3.0, help="m of row each trial follows")
     p.add_argument("--scenario", default=None)
     p.set_defaults(func=cmd_demo)
 
@@ -114,8 +115,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .experiment import run_servoing
 
     out = args.out
-    summary = run_servoing(2, args.scenario, out, max_heading=args.heading, video_trial=0)
-    print("\ncroprow demo — headless sim-in-the-loop visual servoing (2 trials, ±%.0f°)" % args.heading)
+    summary = run_servoing(2, args.scenario, out, max_heading=args.heading, video_trial=0,
+                           overrides=[f"field.row_length={args.row_length}"])
+    print("\ncroprow demo — headless sim-in-the-loop visual servoing (2 trials, ±%.0f°, %.0f m row)"
+          % (args.heading, args.row_length))
     print(f"  mean |Δθ|     {summary['mean_abs_dtheta_deg']:.2f}°")
     print(f"  mean |ΔL|     {summary['mean_abs_lateral_cm']:.2f} cm")
     print(f"  settling      {summary['mean_settling_frames']} frames")
