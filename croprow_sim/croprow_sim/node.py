@@ -174,6 +174,9 @@ class SimNode(Node):
     def _loop(self) -> None:
         try:
             self._run_loop()
+        except Exception:
+            if self.context.ok():  # a real error; during shutdown publishers may go away under us
+                raise
         finally:
             self.sim.close()  # in the rendering thread
 
