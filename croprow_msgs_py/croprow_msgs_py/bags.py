@@ -173,6 +173,8 @@ def record(out: Path, topics: list[str] | None, storage: str = "mcap", duration:
         for topic, types in probe.node.get_topic_names_and_types():
             if topic in subscribed or (topics and topic not in topics) or topic in ("/rosout", "/parameter_events"):
                 continue
+            if not probe.node.get_publishers_info_by_topic(topic):
+                continue  # only subscribers so far: wait for a publisher to choose a matching QoS
             try:
                 cls = get_message(types[0])
             except LookupError:
