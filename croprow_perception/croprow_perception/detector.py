@@ -65,6 +65,9 @@ class CropRowDetector:
         self.size = model.config.input_size
         self.rgbd = model.config.in_channels == 4
         self.tsm = tsm
+        if not self.rgbd:  # first inference allocates and tunes kernels: do it before frames arrive
+            for _ in range(2):
+                self.segment(np.zeros((self.size, self.size, 3), np.uint8))
 
     @torch.inference_mode()
     def segment(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> np.ndarray:
