@@ -105,7 +105,7 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
               file=sys.stderr)
     overall = summarise(errors)
     cats = by_category(errors)
-    md = f"# croprow eval — {data}\n\n" + markdown_table(cats) + (
+    md = f"# croprow eval — {'/'.join(Path(data).resolve().parts[-3:])}\n\n" + markdown_table(cats) + (
         f"\nΔLx2 in pixels of a {512} px wide image; ε normalised by the set's maxima "
         f"(Δθmax {overall['theta_max_deg']:.2f}°, ΔLx2max {overall['lx2_max_px']:.1f} px).\n")
     (out / "eval.md").write_text(md)
