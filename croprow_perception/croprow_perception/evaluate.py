@@ -89,13 +89,14 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
             pred, prob = det.line, det.prob
         cats = ("all",) + (cat_table.get(img_p.stem, ("uncategorised",)) if cat_table is not None
                            else auto_categories(rgb, truth))
+        pred = pred.scaled(w, h) if pred is not None else None
         err = line_error(img_p.stem, pred, truth, cats)
         errors.append(err)
         per_image.append({"image": img_p.name, "dtheta_deg": err.dtheta_deg, "dlx2_px": err.dlx2_px,
                           "categories": list(cats), "truth": [truth.lx1, truth.lx2],
-                          "pred": None if pred is None else [pred.scaled(w, h).lx1, pred.scaled(w, h).lx2]})
+                          "pred": None if pred is None else [pred.lx1, pred.lx2]})
         if overlays:
-            img = draw_overlay(rgb, prob, pred.scaled(w, h) if pred else None, truth=truth,
+            img = draw_overlay(rgb, prob, pred, truth=truth,
                                **({"params": detector.tsm} if detector else {}))
             cv2.imwrite(str(out / "overlays" / f"{img_p.stem}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
     if not errors:

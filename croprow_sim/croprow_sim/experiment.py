@@ -119,7 +119,7 @@ def run_servoing(trials: int = 20, scenario: str | None = None, out: Path = Path
             sim_node.start()
             t0 = time.monotonic()
             max_frames = frame_limit(sim_node.scenario)
-            while sim_node._running.is_set():
+            while sim_node.running:
                 if len(rec_h) >= max_frames:
                     print(f"trial {k + 1}: stopped after {max_frames} frames without reaching the row end", file=log)
                     sim_node.pause()

@@ -118,6 +118,11 @@ class SimNode(Node):
         if not self._thread.is_alive():
             self._thread.start()
 
+    @property
+    def running(self) -> bool:
+        """Whether the simulation loop is publishing frames (it pauses itself at the row end)."""
+        return self._running.is_set()
+
     def pause(self, wait: bool = True) -> None:
         self._running.clear()
         if wait and self._thread.is_alive():
