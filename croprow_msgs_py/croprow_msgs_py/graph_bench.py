@@ -16,7 +16,7 @@ from .probe import Probe
 
 
 def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, height: int = 360,
-                domain_id: int | None = None, log=sys.stderr) -> dict:
+                domain_id: int | None = None, perception_args: list[str] | None = None, log=sys.stderr) -> dict:
     """Run perception + controller, feed ``rate`` Hz frames for ``seconds``, measure latency."""
     import os
 
@@ -26,7 +26,7 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
     env = graph_environment("loopback", domain)
     os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_DOMAIN_ID",
                                            "ROS_AUTOMATIC_DISCOVERY_RANGE")})
-    graph = Graph([NodeSpec("perception", "croprow_perception.node"),
+    graph = Graph([NodeSpec("perception", "croprow_perception.node", ros_args=list(perception_args or [])),
                    NodeSpec("controller", "croprow_control.node", ros_args=["-p", "armed_on_start:=true"])],
                   env, out=log)
     probe = Probe("croprow_bench_graph")
@@ -71,11 +71,14 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
             lat.append((t - line_st[i]) * 1000)
     lat_a = np.array(lat) if lat else np.array([np.nan])
     third = max(1, len(lat) // 3)
+    gaps = np.diff(line_rx) * 1000 if len(line_rx) > 1 else np.array([np.nan])
     result = {
         "input_hz": sent / seconds, "frames_sent": sent, "lines": len(lines), "output_hz": len(cmds) / seconds,
         "latency_ms_median": float(np.nanmedian(lat_a)), "latency_ms_p90": float(np.nanpercentile(lat_a, 90)),
         "latency_ms_first_third": float(np.median(lat_a[:third])), "latency_ms_last_third": float(np.median(lat_a[-third:])),
         "frames_processed_share": len(lines) / sent if sent else 0.0,
+        "line_gap_ms_max": float(np.nanmax(gaps)),
+        "line_gaps_over_stale_limit": int(np.sum(gaps > 500.0)),
     }
     result["backlog"] = bool(result["latency_ms_last_third"] > 2 * result["latency_ms_first_third"] + 20)
     result["table"] = (
@@ -83,5 +86,7 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
         f"cmd_vel {result['output_hz']:.1f} Hz\n"
         f"latency camera stamp → cmd_vel: median {result['latency_ms_median']:.1f} ms, "
         f"p90 {result['latency_ms_p90']:.1f} ms (first third {result['latency_ms_first_third']:.1f}, "
-        f"last third {result['latency_ms_last_third']:.1f}; backlog: {'yes' if result['backlog'] else 'no'})")
+        f"last third {result['latency_ms_last_third']:.1f}; backlog: {'yes' if result['backlog'] else 'no'})\n"
+        f"longest gap between lines {result['line_gap_ms_max']:.0f} ms "
+        f"({result['line_gaps_over_stale_limit']} gaps over the controller's 0.5 s stale limit)")
     return result

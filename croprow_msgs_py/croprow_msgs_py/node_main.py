@@ -5,20 +5,25 @@ import sys
 from typing import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 
 class StartupError(RuntimeError):
     """A node could not start (missing model, bad parameter); the message says why."""
 
 
-def run_node(factory: Callable[[], object], argv: list[str] | None = None, threads: int = 2) -> int:
-    """Create the node from ``factory`` and spin it; returns the process exit code."""
+def run_node(factory: Callable[[], object], argv: list[str] | None = None) -> int:
+    """Create the node from ``factory`` and spin it; returns the process exit code.
+
+    A single-threaded executor on purpose: every croprow callback is short (slow work runs on the
+    node's own thread), and rclpy's MultiThreadedExecutor busy-waits on one core while a callback
+    is in flight, holding the GIL the worker threads need (measured: 0.2–0.9 s stalls of the U-Net).
+    """
     rclpy.init(args=sys.argv if argv is None else argv)  # rclpy's own handlers cover SIGINT and SIGTERM
     node = None
     try:
         node = factory()
-        executor = MultiThreadedExecutor(num_threads=threads)
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
         return 0

@@ -54,7 +54,7 @@ def run_servoing(trials: int = 20, scenario: str | None = None, out: Path = Path
     """Run the trials; writes summary.json, trials.json, servoing.png (and a GIF for ``video_trial``)."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import Image
     from tqdm import tqdm
 
@@ -79,7 +79,7 @@ def run_servoing(trials: int = 20, scenario: str | None = None, out: Path = Path
     rclpy.init(context=ctx)
     sim_node = SimNode({"scenario": str(scenario or ""), "scenario_set": ";".join(overrides or [])},
                        autostart=False, context=ctx)
-    executor = MultiThreadedExecutor(num_threads=3, context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)  # callbacks are short; see node_main.run_node
     executor.add_node(sim_node)
     spin = threading.Thread(target=executor.spin, daemon=True)
     recording = threading.Event()
