@@ -80,9 +80,13 @@ def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction)
     q.add_argument("--threads", type=int, default=None)
     q.set_defaults(func=cmd_bag_detect)
 
-    b = bench.add_parser("graph", help="camera stamp → cmd_vel latency and rate at 30 Hz over DDS")
+    b = bench.add_parser("graph", help="camera stamp → cmd_vel latency and rate at 30 Hz over DDS",
+                         description="Everything after --ros-args goes to the perception node "
+                                     "(e.g. --ros-args -p threads:=1 -p publish_overlay:=true).")
     b.add_argument("--seconds", type=float, default=10.0)
-    b.add_argument("--rate", type=float, default=30.0)
+    b.add_argument("--rate", type=float, default=30.0, help="camera frames per second")
+    b.add_argument("--width", type=int, default=640, help="camera image width (rgb8)")
+    b.add_argument("--height", type=int, default=360, help="camera image height")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench_graph)
 
@@ -192,7 +196,8 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
 def cmd_bench_graph(args: argparse.Namespace) -> int:
     from .graph_bench import bench_graph
 
-    result = bench_graph(seconds=args.seconds, rate=args.rate)
+    result = bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
+                         perception_args=getattr(args, "ros_args", []))
     table = result.pop("table")
     print(json.dumps(result) if args.json else table)
     return 0
