@@ -7,7 +7,7 @@ import pytest
 from croprow_perception.synthetic import converging_rows, row_mask
 from croprow_perception.tsm import ComplementaryFilter, RowLine, TSMParams, triangle_scan
 
-PLAIN = TSMParams(refine=False, anchor_candidates=1)  # the paper's TSM
+PLAIN = TSMParams(refine=False, anchor_candidates=1, wide_scan_below=0.0)  # the paper's TSM
 
 
 @pytest.mark.parametrize("size", [(256, 256), (512, 512), (640, 360)])
@@ -90,6 +90,8 @@ def test_row_outside_bc_is_clamped_by_plain_tsm_and_found_by_wide_scan():
     assert plain is None or plain.lx2 >= 190 / 512 * (w - 1) - 1  # plain TSM cannot reach x = 80
     wide = triangle_scan(mask, TSMParams(wide_scan_below=0.3))
     assert abs(wide.lx2 - 80) < 3
+    default = triangle_scan(mask)  # the B..C winner is weaker than 0.1, so the default falls back too
+    assert abs(default.lx2 - 80) < 3 and default.confidence > 0.1
 
 
 def test_empty_mask_and_noise_give_no_row():

@@ -30,8 +30,9 @@ class TSMParams:
         default=0, metadata={"doc": "authors' code: move the strip down by h this often before the preset"})
     mask_threshold: float = field(default=0.5, metadata={"doc": 'probability above which a pixel belongs to a row'})
     min_confidence: float = field(default=0.05, metadata={"doc": 'below this line score nothing is reported'})
-    wide_scan_below: float = field(default=0.0, metadata={
-        "doc": "beyond the paper: B..C winner weaker than this → scan the whole bottom edge (0 = off)"})
+    wide_scan_below: float = field(default=0.1, metadata={
+        "doc": "beyond the paper: B..C winner weaker than this → scan the whole bottom edge (0 = off, "
+               "paper); 0.1 = only lines the controller would discard (CRDLD test unchanged)"})
     refine: bool = field(default=True, metadata={"doc": 'fit the line to the mask pixels around the TSM answer'})
     refine_band: float = field(default=0.035, metadata={"doc": 'half-width of the refinement band (fraction of width)'})
     refine_iterations: int = field(default=3, metadata={"doc": "fit / reject-outliers rounds of the refinement"})
