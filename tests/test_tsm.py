@@ -7,7 +7,7 @@ import pytest
 from croprow_perception.synthetic import converging_rows, row_mask
 from croprow_perception.tsm import ComplementaryFilter, RowLine, TSMParams, triangle_scan
 
-PLAIN = TSMParams(refine=False, anchor_candidates=1, wide_scan_below=0.0)  # the paper's TSM
+PLAIN = TSMParams(refine=False, anchor_candidates=1, wide_scan_below=0.0, near_strip_start=0.0)  # the paper's TSM
 
 
 @pytest.mark.parametrize("size", [(256, 256), (512, 512), (640, 360)])
@@ -148,7 +148,9 @@ def test_multi_anchor_ignores_a_strong_column_without_a_row_below():
     w = h = 256
     mask = row_mask(w, h, [(150.0, 150.0)], top=0.12)  # the row starts a little below the top edge
     mask[0:51, 2:8] = 1.0  # a dense blob in the anchor strip (e.g. far row ends piling up at the edge)
-    paper = triangle_scan(mask, TSMParams(anchor_candidates=1))
+    paper = triangle_scan(mask, TSMParams(anchor_candidates=1, near_strip_start=0.0))
     assert abs(paper.lx1 - 150) > 50  # the paper's single anchor follows the blob
-    multi = triangle_scan(mask, TSMParams(anchor_candidates=3))
+    multi = triangle_scan(mask, TSMParams(anchor_candidates=3, near_strip_start=0.0))
     assert abs(multi.lx1 - 150) < 1.5 and abs(multi.lx2 - 150) < 1.5
+    near = triangle_scan(mask)  # default: the near-strip anchor's line scores far better
+    assert abs(near.lx1 - 150) < 1.5 and abs(near.lx2 - 150) < 1.5

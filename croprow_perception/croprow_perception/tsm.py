@@ -26,6 +26,14 @@ class TSMParams:
     anchor_max: float = field(default=1.0, metadata={"doc": 'Amax: right end of the anchor search range'})
     anchor_candidates: int = field(default=1, metadata={
         "doc": "beyond the paper: line-scan from this many column-sum peaks, keep the best line (1 = paper)"})
+    anchor_strip_start: float = field(default=0.0, metadata={
+        "doc": "beyond the paper: top of the anchor strip as a fraction of H (0 = the top edge, paper); "
+               "a lower strip sees nearer rows, which curves and the horizon bend less"})
+    near_strip_start: float = field(default=0.25, metadata={
+        "doc": "beyond the paper: also anchor in a strip starting here (fraction of H, 0 = off) and keep "
+               "that line when it scores near_strip_margin better (curved rows bend away far ahead)"})
+    near_strip_margin: float = field(default=0.1, metadata={
+        "doc": "score advantage the near-strip line needs over the paper's line"})
     anchor_shift_steps: int = field(
         default=0, metadata={"doc": "authors' code: move the strip down by h this often before the preset"})
     mask_threshold: float = field(default=0.5, metadata={"doc": 'probability above which a pixel belongs to a row'})
@@ -51,6 +59,9 @@ class TSMParams:
             "mask_threshold": 0 <= self.mask_threshold < 1,
             "min_confidence": 0 <= self.min_confidence <= 1,
             "wide_scan_below": 0 <= self.wide_scan_below <= 1,
+            "anchor_strip_start": 0 <= self.anchor_strip_start and self.anchor_strip_start + self.strip_scale <= 1,
+            "near_strip_start": 0 <= self.near_strip_start and self.near_strip_start + self.strip_scale <= 1,
+            "near_strip_margin": 0 <= self.near_strip_margin <= 1,
             "refine_band": 0 < self.refine_band < 0.5,
             "refine_iterations": self.refine_iterations >= 1,
         }
@@ -152,10 +163,11 @@ def anchor_scan(mask: np.ndarray, p: TSMParams) -> tuple[list[tuple[float, float
     h = max(1, int(round(p.strip_scale * h_img)))
     a_lo = int(round(p.anchor_min * (w_img - 1)))
     a_hi = int(round(p.anchor_max * (w_img - 1))) + 1
-    preset = (p.preset_anchor * (w_img - 1), 0.0, True)
+    start = int(round(p.anchor_strip_start * h_img))
+    preset = (p.preset_anchor * (w_img - 1), float(start), True)
     candidates: list[tuple[float, float, bool]] = []
     for step in range(p.anchor_shift_steps + 1):
-        y0 = step * h
+        y0 = start + step * h
         if y0 + h > h_img:
             break
         sums = mask[y0 : y0 + h, a_lo:a_hi].sum(axis=0)
@@ -214,15 +226,8 @@ def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams)
     return top, bottom
 
 
-def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams()) -> RowLine | None:
-    """Run TSM on a row-probability (or binary) mask of shape (H, W); None when no row is found."""
-    if prob.ndim != 2 or prob.shape[0] < 8 or prob.shape[1] < 8:
-        raise ValueError(f"mask must be a 2-D array of at least 8x8, got shape {prob.shape}")
-    mask = (prob > params.mask_threshold).astype(np.float32)
-    h_img, w_img = mask.shape
-    if not mask.any():
-        return None
-    anchors, weak = anchor_scan(mask, params)
+def _best_line(mask: np.ndarray, anchors: list[tuple[float, float, bool]], params: TSMParams):
+    """Line scans from each anchor; (ax, lx2, score, ay, is_preset) of the best, None without anchors."""
     best = None
     for ax, ay, is_preset in anchors:
         lx2, score = line_scan(mask, ax, ay, params.begin, params.cease)
@@ -232,6 +237,23 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams()) -> RowLine 
                 lx2, score = wide_x, wide_score
         if best is None or score > best[2]:
             best = (ax, lx2, score, ay, is_preset)
+    return best
+
+
+def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams()) -> RowLine | None:
+    """Run TSM on a row-probability (or binary) mask of shape (H, W); None when no row is found."""
+    if prob.ndim != 2 or prob.shape[0] < 8 or prob.shape[1] < 8:
+        raise ValueError(f"mask must be a 2-D array of at least 8x8, got shape {prob.shape}")
+    mask = (prob > params.mask_threshold).astype(np.float32)
+    h_img, w_img = mask.shape
+    if not mask.any():
+        return None
+    best = _best_line(mask, anchor_scan(mask, params)[0], params)
+    if params.near_strip_start > 0:
+        near_p = params.with_(anchor_strip_start=params.near_strip_start, anchor_shift_steps=0)
+        near = _best_line(mask, [a for a in anchor_scan(mask, near_p)[0] if not a[2]], params)
+        if near is not None and near[2] > best[2] + params.near_strip_margin:
+            best = near
     ax, lx2, score, ay, fallback = best
     if score < params.min_confidence:
         return None
