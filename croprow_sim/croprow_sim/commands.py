@@ -25,12 +25,15 @@ def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction)
     p.set_defaults(func=cmd_check)
 
     e = sub.add_parser("experiment", help="closed-loop experiments").add_subparsers(dest="exp", required=True)
-    p = e.add_parser("servoing", help="the paper's visual-servoing trials in the sim, full node graph")
+    p = e.add_parser("servoing", help="the paper's visual-servoing trials in the sim, full node graph",
+                     description="Everything after --ros-args goes to the perception and controller nodes "
+                                 "(e.g. --ros-args -p tsm.near_strip_start:=0.0 -p ki:=0.5).")
     p.add_argument("--trials", type=int, default=20)
     p.add_argument("--scenario", default=None)
     p.add_argument("--out", type=Path, default=Path("servoing_out"))
     p.add_argument("--max-heading", type=float, default=20.0, help="largest initial heading (deg)")
     p.add_argument("--video-trial", type=int, default=None, help="write camera.gif of this trial (0-based)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
     p.set_defaults(func=cmd_servoing)
 
     p = bench.add_parser("sim", help="rendered frames/s at the scenario's resolution")
@@ -75,7 +78,9 @@ def cmd_servoing(args: argparse.Namespace) -> int:
     from .experiment import run_servoing
 
     _scenario(args.scenario)  # validate before starting processes
-    summary = run_servoing(args.trials, args.scenario, args.out, args.max_heading, video_trial=args.video_trial)
+    ros_args = getattr(args, "ros_args", [])
+    summary = run_servoing(args.trials, args.scenario, args.out, args.max_heading, controller_args=ros_args,
+                           perception_args=ros_args, video_trial=args.video_trial, overrides=args.set)
     print(json.dumps(summary, indent=1))
     print(f"written: {args.out}/summary.json, trials.json, servoing.png", file=sys.stderr)
     return 0

@@ -49,7 +49,8 @@ def frame_limit(scenario, speed: float = 0.4) -> int:
 
 
 def run_servoing(trials: int = 20, scenario: str | None = None, out: Path = Path("servoing_out"),
-                 max_heading: float = 20.0, controller_args: list[str] | None = None, progress: bool = True,
+                 max_heading: float = 20.0, controller_args: list[str] | None = None,
+                 perception_args: list[str] | None = None, progress: bool = True,
                  video_trial: int | None = None, overrides: list[str] | None = None, log=sys.stderr) -> dict:
     """Run the trials; writes summary.json, trials.json, servoing.png (and a GIF for ``video_trial``)."""
     import rclpy
@@ -71,7 +72,8 @@ def run_servoing(trials: int = 20, scenario: str | None = None, out: Path = Path
     sim_time = ["-p", "use_sim_time:=true"]
     log_file = open(out / "graph.log", "w")
     overlay = ["-p", "publish_overlay:=true"] if video_trial is not None else []
-    graph = Graph([NodeSpec("perception", "croprow_perception.node", ros_args=sim_time + overlay),
+    graph = Graph([NodeSpec("perception", "croprow_perception.node",
+                            ros_args=sim_time + overlay + list(perception_args or [])),
                    NodeSpec("controller", "croprow_control.node",
                             ros_args=sim_time + ["-p", "armed_on_start:=true"] + list(controller_args or []))],
                   env, out=log_file)
