@@ -108,3 +108,20 @@ def test_malformed_line_messages_are_rejected():
     msg.polygon.points[2].x = 0.0
     with pytest.raises(LineMessageError, match="image size"):
         CropRowLine.from_msg(msg)
+
+
+def test_sim_stamps_stay_monotonic_across_whole_seconds():
+    """Accumulated 1/30 s steps land just below whole seconds; the stamp must not fall back 1 s."""
+    from croprow_msgs_py.stamps import to_time
+
+    t, previous = 0.0, -1.0
+    for _ in range(3000):
+        t += 1 / 30
+        stamp = to_time(t)
+        assert 0 <= stamp.nanosec < 1_000_000_000
+        value = stamp.sec + stamp.nanosec * 1e-9
+        assert abs(value - t) < 1e-6 and value > previous
+        previous = value
+    assert (to_time(9.9999999999996).sec, to_time(9.9999999999996).nanosec) == (10, 0)
+    with pytest.raises(ValueError):
+        to_time(-0.5)

@@ -18,6 +18,7 @@ from croprow_msgs_py import names, qos
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
 from croprow_msgs_py.node_main import StartupError, run_node
 from croprow_msgs_py.params import Param, declare
+from croprow_msgs_py.stamps import to_time
 
 from .scenario import ScenarioError, load_scenario
 from .simulation import Simulation
@@ -34,11 +35,6 @@ PARAMS: dict[str, Param] = {
     "stop_at_row_end": Param(True, "stop publishing frames when the row ends"),
     "publish_compressed": Param(False, "also publish JPEG CompressedImage on .../image_raw/compressed"),
 }
-
-
-def _stamp(t: float) -> Time:
-    sec = int(math.floor(t))
-    return Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
 
 
 def camera_info(cam, stamp: Time) -> CameraInfo:
@@ -129,12 +125,12 @@ class SimNode(Node):
             self.idle.wait(10)
 
     def _publish_clock(self) -> None:
-        self.clock_pub.publish(Clock(clock=_stamp(self.sim.time)))
+        self.clock_pub.publish(Clock(clock=to_time(self.sim.time)))
 
     def publish_frame(self) -> None:
         """Render and publish the camera view, camera_info, odometry and ground truth at sim time."""
         sim = self.sim
-        stamp = _stamp(sim.time)
+        stamp = to_time(sim.time)
         self._frame_stamp = (stamp.sec, stamp.nanosec)
         self._answered.clear()
         self._cmd_after_line.clear()
