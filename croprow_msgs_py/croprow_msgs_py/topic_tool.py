@@ -65,13 +65,23 @@ class _Graph:
         return None
 
 
-def list_topics(show_types: bool = True, wait: float = 1.5) -> list[tuple[str, str]]:
+def list_topics(show_types: bool = True, wait: float = 1.5, settle: float = 1.0) -> list[tuple[str, str]]:
+    """Topics seen after ``wait`` s of discovery, waiting on (up to 3·wait more) while the list still
+    grows: on a busy machine other participants announce themselves late."""
     g = _Graph("croprow_topic_list")
     try:
-        end = time.monotonic() + wait
-        while time.monotonic() < end:  # discovery takes a moment
+        start = time.monotonic()
+        seen: list = []
+        changed = start
+        while True:
             rclpy.spin_once(g.node, timeout_sec=0.1)
-        return [(t, ", ".join(ts)) for t, ts in sorted(g.node.get_topic_names_and_types())]
+            now = time.monotonic()
+            topics = sorted(g.node.get_topic_names_and_types())
+            if topics != seen:
+                seen, changed = topics, now
+            if now - start >= wait and (now - changed >= settle or now - start >= 4 * wait):
+                break
+        return [(t, ", ".join(ts)) for t, ts in seen]
     finally:
         g.close()
 
