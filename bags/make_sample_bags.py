@@ -47,7 +47,7 @@ def field_bag(out: Path = HERE / "crdld_field", n: int = 48, rate: float = 15.0)
     print(f"wrote {out}")
 
 
-def sim_bag(out: Path = HERE / "sim_run", seconds: float = 14.0) -> None:
+def sim_bag(out: Path = HERE / "sim_run", seconds: float = 10.0) -> None:
     """The simulated graph (sim + perception + controller) recorded for ``seconds`` of wall time."""
     from croprow_msgs_py import names
     from croprow_msgs_py.bags import record

@@ -86,32 +86,41 @@ class PerceptionNode(Node):
             msg = self.slot.take(timeout=0.2)
             if msg is None:
                 continue
-            t0 = time.perf_counter()
             try:
-                rgb = self._to_rgb(msg)
-                det = self.detector.detect(rgb)
-            except (ImageConversionError, BadImageError) as exc:
-                self._stats["bad"] += 1
-                self._last_error = str(exc)
-                self.get_logger().warning(f"frame skipped: {exc}", throttle_duration_sec=2.0)
-                continue
-            latency = (time.perf_counter() - t0) * 1000
-            line = det.line
-            out = CropRowLine(
-                msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id or names.CAMERA_OPTICAL_FRAME,
-                rgb.shape[1], rgb.shape[0], line is not None,
-                *((line.lx1, line.lx2, line.confidence, line.anchor_fallback) if line else ()),
-                latency_ms=latency,
-            )
-            self.line_pub.publish(out.to_msg())
-            self._stats["frames"] += 1
-            self._stats["found"] += line is not None
-            self._stats["fallback"] += bool(line and line.anchor_fallback)
-            self._latency.append(latency)
-            self._stamps.append(time.monotonic())
-            if self.overlay_pub is not None:
-                img = draw_overlay(rgb, det.prob, line, self.detector.tsm)
-                self.overlay_pub.publish(numpy_to_image(img, "rgb8", msg.header.stamp, msg.header.frame_id))
+                self._process(msg)
+            except Exception:
+                if not self.context.ok():  # SIGINT/SIGTERM shut rclpy down while a frame was in flight
+                    return
+                raise
+
+    def _process(self, msg) -> None:
+        """Detect the row in one camera message and publish line (and overlay)."""
+        t0 = time.perf_counter()
+        try:
+            rgb = self._to_rgb(msg)
+            det = self.detector.detect(rgb)
+        except (ImageConversionError, BadImageError) as exc:
+            self._stats["bad"] += 1
+            self._last_error = str(exc)
+            self.get_logger().warning(f"frame skipped: {exc}", throttle_duration_sec=2.0)
+            return
+        latency = (time.perf_counter() - t0) * 1000
+        line = det.line
+        out = CropRowLine(
+            msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id or names.CAMERA_OPTICAL_FRAME,
+            rgb.shape[1], rgb.shape[0], line is not None,
+            *((line.lx1, line.lx2, line.confidence, line.anchor_fallback) if line else ()),
+            latency_ms=latency,
+        )
+        self.line_pub.publish(out.to_msg())
+        self._stats["frames"] += 1
+        self._stats["found"] += line is not None
+        self._stats["fallback"] += bool(line and line.anchor_fallback)
+        self._latency.append(latency)
+        self._stamps.append(time.monotonic())
+        if self.overlay_pub is not None:
+            img = draw_overlay(rgb, det.prob, line, self.detector.tsm)
+            self.overlay_pub.publish(numpy_to_image(img, "rgb8", msg.header.stamp, msg.header.frame_id))
 
     def _publish_diagnostics(self) -> None:
         s = self._stats
