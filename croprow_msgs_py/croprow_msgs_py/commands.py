@@ -87,6 +87,7 @@ def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction)
     b.add_argument("--rate", type=float, default=30.0, help="camera frames per second")
     b.add_argument("--width", type=int, default=640, help="camera image width (rgb8)")
     b.add_argument("--height", type=int, default=360, help="camera image height")
+    b.add_argument("--compressed", action="store_true", help="feed JPEG CompressedImage frames instead of rgb8")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench_graph)
 
@@ -197,7 +198,7 @@ def cmd_bench_graph(args: argparse.Namespace) -> int:
     from .graph_bench import bench_graph
 
     result = bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
-                         perception_args=getattr(args, "ros_args", []))
+                         perception_args=getattr(args, "ros_args", []), compressed=args.compressed)
     table = result.pop("table")
     print(json.dumps(result) if args.json else table)
     return 0

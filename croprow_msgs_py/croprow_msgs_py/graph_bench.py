@@ -6,18 +6,20 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PolygonStamped, TwistStamped
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 
 from . import names, qos
 from .dds import graph_environment
-from .image_conv import numpy_to_image
+from .image_conv import numpy_to_image, rgb_to_compressed
 from .launcher import Graph, NodeSpec
 from .probe import Probe
 
 
 def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, height: int = 360,
-                domain_id: int | None = None, perception_args: list[str] | None = None, log=sys.stderr) -> dict:
-    """Run perception + controller, feed ``rate`` Hz frames for ``seconds``, measure latency."""
+                domain_id: int | None = None, perception_args: list[str] | None = None, compressed: bool = False,
+                log=sys.stderr) -> dict:
+    """Run perception + controller, feed ``rate`` Hz frames (rgb8, or JPEG with ``compressed``) for
+    ``seconds``, measure latency."""
     import os
 
     from croprow_perception.synthetic import field_image
@@ -26,23 +28,34 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
     env = graph_environment("loopback", domain)
     os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_DOMAIN_ID",
                                            "ROS_AUTOMATIC_DISCOVERY_RANGE")})
-    graph = Graph([NodeSpec("perception", "croprow_perception.node", ros_args=list(perception_args or [])),
+    topic = names.CAMERA_COMPRESSED if compressed else names.CAMERA_IMAGE
+    input_args = ["-p", "compressed:=true", "-p", f"image_topic:={topic}"] if compressed else []
+    graph = Graph([NodeSpec("perception", "croprow_perception.node", ros_args=input_args + list(perception_args or [])),
                    NodeSpec("controller", "croprow_control.node", ros_args=["-p", "armed_on_start:=true"])],
                   env, out=log)
     probe = Probe("croprow_bench_graph")
     node = probe.node
     line_log = probe.record(PolygonStamped, names.LINE, qos.RESULT, clock="wall")
     cmd_log = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL, clock="wall")
-    pub = node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
+    pub = node.create_publisher(CompressedImage if compressed else Image, topic, qos.CAMERA_PUB)
     try:
         graph.start()
         frame = field_image(width, height)
+
+        stamp0 = node.get_clock().now().to_msg()
+        template = (rgb_to_compressed(frame, "jpeg", 90, stamp0, names.CAMERA_OPTICAL_FRAME) if compressed
+                    else numpy_to_image(frame, "rgb8", stamp0, names.CAMERA_OPTICAL_FRAME))
+
+        def camera_msg():
+            """The same frame, stamped now (encoding is the camera's work, not measured here)."""
+            template.header.stamp = node.get_clock().now().to_msg()
+            return template
+
         t_ready = time.monotonic() + 60
         while pub.get_subscription_count() == 0 or not line_log:
             if time.monotonic() > t_ready or graph.poll():
                 raise SystemExit("bench graph: the nodes did not come up")
-            msg = numpy_to_image(frame, "rgb8", node.get_clock().now().to_msg(), names.CAMERA_OPTICAL_FRAME)
-            pub.publish(msg)
+            pub.publish(camera_msg())
             time.sleep(0.1)
         time.sleep(1.0)
         line_log.clear()
@@ -50,8 +63,7 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
         sent = 0
         t0 = time.perf_counter()
         while time.perf_counter() - t0 < seconds:
-            msg = numpy_to_image(frame, "rgb8", node.get_clock().now().to_msg(), names.CAMERA_OPTICAL_FRAME)
-            pub.publish(msg)
+            pub.publish(camera_msg())
             sent += 1
             next_t = t0 + sent / rate
             time.sleep(max(0.0, next_t - time.perf_counter()))
@@ -82,7 +94,8 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
     }
     result["backlog"] = bool(result["latency_ms_last_third"] > 2 * result["latency_ms_first_third"] + 20)
     result["table"] = (
-        f"input {result['input_hz']:.1f} Hz ({sent} frames {width}x{height}) → {len(lines)} lines, "
+        f"input {result['input_hz']:.1f} Hz ({sent} frames {width}x{height} {'JPEG' if compressed else 'rgb8'}) "
+        f"→ {len(lines)} lines, "
         f"cmd_vel {result['output_hz']:.1f} Hz\n"
         f"latency camera stamp → cmd_vel: median {result['latency_ms_median']:.1f} ms, "
         f"p90 {result['latency_ms_p90']:.1f} ms (first third {result['latency_ms_first_third']:.1f}, "
