@@ -28,7 +28,7 @@ class TSMParams:
         "doc": "beyond the paper: line-scan from this many column-sum peaks, keep the best line (1 = paper)"})
     anchor_strip_start: float = field(default=0.0, metadata={
         "doc": "beyond the paper: top of the anchor strip as a fraction of H (0 = the top edge, paper); "
-               "a lower strip sees nearer rows, which curves and the horizon bend less"})
+               "a lower strip sees nearer rows, which curvature has bent less"})
     near_strip_start: float = field(default=0.25, metadata={
         "doc": "beyond the paper: also anchor in a strip starting here (fraction of H, 0 = off) and keep "
                "that line when it scores near_strip_margin better (curved rows bend away far ahead)"})
