@@ -197,6 +197,8 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
 def cmd_bench_graph(args: argparse.Namespace) -> int:
     from .graph_bench import bench_graph
 
+    if args.seconds <= 0 or args.rate <= 0 or min(args.width, args.height) < 16:
+        raise SystemExit("croprow: bench graph needs --seconds > 0, --rate > 0 and an image of at least 16x16 px")
     result = bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
                          perception_args=getattr(args, "ros_args", []), compressed=args.compressed)
     table = result.pop("table")

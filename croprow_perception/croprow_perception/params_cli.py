@@ -32,4 +32,7 @@ def tsm_from_args(args: argparse.Namespace) -> TSMParams:
     """TSMParams with the flags the user gave applied over the defaults."""
     changes = {f.name: getattr(args, "tsm_" + f.name) for f in fields(TSMParams)
                if getattr(args, "tsm_" + f.name, None) is not None}
-    return TSMParams(**changes)
+    try:
+        return TSMParams(**changes)
+    except ValueError as exc:
+        raise SystemExit(f"croprow: {exc}") from None

@@ -77,7 +77,9 @@ def cmd_dataset(args: argparse.Namespace) -> int:
 def cmd_servoing(args: argparse.Namespace) -> int:
     from .experiment import run_servoing
 
-    _scenario(args.scenario)  # validate before starting processes
+    _scenario(args.scenario, args.set)  # validate before starting processes
+    if args.trials < 1:
+        raise SystemExit("croprow: --trials must be at least 1")
     ros_args = getattr(args, "ros_args", [])
     summary = run_servoing(args.trials, args.scenario, args.out, args.max_heading, controller_args=ros_args,
                            perception_args=ros_args, video_trial=args.video_trial, overrides=args.set)
