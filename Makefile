@@ -4,11 +4,11 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 # CPU build of torch by default; a GPU user sets TORCH_REQ to their own torch requirement (or to empty).
 TORCH_REQ ?= torch==2.13.0
-export GLIBC_TUNABLES ?= glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=4294967296:glibc.malloc.top_pad=268435456
+export GLIBC_TUNABLES ?= $(shell cat croprow_msgs_py/croprow_msgs_py/config/malloc.tunables)
 export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE = 1
 
-.PHONY: setup test demo clean bench
+.PHONY: setup test lint demo clean bench
 
 setup: $(VENV)/.installed
 
@@ -26,7 +26,10 @@ $(VENV)/.installed: pyproject.toml requirements.txt
 	$(BIN)/python -c "import sysconfig, pathlib; root = pathlib.Path.cwd(); pathlib.Path(sysconfig.get_paths()['purelib'], 'croprow_src.pth').write_text(''.join(f'{root / p}\n' for p in ('croprow_perception', 'croprow_control', 'croprow_sim', 'croprow_msgs_py')))"
 	@touch $@
 
-test: setup
+lint: setup
+	$(BIN)/ruff check .
+
+test: lint
 	$(BIN)/python -m pytest -q
 
 demo: setup

@@ -7,8 +7,10 @@ from __future__ import annotations
 from setuptools import find_packages, setup
 
 
-def setup_package(name: str, description: str, scripts: dict[str, str]) -> None:
-    """setup() for package folder ``name`` with console ``scripts`` (script name → module:function)."""
+def setup_package(name: str, description: str, scripts: dict[str, str], plugins: dict[str, list[str]] | None = None,
+                  ) -> None:
+    """setup() for package folder ``name`` with console ``scripts`` (script name → module:function) and
+    croprow ``plugins`` (entry-point group → ["name = target", …], see croprow_msgs_py/plugins.py)."""
     setup(
         name=name,
         version="0.1.0",
@@ -18,10 +20,10 @@ def setup_package(name: str, description: str, scripts: dict[str, str]) -> None:
             ("share/ament_index/resource_index/packages", ["resource/" + name]),
             ("share/" + name, ["package.xml"]),
         ],
-        package_data={name: ["models/*.pt", "models/*.md", "config/*.xml", "scenarios/*.yaml"]},
+        package_data={name: ["models/*.pt", "models/*.md", "config/*.xml", "config/*.tunables", "scenarios/*.yaml"]},
         include_package_data=True,
         install_requires=["setuptools"],
         zip_safe=False,
         license="Apache-2.0",
-        entry_points={"console_scripts": [f"{k} = {v}" for k, v in scripts.items()]},
+        entry_points={"console_scripts": [f"{k} = {v}" for k, v in scripts.items()], **(plugins or {})},
     )

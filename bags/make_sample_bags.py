@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import shutil
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -49,12 +48,12 @@ def field_bag(out: Path = HERE / "crdld_field", n: int = 48, rate: float = 15.0)
 
 def sim_bag(out: Path = HERE / "sim_run", seconds: float = 10.0) -> None:
     """The simulated graph (sim + perception + controller) recorded for ``seconds`` of wall time."""
+    import os
+
     from croprow_msgs_py import names
     from croprow_msgs_py.bags import record
     from croprow_msgs_py.dds import graph_environment
     from croprow_msgs_py.launcher import Graph, NodeSpec
-
-    import os
 
     env = graph_environment("loopback", 97)
     os.environ.update(env)

@@ -3,14 +3,15 @@
 <package format="3">
   <name>croprow_control</name>
   <version>0.1.0</version>
-  <description>Visual-servoing row-following controller (paper Eq. 5) and its ROS 2 node</description>
+  <description>Visual-servoing row-following control law, safety monitor and the controller node</description>
   <maintainer email="maintainers@croprow.invalid">croprow maintainers</maintainer>
   <license>Apache-2.0</license>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
+  <!-- every dependency the code imports (tests/test_architecture.py checks this list) -->
   <exec_depend>croprow_msgs_py</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -3,17 +3,21 @@
 <package format="3">
   <name>croprow_perception</name>
   <version>0.1.0</version>
-  <description>U-Net + Triangle Scan Method crop-row detection and its ROS 2 node</description>
+  <description>U-Net + Triangle Scan Method crop-row detection, its ROS 2 node, offline bag detection and the graph benchmark</description>
   <maintainer email="maintainers@croprow.invalid">croprow maintainers</maintainer>
   <license>Apache-2.0</license>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
+  <!-- every dependency the code imports (tests/test_architecture.py checks this list) -->
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>croprow_msgs_py</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
-  <!-- torch: pip install torch (no rosdep key) -->
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- pip: torch (no rosdep key: pip install torch) -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -3,16 +3,24 @@
 <package format="3">
   <name>croprow_sim</name>
   <version>0.1.0</version>
-  <description>MuJoCo sugar-beet field simulator node for headless sim-in-the-loop tests</description>
+  <description>MuJoCo sugar-beet field simulator, its node and the closed-loop experiments</description>
   <maintainer email="maintainers@croprow.invalid">croprow maintainers</maintainer>
   <license>Apache-2.0</license>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
+  <!-- every dependency the code imports (tests/test_architecture.py checks this list) -->
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>croprow_msgs_py</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>croprow_msgs_py</exec_depend>
-  <!-- mujoco: pip install mujoco (no rosdep key) -->
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip: mujoco (no rosdep key: pip install mujoco) -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -7,7 +7,6 @@ import time
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PolygonStamped
@@ -16,11 +15,12 @@ from sensor_msgs.msg import Image
 
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.bag_replay import replay
-from croprow_msgs_py.bags import BagError, BagWriter, bag_info, open_reader, record
+from croprow_msgs_py.bags import BagWriter, bag_info, record
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
-from croprow_msgs_py.launcher import Graph, NodeSpec
-from croprow_msgs_py.line_msg import CropRowLine
+from croprow_msgs_py.line import CropRowLine
+from croprow_msgs_py.line_msg import line_from_msg, line_to_msg
 from croprow_msgs_py.probe import Probe
+from croprow_msgs_py.session import GraphSession, node
 
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 STORAGES = ["mcap", "sqlite3"]
@@ -57,26 +57,12 @@ def write_image_bag(path: Path, frames, storage: str, compressed: bool = False, 
 
 @pytest.fixture(scope="module")
 def perception():
-    log = []
-
-    class Out:
-        def write(self, s):
-            log.append(s)
-
-        def flush(self):
-            pass
-
-    g = Graph([NodeSpec("perception", "croprow_perception.node", ros_args=["-p", "threads:=1"])], out=Out())
-    g.start()
-    probe = Probe("croprow_test_bags")
-    lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
-    pub = probe.node.create_publisher(Image, "/croprow_test/warmup", qos.CAMERA_PUB)
-    probe.wait_for(lambda: probe.node.count_publishers(names.LINE) > 0, 60, "the perception node\n" + "".join(log))
-    time.sleep(1.0)
-    yield probe, lines
-    probe.close()
-    g.stop()
-    del pub
+    with GraphSession([node("perception", ["-p", "threads:=1"])]) as session:
+        probe = session.probe("croprow_test_bags")
+        lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+        session.wait_until(lambda: probe.node.count_publishers(names.LINE) > 0, 60, "the perception node")
+        time.sleep(1.0)
+        yield probe, lines
 
 
 @pytest.mark.parametrize("storage", STORAGES)
@@ -127,7 +113,7 @@ def test_bag_detect_equals_live_replay(tmp_path, fixtures, storage, perception):
     n0 = len(lines)
     replay(bag, rate=0.25)
     probe.wait_for(lambda: len(lines) - n0 >= len(frames), 30, f"live lines (got {len(lines) - n0})")
-    live = {(m.header.stamp.sec, m.header.stamp.nanosec): CropRowLine.from_msg(m) for _, m in lines[n0:]}
+    live = {(m.header.stamp.sec, m.header.stamp.nanosec): line_from_msg(m) for _, m in lines[n0:]}
     out = tmp_path / "detected"
     res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out), "--threads", "1", "--overlays"],
                          capture_output=True, text=True, timeout=300)
@@ -169,7 +155,7 @@ def test_bad_bags_give_clear_errors(tmp_path, fixtures):
     noimg = tmp_path / "noimg"
     w = BagWriter(noimg, "sqlite3")
     w.write(names.LINE, "geometry_msgs/msg/PolygonStamped", 1, serialize_message(
-        CropRowLine(1, 0, "c", 640, 360, False).to_msg()))
+        line_to_msg(CropRowLine(1, 0, "c", 640, 360, False))))
     w.close()
     res = run("bag", "detect", str(noimg), "--out", str(tmp_path / "o3"))
     assert res.returncode == 2 and f"it has: {names.LINE}" in res.stderr

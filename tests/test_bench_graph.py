@@ -1,20 +1,17 @@
 """`croprow bench graph` runs the real nodes and reports what the issue asks for (figures are not judged)."""
-import io
 import json
 import math
 import os
 import subprocess
-import sys
 
 import pytest
 
-from croprow_msgs_py.graph_bench import bench_graph
+from croprow_perception.graph_bench import bench_graph
 
 
 @pytest.mark.parametrize("compressed", [False, True], ids=["rgb8", "jpeg"])
 def test_bench_graph_measures_lines_and_commands(compressed):
-    r = bench_graph(seconds=2.0, rate=10.0, domain_id=int(os.environ["ROS_DOMAIN_ID"]), compressed=compressed,
-                    log=io.StringIO())
+    r = bench_graph(seconds=2.0, rate=10.0, domain_id=int(os.environ["ROS_DOMAIN_ID"]), compressed=compressed)
     assert abs(r["frames_sent"] - 20) <= 1
     assert r["lines"] > 0 and r["output_hz"] > 0
     assert math.isfinite(r["latency_ms_median"]) and r["latency_ms_median"] > 0

@@ -44,8 +44,8 @@ def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tm
 
 
 def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path):
-    from croprow_perception.groundtruth import central_row_from_label
     from croprow_perception.dataset import read_label
+    from croprow_perception.groundtruth import central_row_from_label
 
     out = tmp_path / "r.jsonl"
     assert run("detect", fixtures / "field" / "image", "--out", out).returncode == 0

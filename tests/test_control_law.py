@@ -3,16 +3,25 @@ import math
 
 import pytest
 
-from croprow_control.law import ControlParams, RowController, SafetyMonitor, SafetyParams, rate_limit, row_errors
+from croprow_control.law import ControlParams, RowController, SafetyMonitor, SafetyParams, StopReason, rate_limit
+from croprow_msgs_py.line import CropRowLine
+
+
+def _line(t: float, found: bool = True, confidence: float = 0.9, **kw) -> CropRowLine:
+    sec = int(t)
+    return CropRowLine(sec, int(round((t - sec) * 1e9)), "cam", 640, 360, found,
+                       kw.get("lx1", 320.0), kw.get("lx2", 320.0), confidence)
 
 
 def test_error_signs_follow_rep103():
     # row's bottom right of centre → negative ΔLx2 → turn right (ω < 0)
-    _, d = row_errors(320, 480, 640, 360)
-    assert d < 0
+    assert CropRowLine(0, 0, "", 640, 360, True, 320, 480).offset < 0
     # far end leaning left (Lx1 < Lx2) → positive Δθ → turn left (ω > 0)
-    th, _ = row_errors(300, 340, 640, 360)
+    th = CropRowLine(0, 0, "", 640, 360, True, 300, 340).theta_rad
     assert th == pytest.approx(math.atan(40 / 360))
+    c = RowController(ControlParams(max_angular_accel=1e9))
+    line = CropRowLine(0, 0, "", 640, 360, True, 250, 300)  # row left of the robot, turning left
+    assert c.update(line.theta_rad, line.offset, 0.03)[1] > 0
 
 
 def test_proportional_law_matches_equation_5():
@@ -51,13 +60,35 @@ def test_invalid_parameters():
 
 def test_safety_stale_lost_and_recovery():
     s = SafetyMonitor(SafetyParams(stale_timeout=0.5, min_confidence=0.3, max_bad_frames=3))
-    assert "no crop-row line" in s.reason_to_stop(0.0)
-    assert s.observe(1.0, True, 0.9, stamp=0.98)
+    assert s.reason_to_stop(0.0).reason is StopReason.NO_LINE
+    assert s.observe(1.0, _line(0.98))
     assert s.reason_to_stop(1.2) is None
-    assert "stale" in s.reason_to_stop(1.49)  # measured from the image stamp 0.98
+    stop = s.reason_to_stop(1.49)  # measured from the image stamp 0.98
+    assert stop.reason is StopReason.STALE and "0.51 s old" in str(stop)
     for t in (1.5, 1.55, 1.6):
-        assert not s.observe(t, False, 0.0, stamp=t)
-    assert "lost" in s.reason_to_stop(1.61) and "(3 frames)" in s.reason_to_stop(1.61)
-    assert s.observe(1.7, True, 0.9, stamp=1.7) and s.reason_to_stop(1.71) is None
-    assert not s.observe(1.8, True, 0.1, stamp=1.8)  # low confidence counts as bad
-    assert not s.observe(1.9, True, float("nan"), stamp=1.9)
+        assert not s.observe(t, _line(t, found=False))
+    stop = s.reason_to_stop(1.61)
+    assert stop.reason is StopReason.LOST and str(stop) == "crop row lost or low confidence (3 frames)"
+    assert s.observe(1.7, _line(1.7)) and s.reason_to_stop(1.71) is None
+    assert not s.observe(1.8, _line(1.8, confidence=0.1))  # low confidence counts as bad
+
+
+@pytest.mark.parametrize("hostile", [
+    {"lx1": math.nan, "lx2": 320.0}, {"confidence": math.inf}, {"confidence": math.nan}, {"lx1": 1e30},
+    {"lx2": 5000.0},
+])
+def test_an_implausible_line_stops_at_once_and_a_good_one_resumes(hostile):
+    s = SafetyMonitor()
+    assert s.observe(1.0, _line(1.0)) and s.reason_to_stop(1.0) is None
+    bad = CropRowLine(1, 10_000_000, "cam", 640, 360, True, hostile.get("lx1", 320.0), hostile.get("lx2", 320.0),
+                      hostile.get("confidence", 0.9))
+    assert not s.observe(1.01, bad)
+    assert s.reason_to_stop(1.02).reason is StopReason.IMPLAUSIBLE
+    assert s.observe(1.05, _line(1.05)) and s.reason_to_stop(1.05) is None
+
+
+def test_a_line_stamped_in_the_future_is_not_fresh():
+    s = SafetyMonitor(SafetyParams(stale_timeout=0.5))
+    assert not s.observe(10.0, _line(100.0))
+    stop = s.reason_to_stop(10.0)
+    assert stop.reason is StopReason.IMPLAUSIBLE and "in the future" in stop.detail

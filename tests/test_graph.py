@@ -1,6 +1,4 @@
 """The real perception and controller nodes as separate processes over DDS, fed field images."""
-import io
-import math
 import time
 
 import cv2
@@ -11,30 +9,15 @@ from sensor_msgs.msg import Image
 
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.image_conv import numpy_to_image
-from croprow_msgs_py.launcher import Graph, NodeSpec
-from croprow_msgs_py.line_msg import CropRowLine
-
-from croprow_msgs_py.probe import Probe
-
-
-class _Log(io.StringIO):
-    pass
+from croprow_msgs_py.line_msg import line_from_msg
+from croprow_msgs_py.session import GraphSession, node
 
 
 @pytest.fixture(scope="module")
 def graph():
-    log = _Log()
-    g = Graph([
-        NodeSpec("perception", "croprow_perception.node", ros_args=["-p", "threads:=1"]),
-        NodeSpec("controller", "croprow_control.node", ros_args=["-p", "armed_on_start:=true"]),
-    ], out=log)
-    g.start()
-    probe = Probe()
-    try:
-        yield g, probe, log
-    finally:
-        probe.close()
-        g.stop()
+    with GraphSession([node("perception", ["-p", "threads:=1"]),
+                       node("controller", ["-p", "armed_on_start:=true"])]) as session:
+        yield session, session.probe("croprow_test_graph")
 
 
 def _field_frame(fixtures, x0: int) -> np.ndarray:
@@ -55,20 +38,19 @@ def _publish(probe, pub, frame, seconds: float, rate: float = 10.0) -> list:
 
 
 def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtures):
-    g, probe, log = graph
+    session, probe = graph
     lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
     cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
     pub = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
-    probe.wait_for(lambda: pub.get_subscription_count() > 0 and g.poll() is None, 60,
-                   "the perception node to subscribe to the camera\n" + log.getvalue())
+    session.wait_until(lambda: pub.get_subscription_count() > 0, 60, "the perception node to subscribe")
 
     angular = {}
     for side, x0 in (("row right of centre", 0), ("row left of centre", 80)):
         frame = _field_frame(fixtures, x0)
         n_lines = len(lines)
         stamps = _publish(probe, pub, frame, 4.0)
-        probe.wait_for(lambda: len(lines) > n_lines + 5, 10, f"line messages ({side})\n" + log.getvalue())
-        new = [CropRowLine.from_msg(m) for _, m in lines[n_lines:]]
+        session.wait_until(lambda n=n_lines: len(lines) > n + 5, 10, f"line messages ({side})")
+        new = [line_from_msg(m) for _, m in lines[n_lines:]]
         # every line carries the stamp and frame of the image it came from
         assert all((ln.stamp_sec, ln.stamp_nanosec) in set(stamps) for ln in new)
         assert all(ln.frame_id == names.CAMERA_OPTICAL_FRAME for ln in new)
@@ -85,4 +67,4 @@ def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtur
     assert first_zero - last_image <= 0.6
     time.sleep(0.5)
     assert all(m.twist.linear.x == 0 and m.twist.angular.z == 0 for t, m in cmds if t > first_zero)
-    assert g.poll() is None, log.getvalue()
+    session.check()

@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import CompressedImage, Image
 
-from croprow_msgs_py.image_conv import (ImageConversionError, compressed_to_rgb, image_to_numpy, image_to_rgb,
-                                        numpy_to_image, rgb_to_compressed)
-from croprow_msgs_py.line_msg import CropRowLine, LineMessageError
+from croprow_msgs_py.image_conv import (
+    ImageConversionError,
+    compressed_to_rgb,
+    image_to_numpy,
+    image_to_rgb,
+    numpy_to_image,
+    rgb_to_compressed,
+)
+from croprow_msgs_py.line import CropRowLine
+from croprow_msgs_py.line_msg import LineMessageError, line_from_msg, line_to_msg
 
 
 @pytest.fixture
@@ -86,28 +93,28 @@ def test_bad_compressed_images(msg, match):
 
 def test_line_round_trip_is_lossless():
     line = CropRowLine(12, 345, "cam", 640, 360, True, 301.25, 355.5, 0.875, True, 21.5)
-    back = CropRowLine.from_msg(line.to_msg())
+    back = line_from_msg(line_to_msg(line))
     assert back == line
     assert back.theta_deg == pytest.approx(math.degrees(math.atan((355.5 - 301.25) / 360)))
-    assert back.offset == pytest.approx((355.5 - 319.5) / 640)
+    assert back.offset == pytest.approx((319.5 - 355.5) / 640)  # row right of centre: < 0
 
 
 def test_no_row_found_encoding():
     none = CropRowLine(1, 2, "cam", 640, 360, False, latency_ms=5.0)
-    back = CropRowLine.from_msg(none.to_msg())
+    back = line_from_msg(line_to_msg(none))
     assert not back.found and math.isnan(back.lx1) and back.latency_ms == pytest.approx(5.0)
-    assert back.as_dict()["lx1"] is None
+    assert back.record()["lx1"] is None and back.record()["offset"] is None
 
 
 def test_malformed_line_messages_are_rejected():
-    msg = CropRowLine(1, 2, "cam", 640, 360, True, 1.0, 2.0).to_msg()
+    msg = line_to_msg(CropRowLine(1, 2, "cam", 640, 360, True, 1.0, 2.0))
     msg.polygon.points = msg.polygon.points[:2]
     with pytest.raises(LineMessageError, match="3 points"):
-        CropRowLine.from_msg(msg)
-    msg = CropRowLine(1, 2, "cam", 640, 360, True, 1.0, 2.0).to_msg()
+        line_from_msg(msg)
+    msg = line_to_msg(CropRowLine(1, 2, "cam", 640, 360, True, 1.0, 2.0))
     msg.polygon.points[2].x = 0.0
     with pytest.raises(LineMessageError, match="image size"):
-        CropRowLine.from_msg(msg)
+        line_from_msg(msg)
 
 
 def test_sim_stamps_stay_monotonic_across_whole_seconds():
@@ -125,3 +132,33 @@ def test_sim_stamps_stay_monotonic_across_whole_seconds():
     assert (to_time(9.9999999999996).sec, to_time(9.9999999999996).nanosec) == (10, 0)
     with pytest.raises(ValueError):
         to_time(-0.5)
+
+
+@pytest.mark.parametrize("kwargs,problem", [
+    ({"lx1": math.nan}, "not finite"),
+    ({"lx2": math.inf}, "not finite"),
+    ({"confidence": math.inf}, "outside 0..1"),
+    ({"confidence": -0.5}, "outside 0..1"),
+    ({"lx1": 1e30}, "far outside"),
+    ({"lx2": 5000.0}, "far outside"),  # on a 640 px frame
+    ({"width": 0}, "image size"),
+    ({"height": 10 ** 6}, "image size"),
+    ({"latency_ms": math.nan}, "latency"),
+])
+def test_implausible_lines_say_why(kwargs, problem):
+    good = dict(stamp_sec=1, stamp_nanosec=0, frame_id="cam", width=640, height=360, found=True, lx1=300.0,
+                lx2=340.0, confidence=0.8)
+    assert CropRowLine(**good).problem() is None
+    assert CropRowLine(**{**good, "lx2": -500.0}).problem() is None  # a steep row may end outside the frame
+    assert problem in CropRowLine(**{**good, **kwargs}).problem()
+
+
+def test_one_record_format_and_sign_convention():
+    from croprow_msgs_py.line import RECORD_FIELDS
+
+    left = CropRowLine(3, 4, "cam", 640, 360, True, 250.0, 300.0, 0.9)  # bottom left of centre, far end further left
+    rec = left.record()
+    assert tuple(rec) == RECORD_FIELDS
+    assert rec["stamp"] == "3.000000004" and rec["offset"] > 0 and rec["theta_deg"] > 0  # both say: turn left
+    right = CropRowLine(0, 0, "", 640, 360, True, 390.0, 340.0, 0.9).record()
+    assert right["stamp"] is None and right["offset"] < 0 and right["theta_deg"] < 0

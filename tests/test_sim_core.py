@@ -43,7 +43,7 @@ def test_scenario_rejects_unknown_keys_and_bad_values(tmp_path):
         load_scenario(bad)
     with pytest.raises(ScenarioError, match="unknown section"):
         from_dict({"feild": {}})
-    with pytest.raises(ScenarioError, match="camera: rate"):
+    with pytest.raises(ScenarioError, match="camera.rate"):
         from_dict({"camera": {"rate": "fast"}})
     with pytest.raises(ScenarioError, match="not found"):
         load_scenario(tmp_path / "missing.yaml")

@@ -10,32 +10,19 @@ from geometry_msgs.msg import PolygonStamped
 
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.dds import graph_environment
-from croprow_msgs_py.launcher import Graph, NodeSpec, param_file_args
-from croprow_msgs_py.line_msg import CropRowLine
+from croprow_msgs_py.errors import ConfigError
+from croprow_msgs_py.launcher import Graph, param_file_args
+from croprow_msgs_py.line import RECORD_FIELDS, CropRowLine
+from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.probe import Probe
+from croprow_msgs_py.session import LogSink, node
 
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 
 
-class _Out:
-    def __init__(self):
-        self.lines = []
-
-    def write(self, s):
-        self.lines.append(s)
-
-    def flush(self):
-        pass
-
-    def text(self):
-        return "".join(self.lines)
-
-
 def test_missing_model_stops_the_graph_with_a_clear_message(tmp_path):
-    out = _Out()
-    g = Graph([NodeSpec("perception", "croprow_perception.node",
-                        ros_args=["-p", f"model_path:={tmp_path / 'nope.pt'}"])], out=out)
-    code = g.run(duration=60)
+    out = LogSink()
+    code = Graph([node("perception", ["-p", f"model_path:={tmp_path / 'nope.pt'}"])], out=out).run(duration=60)
     assert code == 2
     assert "model file not found" in out.text() and "[perception]" in out.text()
 
@@ -43,10 +30,22 @@ def test_missing_model_stops_the_graph_with_a_clear_message(tmp_path):
 def test_corrupt_model_file_is_reported(tmp_path):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"this is not a checkpoint")
-    out = _Out()
-    code = Graph([NodeSpec("perception", "croprow_perception.node", ros_args=["-p", f"model_path:={bad}"])],
-                 out=out).run(duration=60)
+    out = LogSink()
+    code = Graph([node("perception", ["-p", f"model_path:={bad}"])], out=out).run(duration=60)
     assert code == 2 and "not a readable torch checkpoint" in out.text()
+
+
+def test_respawn_is_bounded(tmp_path):
+    """A node that keeps dying is restarted --respawn times, then the graph stops with its exit code."""
+    out = LogSink()
+    graph = Graph([node("perception", ["-p", f"model_path:={tmp_path / 'nope.pt'}"], respawn=2)], out=out)
+    t0 = time.monotonic()
+    assert graph.run(duration=120) == 2
+    assert time.monotonic() - t0 < 110, "the graph must give up once the respawns are used up"
+    text = out.text()
+    assert graph.respawns == {"perception": 2}
+    assert "respawning (1/2)" in text and "respawning (2/2)" in text and "respawning (3/2)" not in text
+    assert text.count("model file not found") == 3
 
 
 def test_params_file_is_validated(tmp_path):
@@ -55,9 +54,9 @@ def test_params_file_is_validated(tmp_path):
     assert param_file_args(good) == ["--params-file", str(good.resolve())]
     bad = tmp_path / "bad.yaml"
     bad.write_text("linear_speed: 0.3\n")
-    with pytest.raises(SystemExit, match="ros__parameters"):
+    with pytest.raises(ConfigError, match="ros__parameters"):
         param_file_args(bad)
-    with pytest.raises(SystemExit, match="not found"):
+    with pytest.raises(ConfigError, match="not found"):
         param_file_args(tmp_path / "missing.yaml")
 
 
@@ -90,7 +89,7 @@ def test_topic_list_and_echo_decode_the_line():
 
         def talk():
             while not stop:
-                pub.publish(line.to_msg())
+                pub.publish(line_to_msg(line))
                 time.sleep(0.05)
 
         import threading
@@ -108,7 +107,7 @@ def test_topic_list_and_echo_decode_the_line():
             as_csv = subprocess.run(CROPROW + ["topic", "echo", names.LINE, "--count", "2", "--csv"],
                                     capture_output=True, text=True, timeout=60, env=graph_environment())
             rows = as_csv.stdout.strip().splitlines()
-            assert rows[0].startswith("stamp,frame_id,found,lx1") and len(rows) == 3
+            assert rows[0] == ",".join(RECORD_FIELDS) and len(rows) == 3  # the one record format
         finally:
             stop.append(1)
             t.join()

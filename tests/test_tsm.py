@@ -1,11 +1,12 @@
 """Triangle Scan Method on synthetic masks with known answers."""
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from croprow_perception.synthetic import converging_rows, row_mask
-from croprow_perception.tsm import ComplementaryFilter, RowLine, TSMParams, triangle_scan
+from croprow_perception.tsm import RowLine, TSMParams, triangle_scan
 
 PLAIN = TSMParams(refine=False, anchor_candidates=1, wide_scan_below=0.0, near_strip_start=0.0)  # the paper's TSM
 
@@ -59,7 +60,7 @@ def test_anchor_fallback_when_top_strip_is_empty():
     # the preset anchor (277 at 512 px) is where the line starts
     assert abs(line.lx1 - 277 / 512 * (w - 1)) < 1.0
     # the authors' variant moves the strip down instead and finds the real row start
-    shifted = triangle_scan(mask, PLAIN.with_(anchor_shift_steps=3))
+    shifted = triangle_scan(mask, replace(PLAIN, anchor_shift_steps=3))
     assert not shifted.anchor_fallback and shifted.anchor_y > 0
     assert abs(shifted.lx2 - 300) < 3
 
@@ -71,7 +72,7 @@ def test_weak_top_column_below_threshold_uses_preset():
     keep = int(0.3 * strip)  # only 30 % of the strip height is row: below the 0.4·h threshold
     mask[keep:strip] = 0
     assert triangle_scan(mask, PLAIN).anchor_fallback
-    assert not triangle_scan(mask, PLAIN.with_(anchor_threshold=0.2)).anchor_fallback
+    assert not triangle_scan(mask, replace(PLAIN, anchor_threshold=0.2)).anchor_fallback
 
 
 @pytest.mark.parametrize("frac", [190 / 512, 350 / 512])
@@ -132,16 +133,6 @@ def test_scaled_line_keeps_the_angle_in_a_squeezed_frame():
     big = ln.scaled(1280, 720)
     assert big.lx2 == pytest.approx(750.0)
     assert big.theta_deg == pytest.approx(math.degrees(math.atan(250 / 720)))
-
-
-def test_complementary_filter_smooths_and_forgets():
-    f = ComplementaryFilter(gain=0.5, max_gap=1)
-    a = RowLine(100.0, 100.0, 256, 256, 1.0, False)
-    b = RowLine(120.0, 120.0, 256, 256, 1.0, False)
-    assert f(a).lx2 == 100
-    assert f(b).lx2 == pytest.approx(110)
-    assert f(None) is None and f(None) is None  # gap longer than max_gap
-    assert f(b).lx2 == 120
 
 
 def test_multi_anchor_ignores_a_strong_column_without_a_row_below():

@@ -2,31 +2,33 @@
 
     ω = α · (w1 · Δθ + w2 · ΔLx2)
 
-with Δθ = atan((Lx2 − Lx1)/H) in radians (positive: the row's far end leans left, so turn left) and
-ΔLx2 = ((W−1)/2 − Lx2)/W, the bottom point's offset from the image centre as a fraction of the width
-(positive: the row is left of the robot, so turn left). ω follows REP-103 (positive = counter-clockwise).
+with Δθ = ``CropRowLine.theta_rad`` and ΔLx2 = ``CropRowLine.offset`` (fraction of the width); both
+are positive when the robot should turn left, and ω follows REP-103 (positive = counter-clockwise).
+The one sign convention is documented in ``croprow_msgs_py/line.py``.
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from enum import Enum
+
+from croprow_msgs_py.config import setting
+from croprow_msgs_py.line import STALE_AFTER_S, CropRowLine
 
 
 @dataclass(frozen=True)
 class ControlParams:
-    alpha: float = field(default=3.0, metadata={"doc": "proportional gain α (rad/s per unit error)"})
-    w1: float = field(default=1.0, metadata={"doc": "weight of the angle error Δθ (rad)"})
-    w2: float = field(default=2.5, metadata={"doc": "weight of the offset error ΔLx2 (fraction of width)"})
-    linear_speed: float = field(default=0.4, metadata={"doc": "constant forward speed V* (m/s)"})
-    ki: float = field(default=0.0, metadata={"doc": "integral gain on the combined error (0 = P only, as the paper)"})
-    kd: float = field(default=0.0, metadata={"doc": "derivative gain on the combined error"})
-    integral_limit: float = field(default=0.5, metadata={"doc": "anti wind-up bound of the integral term"})
-    input_lowpass: float = field(default=0.0, metadata={
-        "doc": "weight of the previous filtered input, 0 = no filter, 0.9 = heavy smoothing"})
-    max_linear: float = field(default=1.0, metadata={"doc": "|v| limit (Husky A200: 1.0 m/s)"})
-    max_angular: float = field(default=1.0, metadata={"doc": "|ω| limit (rad/s)"})
-    max_linear_accel: float = field(default=1.0, metadata={"doc": "|dv/dt| limit (m/s²)"})
-    max_angular_accel: float = field(default=1.0, metadata={"doc": "|dω/dt| limit (rad/s²)"})
+    alpha: float = setting(3.0, "proportional gain α (rad/s per unit error)")
+    w1: float = setting(1.0, "weight of the angle error Δθ (rad)")
+    w2: float = setting(2.5, "weight of the offset error ΔLx2 (fraction of width)")
+    linear_speed: float = setting(0.4, "constant forward speed V* (m/s)")
+    ki: float = setting(0.0, "integral gain on the combined error (0 = P only, as the paper)")
+    kd: float = setting(0.0, "derivative gain on the combined error")
+    integral_limit: float = setting(0.5, "anti wind-up bound of the integral term")
+    input_lowpass: float = setting(0.0, "weight of the previous filtered input, 0 = no filter, 0.9 = heavy smoothing")
+    max_linear: float = setting(1.0, "|v| limit (Husky A200: 1.0 m/s)")
+    max_angular: float = setting(1.0, "|ω| limit (rad/s)")
+    max_linear_accel: float = setting(1.0, "|dv/dt| limit (m/s²)")
+    max_angular_accel: float = setting(1.0, "|dω/dt| limit (rad/s²)")
 
     def __post_init__(self) -> None:
         bad = [n for n in ("max_linear", "max_angular", "max_linear_accel", "max_angular_accel")
@@ -35,11 +37,6 @@ class ControlParams:
             bad.append("input_lowpass")
         if bad:
             raise ValueError(f"invalid control parameter(s): {', '.join(bad)}")
-
-
-def row_errors(lx1: float, lx2: float, width: int, height: int) -> tuple[float, float]:
-    """(Δθ rad, ΔLx2 fraction of width) with the signs of this module's docstring."""
-    return math.atan((lx2 - lx1) / height), ((width - 1) / 2 - lx2) / width
 
 
 def _clamp(x: float, lim: float) -> float:
@@ -99,37 +96,76 @@ class RowController:
 
 @dataclass(frozen=True)
 class SafetyParams:
-    stale_timeout: float = field(default=0.5, metadata={"doc": "seconds without a line before stopping"})
-    min_confidence: float = field(default=0.1, metadata={"doc": "lines below this confidence count as bad"})
-    max_bad_frames: int = field(default=5, metadata={"doc": "consecutive lost/low-confidence lines before stopping"})
+    stale_timeout: float = setting(STALE_AFTER_S, "seconds without a line before stopping", 0.01, 10.0)
+    min_confidence: float = setting(0.1, "lines below this confidence count as bad", 0.0, 1.0)
+    max_bad_frames: int = setting(5, "consecutive lost/low-confidence lines before stopping", 1, 1000)
+
+    def __post_init__(self) -> None:
+        if not (self.stale_timeout > 0 and 0 <= self.min_confidence <= 1 and self.max_bad_frames >= 1):
+            raise ValueError("invalid safety parameter(s): stale_timeout > 0, min_confidence within 0..1, "
+                             f"max_bad_frames >= 1 (got {self.stale_timeout}, {self.min_confidence}, "
+                             f"{self.max_bad_frames})")
+
+
+class StopReason(Enum):
+    """Why the controller commands zero velocity."""
+
+    DISARMED = "disarmed"
+    NO_LINE = "no crop-row line received yet"
+    STALE = "crop-row line is stale"
+    LOST = "crop row lost or low confidence"
+    IMPLAUSIBLE = "implausible crop-row line"
+
+
+@dataclass(frozen=True)
+class Stop:
+    reason: StopReason
+    detail: str = ""
+
+    def __str__(self) -> str:
+        return f"{self.reason.value} ({self.detail})" if self.detail else self.reason.value
 
 
 class SafetyMonitor:
-    """Decides whether the robot may move; says why not."""
+    """Decides whether the robot may move, from the lines it is given; says why not."""
 
     def __init__(self, params: SafetyParams = SafetyParams()) -> None:
         self.p = params
         self.last_time: float | None = None
         self.bad_frames = 0
+        self.implausible: str | None = None
 
-    def observe(self, now: float, found: bool, confidence: float, stamp: float = 0.0) -> bool:
+    def observe(self, now: float, line: CropRowLine) -> bool:
         """Record a line; returns whether it is usable for control.
 
-        Age is measured from the source image's ``stamp`` (same clock as ``now``) so that perception
-        latency counts against the stale timeout; an unstamped line (0) counts from ``now``.
+        Age is measured from the source image's stamp (same clock as ``now``) so that perception
+        latency counts against the stale timeout; an unstamped line counts from ``now``. An
+        implausible line (``CropRowLine.problem``, or stamped in the future) stops the robot at once
+        and does not count as a fresh line: anyone on the graph can publish on the line topic.
         """
+        stamp = line.stamp
+        problem = line.problem()
+        if problem is None and stamp > now + self.p.stale_timeout:
+            problem = f"stamped {stamp - now:.2f} s in the future"
+        if problem is not None:
+            self.implausible = problem
+            self.bad_frames += 1
+            return False
+        self.implausible = None
         self.last_time = stamp if stamp > 0 else now
-        good = found and confidence >= self.p.min_confidence and math.isfinite(confidence)
+        good = line.found and line.confidence >= self.p.min_confidence
         self.bad_frames = 0 if good else self.bad_frames + 1
         return good
 
-    def reason_to_stop(self, now: float) -> str | None:
-        """None when moving is allowed, else a short human-readable reason."""
+    def reason_to_stop(self, now: float) -> Stop | None:
+        """None when moving is allowed, else the reason."""
+        if self.implausible is not None:
+            return Stop(StopReason.IMPLAUSIBLE, self.implausible)
         if self.last_time is None:
-            return "no crop-row line received yet"
+            return Stop(StopReason.NO_LINE)
         age = now - self.last_time
         if age > self.p.stale_timeout:
-            return f"crop-row line is stale ({age:.2f} s old > {self.p.stale_timeout:.2f} s)"
+            return Stop(StopReason.STALE, f"{age:.2f} s old > {self.p.stale_timeout:.2f} s")
         if self.bad_frames >= self.p.max_bad_frames:
-            return f"crop row lost or low confidence ({self.bad_frames} frames)"
+            return Stop(StopReason.LOST, f"{self.bad_frames} frames")
         return None

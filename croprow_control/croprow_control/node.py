@@ -1,7 +1,7 @@
 """Controller node: crop-row line → cmd_vel (TwistStamped or Twist), with arming and safety stops."""
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
@@ -9,54 +9,62 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool
 
 from croprow_msgs_py import diagnostics, names, qos
-from croprow_msgs_py.line_msg import CropRowLine, LineMessageError
-from croprow_msgs_py.node_main import StartupError, run_node
-from croprow_msgs_py.params import Param, declare
+from croprow_msgs_py.config import setting
+from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
+from croprow_msgs_py.node_main import run_node
+from croprow_msgs_py.params import ParameterHandler
 
-from .law import ControlParams, RowController, SafetyMonitor, SafetyParams, row_errors
-
-
-def _dataclass_params(cls) -> dict[str, Param]:
-    return {f.name: Param(f.default, f.metadata.get("doc", "")) for f in fields(cls)}
+from .law import ControlParams, RowController, SafetyMonitor, SafetyParams, Stop, StopReason
 
 
-PARAMS: dict[str, Param] = {
-    "line_topic": Param(names.LINE, "input: crop-row line (geometry_msgs/PolygonStamped)"),
-    "cmd_vel_topic": Param(names.CMD_VEL, "output velocity topic"),
-    "stamped": Param(True, "publish geometry_msgs/TwistStamped (Clearpath Jazzy); false = Twist"),
-    "frame_id": Param(names.BASE_FRAME, "frame_id of TwistStamped commands"),
-    "armed_on_start": Param(False, "start armed; otherwise call ~/enable (std_srvs/SetBool) first"),
-    "watchdog_rate": Param(20.0, "Hz of the stale-line check that publishes zero velocity", 1.0, 200.0),
-    **_dataclass_params(ControlParams),
-    **_dataclass_params(SafetyParams),
-}
+@dataclass(frozen=True)
+class ControllerSettings:
+    """The node's own parameters (the law's and the safety monitor's are ControlParams and SafetyParams)."""
+
+    line_topic: str = setting(names.LINE, "input: crop-row line (geometry_msgs/PolygonStamped)", live=False)
+    cmd_vel_topic: str = setting(names.CMD_VEL, "output velocity topic", live=False)
+    stamped: bool = setting(True, "publish geometry_msgs/TwistStamped (Clearpath Jazzy); false = Twist", live=False)
+    frame_id: str = setting(names.BASE_FRAME, "frame_id of TwistStamped commands")
+    armed_on_start: bool = setting(False, "start armed; otherwise call ~/enable (std_srvs/SetBool) first",
+                                   live=False)
+    watchdog_rate: float = setting(20.0, "Hz of the stale-line check that publishes zero velocity", 1.0, 200.0,
+                                   live=False)
+
+    def __post_init__(self) -> None:
+        if not 1.0 <= self.watchdog_rate <= 200.0:
+            raise ValueError(f"watchdog_rate must be within 1..200 Hz, got {self.watchdog_rate}")
 
 
 class ControllerNode(Node):
-    """Follows the crop row at constant speed; stops when the line is stale, lost or weak."""
+    """Follows the crop row at constant speed; stops when the line is stale, lost, weak or implausible."""
 
     def __init__(self) -> None:
         super().__init__(names.CONTROLLER_NODE)
-        p = declare(self, PARAMS)
-        try:
-            self.law = RowController(ControlParams(**{f.name: p[f.name] for f in fields(ControlParams)}))
-            self.safety = SafetyMonitor(SafetyParams(**{f.name: p[f.name] for f in fields(SafetyParams)}))
-        except (TypeError, ValueError) as exc:
-            raise StartupError(f"bad controller parameters: {exc}") from None
-        self.params = p
-        self.armed = bool(p["armed_on_start"])
-        self.stop_reason: str | None = "disarmed" if not self.armed else None
+        self.params = ParameterHandler(self, {"node": (ControllerSettings, ""), "control": (ControlParams, ""),
+                                              "safety": (SafetyParams, "")}, self._on_params)
+        s: ControllerSettings = self.params["node"]
+        self.law = RowController(self.params["control"])
+        self.safety = SafetyMonitor(self.params["safety"])
+        self.armed = s.armed_on_start
+        self.stop: Stop | None = None if self.armed else Stop(StopReason.DISARMED)
         self._last_cmd_time: float | None = None
-        msg_type = TwistStamped if p["stamped"] else Twist
-        self.cmd_pub = self.create_publisher(msg_type, p["cmd_vel_topic"], qos.CMD_VEL)
+        msg_type = TwistStamped if s.stamped else Twist
+        self.cmd_pub = self.create_publisher(msg_type, s.cmd_vel_topic, qos.CMD_VEL)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
-        self.create_subscription(PolygonStamped, p["line_topic"], self._on_line, qos.RESULT)
+        self.create_subscription(PolygonStamped, s.line_topic, self._on_line, qos.RESULT)
         self.create_service(SetBool, "~/enable", self._on_enable)
-        self.create_timer(1.0 / p["watchdog_rate"], self._watchdog)
+        self.create_timer(1.0 / s.watchdog_rate, self._watchdog)
         self.create_timer(1.0, self._publish_diagnostics)
+        c = self.law.p
         self.get_logger().info(
-            f"{'ARMED' if self.armed else 'disarmed (call ~/enable)'}; {p['line_topic']} → {p['cmd_vel_topic']} "
-            f"({msg_type.__name__}), V* = {p['linear_speed']} m/s, α = {p['alpha']}, w1 = {p['w1']}, w2 = {p['w2']}")
+            f"{'ARMED' if self.armed else 'disarmed (call ~/enable)'}; {s.line_topic} → {s.cmd_vel_topic} "
+            f"({msg_type.__name__}), V* = {c.linear_speed} m/s, α = {c.alpha}, w1 = {c.w1}, w2 = {c.w2}")
+
+    def _on_params(self, group: str, value) -> None:
+        if group == "control":
+            self.law.p = value
+        elif group == "safety":
+            self.safety.p = value
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -67,10 +75,10 @@ class ControllerNode(Node):
         return min(max(dt, 0.0), 0.5)
 
     def _publish(self, v: float, w: float) -> None:
-        if self.params["stamped"]:
+        if self.cmd_pub.msg_type is TwistStamped:
             msg = TwistStamped()
             msg.header.stamp = self.get_clock().now().to_msg()
-            msg.header.frame_id = self.params["frame_id"]
+            msg.header.frame_id = self.params["node"].frame_id
             twist = msg.twist
         else:
             msg = twist = Twist()
@@ -78,54 +86,55 @@ class ControllerNode(Node):
         twist.angular.z = float(w)
         self.cmd_pub.publish(msg)
 
-    def _halt(self, reason: str) -> None:
-        """Zero velocity at once (a safety stop skips the acceleration limit) and say why, once."""
-        if reason.split(" (")[0] != (self.stop_reason or "").split(" (")[0]:  # log each new cause once
-            self.get_logger().warning(f"stopping: {reason}")
-        self.stop_reason = reason
+    def _halt(self, stop: Stop) -> None:
+        """Zero velocity at once (a safety stop skips the acceleration limit) and say why, once per cause."""
+        if self.stop is None or stop.reason != self.stop.reason:
+            self.get_logger().warning(f"stopping: {stop}")
+        self.stop = stop
         self.law.reset()
         self._last_cmd_time = None
         self._publish(0.0, 0.0)
 
     def _on_line(self, msg: PolygonStamped) -> None:
         try:
-            line = CropRowLine.from_msg(msg)
+            line = line_from_msg(msg)
         except LineMessageError as exc:
             self.get_logger().warning(f"ignored line message: {exc}", throttle_duration_sec=2.0)
+            if self.armed:
+                self._halt(Stop(StopReason.IMPLAUSIBLE, str(exc)))
             return
         if not self.armed:
             return
         now = self._now()
-        usable = self.safety.observe(now, line.found, line.confidence, line.stamp)
-        reason = self.safety.reason_to_stop(now)
-        if reason:
-            self._halt(reason)
+        usable = self.safety.observe(now, line)
+        stop = self.safety.reason_to_stop(now)
+        if stop:
+            self._halt(stop)
             return
         if not usable:  # a bad frame: repeat the last command until max_bad_frames is reached
             self._publish(self.law.v, self.law.w)
             return
-        if self.stop_reason:
+        if self.stop:
             self.get_logger().info("crop row found: following")
-            self.stop_reason = None
-        dtheta, dlx2 = row_errors(line.lx1, line.lx2, line.width, line.height)
-        self._publish(*self.law.update(dtheta, dlx2, self._dt(now)))
+            self.stop = None
+        self._publish(*self.law.update(line.theta_rad, line.offset, self._dt(now)))
 
     def _watchdog(self) -> None:
         if not self.armed:
             return
-        reason = self.safety.reason_to_stop(self._now())
-        if reason:
-            self._halt(reason)
+        stop = self.safety.reason_to_stop(self._now())
+        if stop:
+            self._halt(stop)
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         was = self.armed
         self.armed = bool(request.data)
         if self.armed and not was:
             self.safety = SafetyMonitor(self.safety.p)
-            self.stop_reason = "armed: waiting for a crop-row line"
+            self.stop = Stop(StopReason.NO_LINE, "armed")
             self.get_logger().info("armed")
         elif was and not self.armed:
-            self._halt("disarmed")
+            self._halt(Stop(StopReason.DISARMED))
         response.success = True
         response.message = "armed" if self.armed else "disarmed"
         return response
@@ -133,11 +142,12 @@ class ControllerNode(Node):
     def _publish_diagnostics(self) -> None:
         if not self.armed:
             level, message = diagnostics.OK, "disarmed"
-        elif self.stop_reason:
-            level, message = diagnostics.WARN, f"stopped: {self.stop_reason}"
+        elif self.stop:
+            level, message = diagnostics.WARN, f"stopped: {self.stop}"
         else:
             level, message = diagnostics.OK, "following the crop row"
-        values = {"armed": self.armed, "v": self.law.v, "w": self.law.w, "bad_frames": self.safety.bad_frames}
+        values = {"armed": self.armed, "v": self.law.v, "w": self.law.w, "bad_frames": self.safety.bad_frames,
+                  "stop_reason": self.stop.reason.name if self.stop else ""}
         self.diag_pub.publish(diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: controller",
                                                        names.CONTROLLER_NODE, level, message, values))
 

@@ -22,9 +22,9 @@ def parse_remaps(items: list[str]) -> dict[str, str]:
 def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False, topics: list[str] | None = None,
            remap: dict[str, str] | None = None, start_delay: float = 2.0, log=sys.stderr) -> int:
     """Publish every message of ``bag`` (optionally only ``topics``); returns the number published."""
+    from builtin_interfaces.msg import Time
     from rclpy.executors import ExternalShutdownException
     from rosgraph_msgs.msg import Clock
-    from builtin_interfaces.msg import Time
 
     from . import names, qos
     from .msgtypes import UnknownTypeError, get_message
@@ -45,7 +45,8 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
             except UnknownTypeError:
                 print(f"warning: {c.topic}: message type {c.msgtype} is not installed; skipped", file=log)
                 continue
-            profile = qos.CAMERA_PUB if c.msgtype.startswith("sensor_msgs/msg/") and "Image" in c.msgtype else qos.RESULT
+            is_image = c.msgtype.startswith("sensor_msgs/msg/") and "Image" in c.msgtype
+            profile = qos.CAMERA_PUB if is_image else qos.RESULT
             pubs[c.id] = probe.node.create_publisher(cls, remap.get(c.topic, c.topic), profile)
         if not pubs:
             raise BagError("nothing to publish")
@@ -83,10 +84,15 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The replay node of ``croprow launch replay``: one ``croprow: …`` line on a bad bag."""
     ap = argparse.ArgumentParser(prog="croprow bag replay")
     add_replay_args(ap)
     args = ap.parse_args(argv)
-    return run_replay(args)
+    try:
+        return run_replay(args)
+    except BagError as exc:
+        print(f"croprow: {exc}", file=sys.stderr)
+        return 2
 
 
 def add_replay_args(ap: argparse.ArgumentParser) -> None:
@@ -100,12 +106,7 @@ def add_replay_args(ap: argparse.ArgumentParser) -> None:
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    try:
-        n = replay(args.bag, args.rate, args.loop, args.clock, args.topics, parse_remaps(args.remap),
-                   args.start_delay)
-    except BagError as exc:
-        print(f"croprow: {exc}", file=sys.stderr)
-        return 2
+    n = replay(args.bag, args.rate, args.loop, args.clock, args.topics, parse_remaps(args.remap), args.start_delay)
     print(f"published {n} messages from {args.bag}", file=sys.stderr)
     return 0
 

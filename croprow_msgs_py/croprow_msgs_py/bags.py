@@ -14,8 +14,7 @@ STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 
 
-class BagError(RuntimeError):
-    """A bag cannot be read or written; the message says why."""
+from .errors import BagError  # noqa: E402  (re-exported: the bag tools' error)
 
 
 def typestore():
@@ -149,12 +148,12 @@ class BagWriter:
 def record(out: Path, topics: list[str] | None, storage: str = "mcap", duration: float | None = None,
            discovery: float = 2.0, log=sys.stderr, stop: threading.Event | None = None) -> int:
     """Record live topics (all discovered when ``topics`` is None) until Ctrl-C, ``stop`` or ``duration``."""
+    import queue
+
     from rclpy.executors import ExternalShutdownException
 
     from .msgtypes import get_message
     from .probe import Probe
-
-    import queue
 
     writer = BagWriter(out, storage)  # written from this thread only (sqlite3 objects are thread-bound)
     probe = Probe("croprow_bag_record")
@@ -167,7 +166,8 @@ def record(out: Path, topics: list[str] | None, storage: str = "mcap", duration:
         """Reliable when every publisher is reliable (lossless), else best effort (like ros2 bag)."""
         pubs = probe.node.get_publishers_info_by_topic(topic)
         reliable = bool(pubs) and all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
-        return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+        return QoSProfile(depth=100,
+                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
 
     def subscribe_new() -> None:
         for topic, types in probe.node.get_topic_names_and_types():

@@ -1,11 +1,13 @@
-"""The single ``croprow`` command: every user-facing verb of the stack."""
+"""The single ``croprow`` command: every installed package's verbs (see ``plugins``), one error line."""
 from __future__ import annotations
 
 import argparse
 import os
 import sys
 
-from croprow_msgs_py.dds import MALLOC_TUNABLES  # glibc's default malloc slowed torch up to 9x here
+from .dds import MALLOC_TUNABLES  # glibc's default malloc slowed torch up to 9x here
+from .errors import CroprowError
+from .plugins import Verbs, register_verbs
 
 
 def _reexec_with_tuned_malloc(argv: list[str]) -> None:
@@ -17,35 +19,28 @@ def _reexec_with_tuned_malloc(argv: list[str]) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from croprow_perception import commands as perception_commands
-
     parser = argparse.ArgumentParser(prog="croprow", description="Camera-only crop-row following for ROS 2 Jazzy.")
-    sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
-    bench = sub.add_parser("bench", help="benchmarks that print figures").add_subparsers(
-        dest="bench", required=True, metavar="WHAT")
-    perception_commands.register(sub, bench)
-    for module in ("croprow_msgs_py.commands", "croprow_control.commands", "croprow_sim.commands"):
-        try:
-            mod = __import__(module, fromlist=["register"])
-        except ModuleNotFoundError as exc:
-            if exc.name != module:
-                raise
-            continue
-        mod.register(sub, bench)
+    verbs = Verbs(parser.add_subparsers(dest="verb", required=True, metavar="VERB"))
+    if not register_verbs(verbs):
+        raise CroprowError("no croprow verbs are installed: run 'make setup' (or pip install -e .) first")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one verb; any croprow error becomes one ``croprow: …`` line and exit code 2."""
     argv = sys.argv[1:] if argv is None else argv
     _reexec_with_tuned_malloc(argv)
     ros_args: list[str] = []
     if "--ros-args" in argv:  # everything after --ros-args goes to the nodes untouched
         i = argv.index("--ros-args")
         argv, ros_args = argv[:i], argv[i + 1:]
-    args = build_parser().parse_args(argv)
-    args.ros_args = ros_args
     try:
+        args = build_parser().parse_args(argv)
+        args.ros_args = ros_args
         return int(args.func(args) or 0)
+    except CroprowError as exc:
+        print(f"croprow: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

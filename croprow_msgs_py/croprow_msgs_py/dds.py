@@ -4,10 +4,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from .errors import ConfigError
+
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
 PROFILES = {"loopback": CONFIG_DIR / "fastdds_loopback.xml", "network": CONFIG_DIR / "fastdds_network.xml"}
-MALLOC_TUNABLES = ("glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=4294967296:"
-                   "glibc.malloc.top_pad=268435456")
+# glibc's default malloc made torch up to 9x slower on these VMs; the Makefile reads the same file
+MALLOC_TUNABLES = (CONFIG_DIR / "malloc.tunables").read_text().strip()
 
 
 def graph_environment(dds: str = "loopback", domain_id: int | None = None, base: dict | None = None) -> dict:
@@ -16,7 +18,7 @@ def graph_environment(dds: str = "loopback", domain_id: int | None = None, base:
     env = dict(os.environ if base is None else base)
     if dds != "system":
         if dds not in PROFILES:
-            raise ValueError(f"unknown DDS profile {dds!r} (loopback, network or system)")
+            raise ConfigError(f"unknown DDS profile {dds!r} (loopback, network or system)")
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(PROFILES[dds])
         env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(PROFILES[dds])
         env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")

@@ -7,6 +7,8 @@ import cv2
 import numpy as np
 from sensor_msgs.msg import CompressedImage, Image
 
+from .errors import ImageConversionError
+
 # encoding → (dtype, channels)
 ENCODINGS = {
     "rgb8": (np.uint8, 3), "bgr8": (np.uint8, 3), "rgba8": (np.uint8, 4), "bgra8": (np.uint8, 4),
@@ -15,8 +17,8 @@ ENCODINGS = {
 }
 
 
-class ImageConversionError(ValueError):
-    """The message cannot be turned into an image (encoding, size or data problem)."""
+__all__ = ["ImageConversionError", "image_to_numpy", "image_to_rgb", "numpy_to_image", "compressed_to_rgb",
+           "rgb_to_compressed"]
 
 
 def image_to_numpy(msg: Image) -> np.ndarray:

@@ -11,6 +11,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .dds import graph_environment
+from .errors import ConfigError
+
+RESPAWN_DELAY = 1.0  # s between a node's death and its restart
 
 
 @dataclass
@@ -21,7 +24,8 @@ class NodeSpec:
     module: str  # python -m MODULE
     args: list[str] = field(default_factory=list)  # arguments before --ros-args
     ros_args: list[str] = field(default_factory=list)  # after --ros-args
-    required: bool = True  # its death stops the whole graph
+    required: bool = True  # its death stops the whole graph (once its respawns are used up)
+    respawn: int = 0  # restart it this many times at most when it dies (then it counts as dead)
 
     def command(self) -> list[str]:
         cmd = [sys.executable, "-u", "-m", self.module, *self.args]
@@ -54,22 +58,45 @@ class Graph:
         self.env = env if env is not None else graph_environment()
         self.out = out
         self.procs: dict[str, subprocess.Popen] = {}
+        self.respawns: dict[str, int] = {}
+        self._respawn_at: dict[str, float] = {}
         self._stopping = False
+
+    def _spawn(self, spec: NodeSpec) -> None:
+        proc = subprocess.Popen(spec.command(), env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True,
+                                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+        self.procs[spec.name] = proc
+        threading.Thread(target=_pump, args=(proc.stdout, spec.name, self.out), daemon=True).start()
+        self.out.write(f"[launch] started {spec.name} (pid {proc.pid}): {' '.join(spec.command())}\n")
 
     def start(self) -> None:
         for spec in self.nodes:
-            proc = subprocess.Popen(spec.command(), env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL, start_new_session=True,
-                                    preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
-            self.procs[spec.name] = proc
-            threading.Thread(target=_pump, args=(proc.stdout, spec.name, self.out), daemon=True).start()
-            self.out.write(f"[launch] started {spec.name} (pid {proc.pid}): {' '.join(spec.command())}\n")
+            self._spawn(spec)
 
     def poll(self) -> tuple[str, int] | None:
-        """(name, exit code) of a required node that ended, if any."""
+        """(name, exit code) of a required node that ended and may not respawn, if any.
+
+        A node with respawns left is started again RESPAWN_DELAY s after it died (bounded: at most
+        ``spec.respawn`` times, so a node that cannot start does not loop forever).
+        """
+        now = time.monotonic()
         for spec in self.nodes:
             code = self.procs[spec.name].poll()
-            if code is not None and spec.required:
+            if code is None or self._stopping:
+                continue
+            used = self.respawns.get(spec.name, 0)
+            if used < spec.respawn:
+                if spec.name not in self._respawn_at:
+                    self._respawn_at[spec.name] = now + RESPAWN_DELAY
+                    self.out.write(f"[launch] {spec.name} exited with code {code}; respawning "
+                                   f"({used + 1}/{spec.respawn}) in {RESPAWN_DELAY:.0f} s\n")
+                if now >= self._respawn_at[spec.name]:
+                    del self._respawn_at[spec.name]
+                    self.respawns[spec.name] = used + 1
+                    self._spawn(spec)
+                continue
+            if spec.required:
                 return spec.name, code
         return None
 
@@ -122,11 +149,11 @@ def param_file_args(path: Path | None) -> list[str]:
     import yaml
 
     if not path.is_file():
-        raise SystemExit(f"params file not found: {path}")
+        raise ConfigError(f"params file not found: {path}")
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise SystemExit(f"params file {path} is not valid YAML: {exc}") from None
+        raise ConfigError(f"params file {path} is not valid YAML: {exc}") from None
     if not isinstance(data, dict) or not all(isinstance(v, dict) and "ros__parameters" in v for v in data.values()):
-        raise SystemExit(f"params file {path} must map node names (or /**) to 'ros__parameters:'")
+        raise ConfigError(f"params file {path} must map node names (or /**) to 'ros__parameters:'")
     return ["--params-file", str(path.resolve())]

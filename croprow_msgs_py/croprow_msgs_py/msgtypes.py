@@ -7,8 +7,10 @@ import math
 
 import numpy as np
 
+from .errors import DataError  # noqa: E402
 
-class UnknownTypeError(LookupError):
+
+class UnknownTypeError(DataError, LookupError):
     """The type name does not resolve to an installed ROS interface."""
 
 

@@ -7,9 +7,7 @@ from typing import Callable
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-
-class StartupError(RuntimeError):
-    """A node could not start (missing model, bad parameter); the message says why."""
+from .errors import StartupError  # noqa: E402  (re-exported for the nodes)
 
 
 def run_node(factory: Callable[[], object], argv: list[str] | None = None) -> int:

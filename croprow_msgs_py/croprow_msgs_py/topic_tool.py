@@ -9,9 +9,10 @@ from collections import deque
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from . import names
+from .errors import GraphError
 from .msgtypes import flatten, get_message, to_data
 
 _SENSORISH = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -21,10 +22,10 @@ _SENSORISH = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=R
 def summarise(topic: str, type_str: str, msg):
     """What echo prints: croprow lines decoded, images as one line, other messages as data."""
     if type_str == "geometry_msgs/msg/PolygonStamped":
-        from .line_msg import CropRowLine, LineMessageError
+        from .line_msg import LineMessageError, line_from_msg
 
         try:
-            return CropRowLine.from_msg(msg).as_dict()
+            return line_from_msg(msg).record()
         except LineMessageError:
             pass
     stamp = getattr(getattr(msg, "header", None), "stamp", None)
@@ -90,7 +91,7 @@ def _resolve_type(g: _Graph, topic: str, type_str: str | None, wait: float) -> s
     type_str = type_str or g.wait_for_type(topic, wait)
     if type_str is None:
         known = ", ".join(t for t, _ in sorted(g.node.get_topic_names_and_types())) or "none"
-        raise SystemExit(f"topic {topic} not found within {wait:.0f} s (topics seen: {known})")
+        raise GraphError(f"topic {topic} not found within {wait:.0f} s (topics seen: {known})")
     return type_str
 
 

@@ -8,13 +8,23 @@ import time
 from pathlib import Path
 
 from croprow_msgs_py import names
-from croprow_msgs_py.bags import (IMAGE_TYPES, BagError, BagWriter, open_reader, select_connections, storage_of,
-                                  typestore)
-from croprow_msgs_py.image_conv import ImageConversionError, compressed_to_rgb, image_to_rgb, numpy_to_image
-from croprow_msgs_py.line_msg import CropRowLine
+from croprow_msgs_py.bags import (
+    IMAGE_TYPES,
+    BagError,
+    BagWriter,
+    open_reader,
+    select_connections,
+    storage_of,
+    typestore,
+)
+from croprow_msgs_py.errors import DataError
+from croprow_msgs_py.image_conv import compressed_to_rgb, image_to_rgb, numpy_to_image
+from croprow_msgs_py.line import RECORD_FIELDS
 
-from .detector import BadImageError, CropRowDetector
+from .detector import CropRowDetector
 from .overlay import draw_overlay
+
+CSV_FIELDS = ("t",) + RECORD_FIELDS + ("error",)  # t: bag receive time (s); the rest: CropRowLine.record()
 
 
 def _plot(path: Path, rows: list[dict]) -> None:
@@ -27,9 +37,9 @@ def _plot(path: Path, rows: list[dict]) -> None:
     found = [r for r in rows if r["found"]]
     fig, axes = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True)
     axes[0].plot([r["t"] - t0 for r in found], [r["theta_deg"] for r in found], ".-", ms=3)
-    axes[0].set_ylabel("Δθ (deg)")
-    axes[1].plot([r["t"] - t0 for r in found], [r["dlx2_px512"] for r in found], ".-", ms=3, color="tab:orange")
-    axes[1].set_ylabel("ΔLx2 (px at 512 width)")
+    axes[0].set_ylabel("Δθ (deg, + = row turns left)")
+    axes[1].plot([r["t"] - t0 for r in found], [100 * r["offset"] for r in found], ".-", ms=3, color="tab:orange")
+    axes[1].set_ylabel("ΔLx2 (% of width, + = row left)")
     axes[1].set_xlabel("time in bag (s)")
     for ax in axes:
         ax.grid(alpha=0.3)
@@ -43,79 +53,106 @@ def _plot(path: Path, rows: list[dict]) -> None:
     plt.close(fig)
 
 
+def image_connection(reader, topic: str | None, bag: Path):
+    """The one image connection to run on (``topic``, or the bag's only image topic); BagError else."""
+    images = [c for c in reader.connections if c.msgtype in IMAGE_TYPES]
+    if topic:
+        images = [c for c in select_connections(reader, [topic]) if c.msgtype in IMAGE_TYPES]
+        if not images:
+            raise BagError(f"topic {topic} is not an Image/CompressedImage topic")
+    if not images:
+        have = ", ".join(f"{c.topic} [{c.msgtype}]" for c in reader.connections) or "nothing"
+        raise BagError(f"bag {bag} has no Image or CompressedImage topic; it has: {have}")
+    if len({c.topic for c in images}) > 1:
+        raise BagError(f"bag has several image topics ({', '.join(sorted({c.topic for c in images}))}); "
+                       f"choose one with --topic")
+    return images
+
+
+class _Copier:
+    """Copies every message to the output bag, with its definition when the type is not built in."""
+
+    def __init__(self, writer: BagWriter, store, log) -> None:
+        self.writer, self.store, self.log = writer, store, log
+        self.skipped: set[str] = set()
+
+    def copy(self, conn, stamp: int, data: bytes) -> None:
+        msgdef = getattr(conn, "msgdef", None)
+        if conn.msgtype in self.store.fielddefs:
+            self.writer.write(conn.topic, conn.msgtype, stamp, data)
+        elif msgdef is not None and getattr(msgdef, "data", None):
+            self.writer.write(conn.topic, conn.msgtype, stamp, data, msgdef=msgdef.data,
+                              rihs01=getattr(conn, "digest", None))
+        elif conn.msgtype not in self.skipped:
+            self.skipped.add(conn.msgtype)
+            print(f"warning: {conn.topic}: unknown message type {conn.msgtype} without a definition; not copied",
+                  file=self.log)
+
+
+def detect_frame(detector: CropRowDetector, writer: BagWriter, msg, msgtype: str, stamp: int,
+                 overlays: bool) -> dict:
+    """Detect the row in one image message, write its line (and overlay) at the image's bag time."""
+    from rclpy.serialization import serialize_message
+
+    from croprow_msgs_py.line_msg import line_to_msg
+
+    rgb = compressed_to_rgb(msg) if msgtype.endswith("CompressedImage") else image_to_rgb(msg)
+    det = detector.detect(rgb)
+    hdr = msg.header
+    line = det.to_line(hdr.stamp.sec, hdr.stamp.nanosec, hdr.frame_id or names.CAMERA_OPTICAL_FRAME)
+    writer.write(names.LINE, "geometry_msgs/msg/PolygonStamped", stamp, serialize_message(line_to_msg(line)))
+    if overlays:
+        from builtin_interfaces.msg import Time
+
+        img = draw_overlay(rgb, det.prob, det.line, detector.tsm)
+        ov = numpy_to_image(img, "rgb8", Time(sec=hdr.stamp.sec, nanosec=hdr.stamp.nanosec), hdr.frame_id)
+        writer.write(names.OVERLAY, "sensor_msgs/msg/Image", stamp, serialize_message(ov))
+    return {"t": stamp / 1e9, **line.record()}
+
+
+def write_summaries(out: Path, rows: list[dict]) -> None:
+    """OUT.jsonl, OUT.csv (one row per frame) and OUT.png (Δθ and ΔLx2 over time)."""
+    base = out.with_suffix("")
+    with open(f"{base}.jsonl", "w") as fh:
+        for r in rows:
+            fh.write(json.dumps(r) + "\n")
+    with open(f"{base}.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(CSV_FIELDS))
+        w.writeheader()
+        w.writerows(rows)
+    _plot(Path(f"{base}.png"), rows)
+
+
 def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = False,
                detector: CropRowDetector | None = None, storage: str | None = None, progress: bool = True,
                log=sys.stderr) -> dict:
     """Detect rows in every image message; copies the bag, adds the line (and overlay) topics."""
-    from rclpy.serialization import serialize_message
     from tqdm import tqdm
 
     reader = open_reader(bag)
     try:
-        images = [c for c in reader.connections if c.msgtype in IMAGE_TYPES]
-        if topic:
-            images = [c for c in select_connections(reader, [topic]) if c.msgtype in IMAGE_TYPES]
-            if not images:
-                raise BagError(f"topic {topic} is not an Image/CompressedImage topic")
-        if not images:
-            have = ", ".join(f"{c.topic} [{c.msgtype}]" for c in reader.connections) or "nothing"
-            raise BagError(f"bag {bag} has no Image or CompressedImage topic; it has: {have}")
-        if len({c.topic for c in images}) > 1:
-            raise BagError(f"bag has several image topics ({', '.join(sorted({c.topic for c in images}))}); "
-                           f"choose one with --topic")
+        images = image_connection(reader, topic, bag)
         detector = detector or CropRowDetector()
         store = typestore()
+        writer = BagWriter(out, storage or storage_of(bag))
+        copier = _Copier(writer, store, log)
         image_ids = {c.id for c in images}
-        storage = storage or storage_of(bag)
-        writer = BagWriter(out, storage)
         rows: list[dict] = []
-        skipped_types: set[str] = set()
-        n_images = sum(c.msgcount for c in images)
-        bar = tqdm(total=n_images, desc="bag detect", unit="frame", disable=not progress, file=log)
+        bar = tqdm(total=sum(c.msgcount for c in images), desc="bag detect", unit="frame", disable=not progress,
+                   file=log)
         t_start = time.perf_counter()
         try:
             for conn, stamp, data in reader.messages():
-                msgdef = getattr(conn, "msgdef", None)
-                if conn.msgtype in store.fielddefs:
-                    writer.write(conn.topic, conn.msgtype, stamp, data)
-                elif msgdef is not None and getattr(msgdef, "data", None):
-                    writer.write(conn.topic, conn.msgtype, stamp, data, msgdef=msgdef.data,
-                                 rihs01=getattr(conn, "digest", None))
-                elif conn.msgtype not in skipped_types:
-                    skipped_types.add(conn.msgtype)
-                    print(f"warning: {conn.topic}: unknown message type {conn.msgtype} without a definition; "
-                          f"not copied", file=log)
+                copier.copy(conn, stamp, data)
                 if conn.id not in image_ids:
                     continue
                 bar.update(1)
                 try:
-                    msg = store.deserialize_cdr(data, conn.msgtype)
-                    rgb = compressed_to_rgb(msg) if conn.msgtype.endswith("CompressedImage") else image_to_rgb(msg)
-                    det = detector.detect(rgb)
-                except (ImageConversionError, BadImageError, ValueError) as exc:
+                    rows.append(detect_frame(detector, writer, store.deserialize_cdr(data, conn.msgtype),
+                                             conn.msgtype, stamp, overlays))
+                except (DataError, ValueError) as exc:  # ValueError: CDR that does not deserialise
                     rows.append({"t": stamp / 1e9, "found": False, "error": str(exc)})
                     print(f"warning: frame at {stamp / 1e9:.3f}s skipped: {exc}", file=log)
-                    continue
-                line = det.line
-                hdr = msg.header
-                result = CropRowLine(hdr.stamp.sec, hdr.stamp.nanosec, hdr.frame_id or names.CAMERA_OPTICAL_FRAME,
-                                     rgb.shape[1], rgb.shape[0], line is not None,
-                                     *((line.lx1, line.lx2, line.confidence, line.anchor_fallback) if line else ()),
-                                     latency_ms=det.latency_ms)
-                writer.write(names.LINE, "geometry_msgs/msg/PolygonStamped", stamp, serialize_message(result.to_msg()))
-                if overlays:
-                    from builtin_interfaces.msg import Time
-
-                    img = draw_overlay(rgb, det.prob, line, detector.tsm)
-                    ov = numpy_to_image(img, "rgb8", Time(sec=hdr.stamp.sec, nanosec=hdr.stamp.nanosec), hdr.frame_id)
-                    writer.write(names.OVERLAY, "sensor_msgs/msg/Image", stamp, serialize_message(ov))
-                rows.append({"t": stamp / 1e9, "stamp": f"{hdr.stamp.sec}.{hdr.stamp.nanosec:09d}",
-                             "found": line is not None,
-                             "lx1": None if line is None else line.lx1, "lx2": None if line is None else line.lx2,
-                             "theta_deg": None if line is None else line.theta_deg,
-                             "dlx2_px512": None if line is None else (line.lx2 - (rgb.shape[1] - 1) / 2) * 512 / rgb.shape[1],
-                             "confidence": 0.0 if line is None else line.confidence,
-                             "anchor_fallback": bool(line and line.anchor_fallback), "latency_ms": det.latency_ms})
             elapsed = time.perf_counter() - t_start
             writer.close()
         except BaseException:
@@ -125,19 +162,8 @@ def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = 
             bar.close()
     finally:
         reader.close()
-    frames = [r for r in rows if "error" not in r]
-    fps = len(rows) / elapsed if elapsed > 0 else 0.0
-    summary = {"bag": str(bag), "out": str(out), "image_topic": images[0].topic, "frames": len(rows),
-               "rows_found": sum(r["found"] for r in rows), "bad_frames": len(rows) - len(frames),
-               "frames_per_s": fps}
-    base = out.with_suffix("")
-    with open(f"{base}.jsonl", "w") as fh:
-        for r in rows:
-            fh.write(json.dumps(r) + "\n")
-    with open(f"{base}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=["t", "stamp", "found", "lx1", "lx2", "theta_deg", "dlx2_px512",
-                                           "confidence", "anchor_fallback", "latency_ms", "error"])
-        w.writeheader()
-        w.writerows(rows)
-    _plot(Path(f"{base}.png"), rows)
-    return summary
+    write_summaries(out, rows)
+    bad = sum("error" in r for r in rows)
+    return {"bag": str(bag), "out": str(out), "image_topic": images[0].topic, "frames": len(rows),
+            "rows_found": sum(bool(r["found"]) for r in rows), "bad_frames": bad,
+            "frames_per_s": len(rows) / elapsed if elapsed > 0 else 0.0}

@@ -9,6 +9,9 @@ import cv2
 import numpy as np
 import torch
 
+from croprow_msgs_py.errors import DataError
+from croprow_msgs_py.line import CropRowLine
+
 from .model_io import load_checkpoint, to_input
 from .tsm import RowLine, TSMParams, triangle_scan
 from .unet import fuse_batchnorm
@@ -16,7 +19,7 @@ from .unet import fuse_batchnorm
 MIN_SIDE = 16
 
 
-class BadImageError(ValueError):
+class BadImageError(DataError):
     """The image cannot be processed (wrong shape, type or size)."""
 
 
@@ -37,18 +40,17 @@ class Detection:
     line: RowLine | None  # in pixels of the image as given; None when no row was found
     prob: np.ndarray  # row probability at the network resolution
     latency_ms: float
+    width: int  # size of the image as given
+    height: int
 
-    def to_record(self) -> dict:
-        """Flat JSON-ready fields used by ``croprow detect`` and the nodes."""
+    def to_line(self, stamp_sec: int = 0, stamp_nanosec: int = 0, frame_id: str = "") -> CropRowLine:
+        """The one conversion from a detection to the graph's line model (message, records)."""
         ln = self.line
-        return {
-            "lx1": None if ln is None else round(ln.lx1, 3),
-            "lx2": None if ln is None else round(ln.lx2, 3),
-            "theta_deg": None if ln is None else round(ln.theta_deg, 4),
-            "confidence": 0.0 if ln is None else round(ln.confidence, 4),
-            "anchor_fallback": None if ln is None else ln.anchor_fallback,
-            "latency_ms": round(self.latency_ms, 3),
-        }
+        if ln is None:
+            return CropRowLine(stamp_sec, stamp_nanosec, frame_id, self.width, self.height, False,
+                               latency_ms=self.latency_ms)
+        return CropRowLine(stamp_sec, stamp_nanosec, frame_id, self.width, self.height, True, ln.lx1, ln.lx2,
+                           ln.confidence, ln.anchor_fallback, self.latency_ms)
 
 
 class CropRowDetector:
@@ -63,30 +65,23 @@ class CropRowDetector:
         self.model = fuse_batchnorm(model).to(memory_format=torch.channels_last)
         self.device = torch.device(device)
         self.size = model.config.input_size
-        self.rgbd = model.config.in_channels == 4
         self.tsm = tsm
-        if not self.rgbd:  # first inference allocates and tunes kernels: do it before frames arrive
-            for _ in range(2):
-                self.segment(np.zeros((self.size, self.size, 3), np.uint8))
+        for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
+            self.segment(np.zeros((self.size, self.size, 3), np.uint8))
 
     @torch.inference_mode()
-    def segment(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> np.ndarray:
+    def segment(self, rgb: np.ndarray) -> np.ndarray:
         """Row probability (size × size float32) for one RGB frame of any size."""
         check_image(rgb)
         small = cv2.resize(rgb, (self.size, self.size), interpolation=cv2.INTER_AREA)
-        d = None
-        if self.rgbd:
-            if depth is None:
-                raise BadImageError("this model needs a depth image (RGB-D) as well")
-            d = cv2.resize(depth if depth.ndim == 2 else depth[..., 0], (self.size, self.size))
-        logits = self.model(to_input(small, d).to(self.device).contiguous(memory_format=torch.channels_last))
+        logits = self.model(to_input(small).to(self.device).contiguous(memory_format=torch.channels_last))
         return torch.sigmoid(logits)[0, 0].float().cpu().numpy()
 
-    def detect(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> Detection:
+    def detect(self, rgb: np.ndarray) -> Detection:
         """Segment, run TSM and return the line in the input image's pixels."""
         t0 = time.perf_counter()
-        prob = self.segment(rgb, depth)
+        prob = self.segment(rgb)
         line = triangle_scan(prob, self.tsm)
         if line is not None:
             line = line.scaled(rgb.shape[1], rgb.shape[0])
-        return Detection(line, prob, (time.perf_counter() - t0) * 1000)
+        return Detection(line, prob, (time.perf_counter() - t0) * 1000, rgb.shape[1], rgb.shape[0])

@@ -8,10 +8,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from croprow_msgs_py.errors import DataError
+
 from .categories import auto_categories, read_category_csv
 from .dataset import list_pairs, read_label, read_rgb
 from .groundtruth import central_row_from_label
-from .metrics import LineError, by_category, line_error, markdown_table, summarise
+from .metrics import REFERENCE_WIDTH, LineError, by_category, line_error, markdown_table, summarise
 from .tsm import RowLine
 
 
@@ -25,7 +27,7 @@ def _load_predictions(path: Path) -> dict[str, RowLine | None]:
                 rec = json.loads(raw)
                 stem = Path(rec["image"]).stem
             except (json.JSONDecodeError, KeyError, TypeError) as exc:
-                raise SystemExit(f"{path}:{n}: not a croprow detect record ({exc})") from None
+                raise DataError(f"{path}:{n}: not a croprow detect record ({exc})") from None
             if rec.get("lx1") is None or rec.get("lx2") is None or "width" not in rec:
                 preds[stem] = None
             else:
@@ -45,7 +47,7 @@ def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
     axes[0].hist([e.dtheta_deg for e in found], bins=40, color="tab:green")
     axes[0].set(xlabel="|Δθ| (deg)", ylabel="images", title="angle error")
     axes[1].hist([e.dlx2_px for e in found], bins=40, color="tab:blue")
-    axes[1].set(xlabel="|ΔLx2| (px at 512 width)", title="bottom-point error")
+    axes[1].set(xlabel=f"|ΔLx2| (px at {REFERENCE_WIDTH} width)", title="bottom-point error")
     names = list(cats)
     y = np.arange(len(names))
     axes[2].barh(y - 0.2, [cats[n]["dtheta_mean_deg"] or 0 for n in names], 0.4, label="Δθ mean (deg)")
@@ -71,7 +73,7 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     preds = _load_predictions(pred_path) if pred_path else None
     cat_table = read_category_csv(categories_csv) if categories_csv else None
     errors, per_image, missing_pred = [], [], 0
-    for img_p, lab_p, _ in tqdm(list_pairs(data), desc="eval", unit="img", disable=not progress, file=sys.stderr):
+    for img_p, lab_p in tqdm(list_pairs(data), desc="eval", unit="img", disable=not progress, file=sys.stderr):
         rgb = read_rgb(img_p)
         h, w = rgb.shape[:2]
         truth = central_row_from_label(read_label(lab_p))
@@ -100,14 +102,14 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
                                **({"params": detector.tsm} if detector else {}))
             cv2.imwrite(str(out / "overlays" / f"{img_p.stem}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
     if not errors:
-        raise SystemExit(f"{data}: no labelled images to evaluate")
+        raise DataError(f"{data}: no labelled images to evaluate")
     if missing_pred:
         print(f"warning: {missing_pred} images had no prediction in {pred_path}; counted as not detected",
               file=sys.stderr)
     overall = summarise(errors)
     cats = by_category(errors)
     md = f"# croprow eval — {'/'.join(Path(data).resolve().parts[-3:])}\n\n" + markdown_table(cats) + (
-        f"\nΔLx2 in pixels of a {512} px wide image; ε normalised by the set's maxima "
+        f"\nΔLx2 in pixels of a {REFERENCE_WIDTH} px wide image; ε normalised by the set's maxima "
         f"(Δθmax {overall['theta_max_deg']:.2f}°, ΔLx2max {overall['lx2_max_px']:.1f} px).\n")
     (out / "eval.md").write_text(md)
     (out / "eval.json").write_text(json.dumps({"data": str(data), "overall": overall, "categories": cats}, indent=1))

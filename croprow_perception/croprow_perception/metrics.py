@@ -75,7 +75,8 @@ def by_category(errors: list[LineError]) -> dict[str, dict]:
 
 def markdown_table(rows: dict[str, dict]) -> str:
     """A markdown table of summaries keyed by row name."""
-    head = "| set | images | detected | Δθ mean (°) | Δθ median | ΔLx2 mean (px@512) | ΔLx2 median | ε |\n"
+    head = (f"| set | images | detected | Δθ mean (°) | Δθ median | ΔLx2 mean (px@{REFERENCE_WIDTH}) | "
+            "ΔLx2 median | ε |\n")
     head += "|---|---|---|---|---|---|---|---|\n"
 
     def f(v, nd=2):

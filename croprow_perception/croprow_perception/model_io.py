@@ -1,6 +1,7 @@
 """Checkpoint files and the image → tensor preprocessing shared by training and inference."""
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -13,18 +14,14 @@ STD = np.array([0.229, 0.224, 0.225], dtype=np.float32) * 255
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "croprow_unet.pt"
 
 
-class ModelLoadError(RuntimeError):
-    """The model file is missing, unreadable or not a croprow checkpoint."""
+from croprow_msgs_py.errors import ModelLoadError  # noqa: E402  (re-exported)
 
 
-def to_input(images: np.ndarray, depth: np.ndarray | None = None) -> torch.Tensor:
-    """(N,H,W,3) or (H,W,3) RGB uint8 [+ (N,H,W) depth uint8] → normalised (N,C,H,W) float tensor."""
+def to_input(images: np.ndarray) -> torch.Tensor:
+    """(N,H,W,3) or (H,W,3) RGB uint8 → normalised (N,3,H,W) float tensor."""
     if images.ndim == 3:
         images = images[None]
-        depth = depth[None] if depth is not None else None
     x = (images.astype(np.float32) - MEAN) / STD
-    if depth is not None:
-        x = np.concatenate([x, ((depth.astype(np.float32) - 127.5) / 64.0)[..., None]], axis=-1)
     return torch.from_numpy(np.ascontiguousarray(x.transpose(0, 3, 1, 2)))
 
 
@@ -33,7 +30,7 @@ def save_checkpoint(path: Path, model: UNet, extra: dict | None = None, half: bo
     state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in model.state_dict().items()}
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(str(path) + ".tmp")
-    torch.save({"format": "croprow-unet/1", "config": model.config.to_dict(), "state_dict": state,
+    torch.save({"format": "croprow-unet/1", "config": asdict(model.config), "state_dict": state,
                 "extra": extra or {}}, tmp)
     tmp.replace(path)
 
@@ -46,11 +43,15 @@ def load_checkpoint(path: Path | str | None = None, device: str = "cpu") -> tupl
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for corrupt files
-        raise ModelLoadError(f"model file {path} is not a readable torch checkpoint ({exc.__class__.__name__}: {exc})") from exc
+        raise ModelLoadError(f"model file {path} is not a readable torch checkpoint "
+                             f"({exc.__class__.__name__}: {exc})") from exc
     if not isinstance(blob, dict) or blob.get("format") != "croprow-unet/1":
         raise ModelLoadError(f"model file {path} is not a croprow U-Net checkpoint")
     try:
-        model = UNet(UNetConfig(**blob["config"]))
+        config = UNetConfig(**blob["config"])
+        if config.in_channels != 3:
+            raise ValueError(f"{config.in_channels} input channels (croprow models take RGB)")
+        model = UNet(config)
         model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in blob["state_dict"].items()})
     except Exception as exc:
         raise ModelLoadError(f"model file {path} does not match the U-Net definition: {exc}") from exc

@@ -6,43 +6,49 @@ from __future__ import annotations
 
 import threading
 import time
+import traceback
 from collections import deque
-from dataclasses import fields
+from dataclasses import dataclass
 
 import numpy as np
-from rclpy.node import Node
-from sensor_msgs.msg import CompressedImage, Image
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped
+from rclpy.node import Node
+from sensor_msgs.msg import CompressedImage, Image
 
 from croprow_msgs_py import diagnostics, names, qos
+from croprow_msgs_py.config import setting
 from croprow_msgs_py.image_conv import ImageConversionError, compressed_to_rgb, image_to_rgb, numpy_to_image
 from croprow_msgs_py.latest import LatestSlot
-from croprow_msgs_py.line_msg import CropRowLine
+from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.node_main import StartupError, run_node
-from croprow_msgs_py.params import Param, declare
+from croprow_msgs_py.params import ParameterHandler
 
 from .detector import BadImageError, CropRowDetector
 from .model_io import ModelLoadError
 from .overlay import draw_overlay
 from .tsm import TSMParams
 
-PARAMS: dict[str, Param] = {
-    "model_path": Param("", "U-Net checkpoint file; empty = the model shipped with croprow"),
-    "device": Param("cpu", "torch device (cpu, cuda, cuda:1, …)"),
-    "threads": Param(2, "torch CPU threads", 1, 256),
-    "image_topic": Param(names.CAMERA_IMAGE, "colour camera topic (realsense2_camera default)"),
-    "compressed": Param(False, "image_topic carries sensor_msgs/CompressedImage (jpeg/png)"),
-    "line_topic": Param(names.LINE, "output: geometry_msgs/PolygonStamped crop-row line"),
-    "publish_overlay": Param(False, "publish the debug overlay image (mask, ROI, line)"),
-    "overlay_topic": Param(names.OVERLAY, "output: debug overlay, sensor_msgs/Image rgb8"),
-    "diagnostics_period": Param(1.0, "seconds between /diagnostics messages", 0.05, 60.0),
-    "fallback_warn_rate": Param(0.5, "warn in diagnostics when this share of frames used the preset anchor",
-                                0.0, 1.0),
-}
-_TSM_DOCS = TSMParams.docs()
-for _f in fields(TSMParams):
-    PARAMS[f"tsm.{_f.name}"] = Param(_f.default, _TSM_DOCS[_f.name])
+
+@dataclass(frozen=True)
+class PerceptionSettings:
+    """The node's own parameters (the Triangle Scan's are TSMParams, as ``tsm.*``)."""
+
+    model_path: str = setting("", "U-Net checkpoint file; empty = the model shipped with croprow", live=False)
+    device: str = setting("cpu", "torch device (cpu, cuda, cuda:1, …)", live=False)
+    threads: int = setting(2, "torch CPU threads", 1, 256, live=False)
+    image_topic: str = setting(names.CAMERA_IMAGE, "colour camera topic (realsense2_camera default)", live=False)
+    compressed: bool = setting(False, "image_topic carries sensor_msgs/CompressedImage (jpeg/png)", live=False)
+    line_topic: str = setting(names.LINE, "output: geometry_msgs/PolygonStamped crop-row line", live=False)
+    publish_overlay: bool = setting(False, "publish the debug overlay image (mask, ROI, line)", live=False)
+    overlay_topic: str = setting(names.OVERLAY, "output: debug overlay, sensor_msgs/Image rgb8", live=False)
+    diagnostics_period: float = setting(1.0, "seconds between /diagnostics messages", 0.05, 60.0, live=False)
+    fallback_warn_rate: float = setting(
+        0.5, "warn in diagnostics when this share of frames used the preset anchor", 0.0, 1.0)
+
+    def __post_init__(self) -> None:
+        if not (self.threads >= 1 and 0.05 <= self.diagnostics_period <= 60 and 0 <= self.fallback_warn_rate <= 1):
+            raise ValueError("threads >= 1, diagnostics_period within 0.05..60 s and fallback_warn_rate within 0..1")
 
 
 class PerceptionNode(Node):
@@ -50,36 +56,34 @@ class PerceptionNode(Node):
 
     def __init__(self) -> None:
         super().__init__(names.PERCEPTION_NODE)
-        p = declare(self, PARAMS)
+        self.params = ParameterHandler(self, {"node": (PerceptionSettings, ""), "tsm": (TSMParams, "tsm.")},
+                                       self._on_params)
+        s: PerceptionSettings = self.params["node"]
         try:
-            tsm = TSMParams(**{f.name: p[f"tsm.{f.name}"] for f in fields(TSMParams)})
-        except (TypeError, ValueError) as exc:
-            raise StartupError(f"bad TSM parameters: {exc}") from None
-        try:
-            self.detector = CropRowDetector(p["model_path"] or None, p["device"], tsm, p["threads"])
+            self.detector = CropRowDetector(s.model_path or None, s.device, self.params["tsm"], s.threads)
         except ModelLoadError as exc:
             raise StartupError(str(exc)) from None
-        self.params = p
         self.slot: LatestSlot = LatestSlot()
-        self.line_pub = self.create_publisher(PolygonStamped, p["line_topic"], qos.RESULT)
-        self.overlay_pub = self.create_publisher(Image, p["overlay_topic"], qos.CAMERA_PUB) \
-            if p["publish_overlay"] else None
+        self.line_pub = self.create_publisher(PolygonStamped, s.line_topic, qos.RESULT)
+        self.overlay_pub = self.create_publisher(Image, s.overlay_topic, qos.CAMERA_PUB) if s.publish_overlay else None
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
-        msg_type = CompressedImage if p["compressed"] else Image
-        self.create_subscription(msg_type, p["image_topic"], self.slot.put, qos.CAMERA_SUB)
-        self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0}
+        msg_type = CompressedImage if s.compressed else Image
+        self.create_subscription(msg_type, s.image_topic, self.slot.put, qos.CAMERA_SUB)
+        self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0}
         self._latency: deque[float] = deque(maxlen=100)
         self._stamps: deque[float] = deque(maxlen=100)
         self._last_error = ""
-        self.create_timer(p["diagnostics_period"], self._publish_diagnostics)
+        self._last_error_time = -1e9
+        self.create_timer(s.diagnostics_period, self._publish_diagnostics)
         self._worker = threading.Thread(target=self._work, name="croprow-perception", daemon=True)
         self._worker.start()
         self.get_logger().info(
-            f"listening on {p['image_topic']} ({msg_type.__name__}), publishing {p['line_topic']}; "
-            f"model input {self.detector.size} px, device {p['device']}")
+            f"listening on {s.image_topic} ({msg_type.__name__}), publishing {s.line_topic}; "
+            f"model input {self.detector.size} px, device {s.device}")
 
-    def _to_rgb(self, msg) -> np.ndarray:
-        return compressed_to_rgb(msg) if isinstance(msg, CompressedImage) else image_to_rgb(msg)
+    def _on_params(self, group: str, value) -> None:
+        if group == "tsm":
+            self.detector.tsm = value  # read once per frame by the worker
 
     def _work(self) -> None:
         while not self.slot.closed:
@@ -88,39 +92,42 @@ class PerceptionNode(Node):
                 continue
             try:
                 self._process(msg)
-            except Exception:
+            except Exception as exc:  # noqa: BLE001 — one broken frame must not end perception
                 if not self.context.ok():  # SIGINT/SIGTERM shut rclpy down while a frame was in flight
                     return
-                raise
+                self._on_worker_error(exc)
+
+    def _on_worker_error(self, exc: Exception) -> None:
+        """Log an unexpected error with its traceback (throttled), count it, go on with the next frame."""
+        self._stats["errors"] += 1
+        self._last_error = f"{exc.__class__.__name__}: {exc}"
+        self._last_error_time = time.monotonic()
+        self.get_logger().error(f"frame failed ({self._stats['errors']} so far), going on with the next: "
+                                f"{''.join(traceback.format_exception(exc)).rstrip()}", throttle_duration_sec=5.0)
 
     def _process(self, msg) -> None:
         """Detect the row in one camera message and publish line (and overlay)."""
         t0 = time.perf_counter()
         try:
-            rgb = self._to_rgb(msg)
+            rgb = compressed_to_rgb(msg) if isinstance(msg, CompressedImage) else image_to_rgb(msg)
             det = self.detector.detect(rgb)
         except (ImageConversionError, BadImageError) as exc:
             self._stats["bad"] += 1
             self._last_error = str(exc)
             self.get_logger().warning(f"frame skipped: {exc}", throttle_duration_sec=2.0)
             return
-        latency = (time.perf_counter() - t0) * 1000
-        line = det.line
-        out = CropRowLine(
-            msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id or names.CAMERA_OPTICAL_FRAME,
-            rgb.shape[1], rgb.shape[0], line is not None,
-            *((line.lx1, line.lx2, line.confidence, line.anchor_fallback) if line else ()),
-            latency_ms=latency,
-        )
-        self.line_pub.publish(out.to_msg())
+        det.latency_ms = (time.perf_counter() - t0) * 1000  # conversion included
+        stamp = msg.header.stamp
+        self.line_pub.publish(line_to_msg(det.to_line(stamp.sec, stamp.nanosec,
+                                                      msg.header.frame_id or names.CAMERA_OPTICAL_FRAME)))
         self._stats["frames"] += 1
-        self._stats["found"] += line is not None
-        self._stats["fallback"] += bool(line and line.anchor_fallback)
-        self._latency.append(latency)
+        self._stats["found"] += det.line is not None
+        self._stats["fallback"] += bool(det.line and det.line.anchor_fallback)
+        self._latency.append(det.latency_ms)
         self._stamps.append(time.monotonic())
         if self.overlay_pub is not None:
-            img = draw_overlay(rgb, det.prob, line, self.detector.tsm)
-            self.overlay_pub.publish(numpy_to_image(img, "rgb8", msg.header.stamp, msg.header.frame_id))
+            img = draw_overlay(rgb, det.prob, det.line, self.detector.tsm)
+            self.overlay_pub.publish(numpy_to_image(img, "rgb8", stamp, msg.header.frame_id))
 
     def _publish_diagnostics(self) -> None:
         s = self._stats
@@ -131,11 +138,14 @@ class PerceptionNode(Node):
         level, message = diagnostics.OK, "detecting"
         if not recent:
             level, message = diagnostics.WARN, "no camera frames in the last 2 s"
-        elif fallback_rate > self.params["fallback_warn_rate"]:
+        elif fallback_rate > self.params["node"].fallback_warn_rate:
             level, message = diagnostics.WARN, f"preset anchor used in {100 * fallback_rate:.0f} % of frames"
+        if now - self._last_error_time < 10.0:
+            level, message = diagnostics.ERROR, f"{s['errors']} frames failed: {self._last_error}"
         values = {"fps": fps, "latency_ms_median": float(np.median(self._latency)) if self._latency else 0.0,
                   "frames": s["frames"], "rows_found": s["found"], "anchor_fallback_rate": fallback_rate,
-                  "frames_dropped": self.slot.dropped, "bad_frames": s["bad"], "last_error": self._last_error}
+                  "frames_dropped": self.slot.dropped, "bad_frames": s["bad"], "failed_frames": s["errors"],
+                  "last_error": self._last_error}
         self.diag_pub.publish(diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: perception",
                                                        names.PERCEPTION_NODE, level, message, values))
 

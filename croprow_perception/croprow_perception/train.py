@@ -11,6 +11,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from croprow_msgs_py.errors import ConfigError
+
 from .dataset import Augmenter, Sample, load_folder
 from .groundtruth import central_row_from_label
 from .metrics import line_error, summarise
@@ -24,7 +26,7 @@ class TrainConfig:
     train_dir: str | list[str]  # one folder or several (e.g. real + sim)
     val_dir: str | None
     out_dir: str
-    epochs: int = 40
+    epochs: int = 30
     batch_size: int = 12
     lr: float = 3e-3
     weight_decay: float = 1e-4
@@ -33,7 +35,6 @@ class TrainConfig:
     base_channels: int = 8
     depth: int = 4
     input_size: int = 256
-    rgbd: bool = False
     seed: int = 0
     device: str = "auto"
     threads: int = 0  # 0 = torch default
@@ -48,28 +49,27 @@ def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_we
     return bce + dice_weight * dice.mean()
 
 
-def _batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None, rgbd: bool):
-    imgs, labs, deps = [], [], []
+def _batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None):
+    imgs, labs = [], []
     for i in idx:
         s = samples[i]
-        img, lab, dep = (aug(s.image, s.label, s.depth) if aug else (s.image, s.label, s.depth))
+        img, lab = aug(s.image, s.label) if aug else (s.image, s.label)
         imgs.append(img)
         labs.append(lab)
-        deps.append(dep)
-    x = to_input(np.stack(imgs), np.stack(deps) if rgbd else None)
+    x = to_input(np.stack(imgs))
     y = torch.from_numpy(np.stack(labs).astype(np.float32))[:, None]
     return x, y
 
 
 @torch.inference_mode()
-def validate(model: UNet, samples: list[Sample], device: torch.device, rgbd: bool, tsm: TSMParams) -> dict:
+def validate(model: UNet, samples: list[Sample], device: torch.device, tsm: TSMParams) -> dict:
     """Pixel IoU and the paper's line metrics on a validation set."""
     model.eval()
     inter = union = 0.0
     errors = []
     for start in range(0, len(samples), 16):
         chunk = samples[start : start + 16]
-        x, y = _batch(chunk, np.arange(len(chunk)), None, rgbd)
+        x, y = _batch(chunk, np.arange(len(chunk)), None)
         prob = torch.sigmoid(model(x.to(device))).cpu().numpy()[:, 0]
         pred = prob > 0.5
         lab = y.numpy()[:, 0] > 0.5
@@ -104,13 +104,13 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     dirs = [cfg.train_dir] if isinstance(cfg.train_dir, str) else list(cfg.train_dir)
-    train_set = [s for d in dirs for s in load_folder(Path(d), cfg.input_size, cfg.rgbd, progress)]
-    val_set = load_folder(Path(cfg.val_dir), cfg.input_size, cfg.rgbd, progress) if cfg.val_dir else []
-    model = UNet(UNetConfig(4 if cfg.rgbd else 3, cfg.base_channels, cfg.depth, cfg.input_size)).to(device)
+    train_set = [s for d in dirs for s in load_folder(Path(d), cfg.input_size, progress)]
+    val_set = load_folder(Path(cfg.val_dir), cfg.input_size, progress) if cfg.val_dir else []
+    model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size)).to(device)
     if cfg.init:
         init_model, _ = load_checkpoint(cfg.init)
         if init_model.config != model.config:
-            raise ValueError(f"--init {cfg.init} has architecture {init_model.config}, not {model.config}")
+            raise ConfigError(f"--init {cfg.init} has architecture {init_model.config}, not {model.config}")
         model.load_state_dict(init_model.state_dict())
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
@@ -133,7 +133,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         t0, total = time.time(), 0.0
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not progress)
         for step in bar:
-            x, y = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug, cfg.rgbd)
+            x, y = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
             loss = _loss(model(x.to(device)), y.to(device), cfg.pos_weight, cfg.dice_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -143,7 +143,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
             bar.set_postfix(loss=f"{total / (step + 1):.4f}")
         record = {"epoch": epoch + 1, "loss": total / steps_per_epoch, "seconds": time.time() - t0}
         if val_set:
-            stats = validate(model, val_set, device, cfg.rgbd, tsm)
+            stats = validate(model, val_set, device, tsm)
             record.update({k: stats[k] for k in ("iou", "dtheta_mean_deg", "dlx2_mean_px", "detection_rate")})
             score = _score(stats)
         else:

@@ -7,43 +7,42 @@ preset anchor 277, s = 0.2, anchor threshold 0.4·h.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
+
+from croprow_msgs_py.config import setting
 
 
 @dataclass(frozen=True)
 class TSMParams:
     """Hyperparameters of the Triangle Scan Method (fractions of the image size)."""
 
-    strip_scale: float = field(default=0.2, metadata={"doc": 's: anchor strip height h = s·H'})
-    anchor_threshold: float = field(default=0.4, metadata={"doc": 'peak column sum must reach this fraction of h'})
-    begin: float = field(default=190 / 512, metadata={"doc": 'B: left end of the bottom scan segment'})
-    cease: float = field(default=350 / 512, metadata={"doc": 'C: right end of the bottom scan segment'})
-    preset_anchor: float = field(
-        default=277 / 512, metadata={"doc": "anchor used when the strip has no strong column"})
-    anchor_min: float = field(default=0.0, metadata={"doc": "Amin: anchor search range (authors' code)"})
-    anchor_max: float = field(default=1.0, metadata={"doc": 'Amax: right end of the anchor search range'})
-    anchor_candidates: int = field(default=1, metadata={
-        "doc": "beyond the paper: line-scan from this many column-sum peaks, keep the best line (1 = paper)"})
-    anchor_strip_start: float = field(default=0.0, metadata={
-        "doc": "beyond the paper: top of the anchor strip as a fraction of H (0 = the top edge, paper); "
-               "a lower strip sees nearer rows, which curvature has bent less"})
-    near_strip_start: float = field(default=0.25, metadata={
-        "doc": "beyond the paper: also anchor in a strip starting here (fraction of H, 0 = off) and keep "
-               "that line when it scores near_strip_margin better (curved rows bend away far ahead)"})
-    near_strip_margin: float = field(default=0.1, metadata={
-        "doc": "score advantage the near-strip line needs over the paper's line"})
-    anchor_shift_steps: int = field(
-        default=0, metadata={"doc": "authors' code: move the strip down by h this often before the preset"})
-    mask_threshold: float = field(default=0.5, metadata={"doc": 'probability above which a pixel belongs to a row'})
-    min_confidence: float = field(default=0.05, metadata={"doc": 'below this line score nothing is reported'})
-    wide_scan_below: float = field(default=0.1, metadata={
-        "doc": "beyond the paper: B..C winner weaker than this → scan the whole bottom edge (0 = off, "
-               "paper); 0.1 = only lines the controller would discard (CRDLD test unchanged)"})
-    refine: bool = field(default=True, metadata={"doc": 'fit the line to the mask pixels around the TSM answer'})
-    refine_band: float = field(default=0.035, metadata={"doc": 'half-width of the refinement band (fraction of width)'})
-    refine_iterations: int = field(default=3, metadata={"doc": "fit / reject-outliers rounds of the refinement"})
+    strip_scale: float = setting(0.2, 's: anchor strip height h = s·H')
+    anchor_threshold: float = setting(0.4, 'peak column sum must reach this fraction of h')
+    begin: float = setting(190 / 512, 'B: left end of the bottom scan segment')
+    cease: float = setting(350 / 512, 'C: right end of the bottom scan segment')
+    preset_anchor: float = setting(277 / 512, "anchor used when the strip has no strong column")
+    anchor_min: float = setting(0.0, "Amin: anchor search range (authors' code)")
+    anchor_max: float = setting(1.0, 'Amax: right end of the anchor search range')
+    anchor_candidates: int = setting(
+        1, "beyond the paper: line-scan from this many column-sum peaks, keep the best line (1 = paper)")
+    anchor_strip_start: float = setting(
+        0.0, "beyond the paper: top of the anchor strip as a fraction of H (0 = the top edge, paper); "
+             "a lower strip sees nearer rows, which curvature has bent less")
+    near_strip_start: float = setting(
+        0.25, "beyond the paper: also anchor in a strip starting here (fraction of H, 0 = off) and keep "
+              "that line when it scores near_strip_margin better (curved rows bend away far ahead)")
+    near_strip_margin: float = setting(0.1, "score advantage the near-strip line needs over the paper's line")
+    anchor_shift_steps: int = setting(0, "authors' code: move the strip down by h this often before the preset")
+    mask_threshold: float = setting(0.5, 'probability above which a pixel belongs to a row')
+    min_confidence: float = setting(0.05, 'below this line score nothing is reported')
+    wide_scan_below: float = setting(
+        0.1, "beyond the paper: B..C winner weaker than this → scan the whole bottom edge (0 = off, "
+             "paper); 0.1 = only lines the controller would discard (CRDLD test unchanged)")
+    refine: bool = setting(True, 'fit the line to the mask pixels around the TSM answer')
+    refine_band: float = setting(0.035, 'half-width of the refinement band (fraction of width)')
+    refine_iterations: int = setting(3, "fit / reject-outliers rounds of the refinement")
 
     def __post_init__(self) -> None:
         checks = {
@@ -69,16 +68,6 @@ class TSMParams:
         if bad:
             raise ValueError(f"invalid TSM parameter(s): {', '.join(f'{k}={getattr(self, k)!r}' for k in bad)}")
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def docs(cls) -> dict[str, str]:
-        """Field name → one-line description (used for CLI flags and ROS parameter descriptors)."""
-        return {f.name: f.metadata.get("doc", "") for f in fields(cls)}
-
-    def with_(self, **changes) -> "TSMParams":
-        return replace(self, **changes)
 
 
 @dataclass(frozen=True)
@@ -113,11 +102,6 @@ class RowLine:
             self.lx1 * sx, self.lx2 * sx, width, height, self.confidence, self.anchor_fallback,
             self.refined, self.anchor_y * height / self.height,
         )
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["theta_deg"] = self.theta_deg
-        return d
 
 
 def _plateau_centre(values: np.ndarray) -> tuple[int, float]:
@@ -250,7 +234,7 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams()) -> RowLine 
         return None
     best = _best_line(mask, anchor_scan(mask, params)[0], params)
     if params.near_strip_start > 0:
-        near_p = params.with_(anchor_strip_start=params.near_strip_start, anchor_shift_steps=0)
+        near_p = replace(params, anchor_strip_start=params.near_strip_start, anchor_shift_steps=0)
         near = _best_line(mask, [a for a in anchor_scan(mask, near_p)[0] if not a[2]], params)
         if near is not None and near[2] > best[2] + params.near_strip_margin:
             best = near
@@ -266,27 +250,3 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams()) -> RowLine 
             top, lx2 = fit
             refined = True
     return RowLine(top, lx2, w_img, h_img, min(1.0, score), fallback, refined, ay)
-
-
-@dataclass
-class ComplementaryFilter:
-    """First-order complementary filter over a sequence of lines (authors' code, for video)."""
-
-    gain: float = 0.6  # weight of the previous estimate, 0 = no filtering
-    max_gap: int = 5  # frames without a line before the filter forgets
-    _state: tuple[float, float] | None = field(default=None, repr=False)
-    _missed: int = field(default=0, repr=False)
-
-    def __call__(self, line: RowLine | None) -> RowLine | None:
-        if line is None:
-            self._missed += 1
-            if self._missed > self.max_gap:
-                self._state = None
-            return None
-        self._missed = 0
-        if self._state is None or self.gain <= 0:
-            self._state = (line.lx1, line.lx2)
-        else:
-            k = self.gain
-            self._state = (k * self._state[0] + (1 - k) * line.lx1, k * self._state[1] + (1 - k) * line.lx2)
-        return replace(line, lx1=self._state[0], lx2=self._state[1])

@@ -1,24 +1,21 @@
 """A slim U-Net for crop-row line segmentation (plain torch, no ROS)."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import torch
-from torch import nn
 import torch.nn.functional as F
+from torch import nn
 
 
 @dataclass(frozen=True)
 class UNetConfig:
     """Architecture of the network; stored inside every checkpoint."""
 
-    in_channels: int = 3  # 3 = RGB, 4 = RGB-D
+    in_channels: int = 3  # RGB (stored in every checkpoint)
     base_channels: int = 8
     depth: int = 4  # number of down-sampling stages
     input_size: int = 256  # square side the image is resized to
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 class _DoubleConv(nn.Sequential):
@@ -76,7 +73,8 @@ def fuse_batchnorm(model: UNet) -> UNet:
             if isinstance(layer, nn.BatchNorm2d) and isinstance(layers[i - 1], nn.Conv2d):
                 conv, bn = layers[i - 1], layer
                 scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-                fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, padding=conv.padding, bias=True)
+                fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, padding=conv.padding,
+                                  bias=True)
                 with torch.no_grad():
                     fused.weight.copy_(conv.weight * scale[:, None, None, None])
                     base = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)

@@ -5,21 +5,23 @@ Optical frame (REP-103 camera convention): x right, y down, z forward.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+
+from croprow_msgs_py.config import setting
 
 
 @dataclass(frozen=True)
 class CameraParams:
-    width: int = field(default=640, metadata={"doc": "published image width (px)"})
-    height: int = field(default=360, metadata={"doc": "published image height (px)"})
-    hfov_deg: float = field(default=69.0, metadata={"doc": "horizontal field of view (D435i colour: 69°)"})
-    vfov_deg: float = field(default=42.0, metadata={"doc": "vertical field of view (D435i colour: 42°)"})
-    mount_height: float = field(default=0.9, metadata={"doc": "camera height above the ground (m)"})
-    mount_forward: float = field(default=0.35, metadata={"doc": "camera ahead of the robot centre (m)"})
-    pitch_deg: float = field(default=-25.0, metadata={"doc": "camera pitch (negative = looking down)"})
-    rate: float = field(default=30.0, metadata={"doc": "frames per second"})
+    width: int = setting(640, "published image width (px)")
+    height: int = setting(360, "published image height (px)")
+    hfov_deg: float = setting(69.0, "horizontal field of view (D435i colour: 69°)")
+    vfov_deg: float = setting(42.0, "vertical field of view (D435i colour: 42°)")
+    mount_height: float = setting(0.9, "camera height above the ground (m)")
+    mount_forward: float = setting(0.35, "camera ahead of the robot centre (m)")
+    pitch_deg: float = setting(-25.0, "camera pitch (negative = looking down)")
+    rate: float = setting(30.0, "frames per second")
 
     def __post_init__(self) -> None:
         if self.width < 16 or self.height < 16:

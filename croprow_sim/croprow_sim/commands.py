@@ -6,9 +6,12 @@ import json
 import sys
 from pathlib import Path
 
+from croprow_msgs_py.errors import ConfigError
+from croprow_msgs_py.plugins import Verbs
 
-def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction) -> None:
-    s = sub.add_parser("sim", help="simulator tools").add_subparsers(dest="sim_verb", required=True)
+
+def register(verbs: Verbs) -> None:
+    s = verbs.group("sim", help="simulator tools")
     p = s.add_parser("dataset", help="render image/label pairs in the CRDLD layout")
     p.add_argument("--n", type=int, default=200, help="number of pairs")
     p.add_argument("--out", type=Path, required=True)
@@ -24,7 +27,7 @@ def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction)
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     p.set_defaults(func=cmd_check)
 
-    e = sub.add_parser("experiment", help="closed-loop experiments").add_subparsers(dest="exp", required=True)
+    e = verbs.group("experiment", help="closed-loop experiments")
     p = e.add_parser("servoing", help="the paper's visual-servoing trials in the sim, full node graph",
                      description="Everything after --ros-args goes to the perception and controller nodes "
                                  "(e.g. --ros-args -p tsm.near_strip_start:=0.0 -p ki:=0.5).")
@@ -36,13 +39,14 @@ def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction)
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
     p.set_defaults(func=cmd_servoing)
 
-    p = bench.add_parser("sim", help="rendered frames/s at the scenario's resolution")
+    p = verbs.group("bench", help="benchmarks that print figures").add_parser(
+        "sim", help="rendered frames/s at the scenario's resolution")
     p.add_argument("--scenario", default=None)
     p.add_argument("--frames", type=int, default=90)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_bench_sim)
 
-    p = sub.add_parser("demo", help="one headless sim-in-the-loop trial: errors, plot and GIF")
+    p = verbs.verb("demo", help="one headless sim-in-the-loop trial: errors, plot and GIF")
     p.add_argument("--out", type=Path, default=Path("demo_out"))
     p.add_argument("--heading", type=float, default=15.0, help="initial heading (deg)")
     p.add_argument("--row-length", type=float, default=3.0, help="m of row each trial follows")
@@ -51,12 +55,9 @@ def register(sub: argparse._SubParsersAction, bench: argparse._SubParsersAction)
 
 
 def _scenario(name, overrides=()):
-    from .scenario import ScenarioError, load_scenario
+    from .scenario import load_scenario
 
-    try:
-        return load_scenario(name, list(overrides))
-    except ScenarioError as exc:
-        raise SystemExit(f"croprow: {exc}") from None
+    return load_scenario(name, list(overrides))
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -79,7 +80,7 @@ def cmd_servoing(args: argparse.Namespace) -> int:
 
     _scenario(args.scenario, args.set)  # validate before starting processes
     if args.trials < 1:
-        raise SystemExit("croprow: --trials must be at least 1")
+        raise ConfigError("--trials must be at least 1")
     ros_args = getattr(args, "ros_args", [])
     summary = run_servoing(args.trials, args.scenario, args.out, args.max_heading, controller_args=ros_args,
                            perception_args=ros_args, video_trial=args.video_trial, overrides=args.set)

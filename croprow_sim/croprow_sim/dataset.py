@@ -52,7 +52,8 @@ def write_dataset(sc: Scenario, out: Path, n: int, seed: int = 0, vary: bool = F
             rgb = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
             label = cv2.resize(label, (size // 2, size // 2), interpolation=cv2.INTER_AREA)
             label = ((label > 90) * 255).astype(np.uint8)
-        cv2.imwrite(str(out / "image" / f"{i}.jpg"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 92])
+        cv2.imwrite(str(out / "image" / f"{i}.jpg"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
+                    [cv2.IMWRITE_JPEG_QUALITY, 92])
         cv2.imwrite(str(out / "label" / f"{i}.png"), label)
     if sim is not None:
         sim.close()

@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
+
+from croprow_msgs_py.errors import GraphError
 
 from .servo_metrics import TrialTrace, summarise_trials, trial_headings
 
@@ -48,115 +49,140 @@ def frame_limit(scenario, speed: float = 0.4) -> int:
     return int(2 * scenario.field.row_length / speed * scenario.camera.rate)
 
 
+class SimHarness:
+    """Perception and controller as processes on simulated time (``croprow launch sim``'s graph), and the
+    sim node in this process (a real rclpy node on DDS) so trials can be reset between runs."""
+
+    def __init__(self, out: Path, scenario: str | None, overrides: list[str] | None,
+                 controller_args: list[str] | None, perception_args: list[str] | None, video: bool) -> None:
+        from croprow_msgs_py.session import GraphSession, LogSink, node
+
+        sim_time = ["-p", "use_sim_time:=true"]
+        overlay = ["-p", "publish_overlay:=true"] if video else []
+        self.session = GraphSession(
+            [node("perception", sim_time + overlay + list(perception_args or [])),
+             node("controller", sim_time + ["-p", "armed_on_start:=true"] + list(controller_args or []))],
+            LogSink(out / "graph.log"))
+        self.settings = {"scenario": str(scenario or ""), "scenario_set": ";".join(overrides or [])}
+        self.video = video
+        self.recording = threading.Event()
+        self.video_frames: list[np.ndarray] = []
+
+    def __enter__(self) -> "SimHarness":
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        from croprow_msgs_py import names
+
+        from .node import SimNode
+
+        self.session.start()
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        self.sim = SimNode(self.settings, autostart=False, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)  # callbacks are short; see node_main.run_node
+        self.executor.add_node(self.sim)
+        if self.video:
+            self._record_overlays()
+        threading.Thread(target=self.executor.spin, daemon=True).start()
+        self.session.wait_until(lambda: self.sim.image_pub.get_subscription_count() > 0
+                                and self.sim.count_subscribers(names.LINE) >= 2, 90,
+                                "the perception and controller nodes")
+        return self
+
+    def _record_overlays(self) -> None:
+        from sensor_msgs.msg import Image
+
+        from croprow_msgs_py import names, qos
+        from croprow_msgs_py.image_conv import image_to_rgb
+
+        def keep(msg) -> None:
+            if self.recording.is_set():
+                self.video_frames.append(image_to_rgb(msg))
+
+        self.sim.create_subscription(Image, names.OVERLAY, keep, qos.CAMERA_SUB)
+
+    def __exit__(self, *exc) -> None:
+        import rclpy
+
+        self.sim.pause(wait=False)
+        self.session.stop()
+        self.executor.shutdown()
+        self.sim.close()
+        self.sim.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+    def run_trial(self, k: int, heading: float, record: bool, log) -> TrialTrace:
+        """Reset the robot to ``heading`` (deg) on the row and drive until the row ends."""
+        sim = self.sim
+        sim.pause()
+        sim.sim.command(0.0, 0.0)
+        sim.advance(1.0)  # stale lines make the controller stop and reset between trials
+        sim.sim.reset(0.0, 0.0, heading)
+        rec_h, rec_l, rec_f = [], [], []
+
+        def on_frame(truth, found) -> None:
+            rec_h.append(math.degrees(truth.heading_error))
+            rec_l.append(truth.lateral)
+            rec_f.append(found)
+
+        sim.on_frame = on_frame
+        if record:
+            self.recording.set()
+        sim.start()
+        t0 = time.monotonic()
+        max_frames = frame_limit(sim.scenario)
+        while sim.running:
+            if len(rec_h) >= max_frames:
+                print(f"trial {k + 1}: stopped after {max_frames} frames without reaching the row end", file=log)
+                sim.pause()
+                break
+            self.session.check()
+            if time.monotonic() - t0 > 600:
+                raise GraphError(f"trial {k + 1} took over 10 minutes")
+            time.sleep(0.05)
+        time.sleep(0.2)
+        self.recording.clear()
+        return TrialTrace(heading, np.array(rec_h), np.array(rec_l), np.array(rec_f, bool))
+
+
+def write_results(out: Path, scenario, traces: list[TrialTrace], per_trial: list[dict]) -> dict:
+    """summary.json, trials.json, traces.npz and servoing.png; returns the summary."""
+    summary = summarise_trials(per_trial)
+    summary.update(scenario=scenario.name, camera_rate_hz=scenario.camera.rate, settle_band_deg=2.0,
+                   departure_threshold_m=0.3)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    (out / "trials.json").write_text(json.dumps(per_trial, indent=1))
+    np.savez_compressed(out / "traces.npz", **{f"trial{k}_heading_deg": t.heading_deg for k, t in enumerate(traces)},
+                        **{f"trial{k}_lateral_m": t.lateral_m for k, t in enumerate(traces)})
+    _plots(out, traces, scenario.camera.rate)
+    return summary
+
+
 def run_servoing(trials: int = 20, scenario: str | None = None, out: Path = Path("servoing_out"),
                  max_heading: float = 20.0, controller_args: list[str] | None = None,
                  perception_args: list[str] | None = None, progress: bool = True,
                  video_trial: int | None = None, overrides: list[str] | None = None, log=sys.stderr) -> dict:
     """Run the trials; writes summary.json, trials.json, servoing.png (and a GIF for ``video_trial``)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from sensor_msgs.msg import Image
     from tqdm import tqdm
 
-    from croprow_msgs_py import names, qos
-    from croprow_msgs_py.dds import graph_environment
-    from croprow_msgs_py.launcher import Graph, NodeSpec
-
-    from .node import SimNode
-
     out.mkdir(parents=True, exist_ok=True)
-    env = graph_environment("loopback", int(os.environ.get("ROS_DOMAIN_ID") or 120 + os.getpid() % 80))
-    os.environ.update({k: env[k] for k in ("FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_DOMAIN_ID",
-                                           "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION")})
-    sim_time = ["-p", "use_sim_time:=true"]
-    log_file = open(out / "graph.log", "w")
-    overlay = ["-p", "publish_overlay:=true"] if video_trial is not None else []
-    graph = Graph([NodeSpec("perception", "croprow_perception.node",
-                            ros_args=sim_time + overlay + list(perception_args or [])),
-                   NodeSpec("controller", "croprow_control.node",
-                            ros_args=sim_time + ["-p", "armed_on_start:=true"] + list(controller_args or []))],
-                  env, out=log_file)
-    ctx = Context()
-    rclpy.init(context=ctx)
-    sim_node = SimNode({"scenario": str(scenario or ""), "scenario_set": ";".join(overrides or [])},
-                       autostart=False, context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)  # callbacks are short; see node_main.run_node
-    executor.add_node(sim_node)
-    spin = threading.Thread(target=executor.spin, daemon=True)
-    recording = threading.Event()
-    if video_trial is not None:
-        from croprow_msgs_py.image_conv import image_to_rgb
-
-        sim_node.create_subscription(Image, names.OVERLAY, lambda m: recording.is_set() and frames_for_video.append(
-            image_to_rgb(m)), qos.CAMERA_SUB)
     traces: list[TrialTrace] = []
     per_trial: list[dict] = []
-    frames_for_video: list[np.ndarray] = []
-    try:
-        graph.start()
-        spin.start()
-        deadline = time.monotonic() + 90
-        while sim_node.image_pub.get_subscription_count() == 0 or sim_node.count_subscribers(names.LINE) < 2:
-            if time.monotonic() > deadline or graph.poll():
-                raise SystemExit(f"the perception/controller nodes did not come up; see {out / 'graph.log'}")
-            time.sleep(0.1)
-        headings = trial_headings(trials, max_heading)
-        bar = tqdm(headings, desc="servoing trials", unit="trial", disable=not progress, file=log)
+    with SimHarness(out, scenario, overrides, controller_args, perception_args, video_trial is not None) as h:
+        bar = tqdm(trial_headings(trials, max_heading), desc="servoing trials", unit="trial", disable=not progress,
+                   file=log)
         for k, heading in enumerate(bar):
-            sim_node.pause()
-            sim_node.sim.command(0.0, 0.0)
-            sim_node.advance(1.0)  # stale lines make the controller stop and reset between trials
-            sim_node.sim.reset(0.0, 0.0, heading)
-            rec_h, rec_l, rec_f = [], [], []
-
-            def on_frame(truth, found, _h=rec_h, _l=rec_l, _f=rec_f):
-                _h.append(math.degrees(truth.heading_error))
-                _l.append(truth.lateral)
-                _f.append(found)
-
-            sim_node.on_frame = on_frame
-            if video_trial == k:
-                recording.set()
-            sim_node.start()
-            t0 = time.monotonic()
-            max_frames = frame_limit(sim_node.scenario)
-            while sim_node.running:
-                if len(rec_h) >= max_frames:
-                    print(f"trial {k + 1}: stopped after {max_frames} frames without reaching the row end", file=log)
-                    sim_node.pause()
-                    break
-                if graph.poll():
-                    raise SystemExit(f"a node died during trial {k + 1}; see {out / 'graph.log'}")
-                if time.monotonic() - t0 > 600:
-                    raise SystemExit(f"trial {k + 1} took over 10 minutes")
-                time.sleep(0.05)
-            time.sleep(0.2)
-            recording.clear()
-            tr = TrialTrace(heading, np.array(rec_h), np.array(rec_l), np.array(rec_f, bool))
+            tr = h.run_trial(k, heading, video_trial == k, log)
             m = tr.metrics()
             traces.append(tr)
             per_trial.append(m)
             bar.set_postfix(dtheta=f"{m['mean_abs_dtheta_deg']:.2f}", lat_cm=f"{m['mean_abs_lateral_cm']:.2f}",
                             settle=m["settling_frames"])
-    finally:
-        sim_node.pause(wait=False)
-        graph.stop()
-        executor.shutdown()
-        sim_node.close()
-        sim_node.destroy_node()
-        rclpy.shutdown(context=ctx)
-        log_file.close()
-    summary = summarise_trials(per_trial)
-    summary.update(scenario=sim_node.scenario.name, camera_rate_hz=sim_node.scenario.camera.rate,
-                   settle_band_deg=2.0, departure_threshold_m=0.3)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    (out / "trials.json").write_text(json.dumps(per_trial, indent=1))
-    np.savez_compressed(out / "traces.npz", **{f"trial{k}_heading_deg": t.heading_deg for k, t in enumerate(traces)},
-                        **{f"trial{k}_lateral_m": t.lateral_m for k, t in enumerate(traces)})
-    _plots(out, traces, sim_node.scenario.camera.rate)
-    if frames_for_video:
-        write_gif(out / "camera.gif", frames_for_video)
+    summary = write_results(out, h.sim.scenario, traces, per_trial)
+    if h.video_frames:
+        write_gif(out / "camera.gif", h.video_frames)
     return summary
 
 

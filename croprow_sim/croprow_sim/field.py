@@ -5,36 +5,38 @@ z up. Row i's centre line is y = y_i + curvature·x²/2 (constant curvature, 1/m
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass
 
 import numpy as np
+
+from croprow_msgs_py.config import setting
 
 
 @dataclass(frozen=True)
 class FieldParams:
     """Every knob of the generated field; defaults follow the paper's Table 4."""
 
-    row_spacing: float = field(default=0.60, metadata={"doc": "m between row centre lines"})
-    plant_spacing: float = field(default=0.16, metadata={"doc": "m between seeds along a row"})
-    plant_jitter: float = field(default=0.02, metadata={"doc": "m standard deviation of plant position"})
-    plant_height: float = field(default=0.06, metadata={"doc": "m mean plant height (growth stage)"})
-    plant_height_spread: float = field(default=0.03, metadata={"doc": "m uniform ± spread of plant height"})
-    leaf_length: float = field(default=0.09, metadata={"doc": "m mean leaf length"})
-    row_length: float = field(default=6.0, metadata={"doc": "m of row a trial follows (paper: 6 m)"})
-    row_extension: float = field(default=12.0, metadata={
-        "doc": "m the rows continue past row_length, so that the field does not end inside the view (0 = end)"})
-    row_count: int = field(default=20, metadata={"doc": "number of rows"})
-    curvature: float = field(default=0.0, metadata={"doc": "1/m row curvature (0 = straight)"})
-    gap_probability: float = field(default=0.0, metadata={"doc": "chance that a gap (missing plants) starts at a seed"})
-    gap_length: float = field(default=0.5, metadata={"doc": "m mean length of a gap"})
-    weed_density: float = field(default=0.0, metadata={"doc": "weeds per m² between the rows"})
-    soil_color: tuple = field(default=(0.42, 0.36, 0.30), metadata={"doc": "RGB 0..1 mean soil colour"})
-    soil_roughness: float = field(default=0.5, metadata={"doc": "0..1 contrast of stones and clods in the soil texture"})
-    light_direction: tuple = field(default=(0.3, 0.4, -1.0), metadata={"doc": "direction of the sun light"})
-    light_intensity: float = field(default=0.8, metadata={"doc": "0..1 diffuse strength of the sun"})
-    shadows: bool = field(default=True, metadata={"doc": "cast shadows"})
-    ground_roughness: float = field(default=0.0, metadata={"doc": "deg amplitude of pitch/roll disturbances"})
-    seed: int = field(default=0, metadata={"doc": "random seed of the field"})
+    row_spacing: float = setting(0.60, "m between row centre lines")
+    plant_spacing: float = setting(0.16, "m between seeds along a row")
+    plant_jitter: float = setting(0.02, "m standard deviation of plant position")
+    plant_height: float = setting(0.06, "m mean plant height (growth stage)")
+    plant_height_spread: float = setting(0.03, "m uniform ± spread of plant height")
+    leaf_length: float = setting(0.09, "m mean leaf length")
+    row_length: float = setting(6.0, "m of row a trial follows (paper: 6 m)")
+    row_extension: float = setting(
+        12.0, "m the rows continue past row_length, so that the field does not end inside the view (0 = end)")
+    row_count: int = setting(20, "number of rows")
+    curvature: float = setting(0.0, "1/m row curvature (0 = straight)")
+    gap_probability: float = setting(0.0, "chance that a gap (missing plants) starts at a seed")
+    gap_length: float = setting(0.5, "m mean length of a gap")
+    weed_density: float = setting(0.0, "weeds per m² between the rows")
+    soil_color: tuple = setting((0.42, 0.36, 0.30), "RGB 0..1 mean soil colour")
+    soil_roughness: float = setting(0.5, "0..1 contrast of stones and clods in the soil texture")
+    light_direction: tuple = setting((0.3, 0.4, -1.0), "direction of the sun light")
+    light_intensity: float = setting(0.8, "0..1 diffuse strength of the sun")
+    shadows: bool = setting(True, "cast shadows")
+    ground_roughness: float = setting(0.0, "deg amplitude of pitch/roll disturbances")
+    seed: int = setting(0, "random seed of the field")
 
     def __post_init__(self) -> None:
         positive = ("row_spacing", "plant_spacing", "plant_height", "leaf_length", "row_length", "gap_length")
@@ -56,12 +58,6 @@ class FieldParams:
         if self.plant_height_spread >= self.plant_height:
             raise ValueError("plant_height_spread must be smaller than plant_height")
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def docs(cls) -> dict[str, str]:
-        return {f.name: f.metadata.get("doc", "") for f in fields(cls)}
 
 
 @dataclass
@@ -104,7 +100,7 @@ def generate_field(p: FieldParams = FieldParams()) -> Field:
     offsets = (np.arange(p.row_count) - (p.row_count - 1) // 2) * p.row_spacing
     plants: list[Plant] = []
     n_seeds = int((p.row_length + p.row_extension) / p.plant_spacing) + 1
-    for i, y0 in enumerate(offsets):
+    for y0 in offsets:
         gap_left = 0.0
         for k in range(n_seeds):
             x = k * p.plant_spacing

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from dataclasses import dataclass
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped, Vector3Stamped
@@ -15,26 +16,36 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from croprow_msgs_py import names, qos
+from croprow_msgs_py.config import setting
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
+from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
 from croprow_msgs_py.node_main import StartupError, run_node
-from croprow_msgs_py.params import Param, declare
+from croprow_msgs_py.params import ParameterHandler
 from croprow_msgs_py.stamps import to_time
 
 from .scenario import ScenarioError, load_scenario
 from .simulation import Simulation
 
-PARAMS: dict[str, Param] = {
-    "scenario": Param("", "scenario YAML file or name in croprow_sim/scenarios (empty = default)"),
-    "scenario_set": Param("", "overrides 'section.key=value;…' applied to the scenario"),
-    "lockstep": Param(True, "publish the next frame only after perception and controller answered"),
-    "lockstep_timeout": Param(0.4, "wall seconds to wait for an answer before going on", 0.01, 60.0),
-    "start_x": Param(0.0, "start position along the row (m)"),
-    "start_lateral": Param(0.0, "start offset from the row, left positive (m)"),
-    "start_heading_deg": Param(0.0, "start heading relative to the row, left positive (deg)"),
-    "cmd_vel_stamped": Param(True, "cmd_vel is geometry_msgs/TwistStamped (false: Twist)"),
-    "stop_at_row_end": Param(True, "stop publishing frames when the row ends"),
-    "publish_compressed": Param(False, "also publish JPEG CompressedImage on .../image_raw/compressed"),
-}
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Parameters of the simulator node (the field, camera and robot come from the scenario)."""
+
+    scenario: str = setting("", "scenario YAML file or name in croprow_sim/scenarios (empty = default)", live=False)
+    scenario_set: str = setting("", "overrides 'section.key=value;…' applied to the scenario", live=False)
+    lockstep: bool = setting(True, "publish the next frame only after perception and controller answered")
+    lockstep_timeout: float = setting(0.4, "wall seconds to wait for an answer before going on", 0.01, 60.0)
+    start_x: float = setting(0.0, "start position along the row (m)", live=False)
+    start_lateral: float = setting(0.0, "start offset from the row, left positive (m)", live=False)
+    start_heading_deg: float = setting(0.0, "start heading relative to the row, left positive (deg)", live=False)
+    cmd_vel_stamped: bool = setting(True, "cmd_vel is geometry_msgs/TwistStamped (false: Twist)", live=False)
+    stop_at_row_end: bool = setting(True, "stop publishing frames when the row ends")
+    publish_compressed: bool = setting(False, "also publish JPEG CompressedImage on .../image_raw/compressed",
+                                       live=False)
+
+    def __post_init__(self) -> None:
+        if not 0.01 <= self.lockstep_timeout <= 60:
+            raise ValueError(f"lockstep_timeout must be within 0.01..60 s, got {self.lockstep_timeout}")
 
 
 def camera_info(cam, stamp: Time) -> CameraInfo:
@@ -57,24 +68,24 @@ class SimNode(Node):
     def __init__(self, overrides: dict | None = None, autostart: bool = True, context=None) -> None:
         super().__init__(names.SIM_NODE, context=context, parameter_overrides=[
             Parameter(k, value=v) for k, v in (overrides or {}).items()])
-        p = declare(self, PARAMS)
+        self.settings = ParameterHandler(self, {"node": (SimSettings, "")})
+        p: SimSettings = self.settings["node"]
         try:
-            sets = [x.strip() for x in p["scenario_set"].split(";") if x.strip()]
-            self.scenario = load_scenario(p["scenario"] or None, sets)
+            sets = [x.strip() for x in p.scenario_set.split(";") if x.strip()]
+            self.scenario = load_scenario(p.scenario or None, sets)
         except ScenarioError as exc:
             raise StartupError(str(exc)) from None
-        self.params = p
         self.sim = Simulation(self.scenario)
-        self.sim.reset(p["start_x"], p["start_lateral"], p["start_heading_deg"])
+        self.sim.reset(p.start_x, p.start_lateral, p.start_heading_deg)
         self.period = 1.0 / self.scenario.camera.rate
         self.image_pub = self.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
         self.info_pub = self.create_publisher(CameraInfo, names.CAMERA_INFO, qos.CAMERA_PUB)
         self.compressed_pub = self.create_publisher(CompressedImage, names.CAMERA_COMPRESSED, qos.CAMERA_PUB) \
-            if p["publish_compressed"] else None
+            if p.publish_compressed else None
         self.odom_pub = self.create_publisher(Odometry, names.ODOM, qos.RESULT)
         self.truth_pub = self.create_publisher(Vector3Stamped, names.SIM_TRUTH, qos.RESULT)
         self.clock_pub = self.create_publisher(Clock, names.CLOCK, qos.RESULT)
-        cmd_type = TwistStamped if p["cmd_vel_stamped"] else Twist
+        cmd_type = TwistStamped if p.cmd_vel_stamped else Twist
         self.create_subscription(cmd_type, names.CMD_VEL, self._on_cmd, qos.CMD_VEL)
         self.create_subscription(PolygonStamped, names.LINE, self._on_line, qos.RESULT)
         self._answered = threading.Event()
@@ -90,7 +101,7 @@ class SimNode(Node):
         self.get_logger().info(
             f"scenario {self.scenario.name}: {len(self.sim.field.plants)} plants, "
             f"{self.scenario.camera.width}x{self.scenario.camera.height} @ {self.scenario.camera.rate} Hz, "
-            f"lockstep {'on' if p['lockstep'] else 'off'}")
+            f"lockstep {'on' if p.lockstep else 'off'}")
         if autostart:
             self.start()
 
@@ -105,7 +116,10 @@ class SimNode(Node):
 
     def _on_line(self, msg: PolygonStamped) -> None:
         if (msg.header.stamp.sec, msg.header.stamp.nanosec) == self._frame_stamp:
-            self._line_found = len(msg.polygon.points) == 3 and math.isfinite(msg.polygon.points[0].x)
+            try:
+                self._line_found = line_from_msg(msg).found
+            except LineMessageError:
+                self._line_found = False
             self._answered.set()
 
     # --- simulation loop -------------------------------------------------------------------
@@ -160,7 +174,7 @@ class SimNode(Node):
 
     def wait_for_answer(self) -> None:
         """Lockstep: wait for the line of the current frame and, if a row was found, the cmd_vel."""
-        timeout = self.params["lockstep_timeout"]
+        timeout = self.settings["node"].lockstep_timeout
         if self._answered.wait(timeout) and self._line_found:
             self._cmd_after_line.wait(min(timeout, 0.15))
 
@@ -188,18 +202,19 @@ class SimNode(Node):
                 self._running.wait(0.1)
                 continue
             self.idle.clear()
-            if self.params["stop_at_row_end"] and self.sim.row_ended:
+            if self.settings["node"].stop_at_row_end and self.sim.row_ended:
                 self._running.clear()
                 self.get_logger().info("row ended: simulation paused")
                 continue
             t_wall = time.monotonic()
             self.publish_frame()
-            if self.params["lockstep"]:
+            lockstep = self.settings["node"].lockstep
+            if lockstep:
                 self.wait_for_answer()
             if self.on_frame is not None:
                 self.on_frame(self.last_truth, self._line_found)
             self.advance(self.period)
-            if not self.params["lockstep"]:
+            if not lockstep:
                 time.sleep(max(0.0, self.period - (time.monotonic() - t_wall)))
 
     def close(self) -> None:

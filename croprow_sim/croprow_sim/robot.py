@@ -2,20 +2,22 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+
+from croprow_msgs_py.config import setting
 
 
 @dataclass(frozen=True)
 class RobotParams:
-    length: float = field(default=0.99, metadata={"doc": "m (Husky A200: 0.99)"})
-    width: float = field(default=0.67, metadata={"doc": "m (Husky A200: 0.67)"})
-    track: float = field(default=0.555, metadata={"doc": "m between wheel centres"})
-    max_linear: float = field(default=1.0, metadata={"doc": "m/s"})
-    max_angular: float = field(default=2.0, metadata={"doc": "rad/s"})
-    max_linear_accel: float = field(default=1.0, metadata={"doc": "m/s²"})
-    max_angular_accel: float = field(default=2.0, metadata={"doc": "rad/s²"})
+    length: float = setting(0.99, "m (Husky A200: 0.99)")
+    width: float = setting(0.67, "m (Husky A200: 0.67)")
+    track: float = setting(0.555, "m between wheel centres")
+    max_linear: float = setting(1.0, "m/s")
+    max_angular: float = setting(2.0, "rad/s")
+    max_linear_accel: float = setting(1.0, "m/s²")
+    max_angular_accel: float = setting(2.0, "rad/s²")
 
 
 @dataclass

@@ -7,6 +7,9 @@ from pathlib import Path
 
 import yaml
 
+from croprow_msgs_py.config import build
+from croprow_msgs_py.errors import ConfigError
+
 from .camera import CameraParams
 from .field import FieldParams
 from .robot import RobotParams
@@ -15,7 +18,7 @@ SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 SECTIONS = {"field": FieldParams, "camera": CameraParams, "robot": RobotParams}
 
 
-class ScenarioError(ValueError):
+class ScenarioError(ConfigError):
     """A scenario file or override is invalid; the message names the key."""
 
 
@@ -28,29 +31,6 @@ class Scenario:
 
     def to_dict(self) -> dict:
         return {"name": self.name, **{k: dataclasses.asdict(getattr(self, k)) for k in SECTIONS}}
-
-
-def _coerce(cls, key: str, value, where: str):
-    fdef = {f.name: f for f in dataclasses.fields(cls)}[key]
-    default = fdef.default
-    try:
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise TypeError("expected true/false")
-            return value
-        if isinstance(default, int):
-            if isinstance(value, bool) or int(value) != value:
-                raise TypeError("expected an integer")
-            return int(value)
-        if isinstance(default, float):
-            if isinstance(value, bool):
-                raise TypeError("expected a number")
-            return float(value)
-        if isinstance(default, tuple):
-            return tuple(float(v) for v in value)
-    except (TypeError, ValueError) as exc:
-        raise ScenarioError(f"{where}: {key}: {exc} (got {value!r})") from None
-    return value
 
 
 def from_dict(data: dict, name: str = "scenario", where: str = "scenario") -> Scenario:
@@ -68,15 +48,10 @@ def from_dict(data: dict, name: str = "scenario", where: str = "scenario") -> Sc
         values = data.get(sec) or {}
         if not isinstance(values, dict):
             raise ScenarioError(f"{where}: section {sec} must be a mapping")
-        known = {f.name for f in dataclasses.fields(cls)}
-        bad = set(values) - known
-        if bad:
-            raise ScenarioError(f"{where}: unknown key(s) {', '.join(f'{sec}.{k}' for k in sorted(bad))}")
-        kwargs = {k: _coerce(cls, k, v, f"{where}: {sec}") for k, v in values.items()}
         try:
-            parts[sec] = cls(**kwargs)
-        except ValueError as exc:
-            raise ScenarioError(f"{where}: {sec}: {exc}") from None
+            parts[sec] = build(cls, values, where=where, key_prefix=f"{sec}.")
+        except ConfigError as exc:
+            raise ScenarioError(str(exc)) from None
     return Scenario(name=str(data.get("name", name)), **parts)
 
 

@@ -1,0 +1,43 @@
+"""The typed errors of croprow (no ROS import).
+
+Libraries raise these; the ``croprow`` command turns any of them into one ``croprow: …`` line and
+exit code 2 (``cli.main``), and a node turns a :class:`StartupError` into ``[FATAL] …`` and exit 2.
+The message is written for the user: it says what was wrong and, where it can, what to do.
+"""
+from __future__ import annotations
+
+
+class CroprowError(Exception):
+    """Base of every error croprow reports to a user."""
+
+
+class ConfigError(CroprowError, ValueError):
+    """A parameter, flag, scenario key or parameter file is invalid; the message names it."""
+
+
+class DataError(CroprowError, ValueError):
+    """Input data (an image, a data folder, a predictions file, a message) cannot be used."""
+
+
+class ImageConversionError(DataError):
+    """A sensor_msgs image cannot be turned into an array (encoding, size or data problem)."""
+
+
+class LineMessageError(DataError):
+    """A PolygonStamped that does not follow the crop-row line encoding."""
+
+
+class BagError(CroprowError):
+    """A rosbag2 bag cannot be read or written."""
+
+
+class ModelLoadError(CroprowError):
+    """A model file is missing, unreadable or not a croprow checkpoint."""
+
+
+class GraphError(CroprowError):
+    """The node graph did not come up, a node died, or a topic is not there."""
+
+
+class StartupError(CroprowError):
+    """A node could not start (missing model, bad parameter)."""

@@ -1,0 +1,98 @@
+"""The crop-row line: one model for every part of croprow (no ROS import).
+
+Image pixels of the source frame, x right, y down. ``lx1`` is the row's x at the top edge (y = 0),
+``lx2`` at the bottom edge (y = H − 1).
+
+Sign convention (REP-103: x forward, y left, counter-clockwise positive), used everywhere:
+
+* ``theta`` = atan((Lx2 − Lx1)/H): positive when the row's far end lies left of its near end,
+  i.e. the row turns away to the left of the robot's heading, so the robot should turn left;
+* ``offset`` = ((W − 1)/2 − Lx2)/W: the bottom point's distance from the image centre as a
+  fraction of the width, positive when the row is left of the robot, so the robot should turn left.
+
+Both errors positive → ω > 0 (turn left). ``record()`` is the one flat format that
+``croprow detect``, ``croprow bag detect`` and ``croprow topic echo`` print.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+# Plausibility limits for lines coming over the graph (anyone may publish on /croprow/line).
+MAX_IMAGE_SIDE = 16384  # px; a 16K frame is far beyond any camera croprow is run with
+LINE_MARGIN = 1.0  # a row end may lie this many image widths outside the frame (steep rows)
+STALE_AFTER_S = 0.5  # a line whose image is older than this is stale (the controller's default stale_timeout)
+
+RECORD_FIELDS = ("stamp", "frame_id", "width", "height", "found", "lx1", "lx2", "theta_deg", "offset",
+                 "confidence", "anchor_fallback", "latency_ms")
+
+
+@dataclass(frozen=True)
+class CropRowLine:
+    """The central crop row of one camera frame (or that no row was found in it)."""
+
+    stamp_sec: int
+    stamp_nanosec: int
+    frame_id: str
+    width: int
+    height: int
+    found: bool
+    lx1: float = math.nan
+    lx2: float = math.nan
+    confidence: float = 0.0
+    anchor_fallback: bool = False
+    latency_ms: float = 0.0
+
+    @property
+    def stamp(self) -> float:
+        return self.stamp_sec + self.stamp_nanosec * 1e-9
+
+    @property
+    def theta_rad(self) -> float:
+        """atan((Lx2 − Lx1)/H): positive when the row's far end is left of its near end (turn left)."""
+        return math.atan((self.lx2 - self.lx1) / self.height) if self.found else math.nan
+
+    @property
+    def theta_deg(self) -> float:
+        return math.degrees(self.theta_rad)
+
+    @property
+    def offset(self) -> float:
+        """((W − 1)/2 − Lx2)/W: positive when the row's bottom point is left of the centre (turn left)."""
+        return ((self.width - 1) / 2 - self.lx2) / self.width if self.found else math.nan
+
+    def problem(self) -> str | None:
+        """Why this line is not plausible (None when it is): checked before anything acts on it."""
+        if not (0 < self.width <= MAX_IMAGE_SIDE and 0 < self.height <= MAX_IMAGE_SIDE):
+            return f"implausible image size {self.width}x{self.height}"
+        if not math.isfinite(self.latency_ms) or self.latency_ms < 0:
+            return f"implausible latency {self.latency_ms!r} ms"
+        if not self.found:
+            return None
+        if not (math.isfinite(self.lx1) and math.isfinite(self.lx2)):
+            return f"row end points are not finite (lx1={self.lx1!r}, lx2={self.lx2!r})"
+        if not (math.isfinite(self.confidence) and 0.0 <= self.confidence <= 1.0):
+            return f"confidence {self.confidence!r} is outside 0..1"
+        lo, hi = -LINE_MARGIN * self.width, (1 + LINE_MARGIN) * self.width
+        if not (lo <= self.lx1 <= hi and lo <= self.lx2 <= hi):
+            return (f"row end points lx1={self.lx1:.6g}, lx2={self.lx2:.6g} lie far outside "
+                    f"the {self.width} px wide image")
+        return None
+
+    def record(self) -> dict:
+        """The flat, JSON-ready record of this line (keys: RECORD_FIELDS; null where not found).
+
+        ``stamp`` is "sec.nanosec", or null for an unstamped line (a single image file).
+        """
+        found = self.found
+        stamped = self.stamp_sec or self.stamp_nanosec or self.frame_id
+        return {
+            "stamp": f"{self.stamp_sec}.{self.stamp_nanosec:09d}" if stamped else None,
+            "frame_id": self.frame_id or None, "width": self.width, "height": self.height, "found": found,
+            "lx1": round(self.lx1, 3) if found else None, "lx2": round(self.lx2, 3) if found else None,
+            "theta_deg": round(self.theta_deg, 4) if found else None,
+            "offset": round(self.offset, 5) if found else None,
+            "confidence": round(self.confidence, 4) if found else 0.0,
+            "anchor_fallback": self.anchor_fallback if found else None,
+            "latency_ms": round(self.latency_ms, 3),
+        }

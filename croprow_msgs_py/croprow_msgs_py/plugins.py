@@ -1,0 +1,54 @@
+"""What the other croprow packages add to the command and the launcher, found through entry points.
+
+The contract package imports nothing from the packages built on it: each package announces its
+``croprow`` verbs (group ``croprow.verbs``: a ``register(verbs)`` function) and its nodes (group
+``croprow.nodes``: a module runnable with ``python -m``) in its packaging, and these are read here.
+"""
+from __future__ import annotations
+
+import argparse
+from importlib.metadata import entry_points
+
+from .errors import GraphError
+
+VERB_GROUP = "croprow.verbs"
+NODE_GROUP = "croprow.nodes"
+
+
+class Verbs:
+    """The ``croprow`` sub-commands; a verb group (``bag``, ``bench``, ``topic``…) may be shared by packages."""
+
+    def __init__(self, sub: argparse._SubParsersAction) -> None:
+        self._sub = sub
+        self._groups: dict[str, argparse._SubParsersAction] = {}
+
+    def verb(self, name: str, **kwargs) -> argparse.ArgumentParser:
+        return self._sub.add_parser(name, **kwargs)
+
+    def group(self, name: str, help: str = "") -> argparse._SubParsersAction:
+        """The sub-commands of verb ``name`` (created by the first package that asks)."""
+        if name not in self._groups:
+            parser = self._sub.add_parser(name, help=help)
+            self._groups[name] = parser.add_subparsers(dest=f"{name}_verb", required=True, metavar="WHAT")
+        return self._groups[name]
+
+
+def register_verbs(verbs: Verbs) -> list[str]:
+    """Let every installed croprow package add its verbs; returns the packages' names."""
+    found = sorted(entry_points(group=VERB_GROUP), key=lambda ep: ep.name)
+    for ep in found:
+        ep.load()(verbs)
+    return [ep.name for ep in found]
+
+
+def node_modules() -> dict[str, str]:
+    """Installed croprow nodes: short name (perception, controller, sim, replay) → module."""
+    return {ep.name: ep.module for ep in entry_points(group=NODE_GROUP)}
+
+
+def node_module(name: str) -> str:
+    modules = node_modules()
+    if name not in modules:
+        have = ", ".join(sorted(modules)) or "none"
+        raise GraphError(f"the croprow node '{name}' is not installed (installed: {have})")
+    return modules[name]

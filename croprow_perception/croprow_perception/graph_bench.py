@@ -1,0 +1,100 @@
+"""``croprow bench graph``: camera stamp → cmd_vel latency and rates over real DDS."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from croprow_msgs_py import names, qos
+from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
+from croprow_msgs_py.line import STALE_AFTER_S
+from croprow_msgs_py.session import GraphSession, LogSink, node, private_domain
+
+from .synthetic import field_image
+
+
+def _camera_message(width: int, height: int, compressed: bool):
+    """One prebuilt camera frame (encoding is the camera's work, not measured here)."""
+    frame = field_image(width, height)
+    if compressed:
+        return rgb_to_compressed(frame, "jpeg", 90, None, names.CAMERA_OPTICAL_FRAME)
+    return numpy_to_image(frame, "rgb8", None, names.CAMERA_OPTICAL_FRAME)
+
+
+def _stream(probe, pub, template, seconds: float, rate: float) -> int:
+    """Publish ``template`` re-stamped with the current time at ``rate`` Hz for ``seconds``."""
+    sent = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        template.header.stamp = probe.node.get_clock().now().to_msg()
+        pub.publish(template)
+        sent += 1
+        time.sleep(max(0.0, t0 + sent / rate - time.perf_counter()))
+    return sent
+
+
+def latency_figures(line_log: list, cmd_log: list, sent: int, seconds: float) -> dict:
+    """Figures from (receive time, message) logs: each cmd_vel answers the newest line before it."""
+    line_rx = np.array([t for t, _ in line_log])
+    line_st = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in line_log])
+    lat = []
+    for t, _ in cmd_log:
+        i = np.searchsorted(line_rx, t) - 1
+        if i >= 0 and t - line_rx[i] < 0.2:
+            lat.append((t - line_st[i]) * 1000)
+    lat_a = np.array(lat) if lat else np.array([np.nan])
+    third = max(1, len(lat) // 3)
+    gaps = np.diff(line_rx) * 1000 if len(line_rx) > 1 else np.array([np.nan])
+    out = {
+        "input_hz": sent / seconds, "frames_sent": sent, "lines": len(line_log), "output_hz": len(cmd_log) / seconds,
+        "latency_ms_median": float(np.nanmedian(lat_a)), "latency_ms_p90": float(np.nanpercentile(lat_a, 90)),
+        "latency_ms_first_third": float(np.median(lat_a[:third])),
+        "latency_ms_last_third": float(np.median(lat_a[-third:])),
+        "frames_processed_share": len(line_log) / sent if sent else 0.0,
+        "line_gap_ms_max": float(np.nanmax(gaps)),
+        "line_gaps_over_stale_limit": int(np.sum(gaps > 1000 * STALE_AFTER_S)),
+    }
+    out["backlog"] = bool(out["latency_ms_last_third"] > 2 * out["latency_ms_first_third"] + 20)
+    return out
+
+
+def _table(r: dict, width: int, height: int, compressed: bool) -> str:
+    return (
+        f"input {r['input_hz']:.1f} Hz ({r['frames_sent']} frames {width}x{height} {'JPEG' if compressed else 'rgb8'}) "
+        f"→ {r['lines']} lines, cmd_vel {r['output_hz']:.1f} Hz\n"
+        f"latency camera stamp → cmd_vel: median {r['latency_ms_median']:.1f} ms, "
+        f"p90 {r['latency_ms_p90']:.1f} ms (first third {r['latency_ms_first_third']:.1f}, "
+        f"last third {r['latency_ms_last_third']:.1f}; backlog: {'yes' if r['backlog'] else 'no'})\n"
+        f"longest gap between lines {r['line_gap_ms_max']:.0f} ms "
+        f"({r['line_gaps_over_stale_limit']} gaps over the controller's {STALE_AFTER_S} s stale limit)")
+
+
+def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, height: int = 360,
+                domain_id: int | None = None, perception_args: list[str] | None = None, compressed: bool = False,
+                log: LogSink | None = None) -> dict:
+    """Run perception + controller, feed ``rate`` Hz frames (rgb8, or JPEG with ``compressed``) for
+    ``seconds``, measure latency. A private DDS domain unless ``domain_id`` is given."""
+    from geometry_msgs.msg import PolygonStamped, TwistStamped
+    from sensor_msgs.msg import CompressedImage, Image
+
+    topic = names.CAMERA_COMPRESSED if compressed else names.CAMERA_IMAGE
+    input_args = ["-p", "compressed:=true", "-p", f"image_topic:={topic}"] if compressed else []
+    session = GraphSession([node("perception", input_args + list(perception_args or [])),
+                            node("controller", ["-p", "armed_on_start:=true"])], log,
+                           domain_id if domain_id is not None else private_domain())
+    with session:
+        probe = session.probe("croprow_bench_graph")
+        line_log = probe.record(PolygonStamped, names.LINE, qos.RESULT, clock="wall")
+        cmd_log = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL, clock="wall")
+        pub = probe.node.create_publisher(CompressedImage if compressed else Image, topic, qos.CAMERA_PUB)
+        template = _camera_message(width, height, compressed)
+        session.wait_until(lambda: _stream(probe, pub, template, 0.1, 10.0) > 0 and bool(line_log), 60,
+                           "the perception node's first line")
+        time.sleep(1.0)
+        line_log.clear()
+        cmd_log.clear()
+        sent = _stream(probe, pub, template, seconds, rate)
+        time.sleep(0.5)
+        result = latency_figures(list(line_log), list(cmd_log), sent, seconds)
+    result["table"] = _table(result, width, height, compressed)
+    return result
