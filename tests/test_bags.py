@@ -97,7 +97,7 @@ def test_record_info_replay_into_live_perception(tmp_path, fixtures, storage, pe
     # replay: the perception node answers every frame with a line carrying its stamp
     n0 = len(lines)
     # slow enough that perception answers every frame even on a busy 2-core machine (it drops the oldest)
-    assert replay(bag, rate=0.25) == len(frames)
+    assert replay(bag, rate=0.25, start_delay=30, wait_for=[names.CAMERA_IMAGE]) == len(frames)
     probe.wait_for(lambda: len(lines) - n0 >= len(frames), 30,
                    f"a line for every replayed frame (got {len(lines) - n0})")
     got = {(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in lines[n0:]}
@@ -111,7 +111,7 @@ def test_bag_detect_equals_live_replay(tmp_path, fixtures, storage, perception):
     bag = tmp_path / "cam"
     stamps = write_image_bag(bag, frames, storage)
     n0 = len(lines)
-    replay(bag, rate=0.25)
+    replay(bag, rate=0.25, start_delay=30, wait_for=[names.CAMERA_IMAGE])
     probe.wait_for(lambda: len(lines) - n0 >= len(frames), 30, f"live lines (got {len(lines) - n0})")
     live = {(m.header.stamp.sec, m.header.stamp.nanosec): line_from_msg(m) for _, m in lines[n0:]}
     out = tmp_path / "detected"

@@ -25,19 +25,3 @@ def test_bench_graph_cli_prints_json(python):
                           "--json"], capture_output=True, text=True, timeout=120, check=True).stdout
     result = json.loads(out.strip().splitlines()[-1])
     assert {"latency_ms_median", "output_hz", "backlog", "line_gap_ms_max"} <= set(result)
-
-
-@pytest.mark.parametrize("argv,message", [
-    (["bench", "graph", "--width", "0"], "at least 16x16"),
-    (["bench", "graph", "--rate", "0"], "--rate > 0"),
-    (["detect", "tests/fixtures/field/image", "--tsm-near-strip-start", "0.9", "--out", "unused.jsonl"],
-     "near_strip_start=0.9"),
-    (["experiment", "servoing", "--set", "nodot"], "section.key=value"),
-    (["experiment", "servoing", "--trials", "0"], "--trials must be at least 1"),
-])
-def test_careless_arguments_get_one_clear_line(python, argv, message):
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    proc = subprocess.run([python, "-m", "croprow_msgs_py.cli", *argv], capture_output=True, text=True, timeout=120,
-                          cwd=root)
-    assert proc.returncode != 0
-    assert message in proc.stderr and "Traceback" not in proc.stderr

@@ -115,6 +115,9 @@ def test_malformed_line_messages_are_rejected():
     msg.polygon.points[2].x = 0.0
     with pytest.raises(LineMessageError, match="image size"):
         line_from_msg(msg)
+    msg = line_to_msg(CropRowLine(1, 2, "cam", 640, 360, True, math.nan, 2.0))
+    with pytest.raises(LineMessageError, match="one usable end point"):
+        line_from_msg(msg)
 
 
 def test_sim_stamps_stay_monotonic_across_whole_seconds():

@@ -4,9 +4,10 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
-from geometry_msgs.msg import PolygonStamped
+from geometry_msgs.msg import PolygonStamped, TwistStamped
 
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.dds import graph_environment
@@ -117,3 +118,21 @@ def test_echo_of_a_missing_topic_says_what_is_there():
     res = subprocess.run(CROPROW + ["topic", "echo", "/no/such/topic", "--wait", "1"], capture_output=True,
                          text=True, timeout=60, env=graph_environment())
     assert res.returncode != 0 and "not found" in res.stderr
+
+
+def test_launch_replay_answers_every_frame_of_a_compressed_bag():
+    """The user's path for a field recording: the launcher sets perception's input from the bag and
+    replays only the camera (bags/sim_run also holds recorded lines and cmd_vel)."""
+    bag = Path(__file__).resolve().parents[1] / "bags" / "sim_run"
+    with Probe("croprow_test_launch_replay") as probe:
+        lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+        cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
+        proc = subprocess.run(CROPROW + ["launch", "replay", str(bag)], capture_output=True, text=True, timeout=180,
+                              env=graph_environment())
+        time.sleep(0.5)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    assert "published 239 messages" in proc.stdout  # 119 images + 120 camera_info, no lines or cmd_vel
+    assert "[launch] replay finished; stopping the graph" in proc.stdout
+    stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in lines}
+    assert len(stamps) == len(lines) == 119, (len(stamps), len(lines))
+    assert all(m.twist.linear.x == 0 for _, m in cmds), "replay starts the controller disarmed"

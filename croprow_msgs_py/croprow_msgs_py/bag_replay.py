@@ -8,6 +8,8 @@ from pathlib import Path
 
 from .bags import BagError, open_reader, select_connections
 
+DISCOVERY_SETTLE = 0.5  # s after the publisher sees its subscribers, before the first message
+
 
 def parse_remaps(items: list[str]) -> dict[str, str]:
     out = {}
@@ -19,9 +21,25 @@ def parse_remaps(items: list[str]) -> dict[str, str]:
     return out
 
 
+def _wait_for_subscribers(pubs: dict, wanted: list[str] | None, timeout: float) -> None:
+    """Until each publisher of ``wanted`` topics (all when None) has a subscriber, ``timeout`` at most,
+    then DISCOVERY_SETTLE s more: the subscriber's side of the match can lag the publisher's."""
+    chosen = [p for p in pubs.values() if wanted is None or p.topic_name in wanted]
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not all(p.get_subscription_count() for p in chosen):
+        time.sleep(0.05)
+    time.sleep(min(DISCOVERY_SETTLE, timeout))
+
+
 def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False, topics: list[str] | None = None,
-           remap: dict[str, str] | None = None, start_delay: float = 2.0, log=sys.stderr) -> int:
-    """Publish every message of ``bag`` (optionally only ``topics``); returns the number published."""
+           remap: dict[str, str] | None = None, start_delay: float = 2.0, log=sys.stderr,
+           wait_for: list[str] | None = None) -> int:
+    """Publish every message of ``bag`` (optionally only ``topics``); returns the number published.
+
+    Before the first message it waits up to ``start_delay`` s for subscribers of ``wait_for`` (default:
+    every replayed topic): on a busy 2-core machine discovery took over 2 s and the first frames of a
+    replay went to nobody.
+    """
     from builtin_interfaces.msg import Time
     from rclpy.executors import ExternalShutdownException
     from rosgraph_msgs.msg import Clock
@@ -51,10 +69,7 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
         if not pubs:
             raise BagError("nothing to publish")
         clock_pub = probe.node.create_publisher(Clock, names.CLOCK, qos.RESULT) if clock else None
-        end = time.monotonic() + start_delay  # let subscribers discover the publishers
-        while time.monotonic() < end and not all(p.get_subscription_count() for p in pubs.values()):
-            time.sleep(0.05)
-        time.sleep(min(0.3, start_delay))
+        _wait_for_subscribers(pubs, [remap.get(t, t) for t in wait_for] if wait_for else None, start_delay)
         wanted = [c for c in conns if c.id in pubs]
         while True:
             t_bag0 = None
@@ -103,10 +118,15 @@ def add_replay_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--topics", nargs="+", default=None)
     ap.add_argument("--remap", nargs="+", default=[], metavar="OLD:=NEW")
     ap.add_argument("--start-delay", type=float, default=2.0, help="at most this many seconds to wait for subscribers")
+    ap.add_argument("--wait-for", nargs="+", default=None, metavar="TOPIC",
+                    help="topics whose subscribers to wait for (default: every replayed topic)")
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    n = replay(args.bag, args.rate, args.loop, args.clock, args.topics, parse_remaps(args.remap), args.start_delay)
+    if args.start_delay < 0:
+        raise BagError("--start-delay must be >= 0")
+    n = replay(args.bag, args.rate, args.loop, args.clock, args.topics, parse_remaps(args.remap), args.start_delay,
+               wait_for=args.wait_for)
     print(f"published {n} messages from {args.bag}", file=sys.stderr)
     return 0
 

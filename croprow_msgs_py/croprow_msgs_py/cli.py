@@ -18,8 +18,16 @@ def _reexec_with_tuned_malloc(argv: list[str]) -> None:
         os.execve(sys.executable, [sys.executable, "-m", "croprow_msgs_py.cli", *argv], env)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one ``croprow: …`` line too (sub-command parsers inherit it)."""
+
+    def error(self, message: str):
+        print(f"croprow: {self.prog}: {message} (see '{self.prog} --help')", file=sys.stderr)
+        sys.exit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="croprow", description="Camera-only crop-row following for ROS 2 Jazzy.")
+    parser = _Parser(prog="croprow", description="Camera-only crop-row following for ROS 2 Jazzy.")
     verbs = Verbs(parser.add_subparsers(dest="verb", required=True, metavar="VERB"))
     if not register_verbs(verbs):
         raise CroprowError("no croprow verbs are installed: run 'make setup' (or pip install -e .) first")

@@ -22,6 +22,7 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--armed", action="store_true", help="start the controller armed (robot/replay)")
     p.add_argument("--no-controller", action="store_true", help="replay: perception only")
+    p.add_argument("--loop", action="store_true", help="replay: play the bag again and again (else stop at its end)")
     p.add_argument("--scenario", type=Path, default=None, help="sim: scenario YAML")
     p.add_argument("--respawn", type=int, default=0, metavar="N",
                    help="restart a node that dies, at most N times each (default 0: a death stops the graph)")
@@ -76,6 +77,7 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
         raise ConfigError("--respawn must be >= 0")
     common = param_file_args(args.params) + list(extra_ros)
     sim_time = ["-p", "use_sim_time:=true"] if args.mode == "sim" else []
+    perception_input: list[str] = []
     nodes = []
     if args.mode == "sim":
         sim_args = ["-p", f"scenario:={args.scenario.resolve()}"] if args.scenario else []
@@ -83,16 +85,36 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
     if args.mode == "replay":
         if args.bag is None:
             raise ConfigError("croprow launch replay needs a BAG")
-        replay = node("replay", required=False)
-        replay.args = [str(args.bag), "--clock"]
+        image, camera_topics = replay_camera_topics(args.bag)
+        replay = node("replay", required=False, ends_graph=not args.loop)
+        # only the camera: the bag's own lines and cmd_vel must not mix with the live nodes' outputs;
+        # perception loads its model for a few seconds: wait for it before the first frame goes out
+        replay.args = [str(args.bag), "--clock", "--topics", *camera_topics, "--start-delay", "60",
+                       "--wait-for", image["topic"]] + (["--loop"] if args.loop else [])
         nodes.append(replay)
         sim_time = ["-p", "use_sim_time:=true"]
-    nodes.append(node("perception", sim_time + common, respawn=args.respawn))
+        compressed = "true" if image["msgtype"].endswith("CompressedImage") else "false"
+        perception_input = ["-p", f"image_topic:={image['topic']}", "-p", f"compressed:={compressed}"]
+    nodes.append(node("perception", sim_time + perception_input + common, respawn=args.respawn))
     if not (args.mode == "replay" and args.no_controller):
         armed = args.mode == "sim" or (args.armed and args.mode != "replay")
         nodes.append(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
                           + common, respawn=args.respawn))
     return nodes
+
+
+def replay_camera_topics(bag: Path) -> tuple[dict, list[str]]:
+    """The bag's one image topic ({topic, msgtype, count}) for perception, and the camera topics to replay."""
+    from .bags import IMAGE_TYPES, BagError, bag_info
+
+    topics = bag_info(bag)["topics"]
+    images = [t for t in topics if t["msgtype"] in IMAGE_TYPES]
+    if len(images) != 1:
+        have = ", ".join(f"{t['topic']} [{t['msgtype']}]" for t in images) or "none"
+        raise BagError(f"croprow launch replay needs a bag with one image topic (it has: {have}); "
+                       "for other bags use 'croprow bag replay' with 'croprow launch robot'")
+    info = [t["topic"] for t in topics if t["msgtype"] == "sensor_msgs/msg/CameraInfo"]
+    return images[0], [images[0]["topic"], *info]
 
 
 def cmd_launch(args: argparse.Namespace) -> int:

@@ -26,6 +26,7 @@ class NodeSpec:
     ros_args: list[str] = field(default_factory=list)  # after --ros-args
     required: bool = True  # its death stops the whole graph (once its respawns are used up)
     respawn: int = 0  # restart it this many times at most when it dies (then it counts as dead)
+    ends_graph: bool = False  # when it exits, the graph stops (bag replay: done when the bag is)
 
     def command(self) -> list[str]:
         cmd = [sys.executable, "-u", "-m", self.module, *self.args]
@@ -96,7 +97,7 @@ class Graph:
                     self.respawns[spec.name] = used + 1
                     self._spawn(spec)
                 continue
-            if spec.required:
+            if spec.required or spec.ends_graph:
                 return spec.name, code
         return None
 
@@ -128,8 +129,12 @@ class Graph:
                 died = self.poll()
                 if died:
                     name, rc = died
-                    self.out.write(f"[launch] {name} exited with code {rc}; stopping the graph\n")
-                    code = rc or 1
+                    finished = rc == 0 and next(s for s in self.nodes if s.name == name).ends_graph
+                    self.out.write(f"[launch] {name} {'finished' if finished else f'exited with code {rc}'}; "
+                                   "stopping the graph\n")
+                    if finished:
+                        stop.wait(1.0)  # the last frames' answers are still on their way
+                    code = 0 if finished else (rc or 1)
                     break
                 if duration is not None and time.monotonic() - t0 >= duration:
                     break

@@ -48,6 +48,9 @@ def line_from_msg(msg: PolygonStamped) -> CropRowLine:
         raise LineMessageError(f"crop-row line has a bad image size {pts[2].x}x{pts[2].y}")
     width, height = int(round(min(pts[2].x, 1e9))), int(round(min(pts[2].y, 1e9)))
     found = math.isfinite(pts[0].x) and math.isfinite(pts[1].x)
+    if not found and not (math.isnan(pts[0].x) and math.isnan(pts[1].x)):
+        raise LineMessageError(f"crop-row line has one usable end point (x = {pts[0].x}, {pts[1].x}); "
+                               "'no row' is NaN at both ends")
     return CropRowLine(
         stamp_sec=msg.header.stamp.sec, stamp_nanosec=msg.header.stamp.nanosec,
         frame_id=msg.header.frame_id, width=width, height=height, found=found,

@@ -22,7 +22,7 @@ def _model_args(p: argparse.ArgumentParser) -> None:
 
 
 def register(verbs: Verbs) -> None:
-    from .train import TrainConfig
+    from .train_config import TrainConfig
 
     defaults = {f.name: f.default for f in fields(TrainConfig)}
     p = verbs.verb("train", help="train the crop-row U-Net on a CRDLD-style folder")
@@ -99,7 +99,8 @@ def _split(data: Path | None, split: str) -> Path:
 def cmd_train(args: argparse.Namespace) -> int:
     import shutil
 
-    from .train import TrainConfig, train
+    from .train import train
+    from .train_config import TrainConfig
 
     train_dirs = [_split(d, "train") for d in (args.data or [None])]
     val_dir = args.val

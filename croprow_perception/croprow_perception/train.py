@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -17,28 +17,9 @@ from .dataset import Augmenter, Sample, load_folder
 from .groundtruth import central_row_from_label
 from .metrics import line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
+from .train_config import TrainConfig
 from .tsm import TSMParams, triangle_scan
 from .unet import UNet, UNetConfig
-
-
-@dataclass
-class TrainConfig:
-    train_dir: str | list[str]  # one folder or several (e.g. real + sim)
-    val_dir: str | None
-    out_dir: str
-    epochs: int = 30
-    batch_size: int = 12
-    lr: float = 3e-3
-    weight_decay: float = 1e-4
-    pos_weight: float = 4.0  # BCE weight of row pixels (rows are ~6 % of the image)
-    dice_weight: float = 1.0
-    base_channels: int = 8
-    depth: int = 4
-    input_size: int = 256
-    seed: int = 0
-    device: str = "auto"
-    threads: int = 0  # 0 = torch default
-    init: str | None = None  # start from this checkpoint's weights (fine-tuning)
 
 
 def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:

@@ -70,6 +70,8 @@ def cmd_check(args: argparse.Namespace) -> int:
 def cmd_dataset(args: argparse.Namespace) -> int:
     from .dataset import write_dataset
 
+    if args.n < 1 or args.size < 0:
+        raise ConfigError("sim dataset needs --n >= 1 and --size >= 0")
     n = write_dataset(_scenario(args.scenario, args.set), args.out, args.n, args.seed, args.vary, args.size)
     print(f"wrote {n} image/label pairs to {args.out}", file=sys.stderr)
     return 0
@@ -96,6 +98,8 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
 
     from .simulation import Simulation
 
+    if args.frames < 1:
+        raise ConfigError("--frames must be at least 1")
     sc = _scenario(args.scenario)
     sim = Simulation(sc)
     sim.reset(0.0, 0.0, 5.0)

@@ -1,0 +1,24 @@
+"""Training configuration (no torch import, so the CLI can show its defaults without loading torch)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class TrainConfig:
+    train_dir: str | list[str]  # one folder or several (e.g. real + sim)
+    val_dir: str | None
+    out_dir: str
+    epochs: int = 30
+    batch_size: int = 12
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    pos_weight: float = 4.0  # BCE weight of row pixels (rows are ~6 % of the image)
+    dice_weight: float = 1.0
+    base_channels: int = 8
+    depth: int = 4
+    input_size: int = 256
+    seed: int = 0
+    device: str = "auto"
+    threads: int = 0  # 0 = torch default
+    init: str | None = None  # start from this checkpoint's weights (fine-tuning)

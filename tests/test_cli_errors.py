@@ -1,0 +1,54 @@
+"""Every careless invocation ends in exactly one ``croprow: …`` line and exit code 2, never a traceback."""
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+IMAGES = "tests/fixtures/field/image"
+CASES = [
+    (["bench", "graph", "--width", "0"], "at least 16x16"),
+    (["bench", "graph", "--rate", "0"], "--rate > 0"),
+    (["bench", "perception", "--frames", "0"], "--frames must be at least 1"),
+    (["bench", "sim", "--frames", "0"], "--frames must be at least 1"),
+    (["detect", IMAGES, "--tsm-near-strip-start", "0.9", "--out", "unused.jsonl"], "near_strip_start=0.9"),
+    (["detect", IMAGES, "--tsm-begin", "abc"], "begin: could not convert"),
+    (["detect", IMAGES, "--tsm-refine", "maybe"], "refine: expected true/false"),
+    (["detect", IMAGES, "--threads", "0"], "--threads must be >= 1"),
+    (["detect", IMAGES, "--model", "missing.pt"], "model file not found"),
+    (["eval"], "no data folder: give --data DIR or set CROPROW_DATA"),
+    (["eval", "--data", "tests"], "is not a CRDLD-style folder"),
+    (["train"], "no data folder"),
+    (["experiment", "servoing", "--set", "nodot"], "section.key=value"),
+    (["experiment", "servoing", "--trials", "0"], "--trials must be at least 1"),
+    (["experiment", "servoing", "--scenario", "nope"], "scenario file not found"),
+    (["sim", "check", "default", "--set", "field.row_spacing=-1"], "row_spacing must be > 0"),
+    (["sim", "check", "default", "--set", "field.row_spacng=1"], "unknown key(s) field.row_spacng"),
+    (["sim", "dataset", "--n", "0", "--out", "unused"], "--n >= 1"),
+    (["launch", "robot", "--params", "missing.yaml"], "params file not found"),
+    (["launch", "robot", "--respawn", "-1"], "--respawn must be >= 0"),
+    (["launch", "replay"], "needs a BAG"),
+    (["launch", "replay", "tests"], "not a rosbag2 bag"),
+    (["launch", "robot", "--dds", "bogus"], "invalid choice: 'bogus'"),
+    (["launch", "warp"], "invalid choice: 'warp'"),
+    (["bag", "info", "missing"], "bag not found"),
+    (["bag", "replay", "bags/crdld_field", "--rate", "0"], "--rate must be > 0"),
+    (["bag", "replay", "bags/crdld_field", "--topics", "/nope"], "/nope not in the bag"),
+    (["bag", "detect", "missing", "--out", "unused"], "bag not found"),
+    (["topic", "echo", "/no/such/topic", "--wait", "1"], "topic /no/such/topic not found"),
+    (["topic", "echo", "/rosout", "not/a/type", "--wait", "1"], "not installed"),
+    ([], "the following arguments are required: VERB"),
+]
+
+
+@pytest.mark.parametrize("argv,message", CASES, ids=[" ".join(a) or "no-verb" for a, _ in CASES])
+def test_careless_arguments_get_one_clear_line(python, argv, message):
+    env = {k: v for k, v in os.environ.items() if k != "CROPROW_DATA"}
+    proc = subprocess.run([python, "-m", "croprow_msgs_py.cli", *argv], capture_output=True, text=True,
+                          timeout=120, cwd=ROOT, env=env)
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("croprow:")]
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert len(errors) == 1 and message in errors[0], proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    assert not (ROOT / "unused.jsonl").exists() and not (ROOT / "unused").exists()

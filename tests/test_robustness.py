@@ -1,0 +1,166 @@
+"""Robustness as seen from outside: hostile lines on the graph, live parameter updates, a perception
+worker that survives an unexpected error."""
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PolygonStamped, TwistStamped
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+
+from croprow_msgs_py import names, qos
+from croprow_msgs_py.line import CropRowLine
+from croprow_msgs_py.line_msg import line_to_msg
+from croprow_msgs_py.session import GraphSession, node
+
+
+@pytest.fixture(scope="module")
+def controller():
+    with GraphSession([node("controller", ["-p", "armed_on_start:=true"])]) as session:
+        probe = session.probe("croprow_test_robustness")
+        cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
+        pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+        session.wait_until(lambda: pub.get_subscription_count() > 0 and len(cmds) > 0, 60,
+                           "the controller (it publishes zero velocity while waiting for a line)")
+        yield session, probe, pub, cmds
+
+
+def _stream(probe, pub, make_msg, seconds: float, rate: float = 20.0) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        now = probe.node.get_clock().now().to_msg()
+        pub.publish(make_msg(now.sec, now.nanosec))
+        time.sleep(1 / rate)
+
+
+def _line(sec, nsec, lx1=300.0, lx2=330.0, conf=0.8):
+    return line_to_msg(CropRowLine(sec, nsec, names.CAMERA_OPTICAL_FRAME, 640, 360, True, lx1, lx2, conf))
+
+
+HOSTILE = {
+    "NaN position": lambda s, n: _line(s, n, lx1=math.nan),
+    "infinite confidence": lambda s, n: _line(s, n, conf=math.inf),
+    "x = 1e30": lambda s, n: _line(s, n, lx1=1e30, lx2=1e30),
+    "x = 5000 on 640 px": lambda s, n: _line(s, n, lx2=5000.0),
+    "confidence 7": lambda s, n: _line(s, n, conf=7.0),
+    "stamped 1 h ahead": lambda s, n: _line(s + 3600, n),
+}
+
+
+def _moving(cmds, since: float) -> list:
+    return [m for t, m in cmds if t > since and (m.twist.linear.x != 0 or m.twist.angular.z != 0)]
+
+
+@pytest.mark.parametrize("kind", list(HOSTILE))
+def test_hostile_lines_never_move_the_armed_robot(controller, kind):
+    session, probe, pub, cmds = controller
+    # control: plausible lines do move it (so the assertion below can fail)
+    start = time.monotonic()
+    _stream(probe, pub, _line, 0.8)
+    session.wait_until(lambda: len(_moving(cmds, start)) > 3, 10, "moving commands for plausible lines")
+    # hostile lines right after following: the robot stops at once and stays stopped
+    hostile_start = time.monotonic()
+    _stream(probe, pub, HOSTILE[kind], 1.0)
+    time.sleep(0.3)
+    after = [(t, m) for t, m in cmds if t > hostile_start + 0.1]  # the one command in flight may still move
+    assert len(after) >= 10, "the controller answers every line (and its watchdog) with a command"
+    assert not _moving(cmds, hostile_start + 0.1), f"{kind}: {len(_moving(cmds, hostile_start + 0.1))} moving"
+    session.check()
+
+
+def _call(probe, srv_type, name, request, timeout=10.0):
+    client = probe.node.create_client(srv_type, name)
+    assert client.wait_for_service(timeout_sec=timeout), f"{name} not available"
+    future = client.call_async(request)
+    end = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < end:
+        time.sleep(0.02)
+    assert future.done(), f"{name} did not answer"
+    return future.result()
+
+
+def _param(name, value):
+    if isinstance(value, str):
+        v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+    else:
+        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
+    return ParameterMsg(name=name, value=v)
+
+
+def test_parameters_are_applied_live_or_refused_never_ignored(controller):
+    """What `ros2 param set croprow_controller …` does, over the node's parameter services."""
+    _, probe, _, _ = controller
+    base = f"/{names.CONTROLLER_NODE}"
+    results = _call(probe, SetParameters, f"{base}/set_parameters", SetParameters.Request(parameters=[
+        _param("alpha", 2.0)])).results
+    assert results[0].successful, results[0].reason
+    refused = _call(probe, SetParameters, f"{base}/set_parameters", SetParameters.Request(parameters=[
+        _param("max_angular", -1.0), _param("line_topic", "/elsewhere")])).results
+    assert not refused[0].successful and "max_angular" in refused[0].reason
+    assert not refused[1].successful and "read-only" in refused[1].reason.lower()
+    got = _call(probe, GetParameters, f"{base}/get_parameters",
+                GetParameters.Request(names=["alpha", "max_angular", "line_topic"])).values
+    assert [got[0].double_value, got[1].double_value, got[2].string_value] == [2.0, 1.0, names.LINE]
+
+
+def test_live_parameters_reach_the_law_and_the_triangle_scan():
+    from rclpy.parameter import Parameter
+
+    from croprow_control.node import ControllerNode
+    from croprow_perception.node import PerceptionNode
+
+    rclpy.init()
+    try:
+        ctl = ControllerNode()
+        assert ctl.set_parameters([Parameter("alpha", value=2.0), Parameter("stale_timeout", value=0.3)])[0].successful
+        assert ctl.law.p.alpha == 2.0 and ctl.safety.p.stale_timeout == 0.3
+        bad = ctl.set_parameters([Parameter("max_linear_accel", value=0.0)])[0]
+        assert not bad.successful and "max_linear_accel" in bad.reason and ctl.law.p.max_linear_accel == 1.0
+        ctl.destroy_node()
+        per = PerceptionNode()
+        assert per.set_parameters([Parameter("tsm.refine", value=False)])[0].successful
+        assert per.detector.tsm.refine is False
+        bad = per.set_parameters([Parameter("tsm.begin", value=0.9)])[0]  # B must stay left of C
+        assert not bad.successful and "begin" in bad.reason and per.detector.tsm.begin == pytest.approx(190 / 512)
+        per.close()
+        per.destroy_node()
+    finally:
+        rclpy.shutdown()
+
+
+def test_perception_worker_survives_an_unexpected_error(fixtures):
+    import cv2
+
+    from croprow_msgs_py.image_conv import numpy_to_image
+    from croprow_perception.node import PerceptionNode
+
+    rclpy.init()
+    try:
+        per = PerceptionNode()
+        real_detect = per.detector.detect
+        calls = []
+
+        def flaky(rgb):
+            calls.append(1)
+            if len(calls) == 1:
+                raise RuntimeError("simulated failure inside the detector")
+            return real_detect(rgb)
+
+        per.detector.detect = flaky
+        frame = cv2.resize(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), (320, 180))
+        for i in range(3):
+            per.slot.put(numpy_to_image(np.ascontiguousarray(frame[..., ::-1]), "rgb8"))
+            end = time.monotonic() + 20
+            while len(calls) <= i and time.monotonic() < end:
+                time.sleep(0.02)
+            time.sleep(0.3)
+        assert per._worker.is_alive()
+        assert per._stats["errors"] == 1 and per._stats["frames"] == 2
+        assert "simulated failure" in per._last_error
+        per.close()
+        per.destroy_node()
+    finally:
+        rclpy.shutdown()
