@@ -28,6 +28,7 @@ CASES = [
     (["sim", "dataset", "--n", "0", "--out", "unused"], "--n >= 1"),
     (["launch", "robot", "--params", "missing.yaml"], "params file not found"),
     (["launch", "robot", "--respawn", "-1"], "--respawn must be >= 0"),
+    (["launch", "replay", "bags/sim_run", "--rate", "0"], "--rate must be > 0"),
     (["launch", "replay"], "needs a BAG"),
     (["launch", "replay", "tests"], "not a rosbag2 bag"),
     (["launch", "robot", "--dds", "bogus"], "invalid choice: 'bogus'"),

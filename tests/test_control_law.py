@@ -92,3 +92,36 @@ def test_a_line_stamped_in_the_future_is_not_fresh():
     assert not s.observe(10.0, _line(100.0))
     stop = s.reason_to_stop(10.0)
     assert stop.reason is StopReason.IMPLAUSIBLE and "in the future" in stop.detail
+
+
+def _curve_line(offset, heading, curvature, confidence=0.9):
+    return CropRowLine(1, 0, "cam", 640, 360, True, 320.0, 320.0, 0.9, row_offset_m=offset, row_heading_rad=heading,
+                       row_curvature=curvature, curve_confidence=confidence, curve_near_m=1.2, curve_far_m=7.0)
+
+
+def test_curve_law_feeds_curvature_forward_and_turns_towards_the_row():
+    from croprow_control.law import curve_law, pursuit_law, usable
+
+    p = ControlParams(law="curve", k_heading=4.5, k_offset=3.0)
+    assert curve_law(0.4, 0.0, 0.0, 0.05, p) == pytest.approx(0.4 * 0.05)  # a bend left: ω = v·κ
+    assert curve_law(0.4, 0.1, 0.0, 0.0, p) > 0  # row left of the robot → turn left
+    assert curve_law(0.4, 0.0, -0.1, 0.0, p) < 0  # row turning right → turn right
+    assert curve_law(0.4, 0.1, 0.02, 0.01, p) == pytest.approx(0.4 * 0.01 + 4.5 * 0.02 + 3.0 * 0.1)
+    # pure pursuit of a straight row 0.2 m left, L = 1 m: the goal is (√0.96, 0.2) → ω = 2·v·0.2/L²
+    assert pursuit_law(0.4, 0.2, 0.0, 0.0, 1.0) == pytest.approx(2 * 0.4 * 0.2)
+    assert usable(_curve_line(0.0, 0.0, 0.0), p) and not usable(_curve_line(0.0, 0.0, 0.0, confidence=0.1), p)
+    no_curve = CropRowLine(1, 0, "cam", 640, 360, True, 320.0, 320.0, 0.9)
+    assert not usable(no_curve, p) and usable(no_curve, ControlParams(law="paper"))
+
+
+def test_the_controller_follows_the_chosen_law():
+    ctl = RowController(ControlParams(law="curve", max_angular_accel=1e9, max_linear_accel=1e9))
+    v, w = ctl.follow(_curve_line(0.0, 0.0, 0.05), 0.1)
+    assert v == pytest.approx(0.4) and w == pytest.approx(0.0)  # v was 0 before this command: no feed-forward yet
+    v, w = ctl.follow(_curve_line(0.0, 0.0, 0.05), 0.1)
+    assert w == pytest.approx(0.4 * 0.05)
+    paper = RowController(ControlParams(law="paper", max_angular_accel=1e9))
+    line = CropRowLine(0, 0, "", 640, 360, True, 300, 340)
+    assert paper.follow(line, 0.03)[1] == pytest.approx(3.0 * (line.theta_rad + 2.5 * line.offset))
+    with pytest.raises(ValueError, match="law"):
+        ControlParams(law="magic")

@@ -109,7 +109,7 @@ def test_no_row_found_encoding():
 def test_malformed_line_messages_are_rejected():
     msg = line_to_msg(CropRowLine(1, 2, "cam", 640, 360, True, 1.0, 2.0))
     msg.polygon.points = msg.polygon.points[:2]
-    with pytest.raises(LineMessageError, match="3 points"):
+    with pytest.raises(LineMessageError, match="needs 3 points"):
         line_from_msg(msg)
     msg = line_to_msg(CropRowLine(1, 2, "cam", 640, 360, True, 1.0, 2.0))
     msg.polygon.points[2].x = 0.0
@@ -165,3 +165,18 @@ def test_one_record_format_and_sign_convention():
     assert rec["stamp"] == "3.000000004" and rec["offset"] > 0 and rec["theta_deg"] > 0  # both say: turn left
     right = CropRowLine(0, 0, "", 640, 360, True, 390.0, 340.0, 0.9).record()
     assert right["stamp"] is None and right["offset"] < 0 and right["theta_deg"] < 0
+
+
+def test_line_with_a_ground_curve_round_trips_and_old_readers_keep_their_points():
+    line = CropRowLine(12, 345, "cam", 640, 360, True, 301.25, 355.5, 0.875, False, 21.5, row_offset_m=-0.0625,
+                       row_heading_rad=0.03125, row_curvature=0.015625, curve_confidence=0.75, curve_near_m=1.25,
+                       curve_far_m=7.0, curve_px=((330.0, 359.0), (325.5, 200.25)))
+    msg = line_to_msg(line)
+    assert len(msg.polygon.points) == 7 and msg.polygon.points[1].x == 355.5  # points 0–2 as before
+    back = line_from_msg(msg)
+    assert back == line and back.has_curve and back.problem() is None
+    rec = back.record()
+    assert rec["row_offset_m"] == -0.0625 and rec["row_heading_deg"] == pytest.approx(math.degrees(0.03125), abs=1e-3)
+    bad = line_to_msg(CropRowLine(1, 2, "cam", 640, 360, True, 300.0, 320.0, 0.9, row_offset_m=50.0,
+                                  row_heading_rad=0.0, row_curvature=0.0, curve_confidence=0.9))
+    assert "implausible" in line_from_msg(bad).problem()

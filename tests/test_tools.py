@@ -127,8 +127,10 @@ def test_launch_replay_answers_every_frame_of_a_compressed_bag():
     with Probe("croprow_test_launch_replay") as probe:
         lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
         cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
-        proc = subprocess.run(CROPROW + ["launch", "replay", str(bag)], capture_output=True, text=True, timeout=180,
-                              env=graph_environment())
+        # a third of the bag's 30 Hz: perception drops the oldest frame by design when a busy machine
+        # cannot keep up, and this test is about the path, not the speed
+        proc = subprocess.run(CROPROW + ["launch", "replay", str(bag), "--rate", "0.3"], capture_output=True,
+                              text=True, timeout=240, env=graph_environment())
         time.sleep(0.5)
     assert proc.returncode == 0, proc.stdout[-3000:]
     assert "published 239 messages" in proc.stdout  # 119 images + 120 camera_info, no lines or cmd_vel

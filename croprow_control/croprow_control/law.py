@@ -1,6 +1,13 @@
-"""Visual-servoing control law (de Silva et al. 2023, Eq. 5) and safety logic; no ROS.
+"""Row-following control laws and safety logic; no ROS.
 
-    ω = α · (w1 · Δθ + w2 · ΔLx2)
+``law`` selects one (the same speed limits, acceleration limits and safety stops apply to all):
+
+* ``paper`` — de Silva et al. 2023, Eq. 5, on the image line:  ω = α · (w1 · Δθ + w2 · ΔLx2);
+* ``curve`` — on the row fitted as a curve on the ground: curvature feed-forward plus feedback on
+  the lateral offset d and heading ψ at the robot,  ω = v·κ + k_heading·ψ + k_offset·d.
+  Linearised (ė_y = v·e_ψ, ė_ψ = ω − v·κ) the errors obey ë + k_heading·ė + k_offset·v·e = 0;
+* ``pursuit`` — pure pursuit of the fitted curve:  ω = 2·v·y_L / L², y_L the curve's lateral
+  position at distance L = ``lookahead`` ahead.
 
 with Δθ = ``CropRowLine.theta_rad`` and ΔLx2 = ``CropRowLine.offset`` (fraction of the width); both
 are positive when the robot should turn left, and ω follows REP-103 (positive = counter-clockwise).
@@ -8,15 +15,26 @@ The one sign convention is documented in ``croprow_msgs_py/line.py``.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.line import STALE_AFTER_S, CropRowLine
 
+LAWS = ("paper", "curve", "pursuit")
+
 
 @dataclass(frozen=True)
 class ControlParams:
+    law: str = setting("curve", "control law: paper (image line, Eq. 5), curve (ground curve: curvature "
+                                "feed-forward + offset/heading feedback), pursuit (pure pursuit of the curve)")
+    k_heading: float = setting(4.5, "curve law: ω per rad of heading error (1/s)", 0.0, 100.0)
+    k_offset: float = setting(3.0, "curve law: ω per m of lateral offset (1/(m·s))", 0.0, 100.0)
+    curvature_feedforward: float = setting(1.0, "curve law: share of v·κ fed forward (0 = off)", 0.0, 2.0)
+    lookahead: float = setting(1.6, "pursuit law: look-ahead distance L (m)", 0.2, 10.0)
+    min_curve_confidence: float = setting(0.3, "curve/pursuit laws: a fit below this counts as a bad frame",
+                                          0.0, 1.0)
     alpha: float = setting(3.0, "proportional gain α (rad/s per unit error)")
     w1: float = setting(1.0, "weight of the angle error Δθ (rad)")
     w2: float = setting(2.5, "weight of the offset error ΔLx2 (fraction of width)")
@@ -31,8 +49,10 @@ class ControlParams:
     max_angular_accel: float = setting(1.0, "|dω/dt| limit (rad/s²)")
 
     def __post_init__(self) -> None:
-        bad = [n for n in ("max_linear", "max_angular", "max_linear_accel", "max_angular_accel")
+        bad = [n for n in ("max_linear", "max_angular", "max_linear_accel", "max_angular_accel", "lookahead")
                if not getattr(self, n) > 0]
+        if self.law not in LAWS:
+            bad.append(f"law (one of {', '.join(LAWS)})")
         if not 0 <= self.input_lowpass < 1:
             bad.append("input_lowpass")
         if bad:
@@ -49,8 +69,32 @@ def rate_limit(previous: float, target: float, max_rate: float, dt: float) -> fl
     return previous + _clamp(target - previous, step)
 
 
+def curve_law(v: float, offset: float, heading: float, curvature: float, p: ControlParams) -> float:
+    """ω of the ``curve`` law (signs of croprow_msgs_py/line.py: all positive → turn left)."""
+    return p.curvature_feedforward * v * curvature + p.k_heading * heading + p.k_offset * offset
+
+
+def pursuit_law(v: float, offset: float, heading: float, curvature: float, lookahead: float) -> float:
+    """ω of pure pursuit of y(x) = d + tan(ψ)·x + κ·x²/2 at the point ``lookahead`` m from the robot."""
+    slope = math.tan(heading)
+    x = lookahead
+    for _ in range(3):  # the curve point at distance L: x² + y(x)² = L²
+        y = offset + slope * x + 0.5 * curvature * x * x
+        x = math.sqrt(max(lookahead ** 2 - y * y, 0.25 * lookahead ** 2))
+    y = offset + slope * x + 0.5 * curvature * x * x
+    return 2.0 * v * y / (lookahead ** 2)
+
+
+def usable(line: CropRowLine, p: ControlParams) -> bool:
+    """Whether the law in use can steer by this line (the curve laws need a confident ground curve)."""
+    if p.law == "paper":
+        return line.found
+    return line.has_curve and line.curve_confidence >= p.min_curve_confidence
+
+
 class RowController:
-    """Stateful law: filtered inputs, P(ID) on e = w1·Δθ + w2·ΔLx2, speed and acceleration limits."""
+    """Stateful law: filtered inputs, the chosen law (paper: P(ID) on e = w1·Δθ + w2·ΔLx2), speed and
+    acceleration limits."""
 
     def __init__(self, params: ControlParams = ControlParams()) -> None:
         self.p = params
@@ -78,9 +122,22 @@ class RowController:
         return p.linear_speed, p.alpha * e + p.ki * self._integral + p.kd * de
 
     def update(self, dtheta: float, dlx2: float, dt: float) -> tuple[float, float]:
-        """(v, ω) to command now, within the speed and acceleration limits."""
+        """(v, ω) of the paper's law to command now, within the speed and acceleration limits."""
         v_t, w_t = self.target(dtheta, dlx2, dt)
         return self._limited(v_t, w_t, dt)
+
+    def follow(self, line: CropRowLine, dt: float) -> tuple[float, float]:
+        """(v, ω) of the chosen law for a usable line, within the speed and acceleration limits."""
+        p = self.p
+        if p.law == "paper":
+            return self.update(line.theta_rad, line.offset, dt)
+        v = max(self.v, 0.0)  # the speed the robot has now: feed-forward and pursuit scale with it
+        args = (line.row_offset_m, line.row_heading_rad, line.row_curvature)
+        if p.law == "curve":
+            w = curve_law(v, *args, p)
+        else:
+            w = pursuit_law(max(v, 0.1), *args, p.lookahead)
+        return self._limited(p.linear_speed, w, dt)
 
     def stop(self, dt: float) -> tuple[float, float]:
         """Decelerate towards zero within the limits (used when the line is lost or stale)."""
@@ -135,13 +192,14 @@ class SafetyMonitor:
         self.bad_frames = 0
         self.implausible: str | None = None
 
-    def observe(self, now: float, line: CropRowLine) -> bool:
+    def observe(self, now: float, line: CropRowLine, steerable: bool | None = None) -> bool:
         """Record a line; returns whether it is usable for control.
 
         Age is measured from the source image's stamp (same clock as ``now``) so that perception
         latency counts against the stale timeout; an unstamped line counts from ``now``. An
         implausible line (``CropRowLine.problem``, or stamped in the future) stops the robot at once
         and does not count as a fresh line: anyone on the graph can publish on the line topic.
+        ``steerable``: whether the control law can use the line (default: a row was found).
         """
         stamp = line.stamp
         problem = line.problem()
@@ -153,7 +211,8 @@ class SafetyMonitor:
             return False
         self.implausible = None
         self.last_time = stamp if stamp > 0 else now
-        good = line.found and line.confidence >= self.p.min_confidence
+        steerable = line.found if steerable is None else steerable
+        good = steerable and line.confidence >= self.p.min_confidence
         self.bad_frames = 0 if good else self.bad_frames + 1
         return good
 

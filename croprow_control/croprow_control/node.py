@@ -14,7 +14,7 @@ from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
 from croprow_msgs_py.node_main import run_node
 from croprow_msgs_py.params import ParameterHandler
 
-from .law import ControlParams, RowController, SafetyMonitor, SafetyParams, Stop, StopReason
+from .law import ControlParams, RowController, SafetyMonitor, SafetyParams, Stop, StopReason, usable
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,7 @@ class ControllerNode(Node):
         c = self.law.p
         self.get_logger().info(
             f"{'ARMED' if self.armed else 'disarmed (call ~/enable)'}; {s.line_topic} → {s.cmd_vel_topic} "
-            f"({msg_type.__name__}), V* = {c.linear_speed} m/s, α = {c.alpha}, w1 = {c.w1}, w2 = {c.w2}")
+            f"({msg_type.__name__}), law {c.law}, V* = {c.linear_speed} m/s, α = {c.alpha}, w1 = {c.w1}, w2 = {c.w2}")
 
     def _on_params(self, group: str, value) -> None:
         if group == "control":
@@ -106,18 +106,18 @@ class ControllerNode(Node):
         if not self.armed:
             return
         now = self._now()
-        usable = self.safety.observe(now, line)
+        good = self.safety.observe(now, line, usable(line, self.law.p))
         stop = self.safety.reason_to_stop(now)
         if stop:
             self._halt(stop)
             return
-        if not usable:  # a bad frame: repeat the last command until max_bad_frames is reached
+        if not good:  # a bad frame: repeat the last command until max_bad_frames is reached
             self._publish(self.law.v, self.law.w)
             return
         if self.stop:
             self.get_logger().info("crop row found: following")
             self.stop = None
-        self._publish(*self.law.update(line.theta_rad, line.offset, self._dt(now)))
+        self._publish(*self.law.follow(line, self._dt(now)))
 
     def _watchdog(self) -> None:
         if not self.armed:

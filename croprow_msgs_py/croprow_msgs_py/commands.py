@@ -23,6 +23,8 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--armed", action="store_true", help="start the controller armed (robot/replay)")
     p.add_argument("--no-controller", action="store_true", help="replay: perception only")
     p.add_argument("--loop", action="store_true", help="replay: play the bag again and again (else stop at its end)")
+    p.add_argument("--rate", type=float, default=1.0,
+                   help="replay: playback speed factor (below 1 lets a slow machine answer every frame)")
     p.add_argument("--scenario", type=Path, default=None, help="sim: scenario YAML")
     p.add_argument("--respawn", type=int, default=0, metavar="N",
                    help="restart a node that dies, at most N times each (default 0: a death stops the graph)")
@@ -75,6 +77,8 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
 
     if args.respawn < 0:
         raise ConfigError("--respawn must be >= 0")
+    if args.rate <= 0:
+        raise ConfigError("--rate must be > 0")
     common = param_file_args(args.params) + list(extra_ros)
     sim_time = ["-p", "use_sim_time:=true"] if args.mode == "sim" else []
     perception_input: list[str] = []
@@ -90,7 +94,7 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
         # only the camera: the bag's own lines and cmd_vel must not mix with the live nodes' outputs;
         # perception loads its model for a few seconds: wait for it before the first frame goes out
         replay.args = [str(args.bag), "--clock", "--topics", *camera_topics, "--start-delay", "60",
-                       "--wait-for", image["topic"]] + (["--loop"] if args.loop else [])
+                       "--wait-for", image["topic"], "--rate", str(args.rate)] + (["--loop"] if args.loop else [])
         nodes.append(replay)
         sim_time = ["-p", "use_sim_time:=true"]
         compressed = "true" if image["msgtype"].endswith("CompressedImage") else "false"

@@ -10,8 +10,11 @@ Sign convention (REP-103: x forward, y left, counter-clockwise positive), used e
 * ``offset`` = ((W − 1)/2 − Lx2)/W: the bottom point's distance from the image centre as a
   fraction of the width, positive when the row is left of the robot, so the robot should turn left.
 
-Both errors positive → ω > 0 (turn left). ``record()`` is the one flat format that
-``croprow detect``, ``croprow bag detect`` and ``croprow topic echo`` print.
+Both errors positive → ω > 0 (turn left). The same holds on the ground, in base_link, when perception
+has fitted the row as a curve: ``row_offset_m`` > 0 when the row is left of the robot centre,
+``row_heading_rad`` > 0 when the row's tangent turns left of the robot's heading, ``row_curvature``
+> 0 when the row bends left. ``record()`` is the one flat format that ``croprow detect``,
+``croprow bag detect`` and ``croprow topic echo`` print.
 """
 from __future__ import annotations
 
@@ -24,7 +27,10 @@ LINE_MARGIN = 1.0  # a row end may lie this many image widths outside the frame 
 STALE_AFTER_S = 0.5  # a line whose image is older than this is stale (the controller's default stale_timeout)
 
 RECORD_FIELDS = ("stamp", "frame_id", "width", "height", "found", "lx1", "lx2", "theta_deg", "offset",
-                 "confidence", "anchor_fallback", "latency_ms")
+                 "confidence", "anchor_fallback", "latency_ms", "row_offset_m", "row_heading_deg", "row_curvature",
+                 "curve_confidence", "curve_near_m", "curve_far_m")
+MAX_ROW_OFFSET_M = 5.0  # a fitted row farther than this from the robot is not its row
+MAX_ROW_CURVATURE = 10.0  # 1/m
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,18 @@ class CropRowLine:
     confidence: float = 0.0
     anchor_fallback: bool = False
     latency_ms: float = 0.0
+    # the row as a curve on the ground (NaN when perception did not fit one)
+    row_offset_m: float = math.nan
+    row_heading_rad: float = math.nan
+    row_curvature: float = math.nan
+    curve_confidence: float = 0.0
+    curve_near_m: float = math.nan  # ground range the curve was fitted over
+    curve_far_m: float = math.nan
+    curve_px: tuple = ()  # ((u, v), …) samples of the curve in image pixels, near to far
+
+    @property
+    def has_curve(self) -> bool:
+        return self.found and math.isfinite(self.row_offset_m)
 
     @property
     def stamp(self) -> float:
@@ -77,6 +95,13 @@ class CropRowLine:
         if not (lo <= self.lx1 <= hi and lo <= self.lx2 <= hi):
             return (f"row end points lx1={self.lx1:.6g}, lx2={self.lx2:.6g} lie far outside "
                     f"the {self.width} px wide image")
+        if self.has_curve:
+            ground = (self.row_offset_m, self.row_heading_rad, self.row_curvature, self.curve_confidence)
+            if not all(math.isfinite(v) for v in ground):
+                return f"row curve values are not finite {ground}"
+            if abs(self.row_offset_m) > MAX_ROW_OFFSET_M or abs(self.row_heading_rad) > math.pi / 2 \
+                    or abs(self.row_curvature) > MAX_ROW_CURVATURE or not 0 <= self.curve_confidence <= 1:
+                return f"row curve values are implausible {ground}"
         return None
 
     def record(self) -> dict:
@@ -95,4 +120,10 @@ class CropRowLine:
             "confidence": round(self.confidence, 4) if found else 0.0,
             "anchor_fallback": self.anchor_fallback if found else None,
             "latency_ms": round(self.latency_ms, 3),
+            "row_offset_m": round(self.row_offset_m, 4) if self.has_curve else None,
+            "row_heading_deg": round(math.degrees(self.row_heading_rad), 3) if self.has_curve else None,
+            "row_curvature": round(self.row_curvature, 5) if self.has_curve else None,
+            "curve_confidence": round(self.curve_confidence, 4) if self.has_curve else 0.0,
+            "curve_near_m": round(self.curve_near_m, 3) if self.has_curve else None,
+            "curve_far_m": round(self.curve_far_m, 3) if self.has_curve else None,
         }

@@ -7,7 +7,11 @@ Encoding (image pixels of the source frame, x right, y down; header = source ima
   ``points[1] = (Lx2, H-1, anchor_fallback ? 1 : 0)``  (bottom edge),
   ``points[2] = (W, H, latency_ms)``  (image size, perception latency);
 * no row found — ``points[0] = points[1] = (nan, nan, 0)`` and ``points[2] = (W, H, latency_ms)``;
-  any other point count is rejected.
+* the row as a curve on the ground (optional; readers of the three points above are unaffected):
+  ``points[3] = (row_offset_m, row_heading_rad, row_curvature)`` in base_link (signs: ``line.py``),
+  ``points[4] = (curve_confidence, curve_near_m, curve_far_m)``, and ``points[5:]`` = samples
+  ``(u, v, 0)`` of the curve in image pixels, near to far (for overlays and viewers).
+  Four points, or more than five when point 3 is NaN, are rejected.
 
 Float32 holds pixel positions of a 4K frame to better than 0.001 px, so nothing is lost.
 """
@@ -34,7 +38,12 @@ def line_to_msg(line: CropRowLine) -> PolygonStamped:
     else:
         p0 = Point32(x=math.nan, y=math.nan, z=0.0)
         p1 = Point32(x=math.nan, y=math.nan, z=0.0)
-    msg.polygon.points = [p0, p1, Point32(x=float(line.width), y=float(line.height), z=float(line.latency_ms))]
+    pts = [p0, p1, Point32(x=float(line.width), y=float(line.height), z=float(line.latency_ms))]
+    if line.has_curve:
+        pts.append(Point32(x=float(line.row_offset_m), y=float(line.row_heading_rad), z=float(line.row_curvature)))
+        pts.append(Point32(x=float(line.curve_confidence), y=float(line.curve_near_m), z=float(line.curve_far_m)))
+        pts += [Point32(x=float(u), y=float(v), z=0.0) for u, v in line.curve_px]
+    msg.polygon.points = pts
     return msg
 
 
@@ -42,8 +51,8 @@ def line_from_msg(msg: PolygonStamped) -> CropRowLine:
     """Decode; LineMessageError when the message does not follow the encoding (see ``problem()``
     for whether a decoded line is plausible)."""
     pts = msg.polygon.points
-    if len(pts) != 3:
-        raise LineMessageError(f"crop-row line needs 3 points, got {len(pts)}")
+    if len(pts) < 3 or len(pts) == 4:
+        raise LineMessageError(f"crop-row line needs 3 points (5 or more with a ground curve), got {len(pts)}")
     if not (math.isfinite(pts[2].x) and math.isfinite(pts[2].y)) or pts[2].x < 1 or pts[2].y < 1:
         raise LineMessageError(f"crop-row line has a bad image size {pts[2].x}x{pts[2].y}")
     width, height = int(round(min(pts[2].x, 1e9))), int(round(min(pts[2].y, 1e9)))
@@ -51,10 +60,17 @@ def line_from_msg(msg: PolygonStamped) -> CropRowLine:
     if not found and not (math.isnan(pts[0].x) and math.isnan(pts[1].x)):
         raise LineMessageError(f"crop-row line has one usable end point (x = {pts[0].x}, {pts[1].x}); "
                                "'no row' is NaN at both ends")
+    curve = {}
+    if len(pts) >= 5 and found:
+        if not math.isfinite(pts[3].x):
+            raise LineMessageError("crop-row line has curve points but no curve (point 3 is not finite)")
+        curve = dict(row_offset_m=pts[3].x, row_heading_rad=pts[3].y, row_curvature=pts[3].z,
+                     curve_confidence=pts[4].x, curve_near_m=pts[4].y, curve_far_m=pts[4].z,
+                     curve_px=tuple((p.x, p.y) for p in pts[5:]))
     return CropRowLine(
         stamp_sec=msg.header.stamp.sec, stamp_nanosec=msg.header.stamp.nanosec,
         frame_id=msg.header.frame_id, width=width, height=height, found=found,
         lx1=pts[0].x if found else math.nan, lx2=pts[1].x if found else math.nan,
         confidence=pts[0].z if found else 0.0, anchor_fallback=found and pts[1].z > 0.5,
-        latency_ms=pts[2].z,
+        latency_ms=pts[2].z, **curve,
     )

@@ -104,7 +104,7 @@ def detect_frame(detector: CropRowDetector, writer: BagWriter, msg, msgtype: str
     if overlays:
         from builtin_interfaces.msg import Time
 
-        img = draw_overlay(rgb, det.prob, det.line, detector.tsm)
+        img = draw_overlay(rgb, det.prob, det.line, detector.tsm, curve_px=det.curve_px)
         ov = numpy_to_image(img, "rgb8", Time(sec=hdr.stamp.sec, nanosec=hdr.stamp.nanosec), hdr.frame_id)
         writer.write(names.OVERLAY, "sensor_msgs/msg/Image", stamp, serialize_message(ov))
     return {"t": stamp / 1e9, **line.record()}

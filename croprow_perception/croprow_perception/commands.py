@@ -11,6 +11,8 @@ from croprow_msgs_py.config import add_flags, from_flags
 from croprow_msgs_py.errors import ConfigError
 from croprow_msgs_py.plugins import Verbs
 
+from .curve import CurveParams
+from .ground import MountParams
 from .tsm import TSMParams
 
 
@@ -19,6 +21,8 @@ def _model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     add_flags(p, TSMParams, "tsm", "Triangle Scan Method (positions are fractions of the image width)")
+    add_flags(p, CurveParams, "curve", "the row as a curve on the ground")
+    add_flags(p, MountParams, "camera", "camera mount and field of view (image files carry no CameraInfo)")
 
 
 def register(verbs: Verbs) -> None:
@@ -142,7 +146,8 @@ def _load_detector(args: argparse.Namespace):
 
     if args.threads is not None and args.threads < 1:
         raise ConfigError("--threads must be >= 1")
-    return CropRowDetector(args.model, args.device, from_flags(args, TSMParams, "tsm"), args.threads)
+    return CropRowDetector(args.model, args.device, from_flags(args, TSMParams, "tsm"), args.threads,
+                           from_flags(args, CurveParams, "curve"), from_flags(args, MountParams, "camera"))
 
 
 def detect_files(detector, files, overlays: Path | None = None, progress: bool = True):
@@ -166,7 +171,7 @@ def detect_files(detector, files, overlays: Path | None = None, progress: bool =
             continue
         yield {"image": str(path), **det.to_line().record()}
         if overlays:
-            img = draw_overlay(rgb, det.prob, det.line, detector.tsm)
+            img = draw_overlay(rgb, det.prob, det.line, detector.tsm, curve_px=det.curve_px)
             cv2.imwrite(str(overlays / f"{path.stem}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
 
 

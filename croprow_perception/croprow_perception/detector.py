@@ -12,11 +12,14 @@ import torch
 from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
+from .curve import CurveParams, GroundRow, fit_ground_row
+from .ground import GroundCamera, MountParams
 from .model_io import load_checkpoint, to_input
 from .tsm import RowLine, TSMParams, triangle_scan
 from .unet import fuse_batchnorm
 
 MIN_SIDE = 16
+CURVE_SAMPLES = 12  # points of the ground curve carried in the line message (overlay, viewers)
 
 
 class BadImageError(DataError):
@@ -42,22 +45,29 @@ class Detection:
     latency_ms: float
     width: int  # size of the image as given
     height: int
+    ground: GroundRow | None = None  # the row as a curve on the ground (None: not fitted or not seen)
+    curve_px: tuple = ()  # ((u, v), …) samples of that curve in the image's pixels
 
     def to_line(self, stamp_sec: int = 0, stamp_nanosec: int = 0, frame_id: str = "") -> CropRowLine:
         """The one conversion from a detection to the graph's line model (message, records)."""
-        ln = self.line
+        ln, g = self.line, self.ground
         if ln is None:
             return CropRowLine(stamp_sec, stamp_nanosec, frame_id, self.width, self.height, False,
                                latency_ms=self.latency_ms)
+        curve = {} if g is None else dict(
+            row_offset_m=g.offset, row_heading_rad=g.heading, row_curvature=g.curvature,
+            curve_confidence=min(1.0, max(0.0, g.confidence)), curve_near_m=g.near, curve_far_m=g.far,
+            curve_px=self.curve_px)
         return CropRowLine(stamp_sec, stamp_nanosec, frame_id, self.width, self.height, True, ln.lx1, ln.lx2,
-                           ln.confidence, ln.anchor_fallback, self.latency_ms)
+                           ln.confidence, ln.anchor_fallback, self.latency_ms, **curve)
 
 
 class CropRowDetector:
     """Loads the U-Net once and detects the central row in RGB frames."""
 
     def __init__(self, model_path: str | Path | None = None, device: str = "cpu",
-                 tsm: TSMParams = TSMParams(), threads: int | None = None) -> None:
+                 tsm: TSMParams = TSMParams(), threads: int | None = None, curve: CurveParams = CurveParams(),
+                 mount: MountParams = MountParams()) -> None:
         if threads:
             torch.set_num_threads(threads)
         model, self.info = load_checkpoint(model_path, device)
@@ -66,6 +76,9 @@ class CropRowDetector:
         self.device = torch.device(device)
         self.size = model.config.input_size
         self.tsm = tsm
+        self.curve = curve
+        self.mount = mount
+        self.camera: GroundCamera | None = None  # from CameraInfo; else the mount's field of view
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
             self.segment(np.zeros((self.size, self.size, 3), np.uint8))
 
@@ -77,11 +90,30 @@ class CropRowDetector:
         logits = self.model(to_input(small).to(self.device).contiguous(memory_format=torch.channels_last))
         return torch.sigmoid(logits)[0, 0].float().cpu().numpy()
 
-    def detect(self, rgb: np.ndarray) -> Detection:
-        """Segment, run TSM and return the line in the input image's pixels."""
+    def camera_for(self, width: int, height: int) -> GroundCamera:
+        """The ground camera of a ``width`` × ``height`` frame (CameraInfo scaled to it, or the fov)."""
+        cam = self.camera
+        if cam is None or cam.mount != self.mount:
+            return GroundCamera.from_fov(width, height, self.mount)
+        return cam if (cam.width, cam.height) == (width, height) else cam.scaled(width, height)
+
+    def detect(self, rgb: np.ndarray, remembered: np.ndarray | None = None, tsm: TSMParams | None = None) -> Detection:
+        """Segment, run TSM (and the ground curve, with ``remembered`` row points of earlier frames in
+        this frame's base_link; ``tsm`` overrides the detector's Triangle Scan parameters for this frame)
+        and return the line in the input image's pixels."""
         t0 = time.perf_counter()
         prob = self.segment(rgb)
-        line = triangle_scan(prob, self.tsm)
+        tsm = tsm or self.tsm
+        line = triangle_scan(prob, tsm)
+        h, w = rgb.shape[:2]
+        ground, curve_px = None, ()
+        if line is not None and self.curve.enabled:
+            cam = self.camera_for(w, h)
+            ground = fit_ground_row(prob, line.lx1, line.lx2, cam, self.curve, tsm.mask_threshold, remembered)
+            if ground is not None:
+                xs = np.linspace(ground.near, ground.far, CURVE_SAMPLES)
+                u, v = cam.ground_to_pixel(xs, ground.y_at(xs))
+                curve_px = tuple((float(a), float(b)) for a, b in zip(u, v) if np.isfinite(a) and np.isfinite(b))
         if line is not None:
-            line = line.scaled(rgb.shape[1], rgb.shape[0])
-        return Detection(line, prob, (time.perf_counter() - t0) * 1000, rgb.shape[1], rgb.shape[0])
+            line = line.scaled(w, h)
+        return Detection(line, prob, (time.perf_counter() - t0) * 1000, w, h, ground, curve_px)

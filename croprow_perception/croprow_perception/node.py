@@ -4,6 +4,7 @@ A thin adapter: message conversion, parameters and a drop-oldest worker around C
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
 import traceback
@@ -13,8 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from sensor_msgs.msg import CompressedImage, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from croprow_msgs_py import diagnostics, names, qos
 from croprow_msgs_py.config import setting
@@ -24,10 +26,12 @@ from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.node_main import StartupError, run_node
 from croprow_msgs_py.params import ParameterHandler
 
+from .curve import CurveParams, RowMemory
 from .detector import BadImageError, CropRowDetector
+from .ground import GroundCamera, MountParams
 from .model_io import ModelLoadError
 from .overlay import draw_overlay
-from .tsm import TSMParams
+from .tsm import ScanWindow, TSMParams, WindowParams
 
 
 @dataclass(frozen=True)
@@ -38,6 +42,10 @@ class PerceptionSettings:
     device: str = setting("cpu", "torch device (cpu, cuda, cuda:1, …)", live=False)
     threads: int = setting(2, "torch CPU threads", 1, 256, live=False)
     image_topic: str = setting(names.CAMERA_IMAGE, "colour camera topic (realsense2_camera default)", live=False)
+    camera_info_topic: str = setting(names.CAMERA_INFO, "intrinsics for the ground geometry (else camera.*fov)",
+                                     live=False)
+    odom_topic: str = setting(names.ODOM, "nav_msgs/Odometry that moves remembered row points (curve.memory); "
+                                          "Clearpath Jazzy: /<namespace>/platform/odom", live=False)
     compressed: bool = setting(False, "image_topic carries sensor_msgs/CompressedImage (jpeg/png)", live=False)
     line_topic: str = setting(names.LINE, "output: geometry_msgs/PolygonStamped crop-row line", live=False)
     publish_overlay: bool = setting(False, "publish the debug overlay image (mask, ROI, line)", live=False)
@@ -51,16 +59,23 @@ class PerceptionSettings:
             raise ValueError("threads >= 1, diagnostics_period within 0.05..60 s and fallback_warn_rate within 0..1")
 
 
+POSE_MATCH_S = 0.2  # an odometry pose this close to the image stamp is the robot's pose for that frame
+MEMORY_MIN_CONFIDENCE = 0.5  # only confident fits leave their points for later frames
+
+
 class PerceptionNode(Node):
     """Subscribes to the camera, publishes the central crop row of the newest frame."""
 
     def __init__(self) -> None:
         super().__init__(names.PERCEPTION_NODE)
-        self.params = ParameterHandler(self, {"node": (PerceptionSettings, ""), "tsm": (TSMParams, "tsm.")},
+        self.params = ParameterHandler(self, {"node": (PerceptionSettings, ""), "tsm": (TSMParams, "tsm."),
+                                              "curve": (CurveParams, "curve."), "camera": (MountParams, "camera."),
+                                              "window": (WindowParams, "window.")},
                                        self._on_params)
         s: PerceptionSettings = self.params["node"]
         try:
-            self.detector = CropRowDetector(s.model_path or None, s.device, self.params["tsm"], s.threads)
+            self.detector = CropRowDetector(s.model_path or None, s.device, self.params["tsm"], s.threads,
+                                            self.params["curve"], self.params["camera"])
         except ModelLoadError as exc:
             raise StartupError(str(exc)) from None
         self.slot: LatestSlot = LatestSlot()
@@ -69,6 +84,12 @@ class PerceptionNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
         msg_type = CompressedImage if s.compressed else Image
         self.create_subscription(msg_type, s.image_topic, self.slot.put, qos.CAMERA_SUB)
+        self.create_subscription(CameraInfo, s.camera_info_topic, self._on_camera_info, qos.CAMERA_SUB)
+        self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)
+        self.memory = RowMemory(self.params["curve"].memory)
+        self.window = ScanWindow(self.params["window"])
+        self._poses: deque[tuple[float, float, float, float, float]] = deque(maxlen=90)  # stamp, x, y, yaw, odometer
+        self._poses_lock = threading.Lock()
         self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0}
         self._latency: deque[float] = deque(maxlen=100)
         self._stamps: deque[float] = deque(maxlen=100)
@@ -82,8 +103,54 @@ class PerceptionNode(Node):
             f"model input {self.detector.size} px, device {s.device}")
 
     def _on_params(self, group: str, value) -> None:
+        # each is read once per frame by the worker
         if group == "tsm":
-            self.detector.tsm = value  # read once per frame by the worker
+            self.detector.tsm = value
+        elif group == "curve":
+            self.detector.curve = value
+            self.memory.travel = value.memory
+        elif group == "window":
+            self.window.p = value
+            self.window.reset()
+        elif group == "camera":
+            self.detector.mount = value
+            self.detector.camera = None  # rebuilt from the next CameraInfo with the new mount
+
+    def _on_odom(self, msg: Odometry) -> None:
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        with self._poses_lock:
+            odo = 0.0
+            if self._poses:
+                last = self._poses[-1]
+                odo = last[4] + math.hypot(p.x - last[1], p.y - last[2])
+            self._poses.append((stamp, p.x, p.y, yaw, odo))
+
+    def _pose_at(self, stamp: float) -> tuple[float, float, float, float] | None:
+        """Odometry pose (x, y, yaw, odometer) nearest the image stamp, if one is within POSE_MATCH_S."""
+        with self._poses_lock:
+            poses = list(self._poses)
+        if not poses:
+            return None
+        best = min(poses, key=lambda p: abs(p[0] - stamp))
+        return best[1:] if abs(best[0] - stamp) <= POSE_MATCH_S else None
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        cam = self.detector.camera
+        if cam is not None and (cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy) == (
+                msg.width, msg.height, msg.k[0], msg.k[4], msg.k[2], msg.k[5]):
+            return
+        try:
+            if msg.width < 1 or msg.height < 1:
+                raise ValueError(f"image size {msg.width}x{msg.height}")
+            self.detector.camera = GroundCamera.from_k(msg.width, msg.height, msg.k, self.detector.mount)
+        except ValueError as exc:
+            self.get_logger().warning(f"camera_info ignored (field-of-view intrinsics stay): {exc}",
+                                      throttle_duration_sec=10.0)
+            return
+        self.get_logger().info(f"ground geometry from camera_info: {msg.width}x{msg.height}, "
+                               f"fx {msg.k[0]:.1f}, fy {msg.k[4]:.1f}")
 
     def _work(self) -> None:
         while not self.slot.closed:
@@ -110,13 +177,20 @@ class PerceptionNode(Node):
         t0 = time.perf_counter()
         try:
             rgb = compressed_to_rgb(msg) if isinstance(msg, CompressedImage) else image_to_rgb(msg)
-            det = self.detector.detect(rgb)
+            pose = self._pose_at(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+            if pose is None:
+                self.memory.reset()  # without odometry remembered points cannot be moved
+            det = self.detector.detect(rgb, self.memory.points_in(pose) if pose is not None else None,
+                                       self.window.params_for(self.detector.tsm))
         except (ImageConversionError, BadImageError) as exc:
             self._stats["bad"] += 1
             self._last_error = str(exc)
             self.get_logger().warning(f"frame skipped: {exc}", throttle_duration_sec=2.0)
             return
         det.latency_ms = (time.perf_counter() - t0) * 1000  # conversion included
+        self.window.update(det.line)
+        if pose is not None and det.ground is not None and det.ground.confidence >= MEMORY_MIN_CONFIDENCE:
+            self.memory.add(pose, det.ground.inliers)
         stamp = msg.header.stamp
         self.line_pub.publish(line_to_msg(det.to_line(stamp.sec, stamp.nanosec,
                                                       msg.header.frame_id or names.CAMERA_OPTICAL_FRAME)))
@@ -126,7 +200,7 @@ class PerceptionNode(Node):
         self._latency.append(det.latency_ms)
         self._stamps.append(time.monotonic())
         if self.overlay_pub is not None:
-            img = draw_overlay(rgb, det.prob, det.line, self.detector.tsm)
+            img = draw_overlay(rgb, det.prob, det.line, self.detector.tsm, curve_px=det.curve_px)
             self.overlay_pub.publish(numpy_to_image(img, "rgb8", stamp, msg.header.frame_id))
 
     def _publish_diagnostics(self) -> None:

@@ -8,8 +8,9 @@ from .tsm import RowLine, TSMParams
 
 
 def draw_overlay(rgb: np.ndarray, prob: np.ndarray | None, line: RowLine | None,
-                 params: TSMParams = TSMParams(), truth: RowLine | None = None) -> np.ndarray:
-    """An RGB image: mask tinted green, anchor strip and B–C triangle, line red (truth blue)."""
+                 params: TSMParams = TSMParams(), truth: RowLine | None = None, curve_px=()) -> np.ndarray:
+    """An RGB image: mask tinted green, anchor strip and B–C triangle, line red (truth blue), the
+    row's ground curve magenta."""
     h, w = rgb.shape[:2]
     out = rgb.copy()
     if prob is not None:
@@ -30,6 +31,9 @@ def draw_overlay(rgb: np.ndarray, prob: np.ndarray | None, line: RowLine | None,
             label += "  preset anchor"
     else:
         label = "no row found"
+    if len(curve_px) >= 2:
+        pts = np.round(np.array(curve_px) * 16).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(out, [pts], False, (255, 0, 255), 2 * t, cv2.LINE_AA, shift=4)
     if truth is not None:
         cv2.line(out, (int(round(truth.lx1)), 0), (int(round(truth.lx2)), h - 1), (0, 120, 255), t)
     scale = max(0.4, w / 1200)

@@ -250,3 +250,56 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams()) -> RowLine 
             top, lx2 = fit
             refined = True
     return RowLine(top, lx2, w_img, h_img, min(1.0, score), fallback, refined, ay)
+
+
+@dataclass(frozen=True)
+class WindowParams:
+    """The online scan window (node parameters ``window.*``): the paper's future work."""
+
+    enabled: bool = setting(False, "B..C and the anchor range follow where the row met the bottom edge and the "
+                                   "anchor strip in the last frames, instead of fixed fractions")
+    half_width: float = setting(0.12, "half-width of B..C around the last Lx2 (fraction of W)", 0.02, 0.5)
+    anchor_half_width: float = setting(0.2, "half-width of the anchor range around the last anchor (fraction of W)",
+                                       0.02, 0.5)
+    reset_after: int = setting(3, "frames without a row before the window falls back to the fixed B..C", 1, 1000)
+
+    def __post_init__(self) -> None:
+        if not (0 < self.half_width <= 0.5 and 0 < self.anchor_half_width <= 0.5 and self.reset_after >= 1):
+            raise ValueError("window: half widths within 0..0.5, reset_after >= 1")
+
+
+class ScanWindow:
+    """Per-video state: centres B..C on the last Lx2 and the anchor range on the last anchor, bounded to
+    the image; forgets after ``reset_after`` frames without a row. Single images stay stateless."""
+
+    def __init__(self, params: WindowParams = WindowParams()) -> None:
+        self.p = params
+        self.reset()
+
+    def reset(self) -> None:
+        self._bottom: float | None = None
+        self._anchor: float | None = None
+        self._missed = 0
+
+    def params_for(self, base: TSMParams) -> TSMParams:
+        """The Triangle Scan parameters for the next frame."""
+        if not self.p.enabled or self._bottom is None:
+            return base
+
+        def span(centre: float, half: float) -> tuple[float, float]:
+            lo = min(max(centre - half, 0.0), 1.0 - 2 * half)
+            return lo, min(lo + 2 * half, 1.0)
+
+        begin, cease = span(self._bottom, self.p.half_width)
+        a_min, a_max = span(self._anchor, self.p.anchor_half_width)
+        return replace(base, begin=begin, cease=cease, anchor_min=a_min, anchor_max=a_max)
+
+    def update(self, line: RowLine | None) -> None:
+        if line is None:
+            self._missed += 1
+            if self._missed >= self.p.reset_after:
+                self.reset()
+            return
+        self._missed = 0
+        self._bottom = line.lx2 / (line.width - 1)
+        self._anchor = min(max(line.x_at(line.anchor_y) / (line.width - 1), 0.0), 1.0)

@@ -39,6 +39,16 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
     p.set_defaults(func=cmd_servoing)
 
+    p = e.add_parser("sweep", help="servoing trials over a grid of field conditions → table + plot",
+                     description="Everything after --ros-args goes to the perception and controller nodes.")
+    p.add_argument("--trials", type=int, default=4, help="trials per point")
+    p.add_argument("--scenario", default=None, help="base scenario (default: default)")
+    p.add_argument("--point", action="append", default=None, metavar="'LABEL: SECTION.KEY=VALUE; …'",
+                   help="a grid point (repeat); default: curvature ±0.05, spacing 0.45/0.75 m, plants 2/15 cm, "
+                        "weeds 20/m², gaps 20 %%")
+    p.add_argument("--out", type=Path, default=Path("sweep_out"))
+    p.set_defaults(func=cmd_sweep)
+
     p = verbs.group("bench", help="benchmarks that print figures").add_parser(
         "sim", help="rendered frames/s at the scenario's resolution")
     p.add_argument("--scenario", default=None)
@@ -88,6 +98,22 @@ def cmd_servoing(args: argparse.Namespace) -> int:
                            perception_args=ros_args, video_trial=args.video_trial, overrides=args.set)
     print(json.dumps(summary, indent=1))
     print(f"written: {args.out}/summary.json, trials.json, servoing.png", file=sys.stderr)
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import DEFAULT_GRID, parse_point, run_sweep
+
+    if args.trials < 1:
+        raise ConfigError("--trials must be at least 1")
+    points = [parse_point(p) for p in args.point] if args.point else DEFAULT_GRID
+    for _, overrides in points:  # validate every point before starting processes
+        _scenario(args.scenario, overrides)
+    rows = run_sweep(points, args.trials, args.out, args.scenario, getattr(args, "ros_args", []))
+    from .sweep import markdown
+
+    print(markdown(rows, args.trials))
+    print(f"written: {args.out}/sweep.md, sweep.json, sweep.png", file=sys.stderr)
     return 0
 
 

@@ -1,0 +1,284 @@
+"""The central row as a curve on the ground: y(x) = y0 + ψ·x + κ·x²/2 in base_link (pure numpy).
+
+Starting from the Triangle Scan's line, each image row of the mask gives the centroid of the row
+pixels inside a band around the current curve; image rows are lines of constant ground x, so each
+centroid is one ground point (x, y). A weighted least-squares fit with outlier rejection, repeated a
+few times, follows the row as it bends away where the straight line cannot, and the band (in metres
+on the ground, not pixels) keeps the neighbouring rows out. The errors at the robot (lateral offset,
+heading, curvature) are read off the curve at its point nearest the robot centre.
+
+Signs (REP-103, as ``croprow_msgs_py/line.py``): offset > 0 when the row is left of the robot,
+heading > 0 when the row turns left of the robot's heading, curvature > 0 when it bends left.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from croprow_msgs_py.config import setting
+
+from .ground import GroundCamera
+
+NEAR_START = 2.5  # m: the first fit uses the rows up to here
+MIN_SPAN = 1.0  # m of ground the fitted rows must span: a blob is no row
+
+
+@dataclass(frozen=True)
+class CurveParams:
+    """How the row curve is fitted (node parameters ``curve.*``, flags ``--curve-*``)."""
+
+    enabled: bool = setting(True, "fit the central row as a curve on the ground (errors in m and rad)")
+    band: float = setting(0.15, "half-width (m on the ground) of the band around the row that is fitted", 0.02, 1.0)
+    max_range: float = setting(7.0, "farthest ground distance (m) used; far rows are few pixels wide", 2.0, 30.0)
+    min_mass: float = setting(0.5, "row pixels an image row needs inside the band to count", 0.0, 100.0)
+    iterations: int = setting(4, "fit / re-centre / reject-outliers rounds", 1, 20)
+    curvature_prior: float = setting(
+        0.01, "ridge weight on κ (m²) ≈ (position noise / expected κ)²: pulls a short fit towards a straight row",
+        0.0, 1000.0)
+    max_curvature: float = setting(0.25, "|κ| bound (1/m; 0.25 = a 4 m radius)", 0.0, 10.0)
+    memory: float = setting(2.5, "metres of travel the row's points are remembered in the odometry frame and "
+                                 "fitted with the current frame (bridges gaps; 0 = off; needs odometry)", 0.0, 20.0)
+    memory_weight: float = setting(1.0, "weight of all remembered points together against the current frame's",
+                                   0.0, 10.0)
+    nearest_row: bool = setting(True, "follow the parallel row nearest the robot centre, not the one the "
+                                      "Triangle Scan chose (at large headings a neighbour)")
+
+    def __post_init__(self) -> None:
+        if not (0 < self.band and 0 < self.max_range and self.iterations >= 1 and self.curvature_prior >= 0
+                and self.max_curvature >= 0 and self.min_mass >= 0):
+            raise ValueError("curve: band, max_range > 0, iterations >= 1, curvature_prior, max_curvature, "
+                             "min_mass >= 0")
+
+
+@dataclass(frozen=True)
+class GroundRow:
+    """The fitted row in base_link and the robot's errors against it."""
+
+    y0: float  # m, the curve's y at x = 0
+    psi: float  # slope dy/dx at x = 0
+    kappa: float  # 1/m, second derivative of y(x)
+    offset: float  # m, signed distance from the robot centre to the row (+ = row left)
+    heading: float  # rad, the row's tangent at that point relative to the robot's x axis (+ = left)
+    curvature: float  # 1/m, signed curvature there (+ = bends left)
+    confidence: float  # 0..1: share of the image rows in range that saw the row, times the fit quality
+    near: float  # m, nearest and farthest ground x that the fit used
+    far: float
+    inliers: np.ndarray | None = field(default=None, repr=False, compare=False)  # (N, 2) current-frame x, y
+
+
+    def y_at(self, x):
+        x = np.asarray(x, dtype=np.float64)
+        return self.y0 + self.psi * x + 0.5 * self.kappa * x * x
+
+
+def _fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, prior: float, kmax: float) -> tuple[float, float, float]:
+    """Weighted least squares y = a + b·x + c·x²/2 with a ridge on c; c clipped to ±kmax."""
+    a_mat = np.stack([np.ones_like(x), x, 0.5 * x * x], axis=1)
+    aw = a_mat * w[:, None]
+    lhs = a_mat.T @ aw + np.diag([0.0, 0.0, prior * w.sum()])
+    try:
+        a, b, c = np.linalg.solve(lhs, aw.T @ y)
+        if abs(c) > kmax:  # refit the line with the curvature held at its bound
+            c = math.copysign(kmax, c)
+            a, b = np.linalg.solve(lhs[:2, :2], aw[:, :2].T @ (y - 0.5 * c * x * x))
+    except np.linalg.LinAlgError:
+        return math.nan, math.nan, math.nan
+    return float(a), float(b), float(c)
+
+
+def _rotate(x: np.ndarray, y: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    c, s = math.cos(angle), math.sin(angle)
+    return x * c + y * s, -x * s + y * c
+
+
+def _curve_y(fit, rot: float, gx: np.ndarray) -> np.ndarray:
+    """y at base_link x = ``gx`` of the curve y'(x') = a + b·x' + c·x'²/2 fitted in a frame turned by ``rot``."""
+    a, b, c = fit
+    if rot == 0.0:
+        return a + b * gx + 0.5 * c * gx * gx
+    xs = np.linspace(-1.0, float(np.nanmax(gx)) / max(math.cos(rot), 0.3) + 2.0, 400)
+    x0, y0 = _rotate(xs, a + b * xs + 0.5 * c * xs * xs, -rot)
+    order = np.argsort(x0)
+    return np.interp(gx, x0[order], y0[order])
+
+
+def _band_mass(csum: np.ndarray, centre_u: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Row pixels inside [centre − half, centre + half] per image row, from per-row cumulative sums;
+    ``centre_u`` may have a leading axis of candidates."""
+    w = csum.shape[1] - 1
+    lo = np.clip(np.floor(centre_u - half).astype(np.intp), 0, w)
+    hi = np.clip(np.floor(centre_u + half).astype(np.intp) + 1, 0, w)
+    r = np.arange(csum.shape[0])
+    return csum[r, hi] - csum[r, lo]
+
+
+def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: float, fit, band: float,
+                         near: np.ndarray) -> float:
+    """Lateral shift (m) of the fitted row to the parallel row nearest the robot centre.
+
+    Rows are parallel on the ground; the Triangle Scan picks the row that meets the image bottom
+    nearest its centre, which at large headings is a neighbour. Shifted copies of the near fit are
+    scored by the row pixels they cover; among the rows (score peaks of at least half the best), the
+    one whose offset at the robot is smallest wins.
+    """
+    a, b, c = fit
+    shifts = np.arange(-1.2, 1.2 + 1e-9, band / 3)
+    y = a + b * gx[near] + 0.5 * c * gx[near] ** 2
+    centres = cx - (y[None, :] + shifts[:, None]) / s[near][None, :]
+    score = _band_mass(csum[near], centres, (band / s[near])[None, :]).sum(axis=1)
+    if score.max() <= 0:
+        return 0.0
+    peaks = [i for i in range(len(shifts)) if score[i] >= 0.5 * score.max()
+             and score[i] >= score[max(i - 1, 0)] and score[i] >= score[min(i + 1, len(shifts) - 1)]]
+    return float(min((shifts[i] for i in peaks), key=lambda d: abs(errors_at_robot(a + d, b, c)[0])))
+
+
+def errors_at_robot(y0: float, psi: float, kappa: float) -> tuple[float, float, float]:
+    """(offset, heading, curvature) at the curve's point nearest the robot centre (Newton steps)."""
+    x = 0.0
+    for _ in range(5):  # minimise x² + y(x)²
+        y = y0 + psi * x + 0.5 * kappa * x * x
+        dy = psi + kappa * x
+        g = x + y * dy
+        h = 1 + dy * dy + y * kappa
+        if h <= 1e-9:
+            break
+        x -= g / h
+    y = y0 + psi * x + 0.5 * kappa * x * x
+    dy = psi + kappa * x
+    sign = 1.0 if y - dy * x >= 0 else -1.0  # which side of the tangent the robot centre lies on
+    return sign * math.hypot(x, y), math.atan(dy), kappa / (1 + dy * dy) ** 1.5
+
+
+def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: GroundCamera,
+                   params: CurveParams = CurveParams(), mask_threshold: float = 0.5,
+                   remembered: np.ndarray | None = None) -> GroundRow | None:
+    """Fit the row around the straight line (lx_top at y = 0, lx_bottom at y = H−1, mask pixels) on
+    the ground; ``camera`` is the camera of the image the mask was made from; ``remembered``: (N, 2)
+    row points of earlier frames in this frame's base_link (``RowMemory``), fitted too. None when
+    too little of the row is seen."""
+    h, w = prob.shape
+    cam = camera.scaled(w, h)
+    mask = prob > mask_threshold
+    v = np.arange(h, dtype=np.float64)
+    gx, s = cam.row_ground(v)
+    rows = np.nonzero(np.isfinite(gx) & (gx <= params.max_range) & (gx > 0))[0]
+    if rows.size < 8:
+        return None
+    gx, s = gx[rows], s[rows]
+    centre_u = lx_top + (lx_bottom - lx_top) * rows / (h - 1)  # start: the straight TSM line
+    sub = mask[rows].astype(np.float32)
+    zero = np.zeros((rows.size, 1), np.float64)
+    csum = np.concatenate([zero, np.cumsum(sub, axis=1, dtype=np.float64)], axis=1)
+    csum_u = np.concatenate([zero, np.cumsum(sub * np.arange(w), axis=1, dtype=np.float64)], axis=1)
+    fit = None
+    rot = 0.0  # angle of the frame the last fit was made in
+    keep = np.ones(rows.size, bool)
+    mem = np.zeros((0, 2)) if remembered is None or params.memory_weight <= 0 else np.asarray(remembered)
+    mem_keep = np.ones(len(mem), bool)
+    # grow outward: the near rows first (where the straight line is right even on a bend), then
+    # farther, each time re-centring the band on the curve's prediction
+    reach = np.linspace(min(NEAR_START, params.max_range), params.max_range, params.iterations)
+    for it in range(params.iterations):
+        half = params.band / s  # band half-width in pixels at each image row
+        mass = _band_mass(csum, centre_u, half)
+        ok = (mass > params.min_mass) & keep & (gx <= reach[it])
+        if ok.sum() < 6:
+            return None
+        cu = _band_mass(csum_u, centre_u, half)[ok] / mass[ok]  # centroid column of the band's pixels
+        x_pts, y_pts = gx[ok], (cam.cx - cu) * s[ok]
+        # fit in a frame turned by the heading so far: a row seen at an angle is no quadratic in
+        # base_link (a 20 m radius at 8° is 1 cm off at the robot over 7 m of view)
+        rot = math.atan(fit[1]) + rot if fit is not None and it > 0 else 0.0
+        x_pts, y_pts = _rotate(x_pts, y_pts, rot)
+        # metres per pixel grow with distance: weigh far rows down, and cap rows where rows merge
+        weight = np.minimum(mass[ok], 2 * half[ok]) * (s[0] / s[ok])
+        n_now = len(x_pts)
+        if len(mem) and it > 0:  # remembered points join once the band is on the row
+            xm, ym = _rotate(mem[mem_keep, 0], mem[mem_keep, 1], rot)
+            x_pts, y_pts = np.concatenate([x_pts, xm]), np.concatenate([y_pts, ym])
+            share = params.memory_weight * float(weight.sum()) / max(len(xm), 1)  # all of them weigh as one frame
+            weight = np.concatenate([weight, np.full(len(xm), share)])
+        prior = params.curvature_prior if it else 1e6  # the first, short reach fits a straight row
+        a, b, c = _fit(x_pts, y_pts, weight, prior, params.max_curvature)
+        if not math.isfinite(a):
+            return None
+        fit = (a, b, c)
+        resid = np.abs(y_pts - (a + b * x_pts + 0.5 * c * x_pts ** 2))
+        y_curve = _curve_y(fit, rot, gx)
+        if it == 0 and params.nearest_row:
+            shift = nearest_parallel_row(csum, gx, s, cam.cx, fit, params.band, gx <= reach[0])
+            if shift:
+                fit = (a + shift, b, c)
+                keep[:] = True
+                centre_u = cam.cx - (y_curve + shift) / s
+                continue
+        if it < params.iterations - 1:
+            limit = max(0.5 * params.band, 3 * float(np.median(resid)))
+            drop = np.zeros(rows.size, bool)
+            drop[np.nonzero(ok)[0]] = resid[:n_now] > limit
+            keep = keep & ~drop
+            if len(x_pts) > n_now:
+                kept_idx = np.nonzero(mem_keep)[0]
+                mem_keep[kept_idx[resid[n_now:] > limit]] = False
+            centre_u = cam.cx - y_curve / s
+    x_used = gx[ok]
+    if x_used.max() - x_used.min() < MIN_SPAN:
+        return None
+    coverage = float(ok.sum()) / max(1, int((gx <= reach[-1]).sum()))
+    rms = float(np.sqrt(np.average(resid ** 2, weights=weight)))
+    inliers = np.stack([gx[ok], (cam.cx - cu) * s[ok]], axis=1)
+    near = float(x_used.min())
+    if len(mem) and mem_keep.any():  # the remembered points reach nearer than the camera sees
+        near = min(near, float(mem[mem_keep, 0].min()))
+    quality = max(0.0, 1.0 - rms / params.band)
+    offset, heading, curvature = errors_at_robot(*fit)  # distance and curvature do not change with rot
+    heading += rot
+    # the curve in base_link as a quadratic about x = 0 (for y_at and overlays)
+    y0 = offset / math.cos(heading) if abs(heading) < 1.4 else offset
+    return GroundRow(y0, math.tan(heading), curvature * (1 + math.tan(heading) ** 2) ** 1.5, offset, heading,
+                     curvature, coverage * quality, near, float(x_used.max()), inliers)
+
+
+class RowMemory:
+    """Row points of recent frames kept in the odometry frame, handed back in the current base_link.
+
+    The stretch of row just ahead of the robot (0–1.2 m, outside the camera's view) and a gap in
+    the row were both seen well from farther back; odometry moves those points along with the
+    robot so that the fit can use them. Points older than ``CurveParams.memory`` metres of travel,
+    or behind the robot, are forgotten.
+    """
+
+    NEAR_ONLY = 3.5  # m: only points this close are remembered (far ones are seen again anyway)
+    MAX_POINTS = 3000  # the oldest go first (a robot standing still travels no distance)
+
+    def __init__(self, travel: float) -> None:
+        self.travel = travel
+        self.reset()
+
+    def reset(self) -> None:
+        self._pts = np.zeros((0, 3))  # x, y in odom, odometer when seen
+
+    def points_in(self, pose: tuple[float, float, float, float]) -> np.ndarray:
+        """(N, 2) remembered points in base_link of ``pose`` = (x, y, yaw, odometer)."""
+        x, y, yaw, odo = pose
+        self._pts = self._pts[odo - self._pts[:, 2] <= self.travel]
+        c, s = math.cos(yaw), math.sin(yaw)
+        dx, dy = self._pts[:, 0] - x, self._pts[:, 1] - y
+        bx, by = c * dx + s * dy, -s * dx + c * dy
+        ahead = bx > -0.3
+        self._pts = self._pts[ahead]
+        return np.stack([bx[ahead], by[ahead]], axis=1)
+
+    def add(self, pose: tuple[float, float, float, float], points: np.ndarray) -> None:
+        """Remember current-frame row points (N, 2, base_link of ``pose``)."""
+        if self.travel <= 0 or points is None or not len(points):
+            return
+        points = points[points[:, 0] <= self.NEAR_ONLY]
+        x, y, yaw, odo = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        ox, oy = x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]
+        self._pts = np.concatenate([self._pts, np.stack([ox, oy, np.full(len(ox), odo)], axis=1)])
+        self._pts = self._pts[-self.MAX_POINTS:]
