@@ -135,6 +135,41 @@ def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: fl
     return float(min((shifts[i] for i in peaks), key=lambda d: abs(errors_at_robot(a + d, b, c)[0])))
 
 
+def seed_on_ground(mask_rows: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: float, reach: float,
+                   max_angle_deg: float = 40.0) -> tuple[float, float] | None:
+    """(y0, slope) of the straight row nearest the robot, from the mask alone: the near mask pixels
+    on the ground, the direction along which they line up best (sharpest histogram across it), and
+    of that histogram's peaks the one nearest the robot centre. Independent of the Triangle Scan,
+    whose line at large headings may lie on a neighbour row or between rows."""
+    rows = np.nonzero(gx <= reach)[0]
+    r_idx, u = np.nonzero(mask_rows[rows])
+    if len(u) < 20:
+        return None
+    x = gx[rows][r_idx]
+    y = (cx - u) * s[rows][r_idx]
+    bins = np.arange(-2.0, 2.0 + 1e-9, 0.03)
+
+    def profile(angle: float) -> np.ndarray:
+        d = (y - x * math.tan(angle)) * math.cos(angle)  # signed distance from the line through the robot
+        return np.histogram(d, bins)[0].astype(np.float64)
+
+    def sharpness(angle: float) -> float:
+        h = profile(angle)
+        return float((h * h).sum())
+
+    coarse = np.radians(np.arange(-max_angle_deg, max_angle_deg + 1e-9, 4.0))
+    best = max(coarse, key=sharpness)
+    fine = best + np.radians(np.arange(-4.0, 4.0 + 1e-9, 0.5))
+    angle = float(max(fine, key=sharpness))
+    h = np.convolve(profile(angle), [0.25, 0.5, 0.25], mode="same")
+    peaks = [i for i in range(1, len(h) - 1) if h[i] >= h[i - 1] and h[i] > h[i + 1] and h[i] >= 0.3 * h.max()]
+    if not peaks:
+        return None
+    centres = 0.5 * (bins[:-1] + bins[1:])
+    d = min((centres[i] for i in peaks), key=abs)
+    return d / math.cos(angle), math.tan(angle)
+
+
 def errors_at_robot(y0: float, psi: float, kappa: float) -> tuple[float, float, float]:
     """(offset, heading, curvature) at the curve's point nearest the robot centre (Newton steps)."""
     x = 0.0
@@ -170,6 +205,9 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
     gx, s = gx[rows], s[rows]
     centre_u = lx_top + (lx_bottom - lx_top) * rows / (h - 1)  # start: the straight TSM line
     sub = mask[rows].astype(np.float32)
+    seeded = seed_on_ground(mask[rows], gx, s, cam.cx, NEAR_START) if params.nearest_row else None
+    if seeded is not None:  # start on the row nearest the robot instead
+        centre_u = cam.cx - (seeded[0] + seeded[1] * gx) / s
     zero = np.zeros((rows.size, 1), np.float64)
     csum = np.concatenate([zero, np.cumsum(sub, axis=1, dtype=np.float64)], axis=1)
     csum_u = np.concatenate([zero, np.cumsum(sub * np.arange(w), axis=1, dtype=np.float64)], axis=1)
@@ -208,7 +246,7 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
         fit = (a, b, c)
         resid = np.abs(y_pts - (a + b * x_pts + 0.5 * c * x_pts ** 2))
         y_curve = _curve_y(fit, rot, gx)
-        if it == 0 and params.nearest_row:
+        if it == 0 and params.nearest_row and seeded is None:
             shift = nearest_parallel_row(csum, gx, s, cam.cx, fit, params.band, gx <= reach[0])
             if shift:
                 fit = (a + shift, b, c)
