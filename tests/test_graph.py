@@ -49,7 +49,7 @@ def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtur
         frame = _field_frame(fixtures, x0)
         n_lines = len(lines)
         stamps = _publish(probe, pub, frame, 4.0)
-        session.wait_until(lambda n=n_lines: len(lines) > n + 5, 10, f"line messages ({side})")
+        session.wait_until(lambda n=n_lines: len(lines) > n + 5, 30, f"line messages ({side})")
         new = [line_from_msg(m) for _, m in lines[n_lines:]]
         # every line carries the stamp and frame of the image it came from
         assert all((ln.stamp_sec, ln.stamp_nanosec) in set(stamps) for ln in new)

@@ -36,8 +36,11 @@ def _stream(probe, pub, make_msg, seconds: float, rate: float = 20.0) -> None:
         time.sleep(1 / rate)
 
 
-def _line(sec, nsec, lx1=300.0, lx2=330.0, conf=0.8):
-    return line_to_msg(CropRowLine(sec, nsec, names.CAMERA_OPTICAL_FRAME, 640, 360, True, lx1, lx2, conf))
+def _line(sec, nsec, lx1=300.0, lx2=330.0, conf=0.8, offset=0.05):
+    """A line as perception publishes it: image line and ground curve (the default law steers by the curve)."""
+    return line_to_msg(CropRowLine(sec, nsec, names.CAMERA_OPTICAL_FRAME, 640, 360, True, lx1, lx2, conf,
+                                   row_offset_m=offset, row_heading_rad=0.02, row_curvature=0.01,
+                                   curve_confidence=0.9, curve_near_m=1.2, curve_far_m=7.0))
 
 
 HOSTILE = {
@@ -47,6 +50,7 @@ HOSTILE = {
     "x = 5000 on 640 px": lambda s, n: _line(s, n, lx2=5000.0),
     "confidence 7": lambda s, n: _line(s, n, conf=7.0),
     "stamped 1 h ahead": lambda s, n: _line(s + 3600, n),
+    "row 50 m to the side": lambda s, n: _line(s, n, offset=50.0),
 }
 
 
@@ -143,11 +147,11 @@ def test_perception_worker_survives_an_unexpected_error(fixtures):
         real_detect = per.detector.detect
         calls = []
 
-        def flaky(rgb):
+        def flaky(rgb, *args):
             calls.append(1)
             if len(calls) == 1:
                 raise RuntimeError("simulated failure inside the detector")
-            return real_detect(rgb)
+            return real_detect(rgb, *args)
 
         per.detector.detect = flaky
         frame = cv2.resize(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), (320, 180))
