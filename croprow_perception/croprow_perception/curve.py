@@ -187,6 +187,33 @@ def errors_at_robot(y0: float, psi: float, kappa: float) -> tuple[float, float, 
     return sign * math.hypot(x, y), math.atan(dy), kappa / (1 + dy * dy) ** 1.5
 
 
+class _ImageRows:
+    """The mask's image rows within range, as ground geometry, with cumulative sums so that the row
+    pixels inside any band (and their centroid) cost O(1) per image row."""
+
+    def __init__(self, mask: np.ndarray, cam: GroundCamera, max_range: float) -> None:
+        gx, s = cam.row_ground(np.arange(mask.shape[0], dtype=np.float64))
+        self.rows = np.nonzero(np.isfinite(gx) & (gx <= max_range) & (gx > 0))[0]
+        self.gx, self.s, self.cx = gx[self.rows], s[self.rows], cam.cx
+        self.mask = mask[self.rows]
+        sub = self.mask.astype(np.float64)
+        zero = np.zeros((self.rows.size, 1))
+        self.csum = np.concatenate([zero, np.cumsum(sub, axis=1)], axis=1)
+        self.csum_u = np.concatenate([zero, np.cumsum(sub * np.arange(mask.shape[1]), axis=1)], axis=1)
+
+    def centre_of(self, y: np.ndarray) -> np.ndarray:
+        """Image column of ground y at each image row."""
+        return self.cx - y / self.s
+
+    def band(self, centre_u: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per image row: row pixels inside the band, their centroid column, the half-width in pixels."""
+        half = band / self.s
+        mass = _band_mass(self.csum, centre_u, half)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cu = _band_mass(self.csum_u, centre_u, half) / mass
+        return mass, cu, half
+
+
 def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: GroundCamera,
                    params: CurveParams = CurveParams(), mask_threshold: float = 0.5,
                    remembered: np.ndarray | None = None) -> GroundRow | None:
@@ -196,88 +223,82 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
     too little of the row is seen."""
     h, w = prob.shape
     cam = camera.scaled(w, h)
-    mask = prob > mask_threshold
-    v = np.arange(h, dtype=np.float64)
-    gx, s = cam.row_ground(v)
-    rows = np.nonzero(np.isfinite(gx) & (gx <= params.max_range) & (gx > 0))[0]
-    if rows.size < 8:
+    img = _ImageRows(prob > mask_threshold, cam, params.max_range)
+    if img.rows.size < 8:
         return None
-    gx, s = gx[rows], s[rows]
-    centre_u = lx_top + (lx_bottom - lx_top) * rows / (h - 1)  # start: the straight TSM line
-    sub = mask[rows].astype(np.float32)
-    seeded = seed_on_ground(mask[rows], gx, s, cam.cx, NEAR_START) if params.nearest_row else None
-    if seeded is not None:  # start on the row nearest the robot instead
-        centre_u = cam.cx - (seeded[0] + seeded[1] * gx) / s
-    zero = np.zeros((rows.size, 1), np.float64)
-    csum = np.concatenate([zero, np.cumsum(sub, axis=1, dtype=np.float64)], axis=1)
-    csum_u = np.concatenate([zero, np.cumsum(sub * np.arange(w), axis=1, dtype=np.float64)], axis=1)
-    fit = None
-    rot = 0.0  # angle of the frame the last fit was made in
-    keep = np.ones(rows.size, bool)
+    gx = img.gx
+    seeded = seed_on_ground(img.mask, gx, img.s, cam.cx, NEAR_START) if params.nearest_row else None
+    if seeded is not None:  # start on the row nearest the robot
+        centre_u = img.centre_of(seeded[0] + seeded[1] * gx)
+    else:  # start on the straight TSM line
+        centre_u = lx_top + (lx_bottom - lx_top) * img.rows / (h - 1)
     mem = np.zeros((0, 2)) if remembered is None or params.memory_weight <= 0 else np.asarray(remembered)
     mem_keep = np.ones(len(mem), bool)
+    keep = np.ones(gx.size, bool)
+    fit, rot = None, 0.0  # the last fit and the angle of the frame it was made in
     # grow outward: the near rows first (where the straight line is right even on a bend), then
     # farther, each time re-centring the band on the curve's prediction
     reach = np.linspace(min(NEAR_START, params.max_range), params.max_range, params.iterations)
     for it in range(params.iterations):
-        half = params.band / s  # band half-width in pixels at each image row
-        mass = _band_mass(csum, centre_u, half)
+        mass, cu, half = img.band(centre_u, params.band)
         ok = (mass > params.min_mass) & keep & (gx <= reach[it])
         if ok.sum() < 6:
             return None
-        cu = _band_mass(csum_u, centre_u, half)[ok] / mass[ok]  # centroid column of the band's pixels
-        x_pts, y_pts = gx[ok], (cam.cx - cu) * s[ok]
         # fit in a frame turned by the heading so far: a row seen at an angle is no quadratic in
         # base_link (a 20 m radius at 8° is 1 cm off at the robot over 7 m of view)
         rot = math.atan(fit[1]) + rot if fit is not None and it > 0 else 0.0
-        x_pts, y_pts = _rotate(x_pts, y_pts, rot)
+        x_pts, y_pts = _rotate(gx[ok], (cam.cx - cu[ok]) * img.s[ok], rot)
         # metres per pixel grow with distance: weigh far rows down, and cap rows where rows merge
-        weight = np.minimum(mass[ok], 2 * half[ok]) * (s[0] / s[ok])
+        weight = np.minimum(mass[ok], 2 * half[ok]) * (img.s[0] / img.s[ok])
         n_now = len(x_pts)
         if len(mem) and it > 0:  # remembered points join once the band is on the row
-            xm, ym = _rotate(mem[mem_keep, 0], mem[mem_keep, 1], rot)
-            x_pts, y_pts = np.concatenate([x_pts, xm]), np.concatenate([y_pts, ym])
-            share = params.memory_weight * float(weight.sum()) / max(len(xm), 1)  # all of them weigh as one frame
-            weight = np.concatenate([weight, np.full(len(xm), share)])
+            x_pts, y_pts, weight = _with_memory(x_pts, y_pts, weight, mem[mem_keep], rot, params.memory_weight)
         prior = params.curvature_prior if it else 1e6  # the first, short reach fits a straight row
-        a, b, c = _fit(x_pts, y_pts, weight, prior, params.max_curvature)
-        if not math.isfinite(a):
+        fit = _fit(x_pts, y_pts, weight, prior, params.max_curvature)
+        if not math.isfinite(fit[0]):
             return None
-        fit = (a, b, c)
-        resid = np.abs(y_pts - (a + b * x_pts + 0.5 * c * x_pts ** 2))
+        resid = np.abs(y_pts - (fit[0] + fit[1] * x_pts + 0.5 * fit[2] * x_pts ** 2))
         y_curve = _curve_y(fit, rot, gx)
         if it == 0 and params.nearest_row and seeded is None:
-            shift = nearest_parallel_row(csum, gx, s, cam.cx, fit, params.band, gx <= reach[0])
+            shift = nearest_parallel_row(img.csum, gx, img.s, cam.cx, fit, params.band, gx <= reach[0])
             if shift:
-                fit = (a + shift, b, c)
+                fit = (fit[0] + shift, fit[1], fit[2])
                 keep[:] = True
-                centre_u = cam.cx - (y_curve + shift) / s
+                centre_u = img.centre_of(y_curve + shift)
                 continue
         if it < params.iterations - 1:
             limit = max(0.5 * params.band, 3 * float(np.median(resid)))
-            drop = np.zeros(rows.size, bool)
-            drop[np.nonzero(ok)[0]] = resid[:n_now] > limit
-            keep = keep & ~drop
-            if len(x_pts) > n_now:
-                kept_idx = np.nonzero(mem_keep)[0]
-                mem_keep[kept_idx[resid[n_now:] > limit]] = False
-            centre_u = cam.cx - y_curve / s
-    x_used = gx[ok]
-    if x_used.max() - x_used.min() < MIN_SPAN:
+            keep[np.nonzero(ok)[0][resid[:n_now] > limit]] = False
+            mem_keep[np.nonzero(mem_keep)[0][resid[n_now:] > limit]] = False
+            centre_u = img.centre_of(y_curve)
+    return _result(fit, rot, gx[ok], (cam.cx - cu[ok]) * img.s[ok], resid, weight, ok.sum() /
+                   max(1, int((gx <= reach[-1]).sum())), params.band, mem[mem_keep])
+
+
+def _with_memory(x: np.ndarray, y: np.ndarray, w: np.ndarray, mem: np.ndarray, rot: float, share: float):
+    """The current points with the remembered ones (turned into the fit's frame), which weigh together
+    ``share`` times as much as the current frame."""
+    xm, ym = _rotate(mem[:, 0], mem[:, 1], rot)
+    each = share * float(w.sum()) / max(len(xm), 1)
+    return np.concatenate([x, xm]), np.concatenate([y, ym]), np.concatenate([w, np.full(len(xm), each)])
+
+
+def _result(fit, rot: float, x_now: np.ndarray, y_now: np.ndarray, resid: np.ndarray, weight: np.ndarray,
+            coverage: float, band: float, mem: np.ndarray) -> GroundRow | None:
+    """The GroundRow of the last fit: errors at the robot, confidence, range, current inliers."""
+    if x_now.max() - x_now.min() < MIN_SPAN:
         return None
-    coverage = float(ok.sum()) / max(1, int((gx <= reach[-1]).sum()))
     rms = float(np.sqrt(np.average(resid ** 2, weights=weight)))
-    inliers = np.stack([gx[ok], (cam.cx - cu) * s[ok]], axis=1)
-    near = float(x_used.min())
-    if len(mem) and mem_keep.any():  # the remembered points reach nearer than the camera sees
-        near = min(near, float(mem[mem_keep, 0].min()))
-    quality = max(0.0, 1.0 - rms / params.band)
+    near = float(x_now.min())
+    if len(mem):  # the remembered points reach nearer than the camera sees
+        near = min(near, float(mem[:, 0].min()))
     offset, heading, curvature = errors_at_robot(*fit)  # distance and curvature do not change with rot
     heading += rot
     # the curve in base_link as a quadratic about x = 0 (for y_at and overlays)
     y0 = offset / math.cos(heading) if abs(heading) < 1.4 else offset
     return GroundRow(y0, math.tan(heading), curvature * (1 + math.tan(heading) ** 2) ** 1.5, offset, heading,
-                     curvature, coverage * quality, near, float(x_used.max()), inliers)
+                     curvature, float(coverage) * max(0.0, 1.0 - rms / band), near, float(x_now.max()),
+                     np.stack([x_now, y_now], axis=1))
 
 
 class RowMemory:
