@@ -197,3 +197,23 @@ def test_corrupt_image_message_is_reported_and_skipped(tmp_path, fixtures):
     assert res.returncode == 0 and "data length 100" in res.stderr
     summary = json.loads(res.stdout)
     assert summary["frames"] == 3 and summary["bad_frames"] == 1
+
+
+def test_bag_detect_takes_the_ground_geometry_from_the_bags_camera_info(tmp_path, fixtures):
+    from sensor_msgs.msg import CameraInfo
+
+    from croprow_perception.bag_detect import bag_detect
+    from croprow_perception.detector import CropRowDetector
+
+    info = CameraInfo(width=640, height=360)
+    info.k = [500.0, 0.0, 320.0, 0.0, 510.0, 180.0, 0.0, 0.0, 1.0]
+    bag = tmp_path / "with_info"
+    write_image_bag(bag, field_frames(fixtures, 2), "mcap", extra=[
+        (names.CAMERA_INFO, "sensor_msgs/msg/CameraInfo", 1_700_000_000 * 10**9, serialize_message(info))])
+    detector = CropRowDetector(threads=1)
+    summary = bag_detect(bag, tmp_path / "out", detector=detector, progress=False, log=sys.stderr)
+    assert summary["frames"] == 2
+    cam = detector.camera
+    assert (cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy) == (640, 360, 500.0, 510.0, 320.0, 180.0)
+    rows = [json.loads(x) for x in (tmp_path / "out.jsonl").read_text().splitlines()]
+    assert all(r["found"] and r["row_offset_m"] is not None for r in rows)  # the curve columns are filled

@@ -22,7 +22,7 @@ from croprow_msgs_py.image_conv import compressed_to_rgb, image_to_rgb, numpy_to
 from croprow_msgs_py.line import RECORD_FIELDS
 
 from .detector import CropRowDetector
-from .overlay import draw_overlay
+from .overlay import draw_detection
 
 CSV_FIELDS = ("t",) + RECORD_FIELDS + ("error",)  # t: bag receive time (s); the rest: CropRowLine.record()
 
@@ -104,10 +104,25 @@ def detect_frame(detector: CropRowDetector, writer: BagWriter, msg, msgtype: str
     if overlays:
         from builtin_interfaces.msg import Time
 
-        img = draw_overlay(rgb, det.prob, det.line, detector.tsm, curve_px=det.curve_px)
+        img = draw_detection(rgb, det, detector.tsm)
         ov = numpy_to_image(img, "rgb8", Time(sec=hdr.stamp.sec, nanosec=hdr.stamp.nanosec), hdr.frame_id)
         writer.write(names.OVERLAY, "sensor_msgs/msg/Image", stamp, serialize_message(ov))
     return {"t": stamp / 1e9, **line.record()}
+
+
+def use_camera_info(reader, store, detector: CropRowDetector, log) -> None:
+    """The ground geometry from the bag's first CameraInfo, as the live node does (else the fov)."""
+    from .ground import GroundCamera
+
+    infos = [c for c in reader.connections if c.msgtype == "sensor_msgs/msg/CameraInfo"]
+    for _, _, data in reader.messages(connections=infos[:1]):
+        msg = store.deserialize_cdr(data, "sensor_msgs/msg/CameraInfo")
+        try:
+            detector.camera = GroundCamera.from_k(int(msg.width), int(msg.height), msg.k, detector.mount)
+            print(f"ground geometry from {infos[0].topic}: {msg.width}x{msg.height}, fx {msg.k[0]:.1f}", file=log)
+        except ValueError as exc:
+            print(f"warning: {infos[0].topic} not used ({exc}); field-of-view intrinsics", file=log)
+        return
 
 
 def write_summaries(out: Path, rows: list[dict]) -> None:
@@ -134,6 +149,7 @@ def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = 
         images = image_connection(reader, topic, bag)
         detector = detector or CropRowDetector()
         store = typestore()
+        use_camera_info(reader, store, detector, log)
         writer = BagWriter(out, storage or storage_of(bag))
         copier = _Copier(writer, store, log)
         image_ids = {c.id for c in images}

@@ -158,7 +158,7 @@ def detect_files(detector, files, overlays: Path | None = None, progress: bool =
     from croprow_msgs_py.errors import DataError
 
     from .dataset import read_rgb
-    from .overlay import draw_overlay
+    from .overlay import draw_detection
 
     if overlays:
         overlays.mkdir(parents=True, exist_ok=True)
@@ -171,7 +171,7 @@ def detect_files(detector, files, overlays: Path | None = None, progress: bool =
             continue
         yield {"image": str(path), **det.to_line().record()}
         if overlays:
-            img = draw_overlay(rgb, det.prob, det.line, detector.tsm, curve_px=det.curve_px)
+            img = draw_detection(rgb, det, detector.tsm)
             cv2.imwrite(str(overlays / f"{path.stem}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
 
 

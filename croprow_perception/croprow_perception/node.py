@@ -30,7 +30,7 @@ from .curve import CurveParams, RowMemory
 from .detector import BadImageError, CropRowDetector
 from .ground import GroundCamera, MountParams
 from .model_io import ModelLoadError
-from .overlay import draw_overlay
+from .overlay import draw_detection
 from .tsm import ScanWindow, TSMParams, WindowParams
 
 
@@ -200,7 +200,7 @@ class PerceptionNode(Node):
         self._latency.append(det.latency_ms)
         self._stamps.append(time.monotonic())
         if self.overlay_pub is not None:
-            img = draw_overlay(rgb, det.prob, det.line, self.detector.tsm, curve_px=det.curve_px)
+            img = draw_detection(rgb, det, self.detector.tsm)
             self.overlay_pub.publish(numpy_to_image(img, "rgb8", stamp, msg.header.frame_id))
 
     def _publish_diagnostics(self) -> None:

@@ -1,16 +1,24 @@
 """Debug overlay: row mask, TSM regions and the detected line drawn on the frame."""
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
 from .tsm import RowLine, TSMParams
 
 
+def draw_detection(rgb: np.ndarray, det, params: TSMParams = TSMParams()) -> np.ndarray:
+    """The overlay of one ``Detection``: its mask, line, ground curve and the errors at the robot."""
+    return draw_overlay(rgb, det.prob, det.line, params, curve_px=det.curve_px, ground=det.ground)
+
+
 def draw_overlay(rgb: np.ndarray, prob: np.ndarray | None, line: RowLine | None,
-                 params: TSMParams = TSMParams(), truth: RowLine | None = None, curve_px=()) -> np.ndarray:
+                 params: TSMParams = TSMParams(), truth: RowLine | None = None, curve_px=(), ground=None
+                 ) -> np.ndarray:
     """An RGB image: mask tinted green, anchor strip and B–C triangle, line red (truth blue), the
-    row's ground curve magenta."""
+    row's ground curve magenta with its errors at the robot (``ground``: a GroundRow)."""
     h, w = rgb.shape[:2]
     out = rgb.copy()
     if prob is not None:
@@ -37,6 +45,12 @@ def draw_overlay(rgb: np.ndarray, prob: np.ndarray | None, line: RowLine | None,
     if truth is not None:
         cv2.line(out, (int(round(truth.lx1)), 0), (int(round(truth.lx2)), h - 1), (0, 120, 255), t)
     scale = max(0.4, w / 1200)
-    cv2.putText(out, label, (6, h - 10), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3 * t, cv2.LINE_AA)
-    cv2.putText(out, label, (6, h - 10), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), t, cv2.LINE_AA)
+    texts = [label]
+    if ground is not None and line is not None:
+        texts.insert(0, f"row {100 * ground.offset:+.1f} cm  {math.degrees(ground.heading):+.1f} deg  "
+                        f"k {ground.curvature:+.3f}/m  conf {ground.confidence:.2f}")
+    for i, text in enumerate(reversed(texts)):
+        y = h - 10 - i * int(28 * scale + 6)
+        cv2.putText(out, text, (6, y), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3 * t, cv2.LINE_AA)
+        cv2.putText(out, text, (6, y), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), t, cv2.LINE_AA)
     return out
