@@ -21,7 +21,7 @@ ROS_MODULES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "
 # the thin adapters and graph tools: the only modules that may import ROS
 ROS_ADAPTERS = {
     "croprow_msgs_py": {"bag_replay", "bags", "cli", "commands", "diagnostics", "image_conv", "line_msg", "msgtypes",
-                        "node_main", "params", "probe", "qos", "session", "stamps", "topic_tool"},
+                        "node_main", "param_tool", "params", "probe", "qos", "session", "stamps", "topic_tool"},
     "croprow_perception": {"node", "bag_detect", "graph_bench"},
     "croprow_control": {"node"},
     "croprow_sim": {"node", "experiment"},

@@ -110,6 +110,28 @@ def test_parameters_are_applied_live_or_refused_never_ignored(controller):
     assert [got[0].double_value, got[1].double_value, got[2].string_value] == [2.0, 1.0, names.LINE]
 
 
+def test_croprow_param_sets_gets_and_reports_a_refusal(controller, python):
+    """The same from the command line, for users without ros2cli."""
+    import subprocess
+
+    from croprow_msgs_py.dds import graph_environment
+
+    def croprow(*argv):
+        return subprocess.run([python, "-m", "croprow_msgs_py.cli", "param", *argv], capture_output=True, text=True,
+                              timeout=60, env=graph_environment())
+
+    assert croprow("set", names.CONTROLLER_NODE, "k_offset", "2").returncode == 0  # 2 means 2.0 for a double
+    got = croprow("get", names.CONTROLLER_NODE, "k_offset")
+    assert got.returncode == 0 and got.stdout.strip() == "2.0"
+    refused = croprow("set", names.CONTROLLER_NODE, "law", "magic")
+    assert refused.returncode == 2 and "croprow: /croprow_controller refused law = magic" in refused.stderr
+    assert "law (one of paper, curve, pursuit)" in refused.stderr
+    listed = croprow("list", names.CONTROLLER_NODE)
+    assert "k_offset: 2.0" in listed.stdout and "law: curve" in listed.stdout
+    missing = croprow("get", "no_such_node", "x")
+    assert missing.returncode == 2 and "not available" in missing.stderr
+
+
 def test_live_parameters_reach_the_law_and_the_triangle_scan():
     from rclpy.parameter import Parameter
 

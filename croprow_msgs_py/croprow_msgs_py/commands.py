@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from .errors import ConfigError
@@ -51,6 +52,20 @@ def register(verbs: Verbs) -> None:
     q.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     q.add_argument("--wait", type=float, default=5.0)
     q.set_defaults(func=cmd_topic_hz)
+
+    pm = verbs.group("param", help="node parameters: list, get, set (applied live or refused)")
+    q = pm.add_parser("list", help="every parameter of a node with its value")
+    q.add_argument("node", help="e.g. croprow_controller")
+    q.set_defaults(func=cmd_param_list)
+    q = pm.add_parser("get", help="one parameter's value")
+    q.add_argument("node")
+    q.add_argument("name")
+    q.set_defaults(func=cmd_param_get)
+    q = pm.add_parser("set", help="set one parameter (the node validates and applies it, or says why not)")
+    q.add_argument("node")
+    q.add_argument("name")
+    q.add_argument("value", help="as ros2 param set takes it: 2.0, true, text")
+    q.set_defaults(func=cmd_param_set)
 
     bg = verbs.group("bag", help="rosbag2 tools: record, info, replay, detect")
     q = bg.add_parser("record", help="record live topics into a rosbag2 bag")
@@ -164,4 +179,26 @@ def cmd_bag_info(args: argparse.Namespace) -> int:
 
     info = bag_info(args.bag)
     print(json.dumps(info, indent=1) if args.json else format_info(info))
+    return 0
+
+
+def cmd_param_list(args: argparse.Namespace) -> int:
+    from .param_tool import param_list
+
+    param_list(args.node)
+    return 0
+
+
+def cmd_param_get(args: argparse.Namespace) -> int:
+    from .param_tool import param_get
+
+    print(param_get(args.node, args.name))
+    return 0
+
+
+def cmd_param_set(args: argparse.Namespace) -> int:
+    from .param_tool import param_set
+
+    param_set(args.node, args.name, args.value)
+    print(f"{args.name} = {args.value}: set and applied", file=sys.stderr)
     return 0
