@@ -97,7 +97,8 @@ def test_topic_list_and_echo_decode_the_line():
         t = threading.Thread(target=talk, daemon=True)
         t.start()
         try:
-            listed = subprocess.run(CROPROW + ["topic", "list", "--wait", "2"], capture_output=True, text=True,
+            # --wait 5: discovery on a loaded 2-core machine took longer than 2 s (+ up to 6 s settling)
+            listed = subprocess.run(CROPROW + ["topic", "list", "--wait", "5"], capture_output=True, text=True,
                                     timeout=60, env=graph_environment())
             assert f"{names.LINE} [geometry_msgs/msg/PolygonStamped]" in listed.stdout, listed.stderr
             echoed = subprocess.run(CROPROW + ["topic", "echo", names.LINE, "--once", "--reliable"],

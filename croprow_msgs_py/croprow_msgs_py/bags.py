@@ -1,6 +1,7 @@
 """rosbag2 files via the ``rosbags`` library: open/validate, info, record, replay."""
 from __future__ import annotations
 
+import struct
 import sys
 import threading
 import time
@@ -14,11 +15,21 @@ STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 
 
-from .errors import BagError  # noqa: E402  (re-exported: the bag tools' error)
+from .errors import BagError, DataError  # noqa: E402  (BagError re-exported: the bag tools' error)
 
 
 def typestore():
     return get_typestore(Stores.ROS2_JAZZY)
+
+
+def decode(store, data: bytes, msgtype: str):
+    """One CDR message of ``msgtype``; DataError when it does not deserialise (a corrupt record)."""
+    from rosbags.serde import SerdeError
+
+    try:
+        return store.deserialize_cdr(data, msgtype)
+    except (SerdeError, ValueError, struct.error) as exc:
+        raise DataError(f"a {msgtype} message cannot be decoded: {exc}") from None
 
 
 def storage_of(path: Path) -> str:

@@ -12,6 +12,7 @@ from croprow_msgs_py.bags import (
     IMAGE_TYPES,
     BagError,
     BagWriter,
+    decode,
     open_reader,
     select_connections,
     storage_of,
@@ -115,12 +116,14 @@ def use_camera_info(reader, store, detector: CropRowDetector, log) -> None:
     from .ground import GroundCamera
 
     infos = [c for c in reader.connections if c.msgtype == "sensor_msgs/msg/CameraInfo"]
+    if not infos:  # (rosbags reads every connection when given none)
+        return
     for _, _, data in reader.messages(connections=infos[:1]):
-        msg = store.deserialize_cdr(data, "sensor_msgs/msg/CameraInfo")
         try:
+            msg = decode(store, data, "sensor_msgs/msg/CameraInfo")
             detector.camera = GroundCamera.from_k(int(msg.width), int(msg.height), msg.k, detector.mount)
             print(f"ground geometry from {infos[0].topic}: {msg.width}x{msg.height}, fx {msg.k[0]:.1f}", file=log)
-        except ValueError as exc:
+        except ValueError as exc:  # DataError, or a K that is no pinhole matrix
             print(f"warning: {infos[0].topic} not used ({exc}); field-of-view intrinsics", file=log)
         return
 
@@ -164,9 +167,9 @@ def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = 
                     continue
                 bar.update(1)
                 try:
-                    rows.append(detect_frame(detector, writer, store.deserialize_cdr(data, conn.msgtype),
+                    rows.append(detect_frame(detector, writer, decode(store, data, conn.msgtype),
                                              conn.msgtype, stamp, overlays))
-                except (DataError, ValueError) as exc:  # ValueError: CDR that does not deserialise
+                except DataError as exc:
                     rows.append({"t": stamp / 1e9, "found": False, "error": str(exc)})
                     print(f"warning: frame at {stamp / 1e9:.3f}s skipped: {exc}", file=log)
             elapsed = time.perf_counter() - t_start
