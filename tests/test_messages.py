@@ -170,13 +170,31 @@ def test_one_record_format_and_sign_convention():
 def test_line_with_a_ground_curve_round_trips_and_old_readers_keep_their_points():
     line = CropRowLine(12, 345, "cam", 640, 360, True, 301.25, 355.5, 0.875, False, 21.5, row_offset_m=-0.0625,
                        row_heading_rad=0.03125, row_curvature=0.015625, curve_confidence=0.75, curve_near_m=1.25,
-                       curve_far_m=7.0, curve_px=((330.0, 359.0), (325.5, 200.25)))
+                       curve_far_m=7.0, curve_px=((330.0, 359.0), (325.5, 200.25)), row_end_m=4.5,
+                       row_end_confidence=0.5, row_spacing_m=0.625)
     msg = line_to_msg(line)
-    assert len(msg.polygon.points) == 7 and msg.polygon.points[1].x == 355.5  # points 0–2 as before
+    assert len(msg.polygon.points) == 8 and msg.polygon.points[1].x == 355.5  # points 0–2 as before
     back = line_from_msg(msg)
     assert back == line and back.has_curve and back.problem() is None
     rec = back.record()
     assert rec["row_offset_m"] == -0.0625 and rec["row_heading_deg"] == pytest.approx(math.degrees(0.03125), abs=1e-3)
+    assert (rec["row_end_m"], rec["row_end_confidence"], rec["row_spacing_m"]) == (4.5, 0.5, 0.625)
     bad = line_to_msg(CropRowLine(1, 2, "cam", 640, 360, True, 300.0, 320.0, 0.9, row_offset_m=50.0,
                                   row_heading_rad=0.0, row_curvature=0.0, curve_confidence=0.9))
     assert "implausible" in line_from_msg(bad).problem()
+
+
+def test_a_row_that_runs_on_out_of_sight_has_no_end_and_old_five_point_curves_still_decode():
+    line = CropRowLine(1, 2, "cam", 640, 360, True, 300.0, 320.0, 0.9, row_offset_m=0.0, row_heading_rad=0.0,
+                       row_curvature=0.0, curve_confidence=0.9, curve_near_m=1.2, curve_far_m=6.0)
+    back = line_from_msg(line_to_msg(line))
+    assert not back.has_row_end and back.problem() is None
+    assert (back.record()["row_end_m"], back.record()["row_spacing_m"]) == (None, None)
+    old = line_to_msg(line)
+    old.polygon.points = old.polygon.points[:5]  # a curve as written before row ends existed
+    assert line_from_msg(old).has_curve and not line_from_msg(old).has_row_end
+    for end, conf, spacing in ((-1.0, 0.5, 0.6), (math.inf, 0.5, 0.6), (4.0, 1.5, 0.6), (4.0, 0.5, -0.6)):
+        bad = line_to_msg(CropRowLine(1, 2, "cam", 640, 360, True, 300.0, 320.0, 0.9, row_offset_m=0.0,
+                                      row_heading_rad=0.0, row_curvature=0.0, curve_confidence=0.9, row_end_m=end,
+                                      row_end_confidence=conf, row_spacing_m=spacing))
+        assert "implausible" in line_from_msg(bad).problem(), (end, conf, spacing)

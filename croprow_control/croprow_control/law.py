@@ -124,7 +124,7 @@ class RowController:
     def update(self, dtheta: float, dlx2: float, dt: float) -> tuple[float, float]:
         """(v, ω) of the paper's law to command now, within the speed and acceleration limits."""
         v_t, w_t = self.target(dtheta, dlx2, dt)
-        return self._limited(v_t, w_t, dt)
+        return self.limited(v_t, w_t, dt)
 
     def follow(self, line: CropRowLine, dt: float) -> tuple[float, float]:
         """(v, ω) of the chosen law for a usable line, within the speed and acceleration limits."""
@@ -137,14 +137,15 @@ class RowController:
             w = curve_law(v, *args, p)
         else:
             w = pursuit_law(max(v, 0.1), *args, p.lookahead)
-        return self._limited(p.linear_speed, w, dt)
+        return self.limited(p.linear_speed, w, dt)
 
     def stop(self, dt: float) -> tuple[float, float]:
         """Decelerate towards zero within the limits (used when the line is lost or stale)."""
         self._prev_error = None
-        return self._limited(0.0, 0.0, dt)
+        return self.limited(0.0, 0.0, dt)
 
-    def _limited(self, v_t: float, w_t: float, dt: float) -> tuple[float, float]:
+    def limited(self, v_t: float, w_t: float, dt: float) -> tuple[float, float]:
+        """Command (v_t, w_t) within the speed and acceleration limits, from the last command."""
         p = self.p
         self.v = rate_limit(self.v, _clamp(v_t, p.max_linear), p.max_linear_accel, dt)
         self.w = rate_limit(self.w, _clamp(w_t, p.max_angular), p.max_angular_accel, dt)
@@ -172,6 +173,8 @@ class StopReason(Enum):
     STALE = "crop-row line is stale"
     LOST = "crop row lost or low confidence"
     IMPLAUSIBLE = "implausible crop-row line"
+    ODOM_LOST = "odometry lost or stale"
+    ROW_END = "at the row end"
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,16 @@
-"""Controller node: crop-row line → cmd_vel (TwistStamped or Twist), with arming and safety stops."""
+"""Controller node: crop-row line (+ odometry) → cmd_vel (TwistStamped or Twist), with arming, safety
+stops and the whole-field mission (row end, headland turn, next row: ``mission.py``)."""
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
 from croprow_msgs_py import diagnostics, names, qos
@@ -15,6 +20,7 @@ from croprow_msgs_py.node_main import run_node
 from croprow_msgs_py.params import ParameterHandler
 
 from .law import ControlParams, RowController, SafetyMonitor, SafetyParams, Stop, StopReason, usable
+from .mission import Mission, MissionParams, Pose
 
 
 @dataclass(frozen=True)
@@ -23,6 +29,9 @@ class ControllerSettings:
 
     line_topic: str = setting(names.LINE, "input: crop-row line (geometry_msgs/PolygonStamped)", live=False)
     cmd_vel_topic: str = setting(names.CMD_VEL, "output velocity topic", live=False)
+    odom_topic: str = setting(names.ODOM, "input: nav_msgs/Odometry (Clearpath Jazzy Husky: "
+                                          "/a200_XXXX/platform/odom/filtered)", live=False)
+    mission_topic: str = setting(names.MISSION, "output: mission state as JSON (std_msgs/String)", live=False)
     stamped: bool = setting(True, "publish geometry_msgs/TwistStamped (Clearpath Jazzy); false = Twist", live=False)
     frame_id: str = setting(names.BASE_FRAME, "frame_id of TwistStamped commands")
     armed_on_start: bool = setting(False, "start armed; otherwise call ~/enable (std_srvs/SetBool) first",
@@ -41,30 +50,40 @@ class ControllerNode(Node):
     def __init__(self) -> None:
         super().__init__(names.CONTROLLER_NODE)
         self.params = ParameterHandler(self, {"node": (ControllerSettings, ""), "control": (ControlParams, ""),
-                                              "safety": (SafetyParams, "")}, self._on_params)
+                                              "safety": (SafetyParams, ""), "mission": (MissionParams, "mission.")},
+                                       self._on_params)
         s: ControllerSettings = self.params["node"]
         self.law = RowController(self.params["control"])
         self.safety = SafetyMonitor(self.params["safety"])
+        self.mission = Mission(self.params["mission"], self.law)
+        self.pose: Pose | None = None
+        self._published_state: tuple | None = None
         self.armed = s.armed_on_start
         self.stop: Stop | None = None if self.armed else Stop(StopReason.DISARMED)
         self._last_cmd_time: float | None = None
         msg_type = TwistStamped if s.stamped else Twist
         self.cmd_pub = self.create_publisher(msg_type, s.cmd_vel_topic, qos.CMD_VEL)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
+        self.mission_pub = self.create_publisher(String, s.mission_topic, qos.LATCHED)
         self.create_subscription(PolygonStamped, s.line_topic, self._on_line, qos.RESULT)
+        self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_timer(1.0 / s.watchdog_rate, self._watchdog)
         self.create_timer(1.0, self._publish_diagnostics)
-        c = self.law.p
+        c, m = self.law.p, self.mission.p
         self.get_logger().info(
-            f"{'ARMED' if self.armed else 'disarmed (call ~/enable)'}; {s.line_topic} → {s.cmd_vel_topic} "
-            f"({msg_type.__name__}), law {c.law}, V* = {c.linear_speed} m/s, α = {c.alpha}, w1 = {c.w1}, w2 = {c.w2}")
+            f"{'ARMED' if self.armed else 'disarmed (call ~/enable)'}; {s.line_topic} + {s.odom_topic} → "
+            f"{s.cmd_vel_topic} ({msg_type.__name__}), law {c.law}, V* = {c.linear_speed} m/s; at the row end: "
+            f"{m.at_row_end}")
+        self._publish_mission()
 
     def _on_params(self, group: str, value) -> None:
         if group == "control":
             self.law.p = value
         elif group == "safety":
             self.safety.p = value
+        elif group == "mission":
+            self.mission.p = value
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -95,6 +114,23 @@ class ControllerNode(Node):
         self._last_cmd_time = None
         self._publish(0.0, 0.0)
 
+    def _on_odom(self, msg: Odometry) -> None:
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        values = (p.x, p.y, q.x, q.y, q.z, q.w)
+        if not all(math.isfinite(v) for v in values):
+            self.get_logger().warning("ignored odometry with non-finite pose", throttle_duration_sec=2.0)
+            return
+        yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.pose = Pose(p.x, p.y, yaw, stamp if stamp > 0 else self._now())
+
+    def _safety_stop(self, now: float) -> Stop | None:
+        """The safety monitor's reason to stop, less a lost row where the mission drives blind."""
+        stop = self.safety.reason_to_stop(now)
+        if stop and stop.reason is StopReason.LOST and not self.mission.expects_row:
+            return None
+        return stop
+
     def _on_line(self, msg: PolygonStamped) -> None:
         try:
             line = line_from_msg(msg)
@@ -107,34 +143,61 @@ class ControllerNode(Node):
             return
         now = self._now()
         good = self.safety.observe(now, line, usable(line, self.law.p))
-        stop = self.safety.reason_to_stop(now)
+        stop = self._safety_stop(now)
         if stop:
             self._halt(stop)
+            self._publish_mission()
             return
-        if not good:  # a bad frame: repeat the last command until max_bad_frames is reached
-            self._publish(self.law.v, self.law.w)
+        cmd = self.mission.step(now, line, good, self.pose, self._dt(now))
+        self._publish_mission()
+        if cmd.stop:
+            self._halt(cmd.stop)
             return
         if self.stop:
-            self.get_logger().info("crop row found: following")
+            self.get_logger().info(f"moving: {self.mission.reason}")
             self.stop = None
-        self._publish(*self.law.follow(line, self._dt(now)))
+        self._publish(cmd.v, cmd.w)
 
     def _watchdog(self) -> None:
         if not self.armed:
             return
-        stop = self.safety.reason_to_stop(self._now())
+        now = self._now()
+        stop = self._safety_stop(now)
+        if stop is None and self.mission.needs_odometry and (
+                self.pose is None or now - self.pose.stamp > self.mission.p.odom_timeout):
+            stop = Stop(StopReason.ODOM_LOST, f"needed in {self.mission.state.value}")
         if stop:
             self._halt(stop)
+
+    def _mission_values(self) -> dict:
+        m, pose = self.mission, self.pose
+        fresh = pose if pose is not None and self._now() - pose.stamp <= m.p.odom_timeout else None
+        to_end, along, spacing = m.to_end(fresh), m.along_row(fresh), m.spacing()
+        return {"state": m.state.name, "reason": m.reason, "rows_done": m.rows_done, "turns": m.turns,
+                "at_row_end": m.p.at_row_end, "along_row_m": None if along is None else round(along, 3),
+                "to_row_end_m": None if to_end is None else round(to_end, 3),
+                "row_spacing_m": None if spacing is None else round(spacing, 3),
+                "stop_reason": self.stop.reason.name if self.stop else ""}
+
+    def _publish_mission(self) -> None:
+        """The mission state on its topic when state, reason or stop changed (latched)."""
+        key = (self.mission.state, self.mission.reason, self.stop.reason if self.stop else None, self.armed)
+        if key == self._published_state:
+            return
+        self._published_state = key
+        self.mission_pub.publish(String(data=json.dumps({"armed": self.armed, **self._mission_values()})))
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         was = self.armed
         self.armed = bool(request.data)
         if self.armed and not was:
             self.safety = SafetyMonitor(self.safety.p)
+            self.mission.reset()
             self.stop = Stop(StopReason.NO_LINE, "armed")
             self.get_logger().info("armed")
         elif was and not self.armed:
             self._halt(Stop(StopReason.DISARMED))
+        self._publish_mission()
         response.success = True
         response.message = "armed" if self.armed else "disarmed"
         return response
@@ -142,12 +205,14 @@ class ControllerNode(Node):
     def _publish_diagnostics(self) -> None:
         if not self.armed:
             level, message = diagnostics.OK, "disarmed"
+        elif self.stop and self.stop.reason is StopReason.ROW_END:
+            level, message = diagnostics.OK, f"stopped: {self.stop}"
         elif self.stop:
             level, message = diagnostics.WARN, f"stopped: {self.stop}"
         else:
-            level, message = diagnostics.OK, "following the crop row"
+            level, message = diagnostics.OK, f"{self.mission.state.value}: {self.mission.reason}"
         values = {"armed": self.armed, "v": self.law.v, "w": self.law.w, "bad_frames": self.safety.bad_frames,
-                  "stop_reason": self.stop.reason.name if self.stop else ""}
+                  **self._mission_values()}
         self.diag_pub.publish(diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: controller",
                                                        names.CONTROLLER_NODE, level, message, values))
 

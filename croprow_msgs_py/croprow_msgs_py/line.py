@@ -28,9 +28,11 @@ STALE_AFTER_S = 0.5  # a line whose image is older than this is stale (the contr
 
 RECORD_FIELDS = ("stamp", "frame_id", "width", "height", "found", "lx1", "lx2", "theta_deg", "offset",
                  "confidence", "anchor_fallback", "latency_ms", "row_offset_m", "row_heading_deg", "row_curvature",
-                 "curve_confidence", "curve_near_m", "curve_far_m")
+                 "curve_confidence", "curve_near_m", "curve_far_m", "row_end_m", "row_end_confidence",
+                 "row_spacing_m")
 MAX_ROW_OFFSET_M = 5.0  # a fitted row farther than this from the robot is not its row
 MAX_ROW_CURVATURE = 10.0  # 1/m
+MAX_ROW_END_M = 100.0  # m; no camera sees a row's end farther away
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,13 @@ class CropRowLine:
     curve_near_m: float = math.nan  # ground range the curve was fitted over
     curve_far_m: float = math.nan
     curve_px: tuple = ()  # ((u, v), …) samples of the curve in image pixels, near to far
+    row_end_m: float = math.nan  # m ahead of base_link where the row's plants end (NaN: not in sight)
+    row_end_confidence: float = 0.0
+    row_spacing_m: float = math.nan  # m to the neighbouring rows (NaN: not measured)
+
+    @property
+    def has_row_end(self) -> bool:
+        return self.has_curve and math.isfinite(self.row_end_m)
 
     @property
     def has_curve(self) -> bool:
@@ -102,6 +111,11 @@ class CropRowLine:
             if abs(self.row_offset_m) > MAX_ROW_OFFSET_M or abs(self.row_heading_rad) > math.pi / 2 \
                     or abs(self.row_curvature) > MAX_ROW_CURVATURE or not 0 <= self.curve_confidence <= 1:
                 return f"row curve values are implausible {ground}"
+            end, conf, spacing = self.row_end_m, self.row_end_confidence, self.row_spacing_m
+            if not (math.isnan(end) or 0 <= end <= MAX_ROW_END_M) or not 0 <= conf <= 1:
+                return f"row end {end!r} m (confidence {conf!r}) is implausible"
+            if not (math.isnan(spacing) or 0 < spacing <= MAX_ROW_OFFSET_M):
+                return f"row spacing {spacing!r} m is implausible"
         return None
 
     def record(self) -> dict:
@@ -126,4 +140,8 @@ class CropRowLine:
             "curve_confidence": round(self.curve_confidence, 4) if self.has_curve else 0.0,
             "curve_near_m": round(self.curve_near_m, 3) if self.has_curve else None,
             "curve_far_m": round(self.curve_far_m, 3) if self.has_curve else None,
+            "row_end_m": round(self.row_end_m, 3) if self.has_row_end else None,
+            "row_end_confidence": round(self.row_end_confidence, 3) if self.has_row_end else 0.0,
+            "row_spacing_m": round(self.row_spacing_m, 3) if self.has_curve and math.isfinite(self.row_spacing_m)
+            else None,
         }

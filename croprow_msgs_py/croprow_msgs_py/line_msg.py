@@ -9,9 +9,11 @@ Encoding (image pixels of the source frame, x right, y down; header = source ima
 * no row found — ``points[0] = points[1] = (nan, nan, 0)`` and ``points[2] = (W, H, latency_ms)``;
 * the row as a curve on the ground (optional; readers of the three points above are unaffected):
   ``points[3] = (row_offset_m, row_heading_rad, row_curvature)`` in base_link (signs: ``line.py``),
-  ``points[4] = (curve_confidence, curve_near_m, curve_far_m)``, and ``points[5:]`` = samples
-  ``(u, v, 0)`` of the curve in image pixels, near to far (for overlays and viewers).
-  Four points, or more than five when point 3 is NaN, are rejected.
+  ``points[4] = (curve_confidence, curve_near_m, curve_far_m)``,
+  ``points[5] = (row_end_m, row_end_confidence, row_spacing_m)`` (NaN where not seen), and
+  ``points[6:]`` = samples ``(u, v, 0)`` of the curve in image pixels, near to far (for overlays and
+  viewers). Five points are a curve without point 5 (the encoding before row ends). Four points, or
+  more than five when point 3 is NaN, are rejected.
 
 Float32 holds pixel positions of a 4K frame to better than 0.001 px, so nothing is lost.
 """
@@ -42,6 +44,7 @@ def line_to_msg(line: CropRowLine) -> PolygonStamped:
     if line.has_curve:
         pts.append(Point32(x=float(line.row_offset_m), y=float(line.row_heading_rad), z=float(line.row_curvature)))
         pts.append(Point32(x=float(line.curve_confidence), y=float(line.curve_near_m), z=float(line.curve_far_m)))
+        pts.append(Point32(x=float(line.row_end_m), y=float(line.row_end_confidence), z=float(line.row_spacing_m)))
         pts += [Point32(x=float(u), y=float(v), z=0.0) for u, v in line.curve_px]
     msg.polygon.points = pts
     return msg
@@ -66,7 +69,10 @@ def line_from_msg(msg: PolygonStamped) -> CropRowLine:
             raise LineMessageError("crop-row line has curve points but no curve (point 3 is not finite)")
         curve = dict(row_offset_m=pts[3].x, row_heading_rad=pts[3].y, row_curvature=pts[3].z,
                      curve_confidence=pts[4].x, curve_near_m=pts[4].y, curve_far_m=pts[4].z,
-                     curve_px=tuple((p.x, p.y) for p in pts[5:]))
+                     curve_px=tuple((p.x, p.y) for p in pts[6:]))
+        if len(pts) >= 6:
+            curve.update(row_end_m=pts[5].x, row_end_confidence=pts[5].y if math.isfinite(pts[5].x) else 0.0,
+                         row_spacing_m=pts[5].z)
     return CropRowLine(
         stamp_sec=msg.header.stamp.sec, stamp_nanosec=msg.header.stamp.nanosec,
         frame_id=msg.header.frame_id, width=width, height=height, found=found,

@@ -13,6 +13,7 @@ from croprow_msgs_py.plugins import Verbs
 
 from .curve import CurveParams
 from .ground import MountParams
+from .row_end import RowEndParams
 from .tsm import TSMParams
 
 
@@ -22,6 +23,7 @@ def _model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     add_flags(p, TSMParams, "tsm", "Triangle Scan Method (positions are fractions of the image width)")
     add_flags(p, CurveParams, "curve", "the row as a curve on the ground")
+    add_flags(p, RowEndParams, "row_end", "the end of the row (where its plants end)")
     add_flags(p, MountParams, "camera", "camera mount and field of view (image files carry no CameraInfo)")
 
 
@@ -147,7 +149,8 @@ def _load_detector(args: argparse.Namespace):
     if args.threads is not None and args.threads < 1:
         raise ConfigError("--threads must be >= 1")
     return CropRowDetector(args.model, args.device, from_flags(args, TSMParams, "tsm"), args.threads,
-                           from_flags(args, CurveParams, "curve"), from_flags(args, MountParams, "camera"))
+                           from_flags(args, CurveParams, "curve"), from_flags(args, MountParams, "camera"),
+                           from_flags(args, RowEndParams, "row_end"))
 
 
 def detect_files(detector, files, overlays: Path | None = None, progress: bool = True):

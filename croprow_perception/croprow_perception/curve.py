@@ -135,6 +135,41 @@ def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: fl
     return float(min((shifts[i] for i in peaks), key=lambda d: abs(errors_at_robot(a + d, b, c)[0])))
 
 
+def row_spacing(mask: np.ndarray, camera: GroundCamera, row: "GroundRow", reach: float = 3.5,
+                band: float = 0.05) -> float | None:
+    """Distance (m, across the rows) from the fitted row to its neighbours, measured in the mask.
+
+    Copies of the row shifted sideways by 0.3–1.2 m are scored by how much of their band (up to
+    ``reach`` m ahead, inside the picture) row pixels cover; on each side the nearest peak that
+    scores at least 30 % of the row's own is a neighbour. None when neither side shows one.
+    """
+    h, w = mask.shape
+    cam = camera.scaled(w, h)
+    img = _ImageRows(mask, cam, reach)
+    if img.rows.size < 8:
+        return None
+    y = row.y_at(img.gx)
+    half = band / img.s
+
+    def share(shift: np.ndarray) -> np.ndarray:  # mean share of the band covered by row pixels
+        centres = img.cx - (y[None, :] + shift[:, None]) / img.s[None, :]
+        inside = (centres >= 0) & (centres <= w - 1)
+        cover = np.minimum(_band_mass(img.csum, centres, half[None, :]) / (2 * half[None, :] + 1), 1.0)
+        return (cover * inside).sum(axis=1) / np.maximum(inside.sum(axis=1), 1)
+
+    own = float(share(np.zeros(1))[0])
+    shifts = np.arange(0.30, 1.2 + 1e-9, 0.01)
+    found = []
+    for side in (1.0, -1.0):
+        score = np.convolve(share(side * shifts), np.ones(5) / 5, mode="same")
+        # the nearest local peak: the next-but-one row (2 × spacing) may score higher
+        peaks = [k for k in range(3, len(shifts) - 3) if score[k] >= 0.3 * own > 0
+                 and score[k] >= score[k - 1] and score[k] > score[k + 1]]
+        if peaks:
+            found.append(float(shifts[peaks[0]]))
+    return float(np.mean(found)) * math.cos(row.heading)  # shifts are along y; rows are spaced across
+
+
 def seed_on_ground(mask_rows: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: float, reach: float,
                    max_angle_deg: float = 40.0) -> tuple[float, float] | None:
     """(y0, slope) of the straight row nearest the robot, from the mask alone: the near mask pixels
@@ -273,6 +308,11 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
                 keep[:] = True
                 centre_u = img.centre_of(y_curve + shift)
                 continue
+        if it == 0 and len(mem):
+            # remembered points belong to the row they were fitted with, which after a turn (or a jump
+            # to a neighbour) is not this one: keep those near this frame's own first fit
+            xm, ym = _rotate(mem[:, 0], mem[:, 1], rot)
+            mem_keep &= np.abs(ym - (fit[0] + fit[1] * xm + 0.5 * fit[2] * xm ** 2)) <= 2 * params.band
         if it < params.iterations - 1:
             limit = max(0.5 * params.band, 3 * float(np.median(resid)))
             keep[np.nonzero(ok)[0][resid[:n_now] > limit]] = False
@@ -314,23 +354,26 @@ class RowMemory:
     The stretch of row just ahead of the robot (0–1.2 m, outside the camera's view) and a gap in
     the row were both seen well from farther back; odometry moves those points along with the
     robot so that the fit can use them. Points older than ``CurveParams.memory`` metres of travel,
-    or behind the robot, are forgotten.
+    or behind the robot, or seen while it was heading more than ``MAX_TURN`` away from its heading now
+    (after a headland turn the last row's points lie beside the new one), are forgotten.
     """
 
     NEAR_ONLY = 3.5  # m: only points this close are remembered (far ones are seen again anyway)
     MAX_POINTS = 3000  # the oldest go first (a robot standing still travels no distance)
+    MAX_TURN = math.radians(30.0)
 
     def __init__(self, travel: float) -> None:
         self.travel = travel
         self.reset()
 
     def reset(self) -> None:
-        self._pts = np.zeros((0, 3))  # x, y in odom, odometer when seen
+        self._pts = np.zeros((0, 4))  # x, y in odom, odometer and yaw when seen
 
     def points_in(self, pose: tuple[float, float, float, float]) -> np.ndarray:
         """(N, 2) remembered points in base_link of ``pose`` = (x, y, yaw, odometer)."""
         x, y, yaw, odo = pose
-        self._pts = self._pts[odo - self._pts[:, 2] <= self.travel]
+        turned = np.abs(np.angle(np.exp(1j * (self._pts[:, 3] - yaw))))
+        self._pts = self._pts[(odo - self._pts[:, 2] <= self.travel) & (turned <= self.MAX_TURN)]
         c, s = math.cos(yaw), math.sin(yaw)
         dx, dy = self._pts[:, 0] - x, self._pts[:, 1] - y
         bx, by = c * dx + s * dy, -s * dx + c * dy
@@ -346,5 +389,6 @@ class RowMemory:
         x, y, yaw, odo = pose
         c, s = math.cos(yaw), math.sin(yaw)
         ox, oy = x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]
-        self._pts = np.concatenate([self._pts, np.stack([ox, oy, np.full(len(ox), odo)], axis=1)])
+        self._pts = np.concatenate([self._pts, np.stack([ox, oy, np.full(len(ox), odo), np.full(len(ox), yaw)],
+                                                        axis=1)])
         self._pts = self._pts[-self.MAX_POINTS:]

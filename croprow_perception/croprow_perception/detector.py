@@ -12,9 +12,10 @@ import torch
 from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
-from .curve import CurveParams, GroundRow, fit_ground_row
+from .curve import CurveParams, GroundRow, fit_ground_row, row_spacing
 from .ground import GroundCamera, MountParams
 from .model_io import load_checkpoint, to_input
+from .row_end import RowEnd, RowEndParams, find_row_end
 from .tsm import RowLine, TSMParams, triangle_scan
 from .unet import fuse_batchnorm
 
@@ -47,6 +48,9 @@ class Detection:
     height: int
     ground: GroundRow | None = None  # the row as a curve on the ground (None: not fitted or not seen)
     curve_px: tuple = ()  # ((u, v), …) samples of that curve in the image's pixels
+    row_end: RowEnd | None = None  # where the row's plants end (None: not seen, or it runs on out of sight)
+    row_spacing: float | None = None  # m to the neighbouring rows, measured in the mask
+    row_end_px: tuple | None = None  # (u, v, half-width px) of the row end in the image's pixels (overlays)
 
     def to_line(self, stamp_sec: int = 0, stamp_nanosec: int = 0, frame_id: str = "") -> CropRowLine:
         """The one conversion from a detection to the graph's line model (message, records)."""
@@ -58,6 +62,10 @@ class Detection:
             row_offset_m=g.offset, row_heading_rad=g.heading, row_curvature=g.curvature,
             curve_confidence=min(1.0, max(0.0, g.confidence)), curve_near_m=g.near, curve_far_m=g.far,
             curve_px=self.curve_px)
+        if g is not None:
+            curve.update(row_spacing_m=self.row_spacing if self.row_spacing is not None else float("nan"))
+        if g is not None and self.row_end is not None:
+            curve.update(row_end_m=self.row_end.distance, row_end_confidence=self.row_end.confidence)
         return CropRowLine(stamp_sec, stamp_nanosec, frame_id, self.width, self.height, True, ln.lx1, ln.lx2,
                            ln.confidence, ln.anchor_fallback, self.latency_ms, **curve)
 
@@ -67,7 +75,7 @@ class CropRowDetector:
 
     def __init__(self, model_path: str | Path | None = None, device: str = "cpu",
                  tsm: TSMParams = TSMParams(), threads: int | None = None, curve: CurveParams = CurveParams(),
-                 mount: MountParams = MountParams()) -> None:
+                 mount: MountParams = MountParams(), row_end: RowEndParams = RowEndParams()) -> None:
         if threads:
             torch.set_num_threads(threads)
         model, self.info = load_checkpoint(model_path, device)
@@ -78,6 +86,7 @@ class CropRowDetector:
         self.tsm = tsm
         self.curve = curve
         self.mount = mount
+        self.row_end = row_end
         self.camera: GroundCamera | None = None  # from CameraInfo; else the mount's field of view
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
             self.segment(np.zeros((self.size, self.size, 3), np.uint8))
@@ -106,7 +115,7 @@ class CropRowDetector:
         tsm = tsm or self.tsm
         line = triangle_scan(prob, tsm)
         h, w = rgb.shape[:2]
-        ground, curve_px = None, ()
+        ground, curve_px, end, spacing = None, (), None, None
         if line is not None and self.curve.enabled:
             cam = self.camera_for(w, h)
             ground = fit_ground_row(prob, line.lx1, line.lx2, cam, self.curve, tsm.mask_threshold, remembered)
@@ -114,6 +123,14 @@ class CropRowDetector:
                 xs = np.linspace(ground.near, ground.far, CURVE_SAMPLES)
                 u, v = cam.ground_to_pixel(xs, ground.y_at(xs))
                 curve_px = tuple((float(a), float(b)) for a, b in zip(u, v) if np.isfinite(a) and np.isfinite(b))
+                mask = prob > tsm.mask_threshold
+                end = find_row_end(mask, cam, ground, self.row_end) if self.row_end.enabled else None
+                spacing = row_spacing(mask, cam, ground)
+        end_px = None
+        if end is not None:
+            u, v = cam.ground_to_pixel([end.distance, end.distance], [end.lateral, end.lateral + 0.25])
+            if np.all(np.isfinite(u)) and np.all(np.isfinite(v)):
+                end_px = (float(u[0]), float(v[0]), float(abs(u[1] - u[0])))
         if line is not None:
             line = line.scaled(w, h)
-        return Detection(line, prob, (time.perf_counter() - t0) * 1000, w, h, ground, curve_px)
+        return Detection(line, prob, (time.perf_counter() - t0) * 1000, w, h, ground, curve_px, end, spacing, end_px)

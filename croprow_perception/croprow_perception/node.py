@@ -31,6 +31,7 @@ from .detector import BadImageError, CropRowDetector
 from .ground import GroundCamera, MountParams
 from .model_io import ModelLoadError
 from .overlay import draw_detection
+from .row_end import RowEndParams
 from .tsm import ScanWindow, TSMParams, WindowParams
 
 
@@ -70,12 +71,13 @@ class PerceptionNode(Node):
         super().__init__(names.PERCEPTION_NODE)
         self.params = ParameterHandler(self, {"node": (PerceptionSettings, ""), "tsm": (TSMParams, "tsm."),
                                               "curve": (CurveParams, "curve."), "camera": (MountParams, "camera."),
-                                              "window": (WindowParams, "window.")},
+                                              "window": (WindowParams, "window."),
+                                              "row_end": (RowEndParams, "row_end.")},
                                        self._on_params)
         s: PerceptionSettings = self.params["node"]
         try:
             self.detector = CropRowDetector(s.model_path or None, s.device, self.params["tsm"], s.threads,
-                                            self.params["curve"], self.params["camera"])
+                                            self.params["curve"], self.params["camera"], self.params["row_end"])
         except ModelLoadError as exc:
             raise StartupError(str(exc)) from None
         self.slot: LatestSlot = LatestSlot()
@@ -112,6 +114,8 @@ class PerceptionNode(Node):
         elif group == "window":
             self.window.p = value
             self.window.reset()
+        elif group == "row_end":
+            self.detector.row_end = value
         elif group == "camera":
             self.detector.mount = value
             self.detector.camera = None  # rebuilt from the next CameraInfo with the new mount

@@ -11,7 +11,22 @@ from .tsm import RowLine, TSMParams
 
 def draw_detection(rgb: np.ndarray, det, params: TSMParams = TSMParams()) -> np.ndarray:
     """The overlay of one ``Detection``: its mask, line, ground curve and the errors at the robot."""
-    return draw_overlay(rgb, det.prob, det.line, params, curve_px=det.curve_px, ground=det.ground)
+    out = draw_overlay(rgb, det.prob, det.line, params, curve_px=det.curve_px, ground=det.ground)
+    if det.row_end is not None and det.row_end_px is not None:
+        draw_row_end(out, det.row_end_px, f"row end {det.row_end.distance:.2f} m ({det.row_end.confidence:.2f})")
+    return out
+
+
+def draw_row_end(out: np.ndarray, end_px: tuple, text: str) -> None:
+    """A bar across the row where its plants end (orange), labelled, in place."""
+    u, v, half = end_px
+    t = max(1, int(round(out.shape[1] / 400)))
+    a, b = (int(round(u - half)), int(round(v))), (int(round(u + half)), int(round(v)))
+    cv2.line(out, a, b, (255, 140, 0), 3 * t, cv2.LINE_AA)
+    org = (b[0] + 4 * t, max(12, b[1] - 4 * t))
+    scale = max(0.4, out.shape[1] / 1400)
+    cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3 * t, cv2.LINE_AA)
+    cv2.putText(out, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 140, 0), t, cv2.LINE_AA)
 
 
 def draw_overlay(rgb: np.ndarray, prob: np.ndarray | None, line: RowLine | None,

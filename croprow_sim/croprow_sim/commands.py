@@ -49,6 +49,24 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--out", type=Path, default=Path("sweep_out"))
     p.set_defaults(func=cmd_sweep)
 
+    p = e.add_parser("field", help="whole fields: row ends, headland turns, next rows (full node graph)",
+                     description="Each trial is a new field (field.seed = --seed + trial, and the next "
+                                 "combination of --vary). Everything after --ros-args goes to the perception "
+                                 "and controller nodes (e.g. --ros-args -p mission.end_offset:=0.2).")
+    p.add_argument("--rows", type=int, default=4, help="rows to drive per trial (serpentine)")
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--at-row-end", default="serpentine", choices=("stop", "serpentine", "turn_left", "turn_right"))
+    p.add_argument("--scenario", default="field", help="scenario YAML or name (default: field)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
+    p.add_argument("--vary", action="append", default=[], metavar="SECTION.KEY=V1,V2,…",
+                   help="values the trials cycle through (repeat for a grid), e.g. field.row_spacing=0.5,0.75")
+    p.add_argument("--start-x", type=float, default=None,
+                   help="start position along the first row (m; default 0.3, or 3.5 m before the end for stop)")
+    p.add_argument("--seed", type=int, default=1, help="field seed of the first trial")
+    p.add_argument("--gif-trial", type=int, default=0, help="write field.gif of this trial (0-based; -1 = none)")
+    p.add_argument("--out", type=Path, default=Path("field_out"))
+    p.set_defaults(func=cmd_field)
+
     p = verbs.group("bench", help="benchmarks that print figures").add_parser(
         "sim", help="rendered frames/s at the scenario's resolution")
     p.add_argument("--scenario", default=None)
@@ -98,6 +116,19 @@ def cmd_servoing(args: argparse.Namespace) -> int:
                            perception_args=ros_args, video_trial=args.video_trial, overrides=args.set)
     print(json.dumps(summary, indent=1))
     print(f"written: {args.out}/summary.json, trials.json, servoing.png", file=sys.stderr)
+    return 0
+
+
+def cmd_field(args: argparse.Namespace) -> int:
+    from .field_experiment import run_field
+
+    if args.trials < 1 or args.rows < 1:
+        raise ConfigError("--trials and --rows must be at least 1")
+    summary = run_field(args.rows, args.trials, args.out, args.scenario, args.set, args.vary, args.at_row_end,
+                        args.start_x, args.seed, None if args.gif_trial < 0 else args.gif_trial,
+                        getattr(args, "ros_args", []))
+    print(json.dumps(summary, indent=1))
+    print(f"written: {args.out}/summary.json, trials.json, paths.png, field.gif", file=sys.stderr)
     return 0
 
 

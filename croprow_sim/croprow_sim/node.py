@@ -39,7 +39,8 @@ class SimSettings:
     start_lateral: float = setting(0.0, "start offset from the row, left positive (m)", live=False)
     start_heading_deg: float = setting(0.0, "start heading relative to the row, left positive (deg)", live=False)
     cmd_vel_stamped: bool = setting(True, "cmd_vel is geometry_msgs/TwistStamped (false: Twist)", live=False)
-    stop_at_row_end: bool = setting(True, "stop publishing frames when the row ends")
+    stop_at_row_end: bool = setting(True, "servoing trials: pause when the robot has driven row_length of rows "
+                                          "that run on (row_extension > 0); fields whose rows end run on")
     publish_compressed: bool = setting(False, "also publish JPEG CompressedImage on .../image_raw/compressed",
                                        live=False)
 
@@ -90,12 +91,14 @@ class SimNode(Node):
         self.create_subscription(PolygonStamped, names.LINE, self._on_line, qos.RESULT)
         self._answered = threading.Event()
         self._cmd_after_line = threading.Event()
+        self._controller_answers = False  # an armed controller answered the last frame with a cmd_vel
         self._frame_stamp: tuple[int, int] | None = None
         self._running = threading.Event()
         self._stop = threading.Event()
         self.frames = 0
         self.on_frame = None  # callback(truth, line_found) after each frame was answered (experiment runner)
         self.idle = threading.Event()
+        self._pending: Simulation | None = None  # a new field, swapped in by the loop thread while paused
         self._thread = threading.Thread(target=self._loop, name="croprow-sim", daemon=True)
         self._publish_clock()
         self.get_logger().info(
@@ -138,6 +141,21 @@ class SimNode(Node):
         if wait and self._thread.is_alive():
             self.idle.wait(10)
 
+    def replace(self, scenario, x: float = 0.0, lateral: float = 0.0, heading_deg: float = 0.0) -> None:
+        """Drive a new field from now on, the robot at ``x`` on its central row (while paused; the
+        renderer belongs to the loop's thread, so the loop swaps it in before the next frame). The
+        clock goes on."""
+        sim = Simulation(scenario)
+        sim.reset(x, lateral, heading_deg)
+        sim.time = self.sim.time
+        self._pending = sim
+        self.scenario = scenario
+
+    def _swap(self) -> None:
+        if self._pending is not None:
+            self.sim.close()
+            self.sim, self._pending = self._pending, None
+
     def _publish_clock(self) -> None:
         self.clock_pub.publish(Clock(clock=to_time(self.sim.time)))
 
@@ -175,8 +193,9 @@ class SimNode(Node):
     def wait_for_answer(self) -> None:
         """Lockstep: wait for the line of the current frame and, if a row was found, the cmd_vel."""
         timeout = self.settings["node"].lockstep_timeout
-        if self._answered.wait(timeout) and self._line_found:
-            self._cmd_after_line.wait(min(timeout, 0.15))
+        if self._answered.wait(timeout) and (self._line_found or self._controller_answers):
+            # an armed controller answers every line, also those without a row (stops, headland turns)
+            self._controller_answers = self._cmd_after_line.wait(min(timeout, 0.15))
 
     def advance(self, seconds: float) -> None:
         """Step the simulation (and /clock) without publishing frames."""
@@ -201,6 +220,7 @@ class SimNode(Node):
                 self.idle.set()
                 self._running.wait(0.1)
                 continue
+            self._swap()
             self.idle.clear()
             if self.settings["node"].stop_at_row_end and self.sim.row_ended:
                 self._running.clear()

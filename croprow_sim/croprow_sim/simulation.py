@@ -77,10 +77,10 @@ class Simulation:
 
     @property
     def row_ended(self) -> bool:
-        """The robot has driven the row's length (or, with no extension, the view reaches the end)."""
+        """A servoing trial's row is done: the robot has driven ``row_length`` of rows that run on past
+        it. Rows that really end (``row_extension`` 0) never end a run: the robot's mission does."""
         f = self.scenario.field
-        end = f.row_length if f.row_extension > 0 else f.row_length - 1.5
-        return self.robot.state.x >= end
+        return f.row_extension > 0 and self.robot.state.x >= f.row_length
 
     def close(self) -> None:
         if self.renderer is not None:

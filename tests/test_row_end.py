@@ -1,0 +1,73 @@
+"""End of the row (croprow_perception/row_end.py): the pieces on numbers, then the trained network
+on rendered fields (MuJoCo): a row that ends, a 1 m gap that is no end, grass in the headland."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from croprow_perception.row_end import end_of_first_row, row_segments
+from croprow_sim.field import generate_field
+from croprow_sim.scenario import load_scenario
+from croprow_sim.simulation import Simulation
+
+FIELD = ["field.row_extension=0", "field.row_length=6", "field.row_count=7"]
+
+
+def test_runs_shorter_than_a_plant_row_segment_are_weeds_and_gaps_join():
+    xs = np.concatenate([np.arange(1.2, 3.0, 0.05), [3.6, 3.62], np.arange(4.2, 5.0, 0.05)])
+    segments = row_segments(xs)
+    assert segments == [(1.2, pytest.approx(2.95)), (4.2, pytest.approx(4.95))]  # the 2-sample blob is gone
+    assert end_of_first_row(segments, max_gap=1.0) == pytest.approx(2.95)  # a 1.25 m gap: the first row ends
+    assert end_of_first_row(segments, max_gap=1.5) == pytest.approx(4.95)  # joined: a gap, not an end
+    assert end_of_first_row([], 1.0) is None
+
+
+@pytest.fixture(scope="module")
+def detector():
+    from croprow_perception.detector import CropRowDetector
+
+    return CropRowDetector(threads=2)
+
+
+def _end_seen(detector, sim: Simulation, x: float):
+    sim.reset(x)
+    return detector.detect(sim.render()).to_line()
+
+
+@pytest.mark.parametrize("ahead", [2.4, 3.5, 4.5])
+def test_the_end_of_a_row_is_found_where_its_last_plant_stands(detector, ahead):
+    sim = Simulation(load_scenario("default", FIELD))
+    try:
+        last = sim.field.row_extent(sim.field.central_row)[1]
+        line = _end_seen(detector, sim, last - ahead)
+        assert line.has_row_end and line.row_end_confidence == pytest.approx(1.0)
+        assert line.row_end_m == pytest.approx(ahead, abs=0.15)  # measured: 0.01–0.08 m
+        assert line.row_spacing_m == pytest.approx(0.60, abs=0.03)
+    finally:
+        sim.close()
+
+
+def test_a_one_metre_gap_in_the_row_is_never_an_end(detector):
+    sc = load_scenario("default", ["field.row_count=7"])
+    sim = Simulation(sc)
+    row = sim.field.central_row
+    sim.field.plants = [p for p in sim.field.plants if not (p.row == row and 4.0 <= p.x <= 5.0)]
+    try:
+        for x in np.arange(0.0, 3.6, 0.3):  # the gap from 4.0 m ahead down to 0.4 m ahead (out of view)
+            line = _end_seen(detector, sim, float(x))
+            assert not line.has_row_end, (x, line.row_end_m)
+    finally:
+        sim.close()
+
+
+def test_grass_in_the_headland_is_not_more_row(detector):
+    sc = load_scenario("default", FIELD + ["field.headland_weeds=12", "field.seed=4"])
+    fld = generate_field(sc.field)
+    assert sum(p.weed for p in fld.plants) > 100
+    sim = Simulation(sc)
+    try:
+        last = sim.field.row_extent(sim.field.central_row)[1]
+        line = _end_seen(detector, sim, last - 3.0)
+        assert line.has_row_end and line.row_end_m == pytest.approx(3.0, abs=0.2)
+    finally:
+        sim.close()
