@@ -73,8 +73,8 @@ class ControllerNode(Node):
         c, m = self.law.p, self.mission.p
         self.get_logger().info(
             f"{'ARMED' if self.armed else 'disarmed (call ~/enable)'}; {s.line_topic} + {s.odom_topic} → "
-            f"{s.cmd_vel_topic} ({msg_type.__name__}), law {c.law}, V* = {c.linear_speed} m/s; at the row end: "
-            f"{m.at_row_end}")
+            f"{s.cmd_vel_topic} ({msg_type.__name__}), law {c.law}, V* = {c.linear_speed} m/s, α = {c.alpha}, "
+            f"w1 = {c.w1}, w2 = {c.w2}; at the row end: {m.at_row_end}")
         self._publish_mission()
 
     def _on_params(self, group: str, value) -> None:

@@ -26,7 +26,10 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--loop", action="store_true", help="replay: play the bag again and again (else stop at its end)")
     p.add_argument("--rate", type=float, default=1.0,
                    help="replay: playback speed factor (below 1 lets a slow machine answer every frame)")
-    p.add_argument("--scenario", type=Path, default=None, help="sim: scenario YAML")
+    p.add_argument("--scenario", default=None, help="sim: scenario YAML, or a name (default, hard, field)")
+    p.add_argument("--at-row-end", default=None, choices=("stop", "turn_left", "turn_right", "serpentine"),
+                   help="controller: what to do at a row's end (default stop; sim: serpentine on the field scenario)")
+    p.add_argument("--rows", type=int, default=None, help="controller: rows to drive in serpentine (0 = no limit)")
     p.add_argument("--respawn", type=int, default=0, metavar="N",
                    help="restart a node that dies, at most N times each (default 0: a death stops the graph)")
     p.set_defaults(func=cmd_launch)
@@ -99,7 +102,10 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
     perception_input: list[str] = []
     nodes = []
     if args.mode == "sim":
-        sim_args = ["-p", f"scenario:={args.scenario.resolve()}"] if args.scenario else []
+        scenario = args.scenario
+        if scenario and Path(scenario).is_file():
+            scenario = str(Path(scenario).resolve())  # the node's working directory may differ
+        sim_args = ["-p", f"scenario:={scenario}"] if scenario else []
         nodes.append(node("sim", sim_args + common, respawn=args.respawn))
     if args.mode == "replay":
         if args.bag is None:
@@ -117,8 +123,13 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
     nodes.append(node("perception", sim_time + perception_input + common, respawn=args.respawn))
     if not (args.mode == "replay" and args.no_controller):
         armed = args.mode == "sim" or (args.armed and args.mode != "replay")
+        mission = []
+        if args.at_row_end:
+            mission += ["-p", f"mission.at_row_end:={args.at_row_end}"]
+        if args.rows is not None:
+            mission += ["-p", f"mission.rows:={args.rows}"]
         nodes.append(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
-                          + common, respawn=args.respawn))
+                          + mission + common, respawn=args.respawn))
     return nodes
 
 

@@ -360,7 +360,7 @@ class RowMemory:
 
     NEAR_ONLY = 3.5  # m: only points this close are remembered (far ones are seen again anyway)
     MAX_POINTS = 3000  # the oldest go first (a robot standing still travels no distance)
-    MAX_TURN = math.radians(30.0)
+    MAX_TURN = math.radians(120.0)  # a headland turn is 180°; a 90° correction keeps what was seen
 
     def __init__(self, travel: float) -> None:
         self.travel = travel

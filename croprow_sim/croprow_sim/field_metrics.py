@@ -89,13 +89,13 @@ def summarise(per_trial: list[dict], headland_width: float) -> dict:
     entries = [e for m in per_trial for e in m["entries"]]
 
     def stat(values, fn):
-        return float(fn(values)) if values else None
+        return float(fn(values)) if len(values) else None
 
     return {
         "trials": len(per_trial),
         "rows_completed": int(sum(m["rows_completed"] for m in per_trial)),
         "row_end_stops": len(stops),
-        "row_end_stop_error_m": {"mean": stat(stops, np.mean), "mean_abs": stat(np.abs(stops), np.mean),
+        "row_end_stop_error_m": {"mean": stat(stops, np.mean), "mean_abs": stat([abs(e) for e in stops], np.mean),
                                  "min": stat(stops, np.min), "max": stat(stops, np.max)},
         "stops_within_window": int(sum(-0.2 <= e <= 0.5 for e in stops)),
         "entries": len(entries),
