@@ -35,3 +35,38 @@ def test_one_row_end_one_turn_and_the_next_row(tmp_path):
     assert summary["departures"] == 0 and summary["turns_inside_headland"], trial
     assert trial["final_state"] == "done"
     assert (tmp_path / "paths.png").stat().st_size > 10_000
+
+
+def test_field_metrics_of_a_known_path():
+    import math
+
+    from croprow_sim.field import FieldParams, generate_field
+    from croprow_sim.field_metrics import Frame, trial_metrics
+
+    fld = generate_field(FieldParams(row_length=3.0, row_extension=0.0, row_count=3, plant_jitter=0.0))
+    r = fld.central_row
+    first, last = fld.row_extent(r)
+    y0, y1 = fld.row_offsets[r], fld.row_offsets[r + 1]
+    frames, t = [], 0.0
+
+    def add(x, y, yaw, state, done):
+        nonlocal t
+        frames.append(Frame(t, x, y, yaw, state, done))
+        t += 0.1
+
+    for x in [0.5 + 0.05 * k for k in range(int((last + 0.1 - 0.5) / 0.05) + 1)]:
+        add(x, y0, 0.0, "follow", 0)
+    add(last + 0.1, y0, 0.0, "turn", 1)  # stopped 0.1 m past the last plant
+    add(last + 0.9, y0, math.pi / 2, "turn", 1)
+    add(last + 0.9, y1 + 0.02, math.pi, "enter", 1)
+    for x in [last + 0.9 - 0.05 * k for k in range(int((last + 1.0 - first) / 0.05))]:
+        add(x, y1 + 0.02, math.pi, "enter" if x > last - 1.6 else "follow", 1)
+    add(first - 0.05, y1 + 0.02, math.pi, "done", 2)
+    m = trial_metrics(fld, frames)
+    assert m["rows_completed"] == 2
+    assert m["row_end_stop_errors_m"] == [pytest.approx(0.1, abs=1e-6), pytest.approx(0.05, abs=0.03)]
+    (entry,) = m["entries"]
+    assert entry["correct"] and entry["lateral_cm"] == pytest.approx(2.0, abs=0.01) and entry["heading_deg"] < 1e-6
+    assert not m["departed"] and m["max_headland_m"] == pytest.approx(0.9 + 0.495, abs=0.01)  # facing back, body 0.495 m
+    frames.insert(5, Frame(0.45, 1.0, y0 + 0.31, 0.0, "follow", 0))  # 31 cm off the row inside the crop
+    assert trial_metrics(fld, frames)["departed"]

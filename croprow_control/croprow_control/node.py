@@ -179,10 +179,10 @@ class ControllerNode(Node):
                 "row_spacing_m": None if spacing is None else round(spacing, 3),
                 "stop_reason": self.stop.reason.name if self.stop else ""}
 
-    def _publish_mission(self) -> None:
-        """The mission state on its topic when state, reason or stop changed (latched)."""
+    def _publish_mission(self, always: bool = False) -> None:
+        """The mission state on its topic when state, reason or stop changed (latched), and once a second."""
         key = (self.mission.state, self.mission.reason, self.stop.reason if self.stop else None, self.armed)
-        if key == self._published_state:
+        if key == self._published_state and not always:
             return
         self._published_state = key
         self.mission_pub.publish(String(data=json.dumps({"armed": self.armed, **self._mission_values()})))
@@ -213,6 +213,7 @@ class ControllerNode(Node):
             level, message = diagnostics.OK, f"{self.mission.state.value}: {self.mission.reason}"
         values = {"armed": self.armed, "v": self.law.v, "w": self.law.w, "bad_frames": self.safety.bad_frames,
                   **self._mission_values()}
+        self._publish_mission(always=True)
         self.diag_pub.publish(diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: controller",
                                                        names.CONTROLLER_NODE, level, message, values))
 

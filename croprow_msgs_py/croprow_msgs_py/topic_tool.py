@@ -28,6 +28,11 @@ def summarise(topic: str, type_str: str, msg):
             return line_from_msg(msg).record()
         except LineMessageError:
             pass
+    if type_str == "std_msgs/msg/String" and topic == names.MISSION:
+        try:
+            return json.loads(msg.data)  # the controller's mission state is JSON: print it as the record
+        except ValueError:
+            pass
     stamp = getattr(getattr(msg, "header", None), "stamp", None)
     st = f"{stamp.sec}.{stamp.nanosec:09d}" if stamp is not None else None
     if type_str == "sensor_msgs/msg/Image":
