@@ -67,6 +67,6 @@ def test_field_metrics_of_a_known_path():
     assert m["row_end_stop_errors_m"] == [pytest.approx(0.1, abs=1e-6), pytest.approx(0.05, abs=0.03)]
     (entry,) = m["entries"]
     assert entry["correct"] and entry["lateral_cm"] == pytest.approx(2.0, abs=0.01) and entry["heading_deg"] < 1e-6
-    assert not m["departed"] and m["max_headland_m"] == pytest.approx(0.9 + 0.495, abs=0.01)  # facing back, body 0.495 m
+    assert not m["departed"] and m["max_headland_m"] == pytest.approx(0.9 + 0.495, abs=0.01)  # body ahead
     frames.insert(5, Frame(0.45, 1.0, y0 + 0.31, 0.0, "follow", 0))  # 31 cm off the row inside the crop
     assert trial_metrics(fld, frames)["departed"]
