@@ -193,5 +193,6 @@ def run_field(rows: int, trials: int, out: Path, scenario: str | None = None, ov
     (out / "trials.json").write_text(json.dumps(per_trial, indent=1))
     _plot_paths(out, fields, traces, per_trial)
     if h.video_frames:
-        write_gif(out / "field.gif", h.video_frames, every=6)
+        # a 4-row serpentine is ≈ 2500 frames: every 6th made an 18 MB GIF; ≈ 150 frames stay near 2 MB
+        write_gif(out / "field.gif", h.video_frames, every=max(6, len(h.video_frames) // 150))
     return summary
