@@ -45,17 +45,28 @@ def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtur
     session.wait_until(lambda: pub.get_subscription_count() > 0, 60, "the perception node to subscribe")
 
     angular = {}
+    published = set()
     for side, x0 in (("row right of centre", 0), ("row left of centre", 80)):
         frame = _field_frame(fixtures, x0)
-        n_lines = len(lines)
-        stamps = _publish(probe, pub, frame, 4.0)
-        session.wait_until(lambda n=n_lines: len(lines) > n + 5, 30, f"line messages ({side})")
-        new = [line_from_msg(m) for _, m in lines[n_lines:]]
-        # every line carries the stamp and frame of the image it came from
-        assert all((ln.stamp_sec, ln.stamp_nanosec) in set(stamps) for ln in new)
+        stamps = set(_publish(probe, pub, frame, 4.0))
+        published |= stamps
+
+        def answered(stamps=stamps):
+            decoded = [(t, line_from_msg(m)) for t, m in list(lines)]
+            return [(t, ln) for t, ln in decoded if (ln.stamp_sec, ln.stamp_nanosec) in stamps]
+        # a line of the previous side may still arrive now (busy machine): lines are matched to the
+        # images by stamp, not by arrival order
+        session.wait_until(lambda: len(answered()) > 5, 30, f"line messages ({side})")
+        arrivals, new = zip(*answered())
+        session.wait_until(lambda a=arrivals[3]: sum(t > a for t, _ in list(cmds)) >= 3, 10,
+                           f"cmd_vel answering the lines ({side})")
+        # every line carries the stamp and frame of an image that was published
+        assert all((ln.stamp_sec, ln.stamp_nanosec) in published
+                   for ln in (line_from_msg(m) for _, m in list(lines)))
         assert all(ln.frame_id == names.CAMERA_OPTICAL_FRAME for ln in new)
         assert sum(ln.found for ln in new) >= len(new) * 0.8
-        recent = [m.twist.angular.z for t, m in cmds[-10:]]
+        # the commands that answer this side's lines (the first lines turn the filter over)
+        recent = [m.twist.angular.z for t, m in cmds if t > arrivals[3]][-10:]
         angular[side] = float(np.median(recent))
         assert all(m.twist.linear.x > 0 for _, m in cmds[-5:]), "robot should drive while the row is seen"
     assert angular["row right of centre"] < 0 < angular["row left of centre"], angular

@@ -75,6 +75,27 @@ def test_hostile_lines_never_move_the_armed_robot(controller, kind):
     session.check()
 
 
+def test_armed_controller_publishes_at_least_10_hz_when_lines_come_at_5_hz(controller):
+    """Clearpath's twist_mux drops an external cmd_vel after 0.5 s: the last command is held at ≥ 10 Hz."""
+    session, probe, pub, cmds = controller
+    _stream(probe, pub, _line, 1.0, rate=5.0)  # the law settles (acceleration limit)
+    start = time.monotonic()
+    _stream(probe, pub, _line, 4.0, rate=5.0)
+    window = [(t, m) for t, m in cmds if start + 0.3 < t < start + 3.8]
+    times = np.array([t for t, _ in window])
+    assert len(times) / 3.5 >= 10, f"{len(times) / 3.5:.1f} Hz of cmd_vel for 5 Hz lines"
+    assert np.max(np.diff(times)) < 0.2, f"a {np.max(np.diff(times)):.2f} s gap in cmd_vel"
+    assert all(m.twist.linear.x > 0 for _, m in window), "the held command still drives"
+    # lines stop: the held command ends with the stale limit (0.5 s), then zero at ≥ 10 Hz
+    last = time.monotonic()
+    time.sleep(1.5)
+    moving = [t for t, m in cmds if t > last and m.twist.linear.x != 0]
+    assert not moving or max(moving) - last < 0.5 + 0.2, "the held command outlived the stale limit"
+    zeros = [t for t, m in cmds if t > last + 0.8 and m.twist.linear.x == 0 and m.twist.angular.z == 0]
+    assert len(zeros) >= 5, "zero velocity goes on while armed"
+    session.check()
+
+
 def _call(probe, srv_type, name, request, timeout=10.0):
     client = probe.node.create_client(srv_type, name)
     assert client.wait_for_service(timeout_sec=timeout), f"{name} not available"

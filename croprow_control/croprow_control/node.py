@@ -38,10 +38,17 @@ class ControllerSettings:
                                    live=False)
     watchdog_rate: float = setting(20.0, "Hz of the stale-line check that publishes zero velocity", 1.0, 200.0,
                                    live=False)
+    min_publish_rate: float = setting(
+        10.0, "while armed, cmd_vel at least this often: the last command is repeated between slow lines "
+              "(Clearpath's twist_mux drops an external cmd_vel after 0.5 s); the stale limit still stops it",
+        1.0, 200.0, live=False)
 
     def __post_init__(self) -> None:
         if not 1.0 <= self.watchdog_rate <= 200.0:
             raise ValueError(f"watchdog_rate must be within 1..200 Hz, got {self.watchdog_rate}")
+        if not 1.0 <= self.min_publish_rate <= self.watchdog_rate:
+            raise ValueError(f"min_publish_rate must be within 1 Hz..watchdog_rate ({self.watchdog_rate} Hz), "
+                             f"got {self.min_publish_rate}")
 
 
 class ControllerNode(Node):
@@ -61,6 +68,8 @@ class ControllerNode(Node):
         self.armed = s.armed_on_start
         self.stop: Stop | None = None if self.armed else Stop(StopReason.DISARMED)
         self._last_cmd_time: float | None = None
+        self._last_cmd = (0.0, 0.0)  # what was last published, repeated by the watchdog between lines
+        self._last_publish = -1e9  # node clock (sim time in the simulator: a lockstep frame gets no repeat)
         msg_type = TwistStamped if s.stamped else Twist
         self.cmd_pub = self.create_publisher(msg_type, s.cmd_vel_topic, qos.CMD_VEL)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
@@ -104,6 +113,8 @@ class ControllerNode(Node):
         twist.linear.x = float(v)
         twist.angular.z = float(w)
         self.cmd_pub.publish(msg)
+        self._last_cmd = (float(v), float(w))
+        self._last_publish = self._now()
 
     def _halt(self, stop: Stop) -> None:
         """Zero velocity at once (a safety stop skips the acceleration limit) and say why, once per cause."""
@@ -168,6 +179,8 @@ class ControllerNode(Node):
             stop = Stop(StopReason.ODOM_LOST, f"needed in {self.mission.state.value}")
         if stop:
             self._halt(stop)
+        elif now - self._last_publish >= 1.0 / self.params["node"].min_publish_rate:
+            self._publish(*self._last_cmd)  # lines come slowly: hold the command (a stop stays zero)
 
     def _mission_values(self) -> dict:
         m, pose = self.mission, self.pose
