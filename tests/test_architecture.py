@@ -17,19 +17,20 @@ ALLOWED = {
     "croprow_sim": {"croprow_msgs_py"},
 }
 ROS_MODULES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "geometry_msgs", "nav_msgs",
-               "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs"}
+               "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs", "visualization_msgs"}
 # the thin adapters and graph tools: the only modules that may import ROS
 ROS_ADAPTERS = {
     "croprow_msgs_py": {"bag_replay", "bags", "cli", "commands", "diagnostics", "image_conv", "line_msg", "msgtypes",
-                        "node_main", "param_tool", "params", "probe", "qos", "session", "stamps", "topic_tool"},
-    "croprow_perception": {"node", "bag_detect", "graph_bench"},
+                        "node_main", "param_tool", "params", "probe", "qos", "session", "stamps", "topic_tool", "view"},
+    "croprow_perception": {"node", "bag_detect", "graph_bench", "camera_standin"},
     "croprow_control": {"node"},
     "croprow_sim": {"node", "experiment", "field_experiment"},
 }
 # python modules → rosdep key ("pip:NAME" for dependencies without a rosdep key)
 PYTHON_DEPS = {"numpy": "python3-numpy", "cv2": "python3-opencv", "yaml": "python3-yaml",
                "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm", "PIL": "python3-pil",
-               "torch": "pip:torch", "mujoco": "pip:mujoco", "rosbags": "pip:rosbags"}
+               "torch": "pip:torch", "mujoco": "pip:mujoco", "rosbags": "pip:rosbags",
+               "foxglove": "pip:foxglove-sdk"}
 
 
 def imports_of(path: Path) -> set[str]:

@@ -20,6 +20,26 @@ def test_bench_graph_measures_lines_and_commands(compressed):
     assert "cmd_vel" in r["table"]
 
 
+@pytest.mark.parametrize("compressed", [False, True], ids=["rgb8", "jpeg"])
+def test_bench_graph_outside_publisher_is_a_process_on_stock_dds_settings(compressed):
+    r = bench_graph(seconds=2.0, rate=10.0, domain_id=int(os.environ["ROS_DOMAIN_ID"]), compressed=compressed,
+                    publisher="outside")
+    assert r["publisher"] == "outside" and r["encoding"] == ("jpeg" if compressed else "rgb8")
+    assert abs(r["frames_sent"] - 20) <= 1
+    assert r["lines"] > 0 and 0 < r["frames_processed_share"] <= 1
+    assert r["mean_bytes"] == 640 * 360 * 3 if not compressed else 10_000 < r["mean_bytes"] < 640 * 360 * 3
+    assert "stock DDS settings" in r["table"]
+
+
+def test_stand_in_driver_runs_without_croprows_dds_settings():
+    from croprow_perception.camera_standin import stock_environment
+
+    env = stock_environment(dict(os.environ, ROS_DOMAIN_ID="7"))
+    assert not {"FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
+                "ROS_AUTOMATIC_DISCOVERY_RANGE"} & set(env)
+    assert env["ROS_DOMAIN_ID"] == "7"
+
+
 def test_bench_graph_cli_prints_json(python):
     out = subprocess.run([python, "-m", "croprow_msgs_py.cli", "bench", "graph", "--seconds", "1", "--rate", "10",
                           "--json"], capture_output=True, text=True, timeout=120, check=True).stdout

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import CompressedImage, Image
 
+from croprow_msgs_py import names
 from croprow_msgs_py.image_conv import (
     ImageConversionError,
+    compressed_size,
     compressed_to_rgb,
     image_to_numpy,
     image_to_rgb,
@@ -79,6 +81,28 @@ def test_compressed_round_trip(rgb, fmt):
     out = compressed_to_rgb(rgb_to_compressed(big, fmt))
     assert out.shape == big.shape
     assert np.abs(out.astype(int) - big).mean() < (30 if fmt == "jpeg" else 0.01)
+
+
+@pytest.mark.parametrize("fmt", ["jpeg", "png"])
+@pytest.mark.parametrize("size", [(1280, 720), (641, 359)])
+def test_compressed_size_reads_the_header_and_reduced_decoding_keeps_the_sides_above_min(rgb, fmt, size):
+    img = cv2.resize(rgb, size, interpolation=cv2.INTER_LINEAR)
+    msg = rgb_to_compressed(img, fmt)
+    assert compressed_size(bytes(msg.data)) == size
+    out = compressed_to_rgb(msg, min_side=256)
+    if fmt == "jpeg" and size == (1280, 720):
+        assert out.shape == (360, 640, 3)  # 1/2: 1/4 would be 180 px high, below the network's 256
+    elif fmt == "jpeg":
+        assert out.shape == (359, 641, 3)  # 1/2 would be below 256 px
+    else:
+        assert out.shape == (size[1], size[0], 3)  # PNG: always whole
+    assert compressed_size(b"not an image at all") is None
+
+
+def test_image_transport_naming_of_the_compressed_stream():
+    assert names.transport_topic("/camera/camera/color/image_raw", True) == names.CAMERA_COMPRESSED
+    assert names.transport_topic(names.CAMERA_COMPRESSED, True) == names.CAMERA_COMPRESSED
+    assert names.transport_topic("/cam/image/", False) == "/cam/image/"
 
 
 @pytest.mark.parametrize("msg,match", [

@@ -64,7 +64,8 @@ def test_params_file_is_validated(tmp_path):
 def test_launch_robot_forwards_params_and_stops_cleanly_on_sigint(tmp_path):
     params = tmp_path / "p.yaml"
     params.write_text("/**:\n  ros__parameters:\n    linear_speed: 0.25\n    threads: 1\n")
-    proc = subprocess.Popen(CROPROW + ["launch", "robot", "--params", str(params), "--ros-args", "-p", "w2:=3.0"],
+    proc = subprocess.Popen(CROPROW + ["launch", "robot", "--compressed", "--params", str(params),
+                                       "--ros-args", "-p", "w2:=3.0"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=graph_environment())
     out = []
     deadline = time.monotonic() + 90
@@ -79,7 +80,21 @@ def test_launch_robot_forwards_params_and_stops_cleanly_on_sigint(tmp_path):
     text = "".join(out) + rest
     assert proc.returncode == 0, text
     assert "V* = 0.25 m/s" in text and "w2 = 3.0" in text
+    # image_transport naming: --compressed subscribes the camera's /compressed stream
+    assert f"listening on {names.CAMERA_COMPRESSED} (CompressedImage)" in text
     assert "[launch] all nodes stopped (exit code 0)" in text
+
+
+def test_dds_env_prints_the_profile_for_a_camera_driver():
+    out = subprocess.run(CROPROW + ["dds", "env"], capture_output=True, text=True, timeout=60, check=True).stdout
+    exports = dict(line.removeprefix("export ").split("=", 1) for line in out.strip().splitlines())
+    assert Path(exports["FASTRTPS_DEFAULT_PROFILES_FILE"]).is_file()
+    assert exports["FASTDDS_DEFAULT_PROFILES_FILE"] == exports["FASTRTPS_DEFAULT_PROFILES_FILE"]
+    assert "<segment_size>8388608</segment_size>" in Path(exports["FASTRTPS_DEFAULT_PROFILES_FILE"]).read_text()
+    # what a shell does with it: the same settings croprow's own nodes get
+    shell = subprocess.run(["sh", "-c", f'eval "$({" ".join(CROPROW)} dds env)"; echo $FASTDDS_DEFAULT_PROFILES_FILE'],
+                           capture_output=True, text=True, timeout=60, check=True).stdout.strip()
+    assert shell == graph_environment("loopback", base={})["FASTDDS_DEFAULT_PROFILES_FILE"]
 
 
 def test_topic_list_and_echo_decode_the_line():

@@ -30,9 +30,41 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--at-row-end", default=None, choices=("stop", "turn_left", "turn_right", "serpentine"),
                    help="controller: what to do at a row's end (default stop; sim: serpentine on the field scenario)")
     p.add_argument("--rows", type=int, default=None, help="controller: rows to drive in serpentine (0 = no limit)")
+    p.add_argument("--compressed", action="store_true",
+                   help="robot: perception takes the camera's JPEG stream <image_topic>/compressed "
+                        "(what an outside driver on stock DDS settings delivers whole, see README)")
+    p.add_argument("--view", action="store_true",
+                   help="also start the live view (Foxglove WebSocket on 127.0.0.1:8765, see 'croprow view')")
     p.add_argument("--respawn", type=int, default=0, metavar="N",
                    help="restart a node that dies, at most N times each (default 0: a death stops the graph)")
     p.set_defaults(func=cmd_launch)
+
+    v = verbs.verb("view", help="live view in the browser: a Foxglove WebSocket server (camera, row, cmd_vel, "
+                                "mission, diagnostics, top-down)",
+                   description="Open https://app.foxglove.dev (or Foxglove desktop) → Open connection → "
+                               "ws://127.0.0.1:8765, then import docs/foxglove/croprow_layout.json. It only "
+                               "listens: the graph runs the same without it.")
+    v.add_argument("--host", default="127.0.0.1", help="interface to serve on (0.0.0.0: the robot's network)")
+    v.add_argument("--port", type=int, default=8765)
+    v.add_argument("--camera-topic", default=None, help="camera image topic (default realsense's colour topic)")
+    v.add_argument("--compressed", action="store_true", help="show <camera-topic>/compressed (no re-encoding)")
+    v.add_argument("--image-rate", type=float, default=10.0, help="Hz at most per image channel")
+    v.add_argument("--image-width", type=int, default=640, help="raw frames are scaled to this width")
+    v.add_argument("--dds", choices=["loopback", "network", "system"], default="loopback",
+                   help="the FastDDS profile to join the graph with (as 'croprow launch --dds')")
+    v.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    v.add_argument("--write-layout", type=Path, default=None, metavar="FILE",
+                   help="write the Foxglove layout for these channels to FILE and exit")
+    v.set_defaults(func=cmd_view)
+
+    d = verbs.group("dds", help="DDS settings for processes croprow does not start (camera drivers)")
+    q = d.add_parser("env", help="print the shell lines that give another process croprow's FastDDS profile",
+                     description="eval \"$(croprow dds env)\" before 'ros2 launch realsense2_camera …' so that the "
+                                 "driver shares croprow's 8 MB shared-memory transport (raw 1280x720 frames "
+                                 "arrive whole only then).")
+    q.add_argument("--profile", choices=["loopback", "network"], default="loopback")
+    q.add_argument("--shell", choices=["sh", "fish"], default="sh")
+    q.set_defaults(func=cmd_dds_env)
 
     t = verbs.group("topic", help="inspect topics: list, echo, hz")
     q = t.add_parser("list", help="topics and types in the graph")
@@ -90,7 +122,7 @@ def register(verbs: Verbs) -> None:
 
 def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
     """The NodeSpecs of a launch mode."""
-    from .launcher import param_file_args
+    from .launcher import NodeSpec, param_file_args
     from .session import node
 
     if args.respawn < 0:
@@ -120,6 +152,10 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
         sim_time = ["-p", "use_sim_time:=true"]
         compressed = "true" if image["msgtype"].endswith("CompressedImage") else "false"
         perception_input = ["-p", f"image_topic:={image['topic']}", "-p", f"compressed:={compressed}"]
+    if args.compressed:
+        if args.mode != "robot":
+            raise ConfigError("--compressed is for 'croprow launch robot' (sim and replay choose their input)")
+        perception_input = ["-p", "compressed:=true"]
     nodes.append(node("perception", sim_time + perception_input + common, respawn=args.respawn))
     if not (args.mode == "replay" and args.no_controller):
         armed = args.mode == "sim" or (args.armed and args.mode != "replay")
@@ -130,6 +166,8 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
             mission += ["-p", f"mission.rows:={args.rows}"]
         nodes.append(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
                           + mission + common, respawn=args.respawn))
+    if args.view:
+        nodes.append(NodeSpec("view", "croprow_msgs_py.cli", args=["view"], ros_args=sim_time, required=False))
     return nodes
 
 
@@ -153,6 +191,32 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
     nodes = graph_nodes(args, getattr(args, "ros_args", []))
     return Graph(nodes, graph_environment(args.dds, args.domain_id)).run(args.duration)
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    import os
+
+    from . import names
+    from .dds import graph_environment
+    from .view import ViewSettings, layout_json, serve
+
+    if args.write_layout is not None:
+        args.write_layout.parent.mkdir(parents=True, exist_ok=True)
+        args.write_layout.write_text(layout_json())
+        print(f"wrote {args.write_layout}", file=sys.stderr)
+        return 0
+    settings = ViewSettings(host=args.host, port=args.port, camera_topic=args.camera_topic or names.CAMERA_IMAGE,
+                            compressed=args.compressed, image_rate=args.image_rate, image_width=args.image_width)
+    # the profile must be in the environment before the participant exists
+    os.environ.update(graph_environment(args.dds, base={}))
+    return serve(settings, args.duration, getattr(args, "ros_args", []))
+
+
+def cmd_dds_env(args: argparse.Namespace) -> int:
+    from .dds import export_lines
+
+    print("\n".join(export_lines(args.profile, args.shell)))
+    return 0
 
 
 def cmd_topic_list(args: argparse.Namespace) -> int:

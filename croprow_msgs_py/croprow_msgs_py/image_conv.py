@@ -18,6 +18,7 @@ ENCODINGS = {
 
 
 __all__ = ["ImageConversionError", "image_to_numpy", "image_to_rgb", "numpy_to_image", "compressed_to_rgb",
+           "compressed_size",
            "rgb_to_compressed"]
 
 
@@ -89,14 +90,50 @@ def numpy_to_image(arr: np.ndarray, encoding: str = "rgb8", stamp=None, frame_id
     return msg
 
 
-def compressed_to_rgb(msg: CompressedImage) -> np.ndarray:
-    """CompressedImage (jpeg/png, including image_transport's "rgb8; jpeg compressed bgr8") → RGB."""
+def compressed_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from a JPEG's frame header or a PNG's IHDR, without decoding; None if not found."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if data[:2] != b"\xff\xd8":
+        return None
+    i = 2
+    while i + 9 <= len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # markers without a length
+            i += 2
+            continue
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # SOFn: P, Y, X
+            return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7], "big")
+        i += 2 + int.from_bytes(data[i + 2:i + 4], "big")
+    return None
+
+
+# cv2.imdecode's DCT-domain downscaling: a 1280x720 JPEG decodes ≈ 1.4x faster at 1/2, 2.4x at 1/4
+_REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
+            8: cv2.IMREAD_REDUCED_COLOR_8}
+
+
+def compressed_to_rgb(msg: CompressedImage, min_side: int | None = None) -> np.ndarray:
+    """CompressedImage (jpeg/png, including image_transport's "rgb8; jpeg compressed bgr8") → RGB.
+
+    With ``min_side`` a JPEG is decoded at the smallest 1/2, 1/4 or 1/8 scale whose sides are still
+    ≥ ``min_side`` (a network that sees 256x256 gains nothing from the full 1280x720); the caller
+    learns the original size from ``compressed_size``.
+    """
     fmt = (msg.format or "").lower()
     if fmt and not any(k in fmt for k in ("jpeg", "jpg", "png")):
         raise ImageConversionError(f"unsupported compressed format {msg.format!r} (jpeg or png)")
     if len(msg.data) == 0:
         raise ImageConversionError("empty compressed image")
-    bgr = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_COLOR)
+    data = bytes(msg.data)
+    flag = cv2.IMREAD_COLOR
+    size = compressed_size(data) if min_side else None
+    if size is not None and data[:2] == b"\xff\xd8":
+        factor = max((k for k in _REDUCED if min(size) // k >= min_side), default=1)
+        flag = _REDUCED[factor]
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
     if bgr is None:
         raise ImageConversionError(f"compressed image ({msg.format or 'no format'}) could not be decoded")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)

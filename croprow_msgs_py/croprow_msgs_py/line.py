@@ -88,6 +88,24 @@ class CropRowLine:
         """((W − 1)/2 − Lx2)/W: positive when the row's bottom point is left of the centre (turn left)."""
         return ((self.width - 1) / 2 - self.lx2) / self.width if self.found else math.nan
 
+    def ground_points(self, length: float = 6.0, n: int = 25) -> list[tuple[float, float]]:
+        """The fitted row in base_link (x forward, y left), from its point nearest the robot centre
+        ``length`` m along it: an arc of ``row_curvature`` leaving that point at ``row_heading_rad``.
+        Empty without a curve."""
+        if not self.has_curve:
+            return []
+        h, k = self.row_heading_rad, self.row_curvature
+        x0, y0 = -self.row_offset_m * math.sin(h), self.row_offset_m * math.cos(h)
+        out = []
+        for i in range(n):
+            s = length * i / (n - 1)
+            if abs(k) < 1e-9:
+                dx, dy = s * math.cos(h), s * math.sin(h)
+            else:
+                dx, dy = (math.sin(h + k * s) - math.sin(h)) / k, (math.cos(h) - math.cos(h + k * s)) / k
+            out.append((x0 + dx, y0 + dy))
+        return out
+
     def problem(self) -> str | None:
         """Why this line is not plausible (None when it is): checked before anything acts on it."""
         if not (0 < self.width <= MAX_IMAGE_SIDE and 0 < self.height <= MAX_IMAGE_SIDE):

@@ -4,7 +4,7 @@ from __future__ import annotations
 # --- topics ---------------------------------------------------------------------------------
 # realsense2_camera 4.x, default camera_namespace/camera_name "camera"/"camera"
 CAMERA_IMAGE = "/camera/camera/color/image_raw"
-CAMERA_COMPRESSED = "/camera/camera/color/image_raw/compressed"
+CAMERA_COMPRESSED = CAMERA_IMAGE + "/compressed"  # image_transport's compressed stream (transport_topic)
 CAMERA_INFO = "/camera/camera/color/camera_info"
 LINE = "/croprow/line"  # geometry_msgs/PolygonStamped, see line_msg.py
 OVERLAY = "/croprow/debug/overlay"  # sensor_msgs/Image rgb8
@@ -14,6 +14,7 @@ ODOM = "/odom"  # nav_msgs/Odometry from the simulator (Husky: /a200_XXXX/platfo
 CLOCK = "/clock"
 MISSION = "/croprow/mission"  # std_msgs/String, JSON: the controller's mission state (see croprow_control/mission.py)
 SIM_TRUTH = "/croprow/sim/ground_truth"  # geometry_msgs/Vector3Stamped: x = heading error (rad), y = lateral (m)
+SIM_FIELD = "/croprow/sim/field"  # visualization_msgs/MarkerArray, latched: the plants in odom (top-down views)
 SIM_READY = "/croprow/sim/ready"  # std_msgs/Header, lockstep hand-shake
 
 # --- frames (REP-103/105) --------------------------------------------------------------------
@@ -29,3 +30,11 @@ COMPRESSED_FORMATS = ("jpeg", "png")
 PERCEPTION_NODE = "croprow_perception"
 CONTROLLER_NODE = "croprow_controller"
 SIM_NODE = "croprow_sim"
+
+
+def transport_topic(image_topic: str, compressed: bool) -> str:
+    """image_transport's naming: the compressed stream of ``image_topic`` is ``<image_topic>/compressed``
+    (a topic that already ends in /compressed is taken as it is)."""
+    if compressed and not image_topic.rstrip("/").endswith("/compressed"):
+        return image_topic.rstrip("/") + "/compressed"
+    return image_topic

@@ -12,14 +12,13 @@ from collections import deque
 from pathlib import Path
 from typing import Callable
 
-from .dds import graph_environment
+from .dds import CROPROW_DDS_VARIABLES, graph_environment
 from .errors import GraphError
 from .launcher import Graph, NodeSpec
 from .plugins import node_module
 
 # what in-process participants (probes, an embedded sim node) must share with the node processes
-_SHARED_ENV = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "ROS_DOMAIN_ID",
-               "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION")
+_SHARED_ENV = (*CROPROW_DDS_VARIABLES, "ROS_DOMAIN_ID")
 
 
 class LogSink:

@@ -133,6 +133,11 @@ def echo(topic: str, type_str: str | None = None, count: int | None = None, as_c
         g.close()
 
 
+# FastDDS's default shared-memory segment; a bigger message from a stock publisher goes as UDP fragments,
+# and ≈ 2/3 of 2.7 MB frames were lost that way here (croprow bench graph --publisher outside)
+STOCK_SHM_SEGMENT = 512 * 1024
+
+
 def hz(topic: str, type_str: str | None = None, window: int = 100, duration: float | None = None,
        wait: float = 5.0, out=sys.stdout) -> dict:
     """Print the receive rate of ``topic`` once a second; returns the last figures."""
@@ -140,10 +145,15 @@ def hz(topic: str, type_str: str | None = None, window: int = 100, duration: flo
     try:
         type_str = _resolve_type(g, topic, type_str, wait)
         times: deque[float] = deque(maxlen=window)
-        g.node.create_subscription(get_message(type_str), topic, lambda _m: times.append(time.monotonic()),
-                                   _SENSORISH)
+        sizes: deque[int] = deque(maxlen=window)
+
+        def on_message(raw: bytes) -> None:  # serialized: counting needs no deserialisation
+            times.append(time.monotonic())
+            sizes.append(len(raw))
+        g.node.create_subscription(get_message(type_str), topic, on_message, _SENSORISH, raw=True)
         last_print = [time.monotonic()]
         stats: dict = {}
+        warned: list = []
 
         def report() -> bool:
             now = time.monotonic()
@@ -151,9 +161,15 @@ def hz(topic: str, type_str: str | None = None, window: int = 100, duration: flo
                 gaps = [b - a for a, b in zip(list(times)[:-1], list(times)[1:])]
                 mean = sum(gaps) / len(gaps)
                 stats.update(topic=topic, rate_hz=1 / mean if mean > 0 else 0.0, min_s=min(gaps),
-                             max_s=max(gaps), window=len(times))
+                             max_s=max(gaps), window=len(times), mean_bytes=sum(sizes) / len(sizes))
                 out.write(f"average rate: {stats['rate_hz']:.2f} Hz  min {stats['min_s']:.4f} s  "
-                          f"max {stats['max_s']:.4f} s  window {len(times)}\n")
+                          f"max {stats['max_s']:.4f} s  window {len(times)}  "
+                          f"size {stats['mean_bytes'] / 1024:.0f} KB\n")
+                if stats["mean_bytes"] > STOCK_SHM_SEGMENT and not warned:
+                    warned.append(True)
+                    out.write(f"note: messages over {STOCK_SHM_SEGMENT // 1024} KB do not fit stock FastDDS's shared "
+                              "memory segment: a publisher on stock settings loses most of them "
+                              "(README, 'On the robot')\n")
                 out.flush()
                 last_print[0] = now
             return False

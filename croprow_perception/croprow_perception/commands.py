@@ -79,6 +79,11 @@ def register(verbs: Verbs) -> None:
     b.add_argument("--width", type=int, default=640, help="camera image width (rgb8)")
     b.add_argument("--height", type=int, default=360, help="camera image height")
     b.add_argument("--compressed", action="store_true", help="feed JPEG CompressedImage frames instead of rgb8")
+    b.add_argument("--publisher", choices=("inside", "outside"), default="inside",
+                   help="inside: this process publishes with croprow's DDS profile; outside: a stand-in camera "
+                        "driver in its own process on stock DDS settings, as on a robot")
+    b.add_argument("--matrix", action="store_true",
+                   help="every combination of publisher × rgb8/JPEG × 640x360/1280x720, one table")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench_graph)
 
@@ -222,8 +227,20 @@ def cmd_bench_graph(args: argparse.Namespace) -> int:
 
     if args.seconds <= 0 or args.rate <= 0 or min(args.width, args.height) < 16:
         raise ConfigError("bench graph needs --seconds > 0, --rate > 0 and an image of at least 16x16 px")
+    ros_args = getattr(args, "ros_args", [])
+    if args.matrix:
+        from tqdm import tqdm
+
+        from .graph_bench import MATRIX, matrix_table
+
+        rows = [bench_graph(seconds=args.seconds, rate=args.rate, width=w, height=h, perception_args=ros_args,
+                            compressed=c, publisher=p) for p, c, (w, h) in tqdm(MATRIX, desc="bench graph")]
+        for r in rows:
+            r.pop("table")
+        print("\n".join(json.dumps(r) for r in rows) if args.json else matrix_table(rows))
+        return 0
     result = bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
-                         perception_args=getattr(args, "ros_args", []), compressed=args.compressed)
+                         perception_args=ros_args, compressed=args.compressed, publisher=args.publisher)
     table = result.pop("table")
     print(json.dumps(result) if args.json else table)
     return 0

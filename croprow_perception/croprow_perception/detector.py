@@ -106,15 +106,17 @@ class CropRowDetector:
             return GroundCamera.from_fov(width, height, self.mount)
         return cam if (cam.width, cam.height) == (width, height) else cam.scaled(width, height)
 
-    def detect(self, rgb: np.ndarray, remembered: np.ndarray | None = None, tsm: TSMParams | None = None) -> Detection:
+    def detect(self, rgb: np.ndarray, remembered: np.ndarray | None = None, tsm: TSMParams | None = None,
+               size: tuple[int, int] | None = None) -> Detection:
         """Segment, run TSM (and the ground curve, with ``remembered`` row points of earlier frames in
         this frame's base_link; ``tsm`` overrides the detector's Triangle Scan parameters for this frame)
-        and return the line in the input image's pixels."""
+        and return the line in the pixels of the camera frame: ``size`` (width, height) when ``rgb`` was
+        decoded at a reduced scale, else ``rgb``'s own."""
         t0 = time.perf_counter()
         prob = self.segment(rgb)
         tsm = tsm or self.tsm
         line = triangle_scan(prob, tsm)
-        h, w = rgb.shape[:2]
+        w, h = size or (rgb.shape[1], rgb.shape[0])
         ground, curve_px, end, spacing = None, (), None, None
         if line is not None and self.curve.enabled:
             cam = self.camera_for(w, h)

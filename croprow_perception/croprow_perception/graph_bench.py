@@ -1,16 +1,25 @@
 """``croprow bench graph``: camera stamp → cmd_vel latency and rates over real DDS."""
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import time
 
 import numpy as np
 
 from croprow_msgs_py import names, qos
+from croprow_msgs_py.errors import GraphError
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
 from croprow_msgs_py.line import STALE_AFTER_S
 from croprow_msgs_py.session import GraphSession, LogSink, node, private_domain
 
+from .camera_standin import stock_environment
 from .synthetic import field_image
+
+PUBLISHERS = ("inside", "outside")
+# --matrix: who publishes × JPEG or not × camera size
+MATRIX = [(p, c, size) for p in PUBLISHERS for c in (False, True) for size in ((640, 360), (1280, 720))]
 
 
 def _camera_message(width: int, height: int, compressed: bool):
@@ -31,6 +40,21 @@ def _stream(probe, pub, template, seconds: float, rate: float) -> int:
         sent += 1
         time.sleep(max(0.0, t0 + sent / rate - time.perf_counter()))
     return sent
+
+
+def _stream_outside(env: dict, width: int, height: int, compressed: bool, seconds: float,
+                    rate: float) -> tuple[int, float, float]:
+    """Run the stand-in camera driver as its own process on stock DDS settings; (frames sent, seconds,
+    mean message bytes)."""
+    cmd = [sys.executable, "-m", "croprow_perception.camera_standin", "--width", str(width), "--height", str(height),
+           "--rate", str(rate), "--seconds", str(seconds), "--encoding", "jpeg" if compressed else "rgb8",
+           "--settle", "0.5", "--wait", "30"]
+    proc = subprocess.run(cmd, env=stock_environment(env), capture_output=True, text=True, timeout=seconds + 120)
+    lines = proc.stdout.strip().splitlines()
+    if proc.returncode != 0 or not lines:
+        raise GraphError(f"the stand-in camera driver failed (exit {proc.returncode}): {proc.stderr.strip()[-800:]}")
+    sent = json.loads(lines[-1])
+    return sent["frames_sent"], sent["seconds"], sent["mean_bytes"]
 
 
 def latency_figures(line_log: list, cmd_log: list, sent: int, seconds: float) -> dict:
@@ -59,8 +83,11 @@ def latency_figures(line_log: list, cmd_log: list, sent: int, seconds: float) ->
 
 
 def _table(r: dict, width: int, height: int, compressed: bool) -> str:
+    who = ("an outside process on stock DDS settings" if r["publisher"] == "outside"
+           else "a participant with croprow's DDS profile")
     return (
-        f"input {r['input_hz']:.1f} Hz ({r['frames_sent']} frames {width}x{height} {'JPEG' if compressed else 'rgb8'}) "
+        f"input {r['input_hz']:.1f} Hz ({r['frames_sent']} frames {width}x{height} {'JPEG' if compressed else 'rgb8'}, "
+        f"{r['mean_bytes'] / 1024:.0f} KB each, from {who}) "
         f"→ {r['lines']} lines, cmd_vel {r['output_hz']:.1f} Hz\n"
         f"latency camera stamp → cmd_vel: median {r['latency_ms_median']:.1f} ms, "
         f"p90 {r['latency_ms_p90']:.1f} ms (first third {r['latency_ms_first_third']:.1f}, "
@@ -71,14 +98,18 @@ def _table(r: dict, width: int, height: int, compressed: bool) -> str:
 
 def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, height: int = 360,
                 domain_id: int | None = None, perception_args: list[str] | None = None, compressed: bool = False,
-                log: LogSink | None = None) -> dict:
+                log: LogSink | None = None, publisher: str = "inside") -> dict:
     """Run perception + controller, feed ``rate`` Hz frames (rgb8, or JPEG with ``compressed``) for
-    ``seconds``, measure latency. A private DDS domain unless ``domain_id`` is given."""
+    ``seconds``, measure latency. ``publisher`` 'inside': this process publishes with croprow's DDS
+    profile; 'outside': a stand-in camera driver in its own process on stock settings (as on a robot).
+    A private DDS domain unless ``domain_id`` is given."""
     from geometry_msgs.msg import PolygonStamped, TwistStamped
     from sensor_msgs.msg import CompressedImage, Image
 
-    topic = names.CAMERA_COMPRESSED if compressed else names.CAMERA_IMAGE
-    input_args = ["-p", "compressed:=true", "-p", f"image_topic:={topic}"] if compressed else []
+    if publisher not in PUBLISHERS:
+        raise GraphError(f"publisher must be one of {', '.join(PUBLISHERS)}, not {publisher!r}")
+    topic = names.transport_topic(names.CAMERA_IMAGE, compressed)
+    input_args = ["-p", "compressed:=true"] if compressed else []
     session = GraphSession([node("perception", input_args + list(perception_args or [])),
                             node("controller", ["-p", "armed_on_start:=true"])], log,
                            domain_id if domain_id is not None else private_domain())
@@ -93,8 +124,25 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
         time.sleep(1.0)
         line_log.clear()
         cmd_log.clear()
-        sent = _stream(probe, pub, template, seconds, rate)
+        if publisher == "outside":
+            sent, seconds, size = _stream_outside(session.env, width, height, compressed, seconds, rate)
+        else:
+            sent, size = _stream(probe, pub, template, seconds, rate), len(template.data)
         time.sleep(0.5)
         result = latency_figures(list(line_log), list(cmd_log), sent, seconds)
+    result.update(publisher=publisher, encoding="jpeg" if compressed else "rgb8", width=width, height=height,
+                  mean_bytes=float(size))
     result["table"] = _table(result, width, height, compressed)
     return result
+
+
+def matrix_table(rows: list[dict]) -> str:
+    """One markdown table of bench_graph results (``--matrix``)."""
+    out = ["| publisher | image | KB | answered | line gap max | camera → cmd_vel median / p90 |",
+           "|---|---|---:|---:|---:|---:|"]
+    for r in rows:
+        who = "outside, stock DDS" if r["publisher"] == "outside" else "inside, croprow profile"
+        out.append(f"| {who} | {r['width']}x{r['height']} {r['encoding']} | {r['mean_bytes'] / 1024:.0f} | "
+                   f"{100 * r['frames_processed_share']:.0f} % ({r['lines']}/{r['frames_sent']}) | "
+                   f"{r['line_gap_ms_max']:.0f} ms | {r['latency_ms_median']:.0f} / {r['latency_ms_p90']:.0f} ms |")
+    return "\n".join(out)

@@ -11,6 +11,7 @@ import traceback
 from collections import deque
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped
@@ -20,7 +21,13 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from croprow_msgs_py import diagnostics, names, qos
 from croprow_msgs_py.config import setting
-from croprow_msgs_py.image_conv import ImageConversionError, compressed_to_rgb, image_to_rgb, numpy_to_image
+from croprow_msgs_py.image_conv import (
+    ImageConversionError,
+    compressed_size,
+    compressed_to_rgb,
+    image_to_rgb,
+    numpy_to_image,
+)
 from croprow_msgs_py.latest import LatestSlot
 from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.node_main import StartupError, run_node
@@ -47,7 +54,10 @@ class PerceptionSettings:
                                      live=False)
     odom_topic: str = setting(names.ODOM, "nav_msgs/Odometry that moves remembered row points (curve.memory); "
                                           "Clearpath Jazzy: /<namespace>/platform/odom", live=False)
-    compressed: bool = setting(False, "image_topic carries sensor_msgs/CompressedImage (jpeg/png)", live=False)
+    compressed: bool = setting(False, "subscribe sensor_msgs/CompressedImage (jpeg/png) on <image_topic>/compressed, "
+                                      "as image_transport names it", live=False)
+    reduced_decode: bool = setting(True, "decode JPEG at the smallest 1/2, 1/4, 1/8 scale the network's input "
+                                         "allows (the line stays in the camera's pixels)")
     line_topic: str = setting(names.LINE, "output: geometry_msgs/PolygonStamped crop-row line", live=False)
     publish_overlay: bool = setting(False, "publish the debug overlay image (mask, ROI, line)", live=False)
     overlay_topic: str = setting(names.OVERLAY, "output: debug overlay, sensor_msgs/Image rgb8", live=False)
@@ -85,7 +95,8 @@ class PerceptionNode(Node):
         self.overlay_pub = self.create_publisher(Image, s.overlay_topic, qos.CAMERA_PUB) if s.publish_overlay else None
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
         msg_type = CompressedImage if s.compressed else Image
-        self.create_subscription(msg_type, s.image_topic, self.slot.put, qos.CAMERA_SUB)
+        self.image_topic = names.transport_topic(s.image_topic, s.compressed)
+        self.create_subscription(msg_type, self.image_topic, self.slot.put, qos.CAMERA_SUB)
         self.create_subscription(CameraInfo, s.camera_info_topic, self._on_camera_info, qos.CAMERA_SUB)
         self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)
         self.memory = RowMemory(self.params["curve"].memory)
@@ -101,7 +112,7 @@ class PerceptionNode(Node):
         self._worker = threading.Thread(target=self._work, name="croprow-perception", daemon=True)
         self._worker.start()
         self.get_logger().info(
-            f"listening on {s.image_topic} ({msg_type.__name__}), publishing {s.line_topic}; "
+            f"listening on {self.image_topic} ({msg_type.__name__}), publishing {s.line_topic}; "
             f"model input {self.detector.size} px, device {s.device}")
 
     def _on_params(self, group: str, value) -> None:
@@ -176,16 +187,25 @@ class PerceptionNode(Node):
         self.get_logger().error(f"frame failed ({self._stats['errors']} so far), going on with the next: "
                                 f"{''.join(traceback.format_exception(exc)).rstrip()}", throttle_duration_sec=5.0)
 
+    def _decode(self, msg) -> tuple[np.ndarray, tuple[int, int] | None]:
+        """RGB of a camera message and the camera frame's size when it was decoded smaller: a JPEG is
+        decoded at the scale the network needs (1280x720 → 640x360 for 256 px: 17 → 12 ms busy)."""
+        if not isinstance(msg, CompressedImage):
+            return image_to_rgb(msg), None
+        if not self.params["node"].reduced_decode:
+            return compressed_to_rgb(msg), None
+        return compressed_to_rgb(msg, self.detector.size), compressed_size(bytes(msg.data))
+
     def _process(self, msg) -> None:
         """Detect the row in one camera message and publish line (and overlay)."""
         t0 = time.perf_counter()
         try:
-            rgb = compressed_to_rgb(msg) if isinstance(msg, CompressedImage) else image_to_rgb(msg)
+            rgb, size = self._decode(msg)
             pose = self._pose_at(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
             if pose is None:
                 self.memory.reset()  # without odometry remembered points cannot be moved
             det = self.detector.detect(rgb, self.memory.points_in(pose) if pose is not None else None,
-                                       self.window.params_for(self.detector.tsm))
+                                       self.window.params_for(self.detector.tsm), size)
         except (ImageConversionError, BadImageError) as exc:
             self._stats["bad"] += 1
             self._last_error = str(exc)
@@ -204,6 +224,8 @@ class PerceptionNode(Node):
         self._latency.append(det.latency_ms)
         self._stamps.append(time.monotonic())
         if self.overlay_pub is not None:
+            if (rgb.shape[1], rgb.shape[0]) != (det.width, det.height):
+                rgb = cv2.resize(rgb, (det.width, det.height), interpolation=cv2.INTER_LINEAR)
             img = draw_detection(rgb, det, self.detector.tsm)
             self.overlay_pub.publish(numpy_to_image(img, "rgb8", stamp, msg.header.frame_id))
 

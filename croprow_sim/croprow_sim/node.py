@@ -8,12 +8,13 @@ import time
 from dataclasses import dataclass
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import Point, PolygonStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+from visualization_msgs.msg import Marker, MarkerArray
 
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.config import setting
@@ -63,6 +64,24 @@ def camera_info(cam, stamp: Time) -> CameraInfo:
     return info
 
 
+def field_markers(sim: Simulation, stamp) -> MarkerArray:
+    """Crops (green) and weeds (brown) as two SPHERE_LIST markers in odom (the sim's odom starts at
+    the robot's start position, axes as the field's)."""
+    out = MarkerArray()
+    x0, y0 = sim.start[0], sim.start[1]
+    for i, (ns, weed, rgb) in enumerate((("crops", False, (0.2, 0.8, 0.2)), ("weeds", True, (0.6, 0.4, 0.1)))):
+        m = Marker()
+        m.header.stamp = stamp
+        m.header.frame_id = names.ODOM_FRAME
+        m.ns, m.id, m.type, m.action = ns, i, Marker.SPHERE_LIST, Marker.ADD
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = 0.08
+        m.color.r, m.color.g, m.color.b, m.color.a = (*rgb, 1.0)
+        m.points = [Point(x=pl.x - x0, y=pl.y - y0, z=0.0) for pl in sim.field.plants if pl.weed == weed]
+        out.markers.append(m)
+    return out
+
+
 class SimNode(Node):
     """Runs a Simulation in its own thread; embeddable (experiment runner) or standalone."""
 
@@ -86,6 +105,7 @@ class SimNode(Node):
         self.odom_pub = self.create_publisher(Odometry, names.ODOM, qos.RESULT)
         self.truth_pub = self.create_publisher(Vector3Stamped, names.SIM_TRUTH, qos.RESULT)
         self.clock_pub = self.create_publisher(Clock, names.CLOCK, qos.RESULT)
+        self.field_pub = self.create_publisher(MarkerArray, names.SIM_FIELD, qos.LATCHED)
         cmd_type = TwistStamped if p.cmd_vel_stamped else Twist
         self.create_subscription(cmd_type, names.CMD_VEL, self._on_cmd, qos.CMD_VEL)
         self.create_subscription(PolygonStamped, names.LINE, self._on_line, qos.RESULT)
@@ -101,6 +121,7 @@ class SimNode(Node):
         self._pending: Simulation | None = None  # a new field, swapped in by the loop thread while paused
         self._thread = threading.Thread(target=self._loop, name="croprow-sim", daemon=True)
         self._publish_clock()
+        self.publish_field()
         self.get_logger().info(
             f"scenario {self.scenario.name}: {len(self.sim.field.plants)} plants, "
             f"{self.scenario.camera.width}x{self.scenario.camera.height} @ {self.scenario.camera.rate} Hz, "
@@ -155,6 +176,11 @@ class SimNode(Node):
         if self._pending is not None:
             self.sim.close()
             self.sim, self._pending = self._pending, None
+            self.publish_field()
+
+    def publish_field(self) -> None:
+        """The plants in the odometry frame, latched (top-down views: ``croprow view``, rviz)."""
+        self.field_pub.publish(field_markers(self.sim, to_time(self.sim.time)))
 
     def _publish_clock(self) -> None:
         self.clock_pub.publish(Clock(clock=to_time(self.sim.time)))
