@@ -22,7 +22,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse whose usage errors are one ``croprow: …`` line too (sub-command parsers inherit it)."""
 
     def error(self, message: str):
-        print(f"croprow: {self.prog}: {message} (see '{self.prog} --help')", file=sys.stderr)
+        print(f"croprow: {message} (see '{self.prog} --help')", file=sys.stderr)
         sys.exit(2)
 
 

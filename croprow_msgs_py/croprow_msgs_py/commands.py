@@ -156,6 +156,8 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
         if args.mode != "robot":
             raise ConfigError("--compressed is for 'croprow launch robot' (sim and replay choose their input)")
         perception_input = ["-p", "compressed:=true"]
+    if args.view:
+        perception_input += ["-p", "publish_overlay:=true"]  # the view shows it beside the camera
     nodes.append(node("perception", sim_time + perception_input + common, respawn=args.respawn))
     if not (args.mode == "replay" and args.no_controller):
         armed = args.mode == "sim" or (args.armed and args.mode != "replay")

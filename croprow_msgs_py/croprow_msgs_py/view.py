@@ -37,6 +37,7 @@ CH_DIAGNOSTICS = names.DIAGNOSTICS  # JSON: {"status": [{name, level, message, v
 CHANNELS = (CH_CAMERA, CH_OVERLAY, CH_ANNOTATIONS, CH_TOP_DOWN, CH_TF, CH_LINE, CH_CMD_VEL, CH_MISSION,
             CH_DIAGNOSTICS)
 
+FIELD_EVERY = 10  # scene updates (at 5 Hz) between two of the field's plants
 PATH_POSES = 1500  # odometry poses kept for the path (50 s at 30 Hz)
 HUSKY_SIZE = (0.99, 0.67, 0.39)  # m, Clearpath Husky A200 footprint and height
 
@@ -215,6 +216,7 @@ class ViewNode:
         n.create_subscription(Odometry, names.ODOM, self._on_odom, qos.RESULT)
         n.create_subscription(MarkerArray, names.SIM_FIELD, self._on_field, qos.LATCHED)
         n.create_timer(0.2, self._publish_scene)
+        self._scene_ticks = 0
         n.get_logger().info(f"Foxglove WebSocket on ws://{settings.host}:{self.server.port} "
                             f"(camera {names.transport_topic(settings.camera_topic, settings.compressed)})")
 
@@ -308,9 +310,12 @@ class ViewNode:
         self._plants = [(pt.x, pt.y, m.ns == "weeds") for m in msg.markers for pt in m.points]
 
     def _publish_scene(self) -> None:
+        """Robot, path and row at 5 Hz; the plants (≈ 250 KB for the default field) every 2 s only:
+        scene entities stay in the viewer until replaced."""
         now = self.node.get_clock().now().to_msg()
-        self.scene.log(top_down(self._pose, list(self._path), self._row, self._plants,
-                                _stamp(now.sec, now.nanosec)))
+        plants = self._plants if self._scene_ticks % FIELD_EVERY == 0 else []
+        self._scene_ticks += 1
+        self.scene.log(top_down(self._pose, list(self._path), self._row, plants, _stamp(now.sec, now.nanosec)))
 
     def close(self) -> None:
         self.server.stop()

@@ -82,6 +82,8 @@ def register(verbs: Verbs) -> None:
     b.add_argument("--publisher", choices=("inside", "outside"), default="inside",
                    help="inside: this process publishes with croprow's DDS profile; outside: a stand-in camera "
                         "driver in its own process on stock DDS settings, as on a robot")
+    b.add_argument("--dds", choices=("loopback", "network", "system"), default="loopback",
+                   help="the croprow nodes' DDS profile, as 'croprow launch --dds'")
     b.add_argument("--matrix", action="store_true",
                    help="every combination of publisher × rgb8/JPEG × 640x360/1280x720, one table")
     b.add_argument("--json", action="store_true")
@@ -234,13 +236,15 @@ def cmd_bench_graph(args: argparse.Namespace) -> int:
         from .graph_bench import MATRIX, matrix_table
 
         rows = [bench_graph(seconds=args.seconds, rate=args.rate, width=w, height=h, perception_args=ros_args,
-                            compressed=c, publisher=p) for p, c, (w, h) in tqdm(MATRIX, desc="bench graph")]
+                            compressed=c, publisher=p, dds=args.dds)
+                for p, c, (w, h) in tqdm(MATRIX, desc="bench graph")]
         for r in rows:
             r.pop("table")
         print("\n".join(json.dumps(r) for r in rows) if args.json else matrix_table(rows))
         return 0
     result = bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
-                         perception_args=ros_args, compressed=args.compressed, publisher=args.publisher)
+                         perception_args=ros_args, compressed=args.compressed, publisher=args.publisher,
+                         dds=args.dds)
     table = result.pop("table")
     print(json.dumps(result) if args.json else table)
     return 0

@@ -98,11 +98,12 @@ def _table(r: dict, width: int, height: int, compressed: bool) -> str:
 
 def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, height: int = 360,
                 domain_id: int | None = None, perception_args: list[str] | None = None, compressed: bool = False,
-                log: LogSink | None = None, publisher: str = "inside") -> dict:
+                log: LogSink | None = None, publisher: str = "inside", dds: str = "loopback") -> dict:
     """Run perception + controller, feed ``rate`` Hz frames (rgb8, or JPEG with ``compressed``) for
     ``seconds``, measure latency. ``publisher`` 'inside': this process publishes with croprow's DDS
     profile; 'outside': a stand-in camera driver in its own process on stock settings (as on a robot).
-    A private DDS domain unless ``domain_id`` is given."""
+    ``dds`` is the croprow nodes' profile (as ``croprow launch --dds``). A private DDS domain unless
+    ``domain_id`` is given."""
     from geometry_msgs.msg import PolygonStamped, TwistStamped
     from sensor_msgs.msg import CompressedImage, Image
 
@@ -112,7 +113,7 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
     input_args = ["-p", "compressed:=true"] if compressed else []
     session = GraphSession([node("perception", input_args + list(perception_args or [])),
                             node("controller", ["-p", "armed_on_start:=true"])], log,
-                           domain_id if domain_id is not None else private_domain())
+                           domain_id if domain_id is not None else private_domain(), dds=dds)
     with session:
         probe = session.probe("croprow_bench_graph")
         line_log = probe.record(PolygonStamped, names.LINE, qos.RESULT, clock="wall")
@@ -130,7 +131,7 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
             sent, size = _stream(probe, pub, template, seconds, rate), len(template.data)
         time.sleep(0.5)
         result = latency_figures(list(line_log), list(cmd_log), sent, seconds)
-    result.update(publisher=publisher, encoding="jpeg" if compressed else "rgb8", width=width, height=height,
+    result.update(publisher=publisher, dds=dds, encoding="jpeg" if compressed else "rgb8", width=width, height=height,
                   mean_bytes=float(size))
     result["table"] = _table(result, width, height, compressed)
     return result
