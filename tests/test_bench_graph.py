@@ -31,6 +31,17 @@ def test_bench_graph_outside_publisher_is_a_process_on_stock_dds_settings(compre
     assert "stock DDS settings" in r["table"]
 
 
+@pytest.mark.parametrize("deserialize", [False, True], ids=["raw", "messages"])
+def test_bench_transport_counts_what_reaches_a_bare_subscriber(deserialize):
+    from croprow_perception.graph_bench import bench_transport
+
+    r = bench_transport(seconds=1.5, rate=10.0, width=320, height=180, compressed=True, publisher="outside",
+                        deserialize=deserialize, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+    assert abs(r["frames_sent"] - 15) <= 1
+    assert 0 < r["received"] <= r["frames_sent"]  # small JPEGs: the transport loses none here, but no claim
+    assert 0 < r["latency_ms_median"] < 5000
+
+
 def test_stand_in_driver_runs_without_croprows_dds_settings():
     from croprow_perception.camera_standin import stock_environment
 

@@ -30,11 +30,12 @@ class Probe:
         except Exception:  # the context went away during shutdown
             pass
 
-    def record(self, msg_type, topic: str, qos, clock: str = "monotonic") -> list:
-        """Subscribe and keep (receive time, message) pairs; clock 'monotonic' or 'wall'."""
+    def record(self, msg_type, topic: str, qos, clock: str = "monotonic", raw: bool = False) -> list:
+        """Subscribe and keep (receive time, message) pairs; clock 'monotonic' or 'wall'; ``raw``:
+        the serialized bytes instead of the message (no deserialisation in rclpy)."""
         store = self.records.setdefault(topic, [])
         now = time.monotonic if clock == "monotonic" else time.time
-        self.node.create_subscription(msg_type, topic, lambda m: store.append((now(), m)), qos)
+        self.node.create_subscription(msg_type, topic, lambda m: store.append((now(), m)), qos, raw=raw)
         return store
 
     def wait_for(self, cond, timeout: float, what: str = "condition") -> None:

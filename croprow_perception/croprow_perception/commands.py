@@ -89,6 +89,20 @@ def register(verbs: Verbs) -> None:
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench_graph)
 
+    b = bench.add_parser("transport", help="camera frames that reach a subscriber with nothing behind it "
+                                           "(what DDS alone loses)")
+    b.add_argument("--seconds", type=float, default=10.0)
+    b.add_argument("--rate", type=float, default=30.0)
+    b.add_argument("--width", type=int, default=1280)
+    b.add_argument("--height", type=int, default=720)
+    b.add_argument("--compressed", action="store_true", help="JPEG on <topic>/compressed")
+    b.add_argument("--publisher", choices=("inside", "outside"), default="outside")
+    b.add_argument("--dds", choices=("loopback", "network", "system"), default="loopback",
+                   help="the subscriber's DDS profile")
+    b.add_argument("--deserialize", action="store_true", help="take messages (rclpy conversion), not bytes")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bench_transport)
+
     q = verbs.group("bag", help="rosbag2 tools: record, info, replay, detect").add_parser(
         "detect", help="offline perception on every image of a bag → new bag + summary")
     q.add_argument("bag", type=Path)
@@ -245,6 +259,18 @@ def cmd_bench_graph(args: argparse.Namespace) -> int:
     result = bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
                          perception_args=ros_args, compressed=args.compressed, publisher=args.publisher,
                          dds=args.dds)
+    table = result.pop("table")
+    print(json.dumps(result) if args.json else table)
+    return 0
+
+
+def cmd_bench_transport(args: argparse.Namespace) -> int:
+    from .graph_bench import bench_transport
+
+    if args.seconds <= 0 or args.rate <= 0 or min(args.width, args.height) < 16:
+        raise ConfigError("bench transport needs --seconds > 0, --rate > 0 and an image of at least 16x16 px")
+    result = bench_transport(args.seconds, args.rate, args.width, args.height, args.compressed, args.publisher,
+                             args.dds, args.deserialize)
     table = result.pop("table")
     print(json.dumps(result) if args.json else table)
     return 0

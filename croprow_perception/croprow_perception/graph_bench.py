@@ -147,3 +147,50 @@ def matrix_table(rows: list[dict]) -> str:
                    f"{100 * r['frames_processed_share']:.0f} % ({r['lines']}/{r['frames_sent']}) | "
                    f"{r['line_gap_ms_max']:.0f} ms | {r['latency_ms_median']:.0f} / {r['latency_ms_p90']:.0f} ms |")
     return "\n".join(out)
+
+
+def _raw_stamp(data: bytes) -> float:
+    """header.stamp of a serialized sensor_msgs message (CDR: 4-byte encapsulation, then sec, nanosec)."""
+    return int.from_bytes(data[4:8], "little", signed=True) + int.from_bytes(data[8:12], "little") * 1e-9
+
+
+def bench_transport(seconds: float = 10.0, rate: float = 30.0, width: int = 1280, height: int = 720,
+                    compressed: bool = False, publisher: str = "outside", dds: str = "loopback",
+                    deserialize: bool = False, domain_id: int | None = None) -> dict:
+    """Frames that reach a subscriber with no work behind it: what the transport alone loses.
+    ``deserialize``: take them as messages (rclpy's conversion) instead of serialized bytes."""
+    from sensor_msgs.msg import CompressedImage, Image
+
+    if publisher not in PUBLISHERS:
+        raise GraphError(f"publisher must be one of {', '.join(PUBLISHERS)}, not {publisher!r}")
+    topic = names.transport_topic(names.CAMERA_IMAGE, compressed)
+    msg_type = CompressedImage if compressed else Image
+    session = GraphSession([], None, domain_id if domain_id is not None else private_domain(), dds=dds)
+    with session:
+        probe = session.probe("croprow_bench_transport")
+        log = probe.record(msg_type, topic, qos.CAMERA_SUB, clock="wall", raw=not deserialize)
+        if publisher == "outside":
+            sent, seconds, size = _stream_outside(session.env, width, height, compressed, seconds, rate)
+        else:
+            pub = probe.node.create_publisher(msg_type, topic, qos.CAMERA_PUB)
+            template = _camera_message(width, height, compressed)
+            session.wait_until(lambda: pub.get_subscription_count() > 0, 30, "the subscription to match")
+            time.sleep(0.5)
+            sent, size = _stream(probe, pub, template, seconds, rate), len(template.data)
+        time.sleep(0.5)
+        got = list(log)
+    rx = np.array([t for t, _ in got])
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 if deserialize else _raw_stamp(m)
+                       for _, m in got])
+    gaps = np.diff(rx) * 1000 if len(rx) > 1 else np.array([np.nan])
+    r = {"publisher": publisher, "dds": dds, "encoding": "jpeg" if compressed else "rgb8", "width": width,
+         "height": height, "mean_bytes": float(size), "frames_sent": sent, "received": len(got),
+         "received_share": len(got) / sent if sent else 0.0, "deserialized": deserialize,
+         "gap_ms_max": float(np.nanmax(gaps)),
+         "latency_ms_median": float(np.median(rx - stamps) * 1000) if len(got) else float("nan")}
+    who = "an outside process on stock DDS settings" if publisher == "outside" else "a croprow-profile participant"
+    r["table"] = (f"{r['received']} of {sent} frames ({100 * r['received_share']:.0f} %) of {width}x{height} "
+                  f"{r['encoding']} ({size / 1024:.0f} KB) from {who} reached a "
+                  f"{'deserializing' if deserialize else 'raw'} subscriber ({dds}); "
+                  f"longest gap {r['gap_ms_max']:.0f} ms, stamp → receive median {r['latency_ms_median']:.1f} ms")
+    return r
