@@ -79,9 +79,10 @@ def register(verbs: Verbs) -> None:
     b.add_argument("--width", type=int, default=640, help="camera image width (rgb8)")
     b.add_argument("--height", type=int, default=360, help="camera image height")
     b.add_argument("--compressed", action="store_true", help="feed JPEG CompressedImage frames instead of rgb8")
-    b.add_argument("--publisher", choices=("inside", "outside"), default="inside",
+    b.add_argument("--publisher", choices=("inside", "outside", "outside-profile"), default="inside",
                    help="inside: this process publishes with croprow's DDS profile; outside: a stand-in camera "
-                        "driver in its own process on stock DDS settings, as on a robot")
+                        "driver in its own process on stock DDS settings, as on a robot; outside-profile: that "
+                        "driver with croprow's profile (croprow dds env)")
     b.add_argument("--dds", choices=("loopback", "network", "system"), default="loopback",
                    help="the croprow nodes' DDS profile, as 'croprow launch --dds'")
     b.add_argument("--matrix", action="store_true",
@@ -96,7 +97,7 @@ def register(verbs: Verbs) -> None:
     b.add_argument("--width", type=int, default=1280)
     b.add_argument("--height", type=int, default=720)
     b.add_argument("--compressed", action="store_true", help="JPEG on <topic>/compressed")
-    b.add_argument("--publisher", choices=("inside", "outside"), default="outside")
+    b.add_argument("--publisher", choices=("inside", "outside", "outside-profile"), default="outside")
     b.add_argument("--dds", choices=("loopback", "network", "system"), default="loopback",
                    help="the subscriber's DDS profile")
     b.add_argument("--deserialize", action="store_true", help="take messages (rclpy conversion), not bytes")

@@ -17,7 +17,11 @@ from croprow_msgs_py.session import GraphSession, LogSink, node, private_domain
 from .camera_standin import stock_environment
 from .synthetic import field_image
 
-PUBLISHERS = ("inside", "outside")
+# inside: this process, croprow's profile; outside: the stand-in driver, its own process, stock DDS
+# settings; outside-profile: the same driver after `eval "$(croprow dds env)"`
+PUBLISHERS = {"inside": "a participant with croprow's DDS profile",
+              "outside": "an outside process on stock DDS settings",
+              "outside-profile": "an outside process with croprow's DDS profile (croprow dds env)"}
 # --matrix: who publishes × JPEG or not × camera size
 MATRIX = [(p, c, size) for p in PUBLISHERS for c in (False, True) for size in ((640, 360), (1280, 720))]
 
@@ -43,13 +47,14 @@ def _stream(probe, pub, template, seconds: float, rate: float) -> int:
 
 
 def _stream_outside(env: dict, width: int, height: int, compressed: bool, seconds: float,
-                    rate: float) -> tuple[int, float, float]:
-    """Run the stand-in camera driver as its own process on stock DDS settings; (frames sent, seconds,
-    mean message bytes)."""
+                    rate: float, stock: bool = True) -> tuple[int, float, float]:
+    """Run the stand-in camera driver as its own process on stock DDS settings (or croprow's with
+    ``stock=False``); (frames sent, seconds, mean message bytes)."""
     cmd = [sys.executable, "-m", "croprow_perception.camera_standin", "--width", str(width), "--height", str(height),
            "--rate", str(rate), "--seconds", str(seconds), "--encoding", "jpeg" if compressed else "rgb8",
            "--settle", "0.5", "--wait", "30"]
-    proc = subprocess.run(cmd, env=stock_environment(env), capture_output=True, text=True, timeout=seconds + 120)
+    proc = subprocess.run(cmd, env=stock_environment(env) if stock else env, capture_output=True, text=True,
+                          timeout=seconds + 120)
     lines = proc.stdout.strip().splitlines()
     if proc.returncode != 0 or not lines:
         raise GraphError(f"the stand-in camera driver failed (exit {proc.returncode}): {proc.stderr.strip()[-800:]}")
@@ -83,8 +88,7 @@ def latency_figures(line_log: list, cmd_log: list, sent: int, seconds: float) ->
 
 
 def _table(r: dict, width: int, height: int, compressed: bool) -> str:
-    who = ("an outside process on stock DDS settings" if r["publisher"] == "outside"
-           else "a participant with croprow's DDS profile")
+    who = PUBLISHERS[r["publisher"]]
     return (
         f"input {r['input_hz']:.1f} Hz ({r['frames_sent']} frames {width}x{height} {'JPEG' if compressed else 'rgb8'}, "
         f"{r['mean_bytes'] / 1024:.0f} KB each, from {who}) "
@@ -125,8 +129,9 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
         time.sleep(1.0)
         line_log.clear()
         cmd_log.clear()
-        if publisher == "outside":
-            sent, seconds, size = _stream_outside(session.env, width, height, compressed, seconds, rate)
+        if publisher.startswith("outside"):
+            sent, seconds, size = _stream_outside(session.env, width, height, compressed, seconds, rate,
+                                                  stock=publisher == "outside")
         else:
             sent, size = _stream(probe, pub, template, seconds, rate), len(template.data)
         time.sleep(0.5)
@@ -142,7 +147,8 @@ def matrix_table(rows: list[dict]) -> str:
     out = ["| publisher | image | KB | answered | line gap max | camera → cmd_vel median / p90 |",
            "|---|---|---:|---:|---:|---:|"]
     for r in rows:
-        who = "outside, stock DDS" if r["publisher"] == "outside" else "inside, croprow profile"
+        who = {"inside": "inside, croprow profile", "outside": "outside, stock DDS",
+               "outside-profile": "outside, croprow dds env"}[r["publisher"]]
         out.append(f"| {who} | {r['width']}x{r['height']} {r['encoding']} | {r['mean_bytes'] / 1024:.0f} | "
                    f"{100 * r['frames_processed_share']:.0f} % ({r['lines']}/{r['frames_sent']}) | "
                    f"{r['line_gap_ms_max']:.0f} ms | {r['latency_ms_median']:.0f} / {r['latency_ms_p90']:.0f} ms |")
@@ -169,8 +175,9 @@ def bench_transport(seconds: float = 10.0, rate: float = 30.0, width: int = 1280
     with session:
         probe = session.probe("croprow_bench_transport")
         log = probe.record(msg_type, topic, qos.CAMERA_SUB, clock="wall", raw=not deserialize)
-        if publisher == "outside":
-            sent, seconds, size = _stream_outside(session.env, width, height, compressed, seconds, rate)
+        if publisher.startswith("outside"):
+            sent, seconds, size = _stream_outside(session.env, width, height, compressed, seconds, rate,
+                                                  stock=publisher == "outside")
         else:
             pub = probe.node.create_publisher(msg_type, topic, qos.CAMERA_PUB)
             template = _camera_message(width, height, compressed)
@@ -188,7 +195,7 @@ def bench_transport(seconds: float = 10.0, rate: float = 30.0, width: int = 1280
          "received_share": len(got) / sent if sent else 0.0, "deserialized": deserialize,
          "gap_ms_max": float(np.nanmax(gaps)),
          "latency_ms_median": float(np.median(rx - stamps) * 1000) if len(got) else float("nan")}
-    who = "an outside process on stock DDS settings" if publisher == "outside" else "a croprow-profile participant"
+    who = PUBLISHERS[publisher]
     r["table"] = (f"{r['received']} of {sent} frames ({100 * r['received_share']:.0f} %) of {width}x{height} "
                   f"{r['encoding']} ({size / 1024:.0f} KB) from {who} reached a "
                   f"{'deserializing' if deserialize else 'raw'} subscriber ({dds}); "
