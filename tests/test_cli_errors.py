@@ -39,6 +39,11 @@ CASES = [
     (["bag", "detect", "missing", "--out", "unused"], "bag not found"),
     (["topic", "echo", "/no/such/topic", "--wait", "1"], "topic /no/such/topic not found"),
     (["topic", "echo", "/rosout", "not/a/type", "--wait", "1"], "not installed"),
+    (["launch", "sim", "--compressed"], "--compressed is for 'croprow launch robot'"),
+    (["view", "--port", "99999"], "port 0..65535"),
+    (["view", "--image-rate", "0"], "image_rate > 0"),
+    (["bench", "transport", "--rate", "0"], "--rate > 0"),
+    (["dds", "env", "--profile", "bogus"], "invalid choice: 'bogus'"),
     ([], "the following arguments are required: VERB"),
 ]
 
@@ -53,3 +58,17 @@ def test_careless_arguments_get_one_clear_line(python, argv, message):
     assert len(errors) == 1 and message in errors[0], proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr
     assert not (ROOT / "unused.jsonl").exists() and not (ROOT / "unused").exists()
+
+
+def test_view_on_a_busy_port_says_so(python):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        proc = subprocess.run([python, "-m", "croprow_msgs_py.cli", "view", "--port", str(port), "--duration", "5"],
+                              capture_output=True, text=True, timeout=60, cwd=ROOT)
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("croprow:")]
+    assert proc.returncode == 2 and len(errors) == 1 and f"cannot serve on 127.0.0.1:{port}" in errors[0], proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -200,8 +200,12 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     from . import names
     from .dds import graph_environment
-    from .view import ViewSettings, layout_json, serve
+    try:
+        import foxglove  # noqa: F401
 
+        from .view import ViewSettings, layout_json, serve
+    except ImportError as exc:
+        raise ConfigError(f"croprow view needs foxglove-sdk ({exc}): pip install foxglove-sdk") from None
     if args.write_layout is not None:
         args.write_layout.parent.mkdir(parents=True, exist_ok=True)
         args.write_layout.write_text(layout_json())
