@@ -204,11 +204,13 @@ class ViewNode:
         self._path: deque[tuple[float, float]] = deque(maxlen=PATH_POSES)
         self._row: list[tuple[float, float]] = []
         self._plants: list[tuple[float, float, bool]] = []
-        camera_type = CompressedImage if settings.compressed else Image
+        self._camera_type = CompressedImage if settings.compressed else Image
         n = self.node
-        n.create_subscription(camera_type, names.transport_topic(settings.camera_topic, settings.compressed),
-                              self._on_camera, qos.CAMERA_SUB)
-        n.create_subscription(Image, names.OVERLAY, self._on_overlay, qos.CAMERA_SUB)
+        # images arrive serialized and only the ones shown are deserialized: a 1280x720 rgb8 frame
+        # at 30 Hz would otherwise cost the view a conversion it throws away two times in three
+        n.create_subscription(self._camera_type, names.transport_topic(settings.camera_topic, settings.compressed),
+                              self._on_camera, qos.CAMERA_SUB, raw=True)
+        n.create_subscription(Image, names.OVERLAY, self._on_overlay, qos.CAMERA_SUB, raw=True)
         n.create_subscription(PolygonStamped, names.LINE, self._on_line, qos.RESULT)
         n.create_subscription(TwistStamped, names.CMD_VEL, self._on_cmd, qos.CMD_VEL)
         n.create_subscription(String, names.MISSION, self._on_mission, qos.LATCHED)
@@ -242,25 +244,32 @@ class ViewNode:
                             frame_id=msg.header.frame_id, data=data, format="jpeg"))
         return scale
 
-    def _on_camera(self, msg) -> None:
+    def _on_camera(self, data: bytes) -> None:
+        from rclpy.serialization import deserialize_message
+
         from .image_conv import image_to_rgb
 
         if not self._due(CH_CAMERA):
             return
         try:
+            msg = deserialize_message(data, self._camera_type)
             rgb = None if self.s.compressed else image_to_rgb(msg)
             self._scale = self._log_image(self.camera, CH_CAMERA, msg, rgb)
-        except ImageConversionError as exc:
+        except (ImageConversionError, RuntimeError, ValueError) as exc:  # rclpy: RuntimeError for bad CDR
             self.node.get_logger().warning(f"camera frame not shown: {exc}", throttle_duration_sec=5.0)
 
-    def _on_overlay(self, msg) -> None:
+    def _on_overlay(self, data: bytes) -> None:
+        from rclpy.serialization import deserialize_message
+        from sensor_msgs.msg import Image
+
         from .image_conv import image_to_rgb
 
         if not self._due(CH_OVERLAY):
             return
         try:
+            msg = deserialize_message(data, Image)
             self._log_image(self.overlay, CH_OVERLAY, msg, image_to_rgb(msg))
-        except ImageConversionError as exc:
+        except (ImageConversionError, RuntimeError, ValueError) as exc:
             self.node.get_logger().warning(f"overlay not shown: {exc}", throttle_duration_sec=5.0)
 
     def _on_line(self, msg) -> None:
