@@ -69,6 +69,9 @@ class ControllerNode(Node):
         self.stop: Stop | None = None if self.armed else Stop(StopReason.DISARMED)
         self._last_cmd_time: float | None = None
         self._last_cmd = (0.0, 0.0)  # what was last published, repeated by the watchdog between lines
+        # the watchdog ticks every 1/watchdog_rate: repeat at the tick that keeps min_publish_rate, with
+        # half a tick of slack for timer jitter (at exactly 1/min_publish_rate a late tick waits one more)
+        self._hold_after = 1.0 / s.min_publish_rate - 0.5 / s.watchdog_rate
         self._last_publish = -1e9  # node clock (sim time in the simulator: a lockstep frame gets no repeat)
         msg_type = TwistStamped if s.stamped else Twist
         self.cmd_pub = self.create_publisher(msg_type, s.cmd_vel_topic, qos.CMD_VEL)
@@ -179,7 +182,7 @@ class ControllerNode(Node):
             stop = Stop(StopReason.ODOM_LOST, f"needed in {self.mission.state.value}")
         if stop:
             self._halt(stop)
-        elif now - self._last_publish >= 1.0 / self.params["node"].min_publish_rate:
+        elif now - self._last_publish >= self._hold_after:
             self._publish(*self._last_cmd)  # lines come slowly: hold the command (a stop stays zero)
 
     def _mission_values(self) -> dict:
