@@ -233,17 +233,25 @@ def cmd_bench_perception(args: argparse.Namespace) -> int:
 
     if args.frames < 1:
         raise ConfigError("--frames must be at least 1")
-    result = bench_perception(args.model, frames=args.frames)
+    return _print_result(bench_perception(args.model, frames=args.frames), args.json)
+
+
+def _check_stream(args: argparse.Namespace, verb: str) -> None:
+    """The camera stream a graph/transport bench publishes must be one."""
+    if args.seconds <= 0 or args.rate <= 0 or min(args.width, args.height) < 16:
+        raise ConfigError(f"bench {verb} needs --seconds > 0, --rate > 0 and an image of at least 16x16 px")
+
+
+def _print_result(result: dict, as_json: bool) -> int:
     table = result.pop("table")
-    print(json.dumps(result) if args.json else table)
+    print(json.dumps(result) if as_json else table)
     return 0
 
 
 def cmd_bench_graph(args: argparse.Namespace) -> int:
     from .graph_bench import bench_graph
 
-    if args.seconds <= 0 or args.rate <= 0 or min(args.width, args.height) < 16:
-        raise ConfigError("bench graph needs --seconds > 0, --rate > 0 and an image of at least 16x16 px")
+    _check_stream(args, "graph")
     ros_args = getattr(args, "ros_args", [])
     if args.matrix:
         from tqdm import tqdm
@@ -257,24 +265,17 @@ def cmd_bench_graph(args: argparse.Namespace) -> int:
             r.pop("table")
         print("\n".join(json.dumps(r) for r in rows) if args.json else matrix_table(rows))
         return 0
-    result = bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
-                         perception_args=ros_args, compressed=args.compressed, publisher=args.publisher,
-                         dds=args.dds)
-    table = result.pop("table")
-    print(json.dumps(result) if args.json else table)
-    return 0
+    return _print_result(bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
+                                     perception_args=ros_args, compressed=args.compressed,
+                                     publisher=args.publisher, dds=args.dds), args.json)
 
 
 def cmd_bench_transport(args: argparse.Namespace) -> int:
     from .graph_bench import bench_transport
 
-    if args.seconds <= 0 or args.rate <= 0 or min(args.width, args.height) < 16:
-        raise ConfigError("bench transport needs --seconds > 0, --rate > 0 and an image of at least 16x16 px")
-    result = bench_transport(args.seconds, args.rate, args.width, args.height, args.compressed, args.publisher,
-                             args.dds, args.deserialize)
-    table = result.pop("table")
-    print(json.dumps(result) if args.json else table)
-    return 0
+    _check_stream(args, "transport")
+    return _print_result(bench_transport(args.seconds, args.rate, args.width, args.height, args.compressed,
+                                         args.publisher, args.dds, args.deserialize), args.json)
 
 
 def cmd_bag_detect(args: argparse.Namespace) -> int:
