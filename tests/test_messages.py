@@ -11,6 +11,7 @@ from croprow_msgs_py.image_conv import (
     ImageConversionError,
     compressed_size,
     compressed_to_rgb,
+    compressed_to_rgb_scaled,
     image_to_numpy,
     image_to_rgb,
     numpy_to_image,
@@ -89,7 +90,8 @@ def test_compressed_size_reads_the_header_and_reduced_decoding_keeps_the_sides_a
     img = cv2.resize(rgb, size, interpolation=cv2.INTER_LINEAR)
     msg = rgb_to_compressed(img, fmt)
     assert compressed_size(bytes(msg.data)) == size
-    out = compressed_to_rgb(msg, min_side=256)
+    out, camera = compressed_to_rgb_scaled(msg, 256)
+    assert camera == size
     if fmt == "jpeg" and size == (1280, 720):
         assert out.shape == (360, 640, 3)  # 1/2: 1/4 would be 180 px high, below the network's 256
     elif fmt == "jpeg":

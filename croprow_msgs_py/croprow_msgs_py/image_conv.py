@@ -18,7 +18,7 @@ ENCODINGS = {
 
 
 __all__ = ["ImageConversionError", "image_to_numpy", "image_to_rgb", "numpy_to_image", "compressed_to_rgb",
-           "compressed_size",
+           "compressed_to_rgb_scaled", "compressed_size",
            "rgb_to_compressed"]
 
 
@@ -115,28 +115,31 @@ _REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_RE
             8: cv2.IMREAD_REDUCED_COLOR_8}
 
 
-def compressed_to_rgb(msg: CompressedImage, min_side: int | None = None) -> np.ndarray:
-    """CompressedImage (jpeg/png, including image_transport's "rgb8; jpeg compressed bgr8") → RGB.
+def compressed_to_rgb(msg: CompressedImage) -> np.ndarray:
+    """CompressedImage (jpeg/png, including image_transport's "rgb8; jpeg compressed bgr8") → RGB."""
+    return compressed_to_rgb_scaled(msg, None)[0]
 
-    With ``min_side`` a JPEG is decoded at the smallest 1/2, 1/4 or 1/8 scale whose sides are still
-    ≥ ``min_side`` (a network that sees 256x256 gains nothing from the full 1280x720); the caller
-    learns the original size from ``compressed_size``.
-    """
+
+def compressed_to_rgb_scaled(msg: CompressedImage, min_side: int | None) -> tuple[np.ndarray, tuple[int, int]]:
+    """(RGB, (width, height) of the camera frame) of a CompressedImage; with ``min_side`` a JPEG is
+    decoded at the smallest 1/2, 1/4 or 1/8 scale whose sides are still ≥ ``min_side`` (a network that
+    sees 256x256 gains nothing from the full 1280x720)."""
     fmt = (msg.format or "").lower()
     if fmt and not any(k in fmt for k in ("jpeg", "jpg", "png")):
         raise ImageConversionError(f"unsupported compressed format {msg.format!r} (jpeg or png)")
     if len(msg.data) == 0:
         raise ImageConversionError("empty compressed image")
     data = bytes(msg.data)
-    flag = cv2.IMREAD_COLOR
-    size = compressed_size(data) if min_side else None
-    if size is not None and data[:2] == b"\xff\xd8":
-        factor = max((k for k in _REDUCED if min(size) // k >= min_side), default=1)
-        flag = _REDUCED[factor]
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
+    header = compressed_size(data) if min_side and data[:2] == b"\xff\xd8" else None
+    factor = max((k for k in _REDUCED if header and min(header) // k >= min_side), default=1)
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), _REDUCED[factor])
     if bgr is None:
         raise ImageConversionError(f"compressed image ({msg.format or 'no format'}) could not be decoded")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    h, w = bgr.shape[:2]
+    size = (w * factor, h * factor)
+    if header and (-(-header[0] // factor), -(-header[1] // factor)) == (w, h):
+        size = header  # the exact size (odd sides round up when scaled); a header that lies is not used
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), size
 
 
 def rgb_to_compressed(rgb: np.ndarray, fmt: str = "jpeg", quality: int = 90, stamp=None,

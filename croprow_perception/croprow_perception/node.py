@@ -23,8 +23,8 @@ from croprow_msgs_py import diagnostics, names, qos
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.image_conv import (
     ImageConversionError,
-    compressed_size,
     compressed_to_rgb,
+    compressed_to_rgb_scaled,
     image_to_rgb,
     numpy_to_image,
 )
@@ -194,7 +194,7 @@ class PerceptionNode(Node):
             return image_to_rgb(msg), None
         if not self.params["node"].reduced_decode:
             return compressed_to_rgb(msg), None
-        return compressed_to_rgb(msg, self.detector.size), compressed_size(bytes(msg.data))
+        return compressed_to_rgb_scaled(msg, self.detector.size)
 
     def _process(self, msg) -> None:
         """Detect the row in one camera message and publish line (and overlay)."""
