@@ -17,7 +17,7 @@ from croprow_msgs_py.launcher import NodeSpec
 from croprow_msgs_py.line import CropRowLine
 from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.session import GraphSession
-from croprow_msgs_py.view import CH_ANNOTATIONS, CH_CAMERA, CH_LINE, CHANNELS, layout_json, layout_topics
+from croprow_msgs_py.view import CH_ANNOTATIONS, CH_CAMERA, CH_LINE, CH_OVERLAY, CHANNELS, layout_json, layout_topics
 
 websockets = pytest.importorskip("websockets")
 LAYOUT = ROOT / "docs" / "foxglove" / "croprow_layout.json"
@@ -67,6 +67,7 @@ def test_view_serves_channels_a_websocket_client_receives_image_and_line():
     with GraphSession([view]) as session:
         probe = session.probe("croprow_test_view")
         cam = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
+        overlay = probe.node.create_publisher(Image, names.OVERLAY, qos.CAMERA_PUB)
         lines = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
         session.wait_until(lambda: cam.get_subscription_count() > 0 and lines.get_subscription_count() > 0, 60,
                            "the view to subscribe")
@@ -78,6 +79,7 @@ def test_view_serves_channels_a_websocket_client_receives_image_and_line():
             while not stop:
                 now = probe.node.get_clock().now().to_msg()
                 cam.publish(numpy_to_image(frame, "rgb8", now, names.CAMERA_OPTICAL_FRAME))
+                overlay.publish(numpy_to_image(frame[::-1].copy(), "rgb8", now, names.CAMERA_OPTICAL_FRAME))
                 lines.publish(line_to_msg(_line(now.sec, now.nanosec)))
                 await asyncio.sleep(0.1)
 
@@ -85,7 +87,7 @@ def test_view_serves_channels_a_websocket_client_receives_image_and_line():
             nonlocal stop
             task = asyncio.create_task(publish())
             try:
-                return await _client(port, (CH_CAMERA, CH_LINE, CH_ANNOTATIONS), 30.0)
+                return await _client(port, (CH_CAMERA, CH_OVERLAY, CH_LINE, CH_ANNOTATIONS), 30.0)
             finally:
                 stop = True
                 await task
@@ -95,6 +97,7 @@ def test_view_serves_channels_a_websocket_client_receives_image_and_line():
     assert set(CHANNELS) <= set(channels), sorted(set(CHANNELS) - set(channels))
     assert channels[CH_CAMERA]["schemaName"] == "foxglove.CompressedImage"
     assert b"\xff\xd8\xff" in got[CH_CAMERA], "the camera channel carries a JPEG"
+    assert b"\xff\xd8\xff" in got[CH_OVERLAY], "so does the overlay channel"
     record = json.loads(got[CH_LINE])
     assert record["found"] is True and record["lx1"] == 300.0 and record["row_offset_m"] == 0.05
     assert len(got[CH_ANNOTATIONS]) > 20

@@ -16,6 +16,7 @@ import math
 import time
 from collections import deque
 from dataclasses import dataclass
+from functools import partial
 
 import cv2
 import numpy as np
@@ -204,13 +205,14 @@ class ViewNode:
         self._path: deque[tuple[float, float]] = deque(maxlen=PATH_POSES)
         self._row: list[tuple[float, float]] = []
         self._plants: list[tuple[float, float, bool]] = []
-        self._camera_type = CompressedImage if settings.compressed else Image
+        camera_type = CompressedImage if settings.compressed else Image
         n = self.node
         # images arrive serialized and only the ones shown are deserialized: a 1280x720 rgb8 frame
         # at 30 Hz would otherwise cost the view a conversion it throws away two times in three
-        n.create_subscription(self._camera_type, names.transport_topic(settings.camera_topic, settings.compressed),
-                              self._on_camera, qos.CAMERA_SUB, raw=True)
-        n.create_subscription(Image, names.OVERLAY, self._on_overlay, qos.CAMERA_SUB, raw=True)
+        n.create_subscription(camera_type, names.transport_topic(settings.camera_topic, settings.compressed),
+                              partial(self._on_image, CH_CAMERA, camera_type), qos.CAMERA_SUB, raw=True)
+        n.create_subscription(Image, names.OVERLAY, partial(self._on_image, CH_OVERLAY, Image), qos.CAMERA_SUB,
+                              raw=True)
         n.create_subscription(PolygonStamped, names.LINE, self._on_line, qos.RESULT)
         n.create_subscription(TwistStamped, names.CMD_VEL, self._on_cmd, qos.CMD_VEL)
         n.create_subscription(String, names.MISSION, self._on_mission, qos.LATCHED)
@@ -233,44 +235,30 @@ class ViewNode:
         self._last_image[channel] = now
         return True
 
-    def _log_image(self, channel, name: str, msg, rgb: np.ndarray | None) -> float:
+    def _on_image(self, channel: str, msg_type, data: bytes) -> None:
+        """A serialized camera or overlay frame: deserialized, scaled and JPEG-encoded only when due
+        (a JPEG camera stream is passed through as it is)."""
         from foxglove.messages import CompressedImage as FgImage
-
-        if rgb is None:
-            data, scale = bytes(msg.data), 1.0
-        else:
-            data, scale = jpeg_view(rgb, self.s.image_width, self.s.jpeg_quality)
-        channel.log(FgImage(timestamp=_stamp(msg.header.stamp.sec, msg.header.stamp.nanosec),
-                            frame_id=msg.header.frame_id, data=data, format="jpeg"))
-        return scale
-
-    def _on_camera(self, data: bytes) -> None:
         from rclpy.serialization import deserialize_message
 
         from .image_conv import image_to_rgb
 
-        if not self._due(CH_CAMERA):
+        if not self._due(channel):
             return
         try:
-            msg = deserialize_message(data, self._camera_type)
-            rgb = None if self.s.compressed else image_to_rgb(msg)
-            self._scale = self._log_image(self.camera, CH_CAMERA, msg, rgb)
+            msg = deserialize_message(data, msg_type)
+            if hasattr(msg, "format"):  # CompressedImage
+                jpeg, scale = bytes(msg.data), 1.0
+            else:
+                jpeg, scale = jpeg_view(image_to_rgb(msg), self.s.image_width, self.s.jpeg_quality)
         except (ImageConversionError, RuntimeError, ValueError) as exc:  # rclpy: RuntimeError for bad CDR
-            self.node.get_logger().warning(f"camera frame not shown: {exc}", throttle_duration_sec=5.0)
-
-    def _on_overlay(self, data: bytes) -> None:
-        from rclpy.serialization import deserialize_message
-        from sensor_msgs.msg import Image
-
-        from .image_conv import image_to_rgb
-
-        if not self._due(CH_OVERLAY):
+            self.node.get_logger().warning(f"{channel} frame not shown: {exc}", throttle_duration_sec=5.0)
             return
-        try:
-            msg = deserialize_message(data, Image)
-            self._log_image(self.overlay, CH_OVERLAY, msg, image_to_rgb(msg))
-        except (ImageConversionError, RuntimeError, ValueError) as exc:
-            self.node.get_logger().warning(f"overlay not shown: {exc}", throttle_duration_sec=5.0)
+        (self.camera if channel == CH_CAMERA else self.overlay).log(FgImage(
+            timestamp=_stamp(msg.header.stamp.sec, msg.header.stamp.nanosec), frame_id=msg.header.frame_id,
+            data=jpeg, format="jpeg"))
+        if channel == CH_CAMERA:
+            self._scale = scale
 
     def _on_line(self, msg) -> None:
         from .line_msg import LineMessageError, line_from_msg
