@@ -14,7 +14,7 @@ from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
 from croprow_msgs_py.line import STALE_AFTER_S
 from croprow_msgs_py.session import GraphSession, LogSink, node, private_domain
 
-from .camera_standin import stock_environment
+from .camera_standin import JPEG_QUALITY, stock_environment
 from .synthetic import field_image
 
 # inside: this process, croprow's profile; outside: the stand-in driver, its own process, stock DDS
@@ -30,7 +30,7 @@ def _camera_message(width: int, height: int, compressed: bool):
     """One prebuilt camera frame (encoding is the camera's work, not measured here)."""
     frame = field_image(width, height)
     if compressed:
-        return rgb_to_compressed(frame, "jpeg", 90, None, names.CAMERA_OPTICAL_FRAME)
+        return rgb_to_compressed(frame, "jpeg", JPEG_QUALITY, None, names.CAMERA_OPTICAL_FRAME)
     return numpy_to_image(frame, "rgb8", None, names.CAMERA_OPTICAL_FRAME)
 
 
