@@ -19,7 +19,7 @@ class Probe:
                                       parameter_overrides=parameter_overrides or [])
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.records: dict[str, list] = {}
+        self.records: dict[tuple, list] = {}  # (topic, raw, clock) → [(receive time, message)]
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
@@ -32,8 +32,12 @@ class Probe:
 
     def record(self, msg_type, topic: str, qos, clock: str = "monotonic", raw: bool = False) -> list:
         """Subscribe and keep (receive time, message) pairs; clock 'monotonic' or 'wall'; ``raw``:
-        the serialized bytes instead of the message (no deserialisation in rclpy)."""
-        store = self.records.setdefault(topic, [])
+        the serialized bytes instead of the message (no deserialisation in rclpy). Recording a topic
+        again the same way returns the same list (a second subscription would store every message twice)."""
+        key = (topic, raw, clock)
+        if key in self.records:
+            return self.records[key]
+        store = self.records[key] = []
         now = time.monotonic if clock == "monotonic" else time.time
         self.node.create_subscription(msg_type, topic, lambda m: store.append((now(), m)), qos, raw=raw)
         return store
