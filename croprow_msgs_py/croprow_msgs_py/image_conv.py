@@ -7,6 +7,7 @@ import cv2
 import numpy as np
 from sensor_msgs.msg import CompressedImage, Image
 
+from .codec import compressed_size, decode_compressed
 from .errors import ImageConversionError
 
 # encoding → (dtype, channels)
@@ -90,31 +91,6 @@ def numpy_to_image(arr: np.ndarray, encoding: str = "rgb8", stamp=None, frame_id
     return msg
 
 
-def compressed_size(data: bytes) -> tuple[int, int] | None:
-    """(width, height) from a JPEG's frame header or a PNG's IHDR, without decoding; None if not found."""
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:
-        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
-    if data[:2] != b"\xff\xd8":
-        return None
-    i = 2
-    while i + 9 <= len(data):
-        if data[i] != 0xFF:
-            return None
-        marker = data[i + 1]
-        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # markers without a length
-            i += 2
-            continue
-        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # SOFn: P, Y, X
-            return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7], "big")
-        i += 2 + int.from_bytes(data[i + 2:i + 4], "big")
-    return None
-
-
-# cv2.imdecode's DCT-domain downscaling: a 1280x720 JPEG decodes ≈ 1.4x faster at 1/2, 2.4x at 1/4
-_REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
-            8: cv2.IMREAD_REDUCED_COLOR_8}
-
-
 def compressed_to_rgb(msg: CompressedImage) -> np.ndarray:
     """CompressedImage (jpeg/png, including image_transport's "rgb8; jpeg compressed bgr8") → RGB."""
     return compressed_to_rgb_scaled(msg, None)[0]
@@ -122,24 +98,9 @@ def compressed_to_rgb(msg: CompressedImage) -> np.ndarray:
 
 def compressed_to_rgb_scaled(msg: CompressedImage, min_side: int | None) -> tuple[np.ndarray, tuple[int, int]]:
     """(RGB, (width, height) of the camera frame) of a CompressedImage; with ``min_side`` a JPEG is
-    decoded at the smallest 1/2, 1/4 or 1/8 scale whose sides are still ≥ ``min_side`` (a network that
-    sees 256x256 gains nothing from the full 1280x720)."""
-    fmt = (msg.format or "").lower()
-    if fmt and not any(k in fmt for k in ("jpeg", "jpg", "png")):
-        raise ImageConversionError(f"unsupported compressed format {msg.format!r} (jpeg or png)")
-    if len(msg.data) == 0:
-        raise ImageConversionError("empty compressed image")
-    data = bytes(msg.data)
-    header = compressed_size(data) if min_side and data[:2] == b"\xff\xd8" else None
-    factor = max((k for k in _REDUCED if header and min(header) // k >= min_side), default=1)
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), _REDUCED[factor])
-    if bgr is None:
-        raise ImageConversionError(f"compressed image ({msg.format or 'no format'}) could not be decoded")
-    h, w = bgr.shape[:2]
-    size = (w * factor, h * factor)
-    if header and (-(-header[0] // factor), -(-header[1] // factor)) == (w, h):
-        size = header  # the exact size (odd sides round up when scaled); a header that lies is not used
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), size
+    decoded at the smallest 1/2, 1/4 or 1/8 scale whose sides are still ≥ ``min_side``
+    (``codec.decode_compressed``)."""
+    return decode_compressed(bytes(msg.data), msg.format or "", min_side)
 
 
 def rgb_to_compressed(rgb: np.ndarray, fmt: str = "jpeg", quality: int = 90, stamp=None,
