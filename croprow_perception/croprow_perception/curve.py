@@ -135,8 +135,15 @@ def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: fl
     return float(min((shifts[i] for i in peaks), key=lambda d: abs(errors_at_robot(a + d, b, c)[0])))
 
 
+def image_rows(mask: np.ndarray, camera: GroundCamera, max_range: float) -> _ImageRows:
+    """The mask's image rows up to ``max_range`` m as ground geometry (``camera``: of the image the mask
+    was made from); built once per frame and handed to the fit, the row end and the spacing."""
+    h, w = mask.shape
+    return _ImageRows(mask, camera.scaled(w, h), max_range)
+
+
 def row_spacing(mask: np.ndarray, camera: GroundCamera, row: "GroundRow", reach: float = 3.5,
-                band: float = 0.05) -> float | None:
+                band: float = 0.05, rows: _ImageRows | None = None) -> float | None:
     """Distance (m, across the rows) from the fitted row to its neighbours, measured in the mask.
 
     Copies of the row shifted sideways by 0.3–1.2 m are scored by how much of their band (up to
@@ -144,8 +151,7 @@ def row_spacing(mask: np.ndarray, camera: GroundCamera, row: "GroundRow", reach:
     scores at least 30 % of the row's own is a neighbour. None when neither side shows one.
     """
     h, w = mask.shape
-    cam = camera.scaled(w, h)
-    img = _ImageRows(mask, cam, reach)
+    img = (rows or image_rows(mask, camera, reach)).within(reach)
     if img.rows.size < 8:
         return None
     y = row.y_at(img.gx)
@@ -167,6 +173,8 @@ def row_spacing(mask: np.ndarray, camera: GroundCamera, row: "GroundRow", reach:
                  and score[k] >= score[k - 1] and score[k] > score[k + 1]]
         if peaks:
             found.append(float(shifts[peaks[0]]))
+    if not found:
+        return None
     return float(np.mean(found)) * math.cos(row.heading)  # shifts are along y; rows are spaced across
 
 
@@ -243,6 +251,16 @@ class _ImageRows:
         self.csum_u = np.zeros_like(self.csum)
         np.cumsum(sub * np.arange(mask.shape[1], dtype=np.int32), axis=1, out=self.csum_u[:, 1:])
 
+    def within(self, max_range: float) -> "_ImageRows":
+        """The same rows up to ``max_range`` (m): one set built per frame serves every reach."""
+        keep = self.gx <= max_range
+        if keep.all():
+            return self
+        sub = object.__new__(_ImageRows)
+        sub.rows, sub.gx, sub.s, sub.cx = self.rows[keep], self.gx[keep], self.s[keep], self.cx
+        sub.mask, sub.csum, sub.csum_u = self.mask[keep], self.csum[keep], self.csum_u[keep]
+        return sub
+
     def centre_of(self, y: np.ndarray) -> np.ndarray:
         """Image column of ground y at each image row."""
         return self.cx - y / self.s
@@ -258,14 +276,14 @@ class _ImageRows:
 
 def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: GroundCamera,
                    params: CurveParams = CurveParams(), mask_threshold: float = 0.5,
-                   remembered: np.ndarray | None = None) -> GroundRow | None:
+                   remembered: np.ndarray | None = None, rows: _ImageRows | None = None) -> GroundRow | None:
     """Fit the row around the straight line (lx_top at y = 0, lx_bottom at y = H−1, mask pixels) on
     the ground; ``camera`` is the camera of the image the mask was made from; ``remembered``: (N, 2)
     row points of earlier frames in this frame's base_link (``RowMemory``), fitted too. None when
-    too little of the row is seen."""
+    too little of the row is seen. ``rows``: ``image_rows`` of this mask, when already built."""
     h, w = prob.shape
     cam = camera.scaled(w, h)
-    img = _ImageRows(prob > mask_threshold, cam, params.max_range)
+    img = (rows or _ImageRows(prob > mask_threshold, cam, params.max_range)).within(params.max_range)
     if img.rows.size < 8:
         return None
     gx = img.gx

@@ -12,7 +12,7 @@ import torch
 from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
-from .curve import CurveParams, GroundRow, fit_ground_row, row_spacing
+from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, row_spacing
 from .ground import GroundCamera, MountParams
 from .model_io import load_checkpoint, to_input
 from .row_end import RowEnd, RowEndParams, find_row_end
@@ -21,6 +21,7 @@ from .unet import fuse_batchnorm
 
 MIN_SIDE = 16
 CURVE_SAMPLES = 12  # points of the ground curve carried in the line message (overlay, viewers)
+SPACING_REACH = 3.5  # m: the neighbouring rows are measured this far ahead (farther they merge in the mask)
 
 
 class BadImageError(DataError):
@@ -113,26 +114,44 @@ class CropRowDetector:
         and return the line in the pixels of the camera frame: ``size`` (width, height) when ``rgb`` was
         decoded at a reduced scale, else ``rgb``'s own."""
         t0 = time.perf_counter()
-        prob = self.segment(rgb)
+        det = self.locate(self.segment(rgb), size or (rgb.shape[1], rgb.shape[0]), remembered, tsm)
+        det.latency_ms = (time.perf_counter() - t0) * 1000
+        return det
+
+    def locate(self, prob: np.ndarray, size: tuple[int, int], remembered: np.ndarray | None = None,
+               tsm: TSMParams | None = None) -> Detection:
+        """Everything after the network: the row in the probability map ``prob`` of a camera frame of
+        ``size`` (width, height) — Triangle Scan, ground curve, row end, spacing."""
+        t0 = time.perf_counter()
         tsm = tsm or self.tsm
         line = triangle_scan(prob, tsm)
-        w, h = size or (rgb.shape[1], rgb.shape[0])
-        ground, curve_px, end, spacing = None, (), None, None
+        w, h = size
+        ground, curve_px, end, spacing, end_px = None, (), None, None, None
         if line is not None and self.curve.enabled:
             cam = self.camera_for(w, h)
-            ground = fit_ground_row(prob, line.lx1, line.lx2, cam, self.curve, tsm.mask_threshold, remembered)
+            mask = prob > tsm.mask_threshold
+            # one set of image rows per frame for the fit, the row end and the spacing (each built its
+            # own before: 3 × 0.3 ms at 256²)
+            rows = image_rows(mask, cam, max(self.curve.max_range, self.row_end.max_range, SPACING_REACH))
+            ground = fit_ground_row(prob, line.lx1, line.lx2, cam, self.curve, tsm.mask_threshold, remembered,
+                                    rows)
             if ground is not None:
                 xs = np.linspace(ground.near, ground.far, CURVE_SAMPLES)
                 u, v = cam.ground_to_pixel(xs, ground.y_at(xs))
                 curve_px = tuple((float(a), float(b)) for a, b in zip(u, v) if np.isfinite(a) and np.isfinite(b))
-                mask = prob > tsm.mask_threshold
-                end = find_row_end(mask, cam, ground, self.row_end) if self.row_end.enabled else None
-                spacing = row_spacing(mask, cam, ground)
-        end_px = None
-        if end is not None:
-            u, v = cam.ground_to_pixel([end.distance, end.distance], [end.lateral, end.lateral + 0.25])
-            if np.all(np.isfinite(u)) and np.all(np.isfinite(v)):
-                end_px = (float(u[0]), float(v[0]), float(abs(u[1] - u[0])))
+                end = find_row_end(mask, cam, ground, self.row_end, rows) if self.row_end.enabled else None
+                spacing = row_spacing(mask, cam, ground, SPACING_REACH, rows=rows)
+                end_px = _end_in_pixels(cam, end)
         if line is not None:
             line = line.scaled(w, h)
         return Detection(line, prob, (time.perf_counter() - t0) * 1000, w, h, ground, curve_px, end, spacing, end_px)
+
+
+def _end_in_pixels(cam: GroundCamera, end: RowEnd | None) -> tuple | None:
+    """(u, v, half-width px) of the row end in the camera's pixels, for overlays."""
+    if end is None:
+        return None
+    u, v = cam.ground_to_pixel([end.distance, end.distance], [end.lateral, end.lateral + 0.25])
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v))):
+        return None
+    return float(u[0]), float(v[0]), float(abs(u[1] - u[0]))

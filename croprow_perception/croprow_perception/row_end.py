@@ -21,7 +21,7 @@ import numpy as np
 
 from croprow_msgs_py.config import setting
 
-from .curve import GroundRow, _ImageRows
+from .curve import GroundRow, _ImageRows, image_rows
 from .ground import GroundCamera
 
 MIN_SEGMENT = 0.25  # m: a run of plants shorter than this (one weed, a clod) is not a row segment
@@ -81,12 +81,13 @@ def end_of_first_row(segments: list[tuple[float, float]], max_gap: float) -> flo
 
 
 def find_row_end(mask: np.ndarray, camera: GroundCamera, row: GroundRow,
-                 params: RowEndParams = RowEndParams()) -> RowEnd | None:
+                 params: RowEndParams = RowEndParams(), rows: _ImageRows | None = None) -> RowEnd | None:
     """The end of ``row`` in the boolean ``mask`` (``camera`` of the image it was made from), or None
-    when the row runs on out of sight or is not seen well enough to tell."""
+    when the row runs on out of sight or is not seen well enough to tell. ``rows``: ``image_rows`` of
+    this mask, when already built."""
     h, w = mask.shape
     cam = camera.scaled(w, h)
-    img = _ImageRows(mask, cam, params.max_range)
+    img = (rows or image_rows(mask, camera, params.max_range)).within(params.max_range)
     if img.rows.size < 8:
         return None
     centre_u = img.centre_of(row.y_at(img.gx))
