@@ -5,7 +5,14 @@ import numpy as np
 import pytest
 
 from croprow_perception.groundtruth import central_row_from_label
-from croprow_perception.metrics import by_category, line_error, markdown_table, summarise
+from croprow_perception.metrics import (
+    LineError,
+    by_category,
+    confidence_report,
+    line_error,
+    markdown_table,
+    summarise,
+)
 from croprow_perception.synthetic import converging_rows, row_mask
 from croprow_perception.tsm import RowLine
 
@@ -72,3 +79,18 @@ def test_ground_truth_picks_row_nearest_bottom_centre_even_when_rows_touch():
 
 def test_ground_truth_of_empty_label_is_none():
     assert central_row_from_label(np.zeros((64, 64), np.uint8)) is None
+
+
+def test_confidence_report_ranks_confidence_against_error():
+    # confidence falls as the error grows, except one pair swapped; a miss is left out
+    errs = [LineError(f"i{k}", float(k), 2.0 * k, ("all",), 1.0 - 0.05 * k) for k in range(20)]
+    errs[3], errs[4] = (LineError("i3", 3.0, 6.0, ("all",), 0.80), LineError("i4", 4.0, 8.0, ("all",), 0.85))
+    errs.append(LineError("miss", None, None, ("all",)))
+    rep = confidence_report(errs, share=0.1)
+    n = 20
+    assert rep["spearman_confidence_dtheta"] == pytest.approx(-(1 - 6 * 2 / (n * (n * n - 1))))
+    assert rep["least_confident_images"] == 2
+    assert rep["least_confident_dtheta_mean_deg"] == pytest.approx(18.5)
+    assert rep["others_dtheta_mean_deg"] == pytest.approx(sum(range(18)) / 18)
+    same = [LineError(f"i{k}", float(k), 1.0, ("all",), 1.0) for k in range(20)]
+    assert confidence_report(same) == {} and confidence_report(errs[:5]) == {}

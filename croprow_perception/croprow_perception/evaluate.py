@@ -13,7 +13,15 @@ from croprow_msgs_py.errors import DataError
 from .categories import auto_categories, read_category_csv
 from .dataset import list_pairs, read_label, read_rgb
 from .groundtruth import central_row_from_label
-from .metrics import REFERENCE_WIDTH, LineError, by_category, line_error, markdown_table, summarise
+from .metrics import (
+    REFERENCE_WIDTH,
+    LineError,
+    by_category,
+    confidence_report,
+    line_error,
+    markdown_table,
+    summarise,
+)
 from .tsm import RowLine
 
 
@@ -95,7 +103,7 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
         err = line_error(img_p.stem, pred, truth, cats)
         errors.append(err)
         per_image.append({"image": img_p.name, "dtheta_deg": err.dtheta_deg, "dlx2_px": err.dlx2_px,
-                          "categories": list(cats), "truth": [truth.lx1, truth.lx2],
+                          "confidence": err.confidence, "categories": list(cats), "truth": [truth.lx1, truth.lx2],
                           "pred": None if pred is None else [pred.lx1, pred.lx2]})
         if overlays:
             img = draw_overlay(rgb, prob, pred, truth=truth,
@@ -108,13 +116,21 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
               file=sys.stderr)
     overall = summarise(errors)
     cats = by_category(errors)
+    conf = confidence_report(errors)
     md = f"# croprow eval — {'/'.join(Path(data).resolve().parts[-3:])}\n\n" + markdown_table(cats) + (
         f"\nΔLx2 in pixels of a {REFERENCE_WIDTH} px wide image; ε normalised by the set's maxima "
         f"(Δθmax {overall['theta_max_deg']:.2f}°, ΔLx2max {overall['lx2_max_px']:.1f} px).\n")
+    if conf:
+        md += (f"\nConfidence vs error: Spearman ρ {conf['spearman_confidence_dtheta']:+.2f} with |Δθ|, "
+               f"{conf['spearman_confidence_dlx2']:+.2f} with |ΔLx2|; the {conf['least_confident_images']} least "
+               f"confident images {conf['least_confident_dtheta_mean_deg']:.2f}° / "
+               f"{conf['least_confident_dlx2_mean_px']:.1f} px, the others {conf['others_dtheta_mean_deg']:.2f}° / "
+               f"{conf['others_dlx2_mean_px']:.1f} px.\n")
     (out / "eval.md").write_text(md)
-    (out / "eval.json").write_text(json.dumps({"data": str(data), "overall": overall, "categories": cats}, indent=1))
+    (out / "eval.json").write_text(json.dumps({"data": str(data), "overall": overall, "confidence": conf,
+                                                   "categories": cats}, indent=1))
     with open(out / "per_image.jsonl", "w") as fh:
         for rec in per_image:
             fh.write(json.dumps(rec) + "\n")
     _plot(out / "eval.png", errors, cats)
-    return {"overall": overall, "categories": cats, "markdown": md}
+    return {"overall": overall, "categories": cats, "confidence": conf, "markdown": md}

@@ -18,6 +18,7 @@ class LineError:
     dtheta_deg: float | None  # None when the detector found nothing
     dlx2_px: float | None
     categories: tuple[str, ...] = ()
+    confidence: float | None = None  # the detector's own confidence in the line (None: not given)
 
     @property
     def detected(self) -> bool:
@@ -28,10 +29,52 @@ def line_error(name: str, pred: RowLine | None, truth: RowLine, categories: tupl
     """|Δθ| in degrees and |ΔLx2| in reference-width pixels; both lines must share an image size."""
     if pred is None:
         return LineError(name, None, None, categories)
+    conf = float(pred.confidence) if math.isfinite(pred.confidence) else None
     pred = pred.scaled(truth.width, truth.height) if (pred.width, pred.height) != (truth.width, truth.height) else pred
     dtheta = abs(pred.theta_deg - truth.theta_deg)
     dlx2 = abs(pred.lx2 - truth.lx2) * REFERENCE_WIDTH / truth.width
-    return LineError(name, dtheta, dlx2, categories)
+    return LineError(name, dtheta, dlx2, categories, conf)
+
+
+def _ranks(values: np.ndarray) -> np.ndarray:
+    """Ranks 0..n-1, ties sharing their mean rank (as Spearman's ρ needs)."""
+    order = np.argsort(values, kind="stable")
+    ranks = np.empty(len(values))
+    ranks[order] = np.arange(len(values))
+    for v in np.unique(values):
+        tie = values == v
+        if tie.sum() > 1:
+            ranks[tie] = ranks[tie].mean()
+    return ranks
+
+
+def confidence_report(errors: list[LineError], share: float = 0.1) -> dict:
+    """Does the confidence predict the error? Spearman's ρ between confidence and |Δθ| (and |ΔLx2|) over
+    the detected images (negative = lower confidence, larger error) and the mean errors of the
+    ``share`` least confident images against the rest."""
+    found = [e for e in errors if e.detected and e.confidence is not None]
+    if len(found) < 10:
+        return {}
+    conf = np.array([e.confidence for e in found])
+    th = np.array([e.dtheta_deg for e in found])
+    lx = np.array([e.dlx2_px for e in found])
+
+    if np.ptp(conf) == 0:  # one confidence for all (predictions without one): nothing to rank
+        return {}
+
+    def rho(a: np.ndarray, b: np.ndarray) -> float:
+        ra, rb = _ranks(a), _ranks(b)
+        return float(np.corrcoef(ra, rb)[0, 1]) if rb.std() > 0 else 0.0
+
+    k = max(1, int(round(share * len(found))))
+    low = np.argsort(conf, kind="stable")[:k]
+    rest = np.setdiff1d(np.arange(len(found)), low)
+    return {"spearman_confidence_dtheta": rho(conf, th), "spearman_confidence_dlx2": rho(conf, lx),
+            "least_confident_share": share, "least_confident_images": k,
+            "least_confident_dtheta_mean_deg": float(th[low].mean()),
+            "least_confident_dlx2_mean_px": float(lx[low].mean()),
+            "others_dtheta_mean_deg": float(th[rest].mean()) if len(rest) else None,
+            "others_dlx2_mean_px": float(lx[rest].mean()) if len(rest) else None}
 
 
 def summarise(errors: list[LineError], theta_max: float | None = None, lx2_max: float | None = None) -> dict:
