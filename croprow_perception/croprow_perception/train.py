@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -90,7 +90,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size)).to(device)
     if cfg.init:
         init_model, _ = load_checkpoint(cfg.init)
-        if init_model.config != model.config:
+        # the weights do not depend on the input size: a model may be fine-tuned at another one
+        if replace(init_model.config, input_size=cfg.input_size) != model.config:
             raise ConfigError(f"--init {cfg.init} has architecture {init_model.config}, not {model.config}")
         model.load_state_dict(init_model.state_dict())
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
