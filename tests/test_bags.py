@@ -35,12 +35,13 @@ def field_frames(fixtures, n=6):
     return out
 
 
-def write_image_bag(path: Path, frames, storage: str, compressed: bool = False, extra=None) -> list[tuple]:
-    """A bag of camera frames at 10 Hz; returns the (sec, nanosec) stamps."""
+def write_image_bag(path: Path, frames, storage: str, compressed: bool = False, extra=None,
+                    start_s: int = 1_700_000_000) -> list[tuple]:
+    """A bag of camera frames at 10 Hz from ``start_s``; returns the (sec, nanosec) stamps."""
     w = BagWriter(path, storage)
     stamps = []
     for i, rgb in enumerate(frames):
-        t = 1_700_000_000 * 10**9 + i * 100_000_000
+        t = start_s * 10**9 + i * 100_000_000
         stamp = Time(sec=t // 10**9, nanosec=t % 10**9)
         stamps.append((stamp.sec, stamp.nanosec))
         if compressed:
@@ -109,14 +110,16 @@ def test_bag_detect_equals_live_replay(tmp_path, fixtures, storage, perception):
     probe, lines = perception
     frames = field_frames(fixtures, 5)
     bag = tmp_path / "cam"
-    stamps = write_image_bag(bag, frames, storage)
+    # stamps of their own: the live node's tracker must not compare them with another test's frames
+    stamps = write_image_bag(bag, frames, storage, start_s=1_700_100_000 + 100 * STORAGES.index(storage))
     n0 = len(lines)
     replay(bag, rate=0.25, start_delay=30, wait_for=[names.CAMERA_IMAGE])
     probe.wait_for(lambda: len(lines) - n0 >= len(frames), 30, f"live lines (got {len(lines) - n0})")
     live = {(m.header.stamp.sec, m.header.stamp.nanosec): line_from_msg(m) for _, m in lines[n0:]}
     out = tmp_path / "detected"
-    res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out), "--threads", "1", "--overlays"],
-                         capture_output=True, text=True, timeout=300)
+    # --track: each frame gated against the last frames' row, as the live node does by default
+    res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out), "--threads", "1", "--overlays",
+                                    "--track"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert "frames/s" in res.stderr
     info = bag_info(out)
@@ -129,6 +132,9 @@ def test_bag_detect_equals_live_replay(tmp_path, fixtures, storage, perception):
         assert rec["found"] == ln.found
         if ln.found:
             assert rec["lx1"] == pytest.approx(ln.lx1, abs=1e-2) and rec["lx2"] == pytest.approx(ln.lx2, abs=1e-2)
+            assert rec["confidence"] == pytest.approx(ln.confidence, abs=1e-3)  # gated in both, or in neither
+    verdicts = [r["track"] for r in offline]
+    assert verdicts[0] == "started" and set(verdicts[1:]) <= {"accepted", "gated", "reset", "missed"}
 
 
 def test_bad_bags_give_clear_errors(tmp_path, fixtures):

@@ -79,3 +79,28 @@ def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtur
     time.sleep(0.5)
     assert all(m.twist.linear.x == 0 and m.twist.angular.z == 0 for t, m in cmds if t > first_zero)
     session.check()
+
+
+def test_the_perception_node_gates_one_broken_frame(graph, fixtures):
+    """A single frame whose line jumps (the same field cut 80 px over) between frames of one row is
+    published with confidence 0 (the controller counts a bad frame and holds its command:
+    ``test_tracking.py``); the row it knows is accepted again at once."""
+    session, probe = graph
+    lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+    pub = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
+    session.wait_until(lambda: pub.get_subscription_count() > 0, 60, "the perception node to subscribe")
+    steady, broken = _field_frame(fixtures, 0), _field_frame(fixtures, 80)
+
+    def line_of(stamps):
+        return [ln for ln in (line_from_msg(m) for _, m in list(lines)) if (ln.stamp_sec, ln.stamp_nanosec) in stamps]
+    first = set(_publish(probe, pub, steady, 2.0))
+    session.wait_until(lambda: len(line_of(first)) >= 5, 30, "lines for the steady frames")
+    (jump,) = _publish(probe, pub, broken, 0.05)
+    # nothing else is sent until it is answered: the perception node keeps only the newest frame
+    session.wait_until(lambda: len(line_of({jump})) == 1, 30, "the broken frame's line")
+    after = set(_publish(probe, pub, steady, 1.0))
+    session.wait_until(lambda: len(line_of(after)) >= 3, 30, "lines for the frames after it")
+    (gated,) = line_of({jump})
+    assert gated.found and gated.confidence == 0.0 and gated.curve_confidence == 0.0
+    assert all(ln.confidence > 0 for ln in line_of(first) + line_of(after))
+    session.check()

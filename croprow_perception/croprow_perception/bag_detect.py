@@ -24,8 +24,10 @@ from croprow_msgs_py.line import RECORD_FIELDS
 
 from .detector import CropRowDetector
 from .overlay import draw_detection
+from .tracking import RowTracker
 
-CSV_FIELDS = ("t",) + RECORD_FIELDS + ("error",)  # t: bag receive time (s); the rest: CropRowLine.record()
+# t: bag receive time (s); then CropRowLine.record(); track: the tracker's verdict (--track)
+CSV_FIELDS = ("t",) + RECORD_FIELDS + ("track", "error")
 
 
 def _plot(path: Path, rows: list[dict]) -> None:
@@ -91,8 +93,9 @@ class _Copier:
 
 
 def detect_frame(detector: CropRowDetector, writer: BagWriter, msg, msgtype: str, stamp: int,
-                 overlays: bool) -> dict:
-    """Detect the row in one image message, write its line (and overlay) at the image's bag time."""
+                 overlays: bool, tracker: RowTracker | None = None) -> dict:
+    """Detect the row in one image message (gated by ``tracker`` when given), write its line (and
+    overlay) at the image's bag time."""
     from rclpy.serialization import serialize_message
 
     from croprow_msgs_py.line_msg import line_to_msg
@@ -101,6 +104,9 @@ def detect_frame(detector: CropRowDetector, writer: BagWriter, msg, msgtype: str
     det = detector.detect(rgb)
     hdr = msg.header
     line = det.to_line(hdr.stamp.sec, hdr.stamp.nanosec, hdr.frame_id or names.CAMERA_OPTICAL_FRAME)
+    verdict = None
+    if tracker is not None:
+        line, verdict = tracker.update(line)
     writer.write(names.LINE, "geometry_msgs/msg/PolygonStamped", stamp, serialize_message(line_to_msg(line)))
     if overlays:
         from builtin_interfaces.msg import Time
@@ -108,7 +114,10 @@ def detect_frame(detector: CropRowDetector, writer: BagWriter, msg, msgtype: str
         img = draw_detection(rgb, det, detector.tsm)
         ov = numpy_to_image(img, "rgb8", Time(sec=hdr.stamp.sec, nanosec=hdr.stamp.nanosec), hdr.frame_id)
         writer.write(names.OVERLAY, "sensor_msgs/msg/Image", stamp, serialize_message(ov))
-    return {"t": stamp / 1e9, **line.record()}
+    row = {"t": stamp / 1e9, **line.record()}
+    if verdict is not None:
+        row["track"] = verdict.value
+    return row
 
 
 def use_camera_info(reader, store, detector: CropRowDetector, log) -> None:
@@ -143,8 +152,9 @@ def write_summaries(out: Path, rows: list[dict]) -> None:
 
 def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = False,
                detector: CropRowDetector | None = None, storage: str | None = None, progress: bool = True,
-               log=sys.stderr) -> dict:
-    """Detect rows in every image message; copies the bag, adds the line (and overlay) topics."""
+               log=sys.stderr, tracker: RowTracker | None = None) -> dict:
+    """Detect rows in every image message; copies the bag, adds the line (and overlay) topics.
+    ``tracker``: gate each frame against the last frames' row (as the node does); None: each on its own."""
     from tqdm import tqdm
 
     reader = open_reader(bag)
@@ -168,7 +178,7 @@ def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = 
                 bar.update(1)
                 try:
                     rows.append(detect_frame(detector, writer, decode(store, data, conn.msgtype),
-                                             conn.msgtype, stamp, overlays))
+                                             conn.msgtype, stamp, overlays, tracker))
                 except DataError as exc:
                     rows.append({"t": stamp / 1e9, "found": False, "error": str(exc)})
                     print(f"warning: frame at {stamp / 1e9:.3f}s skipped: {exc}", file=log)
@@ -185,4 +195,5 @@ def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = 
     bad = sum("error" in r for r in rows)
     return {"bag": str(bag), "out": str(out), "image_topic": images[0].topic, "frames": len(rows),
             "rows_found": sum(bool(r["found"]) for r in rows), "bad_frames": bad,
+            "gated_frames": sum(r.get("track") == "gated" for r in rows),
             "frames_per_s": len(rows) / elapsed if elapsed > 0 else 0.0}

@@ -113,6 +113,9 @@ def register(verbs: Verbs) -> None:
     q.add_argument("--storage", choices=["mcap", "sqlite3"], default=None, help="default: as the input")
     q.add_argument("--model", default=None)
     q.add_argument("--threads", type=int, default=None)
+    q.add_argument("--track", action="store_true",
+                   help="gate each frame's row against the last frames' row, as the live node does (track.* "
+                        "defaults; column 'track' says what was done); default: every frame on its own")
     q.set_defaults(func=cmd_bag_detect)
 
 
@@ -281,9 +284,11 @@ def cmd_bench_transport(args: argparse.Namespace) -> int:
 def cmd_bag_detect(args: argparse.Namespace) -> int:
     from .bag_detect import bag_detect
     from .detector import CropRowDetector
+    from .tracking import RowTracker
 
     detector = CropRowDetector(args.model, threads=args.threads)
-    s = bag_detect(args.bag, args.out, args.topic, args.overlays, detector, args.storage)
+    s = bag_detect(args.bag, args.out, args.topic, args.overlays, detector, args.storage,
+                   tracker=RowTracker() if args.track else None)
     print(json.dumps(s, indent=1))
     print(f"{s['frames']} frames at {s['frames_per_s']:.1f} frames/s; rows found in {s['rows_found']}; "
           f"written {args.out} (+ .jsonl, .csv, .png)", file=sys.stderr)

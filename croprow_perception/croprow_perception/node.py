@@ -39,6 +39,7 @@ from .ground import GroundCamera, MountParams
 from .model_io import ModelLoadError
 from .overlay import draw_detection
 from .row_end import RowEndParams
+from .tracking import RowTracker, TrackParams, Verdict
 from .tsm import ScanWindow, TSMParams, WindowParams
 
 
@@ -82,7 +83,8 @@ class PerceptionNode(Node):
         self.params = ParameterHandler(self, {"node": (PerceptionSettings, ""), "tsm": (TSMParams, "tsm."),
                                               "curve": (CurveParams, "curve."), "camera": (MountParams, "camera."),
                                               "window": (WindowParams, "window."),
-                                              "row_end": (RowEndParams, "row_end.")},
+                                              "row_end": (RowEndParams, "row_end."),
+                                              "track": (TrackParams, "track.")},
                                        self._on_params)
         s: PerceptionSettings = self.params["node"]
         try:
@@ -101,6 +103,7 @@ class PerceptionNode(Node):
         self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)
         self.memory = RowMemory(self.params["curve"].memory)
         self.window = ScanWindow(self.params["window"])
+        self.tracker = RowTracker(self.params["track"])
         self._poses: deque[tuple[float, float, float, float, float]] = deque(maxlen=90)  # stamp, x, y, yaw, odometer
         self._poses_lock = threading.Lock()
         self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0}
@@ -127,6 +130,9 @@ class PerceptionNode(Node):
             self.window.reset()
         elif group == "row_end":
             self.detector.row_end = value
+        elif group == "track":
+            self.tracker.p = value
+            self.tracker.reset()
         elif group == "camera":
             self.detector.mount = value
             self.detector.camera = None  # rebuilt from the next CameraInfo with the new mount
@@ -212,12 +218,14 @@ class PerceptionNode(Node):
             self.get_logger().warning(f"frame skipped: {exc}", throttle_duration_sec=2.0)
             return
         det.latency_ms = (time.perf_counter() - t0) * 1000  # conversion included
-        self.window.update(det.line)
-        if pose is not None and det.ground is not None and det.ground.confidence >= MEMORY_MIN_CONFIDENCE:
-            self.memory.add(pose, det.ground.inliers)
         stamp = msg.header.stamp
-        self.line_pub.publish(line_to_msg(det.to_line(stamp.sec, stamp.nanosec,
-                                                      msg.header.frame_id or names.CAMERA_OPTICAL_FRAME)))
+        line, verdict = self.tracker.update(det.to_line(stamp.sec, stamp.nanosec,
+                                                        msg.header.frame_id or names.CAMERA_OPTICAL_FRAME))
+        if verdict is not Verdict.GATED:  # a row outside the gate guides neither the window nor the memory
+            self.window.update(det.line)
+            if pose is not None and det.ground is not None and det.ground.confidence >= MEMORY_MIN_CONFIDENCE:
+                self.memory.add(pose, det.ground.inliers)
+        self.line_pub.publish(line_to_msg(line))
         self._stats["frames"] += 1
         self._stats["found"] += det.line is not None
         self._stats["fallback"] += bool(det.line and det.line.anchor_fallback)
@@ -245,6 +253,8 @@ class PerceptionNode(Node):
         values = {"fps": fps, "latency_ms_median": float(np.median(self._latency)) if self._latency else 0.0,
                   "frames": s["frames"], "rows_found": s["found"], "anchor_fallback_rate": fallback_rate,
                   "frames_dropped": self.slot.dropped, "bad_frames": s["bad"], "failed_frames": s["errors"],
+                  "gated_frames": self.tracker.counts[Verdict.GATED],
+                  "track_resets": self.tracker.counts[Verdict.RESET],
                   "last_error": self._last_error}
         self.diag_pub.publish(diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: perception",
                                                        names.PERCEPTION_NODE, level, message, values))

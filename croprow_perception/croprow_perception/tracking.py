@@ -1,0 +1,108 @@
+"""Temporal prior for video: the row of the last frames gates the next one (pure, no ROS).
+
+One broken mask (a shadow band, a weed patch, a blurred frame) can make the Triangle Scan or the
+curve fit land on a neighbouring row; between two frames 33–100 ms apart the robot's own row
+cannot move that far. Each found row is compared with the last accepted one: inside the gate it is
+accepted; outside, it is passed on with its confidences set to 0, which the controller counts as a
+bad frame (it repeats its last command, and stops after ``max_bad_frames``), and it is not
+remembered. A new row that persists — ``reset_after`` consecutive frames that agree with each other
+— restarts the track (after a headland turn, or when the first track was the wrong row). A track
+older than ``max_age`` is forgotten. Rows not found are passed on unchanged. Single images
+(``croprow detect``) never go through this; ``croprow bag detect --track`` does, as the node does.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from enum import Enum
+
+from croprow_msgs_py.config import setting
+from croprow_msgs_py.line import CropRowLine
+
+
+@dataclass(frozen=True)
+class TrackParams:
+    """How a frame's row is gated against the last frames' (node parameters ``track.*``)."""
+
+    enabled: bool = setting(True, "gate each frame's row against the last frames' row: a jump gets confidence 0 "
+                                  "until it persists")
+    gate_offset: float = setting(0.15, "m the row's offset at the robot may move between frames (less than half "
+                                       "a row spacing, so a jump to the neighbouring row is caught)", 0.01, 5.0)
+    gate_heading: float = setting(10.0, "degrees the row's heading (on the ground, else in the image) may turn "
+                                        "between frames", 0.5, 90.0)
+    gate_image: float = setting(0.1, "share of the image width the line's bottom end may move between frames "
+                                     "(rows without a ground curve)", 0.005, 1.0)
+    reset_after: int = setting(3, "consecutive frames outside the gate that agree with each other: the track "
+                                  "restarts from them", 1, 100)
+    max_age: float = setting(0.5, "seconds after which a track is forgotten (the next row found starts one)",
+                             0.01, 60.0)
+
+    def __post_init__(self) -> None:
+        if not (self.gate_offset > 0 and self.gate_heading > 0 and self.gate_image > 0 and self.reset_after >= 1
+                and self.max_age > 0):
+            raise ValueError("track: gates and max_age > 0, reset_after >= 1")
+
+
+class Verdict(Enum):
+    """What the tracker made of one frame."""
+
+    OFF = "off"  # tracking disabled
+    MISSED = "missed"  # no row in the frame: passed on
+    STARTED = "started"  # no track yet (or it was too old): this row starts one
+    ACCEPTED = "accepted"  # inside the gate
+    GATED = "gated"  # outside the gate: confidences set to 0
+    RESET = "reset"  # outside the gate, but persistent: the track restarts from it
+
+
+def _close(a: CropRowLine, b: CropRowLine, p: TrackParams) -> bool:
+    """Whether ``b`` lies within the gate around ``a``."""
+    if a.has_curve and b.has_curve:
+        return (abs(b.row_offset_m - a.row_offset_m) <= p.gate_offset
+                and abs(math.degrees(b.row_heading_rad - a.row_heading_rad)) <= p.gate_heading)
+    bottom = abs(b.lx2 / b.width - a.lx2 / a.width)
+    return bottom <= p.gate_image and abs(b.theta_deg - a.theta_deg) <= p.gate_heading
+
+
+class RowTracker:
+    """Per-video state: the last accepted row and the run of frames outside its gate."""
+
+    def __init__(self, params: TrackParams = TrackParams()) -> None:
+        self.p = params
+        self.counts = {v: 0 for v in Verdict}
+        self.reset()
+
+    def reset(self) -> None:
+        self._track: CropRowLine | None = None
+        self._candidate: CropRowLine | None = None  # the newest of the run outside the gate
+        self._run = 0
+
+    def update(self, line: CropRowLine) -> tuple[CropRowLine, Verdict]:
+        """The line to publish for this frame and what was done with it."""
+        verdict = self._judge(line)
+        self.counts[verdict] += 1
+        if verdict is Verdict.GATED:
+            line = replace(line, confidence=0.0, curve_confidence=0.0, row_end_confidence=0.0)
+        return line, verdict
+
+    def _judge(self, line: CropRowLine) -> Verdict:
+        if not self.p.enabled:
+            return Verdict.OFF
+        if not line.found:
+            return Verdict.MISSED
+        track = self._track
+        if track is None or abs(line.stamp - track.stamp) > self.p.max_age:
+            self._start(line)
+            return Verdict.STARTED
+        if _close(track, line, self.p):
+            self._start(line)
+            return Verdict.ACCEPTED
+        candidate = self._candidate
+        self._run = self._run + 1 if candidate is not None and _close(candidate, line, self.p) else 1
+        self._candidate = line
+        if self._run >= self.p.reset_after:
+            self._start(line)
+            return Verdict.RESET
+        return Verdict.GATED
+
+    def _start(self, line: CropRowLine) -> None:
+        self._track, self._candidate, self._run = line, None, 0
