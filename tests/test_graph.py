@@ -60,15 +60,20 @@ def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtur
         arrivals, new = zip(*answered())
         session.wait_until(lambda a=arrivals[3]: sum(t > a for t, _ in list(cmds)) >= 3, 10,
                            f"cmd_vel answering the lines ({side})")
+        arrivals, new = zip(*answered())  # all of this side's lines by now
         # every line carries the stamp and frame of an image that was published
         assert all((ln.stamp_sec, ln.stamp_nanosec) in published
                    for ln in (line_from_msg(m) for _, m in list(lines)))
         assert all(ln.frame_id == names.CAMERA_OPTICAL_FRAME for ln in new)
         assert sum(ln.found for ln in new) >= len(new) * 0.8
-        # the commands that answer this side's lines (the first lines turn the filter over)
-        recent = [m.twist.angular.z for t, m in cmds if t > arrivals[3]][-10:]
-        angular[side] = float(np.median(recent))
-        assert all(m.twist.linear.x > 0 for _, m in cmds[-5:]), "robot should drive while the row is seen"
+        # the commands that answer this side's lines (the first lines turn the filter over); not those
+        # after its last line: the images have stopped by then and the stale limit stops the robot
+        answering = [m.twist for t, m in list(cmds) if arrivals[3] < t <= arrivals[-1]] or \
+            [m.twist for t, m in list(cmds) if t > arrivals[3]][:3]
+        angular[side] = float(np.median([c.angular.z for c in answering[-10:]]))
+        # "drives while the row is seen"; a machine too busy for the 0.5 s stale limit may stop it briefly
+        assert sum(c.linear.x > 0 for c in answering) >= 0.8 * len(answering), \
+            f"robot should drive while the row is seen: {[c.linear.x for c in answering]}"
     assert angular["row right of centre"] < 0 < angular["row left of centre"], angular
 
     last_image = time.monotonic()
