@@ -43,19 +43,24 @@ def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tm
     assert "3 unreadable" in res.stderr
 
 
-def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path):
+# median |ΔLx2| (px @512) on the five fixture frames: default 12.1, the 192 px model 16.8 (on the 250-image
+# CRDLD test split both average 8.0–8.1)
+@pytest.mark.parametrize("model,bound", [([], 15), (["--model", "croprow_unet_192.pt"], 20)],
+                         ids=["default", "shipped-192"])
+def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path, model, bound):
     from croprow_perception.dataset import read_label
     from croprow_perception.groundtruth import central_row_from_label
 
     out = tmp_path / "r.jsonl"
-    assert run("detect", fixtures / "field" / "image", "--out", out).returncode == 0
+    # a bare file name not in the working folder names a shipped model
+    assert run("detect", fixtures / "field" / "image", "--out", out, *model).returncode == 0
     errs = []
     for r in map(json.loads, out.read_text().splitlines()):
         stem = r["image"].split("/")[-1].split(".")[0]
         truth = central_row_from_label(read_label(fixtures / "field" / "label" / f"{stem}.png")).scaled(
             r["width"], r["height"])
         errs.append(abs(r["lx2"] - truth.lx2) * 512 / r["width"])
-    assert np.median(errs) < 15, errs
+    assert np.median(errs) < bound, errs
 
 
 def test_missing_or_corrupt_model_fails_with_a_clear_message(fixtures, tmp_path):

@@ -11,7 +11,8 @@ from .unet import UNet, UNetConfig
 
 MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32) * 255
 STD = np.array([0.229, 0.224, 0.225], dtype=np.float32) * 255
-DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "croprow_unet.pt"
+MODELS = Path(__file__).resolve().parent / "models"
+DEFAULT_MODEL = MODELS / "croprow_unet.pt"
 
 
 from croprow_msgs_py.errors import ModelLoadError  # noqa: E402  (re-exported)
@@ -36,8 +37,11 @@ def save_checkpoint(path: Path, model: UNet, extra: dict | None = None, half: bo
 
 
 def load_checkpoint(path: Path | str | None = None, device: str = "cpu") -> tuple[UNet, dict]:
-    """Load a croprow checkpoint; raises ModelLoadError with a readable reason."""
+    """Load a croprow checkpoint; raises ModelLoadError with a readable reason. A bare file name that
+    is not in the working folder names one of the shipped models (e.g. ``croprow_unet_192.pt``)."""
     path = Path(path) if path else DEFAULT_MODEL
+    if not path.is_file() and path.parent == Path(".") and (MODELS / path).is_file():
+        path = MODELS / path
     if not path.is_file():
         raise ModelLoadError(f"model file not found: {path}")
     try:
