@@ -20,6 +20,7 @@ import numpy as np
 from croprow_msgs_py.config import setting
 
 from .ground import GroundCamera
+from .tsm import row_sums
 
 NEAR_START = 2.5  # m: the first fit uses the rows up to here
 MIN_SPAN = 1.0  # m of ground the fitted rows must span: a blob is no row
@@ -107,11 +108,19 @@ def _curve_y(fit, rot: float, gx: np.ndarray) -> np.ndarray:
 def _band_mass(csum: np.ndarray, centre_u: np.ndarray, half: np.ndarray) -> np.ndarray:
     """Row pixels inside [centre − half, centre + half] per image row, from per-row cumulative sums;
     ``centre_u`` may have a leading axis of candidates."""
-    w = csum.shape[1] - 1
-    lo = np.clip(np.floor(centre_u - half).astype(np.intp), 0, w)
-    hi = np.clip(np.floor(centre_u + half).astype(np.intp) + 1, 0, w)
-    r = np.arange(csum.shape[0])
-    return csum[r, hi] - csum[r, lo]
+    n, w1 = csum.shape
+    lo = np.floor(centre_u - half).astype(np.intp)
+    hi = np.floor(centre_u + half).astype(np.intp)
+    hi += 1
+    # bounds by ufuncs and one flat take: np.clip's wrapper and 2-D fancy indexing cost more than the
+    # arithmetic at these sizes (a 91 × 150 candidate grid for the spacing)
+    base = np.arange(0, n * w1, w1)
+    lo = np.minimum(np.maximum(lo, 0, out=lo), w1 - 1, out=lo)
+    hi = np.minimum(np.maximum(hi, 0, out=hi), w1 - 1, out=hi)
+    lo += base
+    hi += base
+    flat = csum.ravel()
+    return flat.take(hi) - flat.take(lo)
 
 
 def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: float, fit, band: float,
@@ -135,11 +144,13 @@ def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: fl
     return float(min((shifts[i] for i in peaks), key=lambda d: abs(errors_at_robot(a + d, b, c)[0])))
 
 
-def image_rows(mask: np.ndarray, camera: GroundCamera, max_range: float) -> _ImageRows:
+def image_rows(mask: np.ndarray, camera: GroundCamera, max_range: float,
+               sums: tuple[np.ndarray, np.ndarray] | None = None) -> _ImageRows:
     """The mask's image rows up to ``max_range`` m as ground geometry (``camera``: of the image the mask
-    was made from); built once per frame and handed to the fit, the row end and the spacing."""
+    was made from); built once per frame and handed to the fit, the row end and the spacing.
+    ``sums``: ``tsm.row_sums(mask)``, when already made (the refinement uses them too)."""
     h, w = mask.shape
-    return _ImageRows(mask, camera.scaled(w, h), max_range)
+    return _ImageRows(mask, camera.scaled(w, h), max_range, sums)
 
 
 def row_spacing(mask: np.ndarray, camera: GroundCamera, row: "GroundRow", reach: float = 3.5,
@@ -194,22 +205,24 @@ def seed_on_ground(mask_rows: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: flo
     n_bins = int(round(2 * half_range / step))
     bins = np.linspace(-half_range, half_range, n_bins + 1)
 
-    def profile(angle: float) -> np.ndarray:
-        d = (y - x * math.tan(angle)) * math.cos(angle)  # signed distance from the line through the robot
+    def profiles(angles: np.ndarray) -> np.ndarray:
+        """Histograms across the direction of each angle (one bincount for all of them)."""
+        tan = np.array([math.tan(a) for a in angles])[:, None]
+        cos = np.array([math.cos(a) for a in angles])[:, None]
+        d = (y[None, :] - x[None, :] * tan) * cos  # signed distance from the line through the robot
         idx = np.floor((d + half_range) / step).astype(np.intp)
-        idx = idx[(idx >= 0) & (idx < n_bins)]
-        return np.bincount(idx, minlength=n_bins).astype(np.float64)
+        ok = (idx >= 0) & (idx < n_bins)
+        idx += np.arange(0, len(angles) * n_bins, n_bins)[:, None]
+        return np.bincount(idx[ok], minlength=len(angles) * n_bins).reshape(len(angles), n_bins).astype(np.float64)
 
-    def sharpness(angle: float) -> float:
-        h = profile(angle)
-        return float((h * h).sum())
+    def sharpest(angles: np.ndarray) -> float:
+        h = profiles(angles)
+        return float(angles[int(np.argmax((h * h).sum(axis=1)))])
 
     # coarse 6° then 1° steps: the band fit that follows refines the direction anyway
-    coarse = np.radians(np.arange(-max_angle_deg, max_angle_deg + 1e-9, 6.0))
-    best = max(coarse, key=sharpness)
-    fine = best + np.radians(np.arange(-3.0, 3.0 + 1e-9, 1.0))
-    angle = float(max(fine, key=sharpness))
-    h = np.convolve(profile(angle), [0.25, 0.5, 0.25], mode="same")
+    best = sharpest(np.radians(np.arange(-max_angle_deg, max_angle_deg + 1e-9, 6.0)))
+    angle = sharpest(best + np.radians(np.arange(-3.0, 3.0 + 1e-9, 1.0)))
+    h = np.convolve(profiles(np.array([angle]))[0], [0.25, 0.5, 0.25], mode="same")
     peaks = [i for i in range(1, len(h) - 1) if h[i] >= h[i - 1] and h[i] > h[i + 1] and h[i] >= 0.3 * h.max()]
     if not peaks:
         return None
@@ -239,17 +252,15 @@ class _ImageRows:
     """The mask's image rows within range, as ground geometry, with cumulative sums so that the row
     pixels inside any band (and their centroid) cost O(1) per image row."""
 
-    def __init__(self, mask: np.ndarray, cam: GroundCamera, max_range: float) -> None:
+    def __init__(self, mask: np.ndarray, cam: GroundCamera, max_range: float,
+                 sums: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         gx, s = cam.row_ground(np.arange(mask.shape[0], dtype=np.float64))
         self.rows = np.nonzero(np.isfinite(gx) & (gx <= max_range) & (gx > 0))[0]
         self.gx, self.s, self.cx = gx[self.rows], s[self.rows], cam.cx
         self.mask = mask[self.rows]
         # integer sums: exact, and ≈3x cheaper than float64 on these CPUs (0.9 → 0.3 ms at 256²)
-        sub = self.mask.view(np.uint8)
-        self.csum = np.zeros((self.rows.size, mask.shape[1] + 1), np.int32)
-        np.cumsum(sub, axis=1, out=self.csum[:, 1:])
-        self.csum_u = np.zeros_like(self.csum)
-        np.cumsum(sub * np.arange(mask.shape[1], dtype=np.int32), axis=1, out=self.csum_u[:, 1:])
+        csum, csum_u = row_sums(self.mask) if sums is None else (a[self.rows] for a in sums)
+        self.csum, self.csum_u = csum, csum_u
 
     def within(self, max_range: float) -> "_ImageRows":
         """The same rows up to ``max_range`` (m): one set built per frame serves every reach."""

@@ -16,7 +16,7 @@ from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, row_spaci
 from .ground import GroundCamera, MountParams
 from .model_io import load_checkpoint, to_input
 from .row_end import RowEnd, RowEndParams, find_row_end
-from .tsm import RowLine, TSMParams, triangle_scan
+from .tsm import RowLine, TSMParams, row_sums, triangle_scan
 from .unet import fuse_batchnorm
 
 MIN_SIDE = 16
@@ -124,15 +124,16 @@ class CropRowDetector:
         ``size`` (width, height) — Triangle Scan, ground curve, row end, spacing."""
         t0 = time.perf_counter()
         tsm = tsm or self.tsm
-        line = triangle_scan(prob, tsm)
+        mask = prob > tsm.mask_threshold
+        # one set of per-row sums of the mask for the refinement, the curve fit, the row end and the
+        # spacing (each made its own before)
+        sums = row_sums(mask) if tsm.refine or self.curve.enabled else None
+        line = triangle_scan(prob, tsm, sums)
         w, h = size
         ground, curve_px, end, spacing, end_px = None, (), None, None, None
         if line is not None and self.curve.enabled:
             cam = self.camera_for(w, h)
-            mask = prob > tsm.mask_threshold
-            # one set of image rows per frame for the fit, the row end and the spacing (each built its
-            # own before: 3 × 0.3 ms at 256²)
-            rows = image_rows(mask, cam, max(self.curve.max_range, self.row_end.max_range, SPACING_REACH))
+            rows = image_rows(mask, cam, max(self.curve.max_range, self.row_end.max_range, SPACING_REACH), sums)
             ground = fit_ground_row(prob, line.lx1, line.lx2, cam, self.curve, tsm.mask_threshold, remembered,
                                     rows)
             if ground is not None:

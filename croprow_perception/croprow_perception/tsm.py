@@ -172,42 +172,78 @@ def line_scan(mask: np.ndarray, ax: float, ay: float, begin: float, cease: float
     b = int(round(begin * (w_img - 1)))
     c = int(round(cease * (w_img - 1)))
     px = np.arange(b, c + 1, dtype=np.float32)  # candidate bottom points
-    ys = np.arange(int(ay), h_img, dtype=np.float32)  # one sample per image row
-    t = (ys - ay) / max(1.0, (h_img - 1 - ay))
-    xs = ax + (px[:, None] - ax) * t[None, :]
-    xi = np.clip(np.rint(xs).astype(np.intp), 0, w_img - 1)
-    sums = mask[ys.astype(np.intp)[None, :], xi].sum(axis=1)
+    rows = np.arange(int(ay), h_img)  # one sample per image row
+    t = (rows.astype(np.float32) - ay) / max(1.0, (h_img - 1 - ay))
+    xi = np.rint(ax + (px[:, None] - ax) * t[None, :]).astype(np.intp)
+    np.clip(xi, 0, w_img - 1, out=xi)
+    xi += rows * w_img  # flat indices: one take is ≈1.6x faster than 2-D fancy indexing here
+    sums = mask.ravel().take(xi).sum(axis=1)
     idx, peak = _plateau_centre(sums)
-    return float(px[idx]), peak / ys.size
+    return float(px[idx]), peak / rows.size
 
 
-def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams) -> tuple[float, float] | None:
-    """Least-squares fit x = a·y + b to per-row mask centroids inside a band around a line."""
+def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams,
+                sums: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[float, float] | None:
+    """Least-squares fit x = a·y + b to per-row mask centroids inside a band around a line; ``sums``:
+    ``row_sums(mask)`` when already made."""
     h_img, w_img = mask.shape
     r = max(2, int(round(p.refine_band * w_img)))
+    csum, csum_u = (a.ravel() for a in (sums or row_sums(mask)))
     ys = np.arange(h_img)
-    offsets = np.arange(-r, r + 1)
+    flat = ys * (w_img + 1)
     top, bottom = lx_top, lx_bottom
     for it in range(p.refine_iterations):
-        centre = top + (bottom - top) * ys / (h_img - 1)
-        cols = np.rint(centre)[:, None].astype(np.intp) + offsets[None, :]
-        valid = (cols >= 0) & (cols < w_img)
-        vals = np.where(valid, mask[ys[:, None], np.clip(cols, 0, w_img - 1)], 0.0).astype(np.float32)
-        mass = vals.sum(axis=1)
+        centre = np.rint(top + (bottom - top) * ys / (h_img - 1))
+        # the band's columns round(centre) ± r inside the image, from per-row cumulative sums: exact
+        # integer masses and column moments without gathering the band
+        lo = flat + np.clip(centre - r, 0, w_img).astype(np.intp)
+        hi = flat + np.clip(centre + r + 1, 0, w_img).astype(np.intp)
+        mass = (csum.take(hi) - csum.take(lo)).astype(np.float64)
         keep = mass > 0.5
         if keep.sum() < max(8, h_img // 10):
             return None
-        cx = (vals * cols).sum(axis=1)[keep] / mass[keep]
+        mk = mass[keep]
+        cx = (csum_u.take(hi[keep]) - csum_u.take(lo[keep])) / mk
         yk = ys[keep].astype(np.float64)
-        wk = np.minimum(mass[keep], 2.0 * r)  # rows where neighbours merge must not dominate
+        wk = np.minimum(mk, 2.0 * r)  # rows where neighbours merge must not dominate
         if it > 0:  # drop rows far from the previous fit (a neighbour row entering the band)
             resid = np.abs(cx - (top + (bottom - top) * yk / (h_img - 1)))
             wk = wk * (resid < max(1.5, 0.5 * r))
             if wk.sum() <= 0:
                 return None
-        a, b = np.polyfit(yk, cx, 1, w=np.sqrt(wk))
-        top, bottom = float(b), float(a * (h_img - 1) + b)
+        fit = _weighted_line(yk, cx, wk)
+        if fit is None:
+            return None
+        a, b = fit
+        top, bottom = b, a * (h_img - 1) + b
     return top, bottom
+
+
+def row_sums(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-row cumulative sums of a 0/1 mask and of its column index ((H, W+1) int32, exact): the row
+    pixels in columns [lo, hi) of row y number ``s[y, hi] − s[y, lo]``. Made once per frame for the
+    refinement, the ground curve, the row end and the spacing."""
+    h_img, w_img = mask.shape
+    m = (mask > 0).astype(np.int32)
+    csum = np.zeros((h_img, w_img + 1), np.int32)
+    np.cumsum(m, axis=1, out=csum[:, 1:])
+    csum_u = np.zeros_like(csum)
+    np.cumsum(m * np.arange(w_img, dtype=np.int32), axis=1, out=csum_u[:, 1:])
+    return csum, csum_u
+
+
+def _weighted_line(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float] | None:
+    """(a, b) of y = a·x + b minimising Σ w·(y − a·x − b)² (closed form; polyfit's SVD cost ≈0.1 ms)."""
+    sw = float(w.sum())
+    if sw <= 0:
+        return None
+    mx, my = float(w @ x) / sw, float(w @ y) / sw
+    dx = x - mx
+    sxx = float(w @ (dx * dx))
+    if sxx <= 0:
+        return None
+    a = float(w @ (dx * (y - my))) / sxx
+    return a, my - a * mx
 
 
 def _best_line(mask: np.ndarray, anchors: list[tuple[float, float, bool]], params: TSMParams):
@@ -224,8 +260,10 @@ def _best_line(mask: np.ndarray, anchors: list[tuple[float, float, bool]], param
     return best
 
 
-def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams()) -> RowLine | None:
-    """Run TSM on a row-probability (or binary) mask of shape (H, W); None when no row is found."""
+def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams(),
+                  sums: tuple[np.ndarray, np.ndarray] | None = None) -> RowLine | None:
+    """Run TSM on a row-probability (or binary) mask of shape (H, W); None when no row is found.
+    ``sums``: ``row_sums`` of the thresholded mask, when the caller has made them."""
     if prob.ndim != 2 or prob.shape[0] < 8 or prob.shape[1] < 8:
         raise ValueError(f"mask must be a 2-D array of at least 8x8, got shape {prob.shape}")
     mask = (prob > params.mask_threshold).astype(np.float32)
@@ -245,7 +283,7 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams()) -> RowLine 
     top = ax - (lx2 - ax) * ay / max(1.0, h_img - 1 - ay)
     refined = False
     if params.refine:
-        fit = refine_line(mask, top, lx2, params)
+        fit = refine_line(mask, top, lx2, params, sums)
         if fit is not None:
             top, lx2 = fit
             refined = True
