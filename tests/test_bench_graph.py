@@ -6,7 +6,7 @@ import subprocess
 
 import pytest
 
-from croprow_perception.graph_bench import bench_graph
+from croprow_perception.graph_bench import bench_graph, latency_figures
 
 
 @pytest.mark.parametrize("compressed", [False, True], ids=["rgb8", "jpeg"])
@@ -56,3 +56,19 @@ def test_bench_graph_cli_prints_json(python):
                           "--json"], capture_output=True, text=True, timeout=120, check=True).stdout
     result = json.loads(out.strip().splitlines()[-1])
     assert {"latency_ms_median", "output_hz", "backlog", "line_gap_ms_max"} <= set(result)
+
+
+class _Stamped:
+    def __init__(self, t: float) -> None:
+        from builtin_interfaces.msg import Time
+
+        self.header = type("Header", (), {"stamp": Time(sec=int(t), nanosec=int(t % 1 * 1e9))})()
+
+
+@pytest.mark.filterwarnings("error")
+def test_latency_figures_without_lines_are_nan_not_warnings():
+    r = latency_figures([], [(1.0, None)], sent=30, seconds=1.0)
+    assert r["lines"] == 0 and r["frames_processed_share"] == 0.0
+    assert math.isnan(r["line_gap_ms_max"]) and math.isnan(r["latency_ms_median"])
+    one = latency_figures([(1.0, _Stamped(0.95))], [(1.01, None)], sent=30, seconds=1.0)
+    assert math.isnan(one["line_gap_ms_max"]) and one["latency_ms_median"] == pytest.approx(60.0)

@@ -62,6 +62,11 @@ def _stream_outside(env: dict, width: int, height: int, compressed: bool, second
     return sent["frames_sent"], sent["seconds"], sent["mean_bytes"]
 
 
+def _stat(fn, values: np.ndarray, *args) -> float:
+    """``fn(values)`` as a float; NaN when there are no values (no two lines: no gap to measure)."""
+    return float(fn(values, *args)) if values.size else float("nan")
+
+
 def latency_figures(line_log: list, cmd_log: list, sent: int, seconds: float) -> dict:
     """Figures from (receive time, message) logs: each cmd_vel answers the newest line before it."""
     line_rx = np.array([t for t, _ in line_log])
@@ -71,16 +76,16 @@ def latency_figures(line_log: list, cmd_log: list, sent: int, seconds: float) ->
         i = np.searchsorted(line_rx, t) - 1
         if i >= 0 and t - line_rx[i] < 0.2:
             lat.append((t - line_st[i]) * 1000)
-    lat_a = np.array(lat) if lat else np.array([np.nan])
+    lat_a = np.array(lat)
     third = max(1, len(lat) // 3)
-    gaps = np.diff(line_rx) * 1000 if len(line_rx) > 1 else np.array([np.nan])
+    gaps = np.diff(line_rx) * 1000
     out = {
         "input_hz": sent / seconds, "frames_sent": sent, "lines": len(line_log), "output_hz": len(cmd_log) / seconds,
-        "latency_ms_median": float(np.nanmedian(lat_a)), "latency_ms_p90": float(np.nanpercentile(lat_a, 90)),
-        "latency_ms_first_third": float(np.median(lat_a[:third])),
-        "latency_ms_last_third": float(np.median(lat_a[-third:])),
+        "latency_ms_median": _stat(np.median, lat_a), "latency_ms_p90": _stat(np.percentile, lat_a, 90),
+        "latency_ms_first_third": _stat(np.median, lat_a[:third]),
+        "latency_ms_last_third": _stat(np.median, lat_a[-third:]),
         "frames_processed_share": len(line_log) / sent if sent else 0.0,
-        "line_gap_ms_max": float(np.nanmax(gaps)),
+        "line_gap_ms_max": _stat(np.max, gaps),
         "line_gaps_over_stale_limit": int(np.sum(gaps > 1000 * STALE_AFTER_S)),
     }
     out["backlog"] = bool(out["latency_ms_last_third"] > 2 * out["latency_ms_first_third"] + 20)
@@ -189,12 +194,11 @@ def bench_transport(seconds: float = 10.0, rate: float = 30.0, width: int = 1280
     rx = np.array([t for t, _ in got])
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 if deserialize else _raw_stamp(m)
                        for _, m in got])
-    gaps = np.diff(rx) * 1000 if len(rx) > 1 else np.array([np.nan])
+    gaps = np.diff(rx) * 1000
     r = {"publisher": publisher, "dds": dds, "encoding": "jpeg" if compressed else "rgb8", "width": width,
          "height": height, "mean_bytes": float(size), "frames_sent": sent, "received": len(got),
          "received_share": len(got) / sent if sent else 0.0, "deserialized": deserialize,
-         "gap_ms_max": float(np.nanmax(gaps)),
-         "latency_ms_median": float(np.median(rx - stamps) * 1000) if len(got) else float("nan")}
+         "gap_ms_max": _stat(np.max, gaps), "latency_ms_median": _stat(np.median, (rx - stamps) * 1000)}
     who = PUBLISHERS[publisher]
     r["table"] = (f"{r['received']} of {sent} frames ({100 * r['received_share']:.0f} %) of {width}x{height} "
                   f"{r['encoding']} ({size / 1024:.0f} KB) from {who} reached a "
