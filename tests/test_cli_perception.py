@@ -104,3 +104,18 @@ def test_eval_of_given_predictions_with_categories(fixtures, tmp_path):
     assert rep["overall"]["dlx2_mean_px"] == pytest.approx(8.0 / 4, abs=0.01)
     assert rep["categories"]["small crops"]["images"] == 2 and rep["categories"]["sunny"]["images"] == 1
     assert rep["categories"]["uncategorised"]["images"] == 2
+
+
+def test_bench_perception_compares_models_interleaved():
+    res = run("bench", "perception", "--frames", "3", "--model", "croprow_unet.pt", "--model",
+              "croprow_unet_192.pt", "--json")
+    assert res.returncode == 0, res.stderr
+    rep = json.loads(res.stdout)
+    first, second = rep["models"]
+    assert (first["model"], first["input_size"], second["model"], second["input_size"]) == (
+        "croprow_unet.pt", 256, "croprow_unet_192.pt", 192)
+    assert first["ratio"] == first["ratio_1thread"] == 1.0 and second["ratio"] > 0
+    for m in rep["models"]:
+        for stage in ("end_to_end", "decode", "unet", "after_unet", "tsm"):
+            assert 0 < m[f"{stage}_ms_median"] <= m[f"{stage}_ms_p90"] < 10_000
+    assert rep["decoded"] == "640x360"  # the JPEG is decoded at half scale for both inputs

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -10,29 +11,31 @@ import torch
 from croprow_msgs_py.codec import decode_compressed
 
 from .detector import CropRowDetector
+from .model_io import DEFAULT_MODEL
 from .synthetic import field_image
 from .tsm import triangle_scan
 
 JPEG_QUALITY = 80  # as the stand-in driver (and realsense2_camera's compressed default) sends
 
 
-def _times(fn, frames: int) -> np.ndarray:
+def _times(fns: list, frames: int) -> list[np.ndarray]:
+    """ms per call of each function, called in turn frame by frame (the order alternating), so that
+    a machine whose speed drifts slows them all alike and their ratio stays fair."""
     for _ in range(5):
-        fn()
-    out = np.empty(frames)
+        for fn in fns:
+            fn()
+    out = [np.empty(frames) for _ in fns]
     for i in range(frames):
-        t0 = time.perf_counter()
-        fn()
-        out[i] = (time.perf_counter() - t0) * 1000
+        order = range(len(fns)) if i % 2 == 0 else reversed(range(len(fns)))
+        for k in order:
+            t0 = time.perf_counter()
+            fns[k]()
+            out[k][i] = (time.perf_counter() - t0) * 1000
     return out
 
 
-def bench_perception(model: str | None = None, frames: int = 60) -> dict:
-    """Median/p90 ms for the node's path from a 1280x720 JPEG to the line (decode at the reduced scale,
-    U-Net, Triangle Scan, ground curve, row end, spacing), and each stage alone, with 1 and 2 threads."""
-    frame = field_image()
-    jpeg = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1]
-    data = jpeg.tobytes()
+def _stages(model: str | None, data: bytes) -> tuple[CropRowDetector, dict]:
+    """The node's path for one model, and each of its stages alone, as callables."""
     detector = CropRowDetector(model)
     rgb, size = decode_compressed(data, "jpeg", detector.size)
     prob = detector.segment(rgb)
@@ -41,29 +44,44 @@ def bench_perception(model: str | None = None, frames: int = 60) -> dict:
         img, sz = decode_compressed(data, "jpeg", detector.size)
         detector.detect(img, size=sz)
 
-    stages = {"end_to_end": end_to_end,
-              "decode": lambda: decode_compressed(data, "jpeg", detector.size),
-              "unet": lambda: detector.segment(rgb),
-              "after_unet": lambda: detector.locate(prob, size),
-              "tsm": lambda: triangle_scan(prob, detector.tsm)}
-    result: dict = {"frame": f"1280x720 JPEG q{JPEG_QUALITY}", "decoded": f"{rgb.shape[1]}x{rgb.shape[0]}",
-                    "input_size": detector.size}
-    rows = []
+    return detector, {"end_to_end": end_to_end,
+                      "decode": lambda: decode_compressed(data, "jpeg", detector.size),
+                      "unet": lambda: detector.segment(rgb),
+                      "after_unet": lambda: detector.locate(prob, size),
+                      "tsm": lambda: triangle_scan(prob, detector.tsm)}
+
+
+def bench_perception(models: list[str | None] | None = None, frames: int = 60) -> dict:
+    """Median/p90 ms for the node's path from a 1280x720 JPEG to the line (decode at the reduced scale,
+    U-Net, Triangle Scan, ground curve, row end, spacing), and each stage alone, with 1 and 2 threads,
+    for each of ``models`` (None: the shipped default), measured interleaved; ``ratio`` is each
+    model's end-to-end time over the first's (median of per-frame ratios)."""
+    models = list(models or [None])
+    frame = field_image()
+    jpeg = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1]
+    data = jpeg.tobytes()
+    built = [_stages(m, data) for m in models]
+    results = [{"model": Path(m).name if m else DEFAULT_MODEL.name, "input_size": det.size}
+               for (det, _), m in zip(built, models)]
+    table = ("| model | threads | end-to-end median (ms) | p90 | ratio | decode | U-Net | after the U-Net "
+             "| of which TSM |\n|---|---|---|---|---|---|---|---|---|\n")
     for threads in (1, 2):
         torch.set_num_threads(threads)
         cv2.setNumThreads(threads)
         suffix = "" if threads == 2 else "_1thread"
-        med = {}
-        for name, fn in stages.items():
-            t = _times(fn, frames if name in ("end_to_end", "unet") else frames * 3)
-            med[name] = float(np.median(t))
-            result[f"{name}_ms_median{suffix}"] = med[name]
-            result[f"{name}_ms_p90{suffix}"] = float(np.percentile(t, 90))
-        rows.append((threads, med, result[f"end_to_end_ms_p90{suffix}"]))
-    table = ("| threads | end-to-end median (ms) | p90 | decode | U-Net | after the U-Net | of which TSM |\n"
-             "|---|---|---|---|---|---|---|\n")
-    for threads, med, p90 in rows:
-        table += (f"| {threads} | {med['end_to_end']:.2f} | {p90:.2f} | {med['decode']:.2f} | {med['unet']:.2f} | "
-                  f"{med['after_unet']:.2f} | {med['tsm']:.3f} |\n")
-    result["table"] = table
-    return result
+        for name in built[0][1]:
+            calls = frames if name in ("end_to_end", "unet") else frames * 3  # the short stages: more calls
+            times = _times([stages[name] for _, stages in built], calls)
+            for res, t in zip(results, times):
+                res[f"{name}_ms_median{suffix}"] = float(np.median(t))
+                res[f"{name}_ms_p90{suffix}"] = float(np.percentile(t, 90))
+                if name == "end_to_end":
+                    res[f"ratio{suffix}"] = float(np.median(t / times[0]))
+        for res in results:
+            table += (f"| {res['model']} | {threads} | {res[f'end_to_end_ms_median{suffix}']:.2f} | "
+                      f"{res[f'end_to_end_ms_p90{suffix}']:.2f} | {res[f'ratio{suffix}']:.2f} | "
+                      f"{res[f'decode_ms_median{suffix}']:.2f} | {res[f'unet_ms_median{suffix}']:.2f} | "
+                      f"{res[f'after_unet_ms_median{suffix}']:.2f} | {res[f'tsm_ms_median{suffix}']:.3f} |\n")
+    rgb, _ = decode_compressed(data, "jpeg", built[0][0].size)
+    return {"frame": f"1280x720 JPEG q{JPEG_QUALITY}", "decoded": f"{rgb.shape[1]}x{rgb.shape[0]}",
+            "frames": frames, "models": results, "table": table}

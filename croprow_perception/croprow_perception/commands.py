@@ -68,7 +68,8 @@ def register(verbs: Verbs) -> None:
     p = bench.add_parser("perception", help="ms/frame of decode+resize+U-Net+TSM on a 1280x720 frame")
     p.add_argument("--frames", type=int, default=60)
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--model", default=None)
+    p.add_argument("--model", action="append", default=None,
+                   help="checkpoint (default: the shipped one); repeat to compare models, timed interleaved")
     p.set_defaults(func=cmd_bench_perception)
 
     b = bench.add_parser("graph", help="camera stamp → cmd_vel latency and rate at 30 Hz over DDS",
