@@ -145,3 +145,40 @@ def test_multi_anchor_ignores_a_strong_column_without_a_row_below():
     assert abs(multi.lx1 - 150) < 1.5 and abs(multi.lx2 - 150) < 1.5
     near = triangle_scan(mask)  # default: the near-strip anchor's line scores far better
     assert abs(near.lx1 - 150) < 1.5 and abs(near.lx2 - 150) < 1.5
+
+
+def _refine_by_gathering(mask, top, bottom, p):
+    """The refinement written out plainly: gather each image row's band, centroid, weighted line fit."""
+    h, w = mask.shape
+    r = max(2, int(round(p.refine_band * w)))
+    for it in range(p.refine_iterations):
+        ys, cx, wk = [], [], []
+        for y in range(h):
+            c = int(np.rint(top + (bottom - top) * y / (h - 1)))
+            cols = np.arange(max(c - r, 0), min(c + r, w - 1) + 1)
+            vals = mask[y, cols] if cols.size else np.zeros(0)
+            if vals.sum() > 0.5:
+                x = float((vals * cols).sum() / vals.sum())
+                wt = min(float(vals.sum()), 2.0 * r)
+                if it > 0 and abs(x - (top + (bottom - top) * y / (h - 1))) >= max(1.5, 0.5 * r):
+                    wt = 0.0
+                ys.append(y), cx.append(x), wk.append(wt)
+        a, b = np.polyfit(np.array(ys, float), np.array(cx), 1, w=np.sqrt(wk))
+        top, bottom = b, a * (h - 1) + b
+    return top, bottom
+
+
+def test_refinement_from_row_sums_equals_gathering_the_band():
+    from croprow_perception.tsm import refine_line, row_sums
+
+    rng = np.random.default_rng(3)
+    mask = row_mask(128, 96, converging_rows(128, 96, centre_bottom=0.55, spacing=0.3, count=5)).astype(np.float32)
+    mask = np.maximum(mask, (rng.random(mask.shape) < 0.03).astype(np.float32))  # speckle
+    mask[60:70] = 0  # a gap across all rows
+    p = TSMParams()
+    for top, bottom in ((60.0, 55.0), (75.0, 95.0), (-3.0, 2.0)):  # on a row, between rows, off the image edge
+        got = refine_line(mask, top, bottom, p, row_sums(mask))
+        want = _refine_by_gathering(mask, top, bottom, p)
+        assert got is not None and got == pytest.approx(want, abs=1e-6)
+    line = triangle_scan(mask, p)
+    assert line == triangle_scan(mask, p, row_sums(mask > p.mask_threshold))

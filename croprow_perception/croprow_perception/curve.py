@@ -259,8 +259,7 @@ class _ImageRows:
         self.gx, self.s, self.cx = gx[self.rows], s[self.rows], cam.cx
         self.mask = mask[self.rows]
         # integer sums: exact, and ≈3x cheaper than float64 on these CPUs (0.9 → 0.3 ms at 256²)
-        csum, csum_u = row_sums(self.mask) if sums is None else (a[self.rows] for a in sums)
-        self.csum, self.csum_u = csum, csum_u
+        self.csum, self.csum_u = row_sums(self.mask) if sums is None else (a[self.rows] for a in sums)
 
     def within(self, max_range: float) -> "_ImageRows":
         """The same rows up to ``max_range`` (m): one set built per frame serves every reach."""
