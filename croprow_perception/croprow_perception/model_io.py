@@ -12,7 +12,7 @@ from .unet import UNet, UNetConfig
 MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32) * 255
 STD = np.array([0.229, 0.224, 0.225], dtype=np.float32) * 255
 MODELS = Path(__file__).resolve().parent / "models"
-DEFAULT_MODEL = MODELS / "croprow_unet.pt"
+DEFAULT_MODEL = MODELS / "croprow_unet_192.pt"  # 0.7x the time of croprow_unet.pt, same accuracy (models/README.md)
 
 
 from croprow_msgs_py.errors import ModelLoadError  # noqa: E402  (re-exported)
