@@ -20,6 +20,8 @@ CASES = [
     (["eval"], "no data folder: give --data DIR or set CROPROW_DATA"),
     (["eval", "--data", "tests"], "is not a CRDLD-style folder"),
     (["train"], "no data folder"),
+    (["train", "--data", "tests/fixtures/field", "--label-thin", "-1", "--out", "unused"], "--label-thin >= 0"),
+    (["train", "--data", "tests/fixtures/field", "--epochs", "0", "--out", "unused"], "--epochs must be >= 1"),
     (["experiment", "servoing", "--set", "nodot"], "section.key=value"),
     (["experiment", "servoing", "--trials", "0"], "--trials must be at least 1"),
     (["experiment", "servoing", "--scenario", "nope"], "scenario file not found"),

@@ -73,6 +73,25 @@ def read_label(path: Path, size: tuple[int, int] | None = None) -> np.ndarray:
     return (grey > 127).astype(np.uint8)
 
 
+def thin_label(label: np.ndarray, px: int) -> np.ndarray:
+    """The label with every horizontal run of row pixels shortened by ``px`` at each end (never below
+    one pixel, kept at the run's centre): thinner targets around the same centre line (CRDLD v1's lines
+    are ≈ 11 px wide at 512, the paper's own labels 6 px)."""
+    if px <= 0:
+        return label
+    out = np.zeros_like(label)
+    padded = np.zeros((label.shape[0], label.shape[1] + 2), np.int8)
+    padded[:, 1:-1] = label > 0
+    step = np.diff(padded, axis=1)
+    rows, starts = np.nonzero(step == 1)  # run starts (column of the first row pixel)
+    _, ends = np.nonzero(step == -1)  # one past each run's last pixel, in the same (row, column) order
+    lo = np.minimum(starts + px, (starts + ends - 1) // 2)
+    hi = np.maximum(ends - px, lo + 1)
+    for r, a, b in zip(rows, lo, hi):
+        out[r, a:b] = 1
+    return out
+
+
 def load_folder(folder: Path, size: int, progress: bool = True) -> list[Sample]:
     """Load every pair of a folder into memory at the network resolution."""
     from tqdm import tqdm

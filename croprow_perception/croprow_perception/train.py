@@ -13,7 +13,7 @@ import torch.nn.functional as F
 
 from croprow_msgs_py.errors import ConfigError
 
-from .dataset import Augmenter, Sample, load_folder
+from .dataset import Augmenter, Sample, load_folder, thin_label
 from .groundtruth import central_row_from_label
 from .metrics import line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
@@ -76,6 +76,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     """Train, validate each epoch, keep last.pt (resumable) and best.pt; returns the best stats."""
     from tqdm import tqdm
 
+    if cfg.label_thin < 0 or cfg.epochs < 1:
+        raise ConfigError(f"--epochs must be >= 1 and --label-thin >= 0, got {cfg.epochs} and {cfg.label_thin}")
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
@@ -86,6 +88,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     torch.manual_seed(cfg.seed)
     dirs = [cfg.train_dir] if isinstance(cfg.train_dir, str) else list(cfg.train_dir)
     train_set = [s for d in dirs for s in load_folder(Path(d), cfg.input_size, progress)]
+    if cfg.label_thin:  # thinner targets for training only: validation scores lines, not masks
+        train_set = [replace(s, label=thin_label(s.label, cfg.label_thin)) for s in train_set]
     val_set = load_folder(Path(cfg.val_dir), cfg.input_size, progress) if cfg.val_dir else []
     model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size)).to(device)
     if cfg.init:
@@ -133,7 +137,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         history.append(record)
         print(json.dumps(record), flush=True)
         extra = {"train_config": asdict(cfg), "epoch": epoch + 1, "val": stats}
-        if score < best:
+        if score < best or best == math.inf:  # until an epoch finds rows, the newest model is the best
             best, best_stats = score, stats
             save_checkpoint(out / "best.pt", model, extra)
         torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),

@@ -22,3 +22,4 @@ class TrainConfig:
     device: str = "auto"
     threads: int = 0  # 0 = torch default
     init: str | None = None  # start from this checkpoint's weights (fine-tuning)
+    label_thin: int = 0  # px taken off each side of the training labels' rows at the network size (0 = as given)
