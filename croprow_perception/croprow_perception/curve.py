@@ -20,7 +20,7 @@ import numpy as np
 from croprow_msgs_py.config import setting
 
 from .ground import GroundCamera
-from .tsm import row_sums
+from .tsm import range_sums, row_sums
 
 NEAR_START = 2.5  # m: the first fit uses the rows up to here
 MIN_SPAN = 1.0  # m of ground the fitted rows must span: a blob is no row
@@ -108,19 +108,15 @@ def _curve_y(fit, rot: float, gx: np.ndarray) -> np.ndarray:
 def _band_mass(csum: np.ndarray, centre_u: np.ndarray, half: np.ndarray) -> np.ndarray:
     """Row pixels inside [centre − half, centre + half] per image row, from per-row cumulative sums;
     ``centre_u`` may have a leading axis of candidates."""
-    n, w1 = csum.shape
+    return _band_sums((csum,), centre_u, half)[0]
+
+
+def _band_sums(sums: tuple[np.ndarray, ...], centre_u: np.ndarray, half: np.ndarray) -> list[np.ndarray]:
+    """``tsm.range_sums`` over the columns [centre − half, centre + half] of each image row."""
     lo = np.floor(centre_u - half).astype(np.intp)
     hi = np.floor(centre_u + half).astype(np.intp)
     hi += 1
-    # bounds by ufuncs and one flat take: np.clip's wrapper and 2-D fancy indexing cost more than the
-    # arithmetic at these sizes (a 91 × 150 candidate grid for the spacing)
-    base = np.arange(0, n * w1, w1)
-    lo = np.minimum(np.maximum(lo, 0, out=lo), w1 - 1, out=lo)
-    hi = np.minimum(np.maximum(hi, 0, out=hi), w1 - 1, out=hi)
-    lo += base
-    hi += base
-    flat = csum.ravel()
-    return flat.take(hi) - flat.take(lo)
+    return range_sums(sums, lo, hi)
 
 
 def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: float, fit, band: float,
@@ -278,9 +274,9 @@ class _ImageRows:
     def band(self, centre_u: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per image row: row pixels inside the band, their centroid column, the half-width in pixels."""
         half = band / self.s
-        mass = _band_mass(self.csum, centre_u, half)
+        mass, moment = _band_sums((self.csum, self.csum_u), centre_u, half)
         with np.errstate(invalid="ignore", divide="ignore"):
-            cu = _band_mass(self.csum_u, centre_u, half) / mass
+            cu = moment / mass
         return mass, cu, half
 
 

@@ -188,22 +188,21 @@ def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams,
     ``row_sums(mask)`` when already made."""
     h_img, w_img = mask.shape
     r = max(2, int(round(p.refine_band * w_img)))
-    csum, csum_u = (a.ravel() for a in (sums or row_sums(mask)))
+    sums = sums or row_sums(mask)
     ys = np.arange(h_img)
-    flat = ys * (w_img + 1)
     top, bottom = lx_top, lx_bottom
     for it in range(p.refine_iterations):
-        centre = np.rint(top + (bottom - top) * ys / (h_img - 1))
+        # bounded before the integer cast: a line far outside the image must not wrap around
+        centre = np.clip(np.rint(top + (bottom - top) * ys / (h_img - 1)), -r - 1, w_img + r + 1).astype(np.intp)
         # the band's columns round(centre) ± r inside the image, from per-row cumulative sums: exact
         # integer masses and column moments without gathering the band
-        lo = flat + np.clip(centre - r, 0, w_img).astype(np.intp)
-        hi = flat + np.clip(centre + r + 1, 0, w_img).astype(np.intp)
-        mass = (csum.take(hi) - csum.take(lo)).astype(np.float64)
+        mass, moment = range_sums(sums, centre - r, centre + r + 1)
+        mass = mass.astype(np.float64)
         keep = mass > 0.5
         if keep.sum() < max(8, h_img // 10):
             return None
         mk = mass[keep]
-        cx = (csum_u.take(hi[keep]) - csum_u.take(lo[keep])) / mk
+        cx = moment[keep] / mk
         yk = ys[keep].astype(np.float64)
         wk = np.minimum(mk, 2.0 * r)  # rows where neighbours merge must not dominate
         if it > 0:  # drop rows far from the previous fit (a neighbour row entering the band)
@@ -230,6 +229,18 @@ def row_sums(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     csum_u = np.zeros_like(csum)
     np.cumsum(m * np.arange(w_img, dtype=np.int32), axis=1, out=csum_u[:, 1:])
     return csum, csum_u
+
+
+def range_sums(sums: tuple[np.ndarray, ...], lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
+    """For per-row cumulative sums (each (N, W+1), as ``row_sums``) and integer column bounds ``lo``,
+    ``hi`` of shape (…, N), clipped to the image: the sums over columns [lo, hi) of each row, one array
+    per entry of ``sums``. Bounds by ufuncs and flat takes: np.clip's wrapper and 2-D fancy indexing cost
+    more than the arithmetic at these sizes (a 91 × 150 candidate grid for the spacing)."""
+    n, w1 = sums[0].shape
+    base = np.arange(0, n * w1, w1)
+    lo = np.minimum(np.maximum(lo, 0), w1 - 1) + base
+    hi = np.minimum(np.maximum(hi, 0), w1 - 1) + base
+    return [s.ravel().take(hi) - s.ravel().take(lo) for s in sums]
 
 
 def _weighted_line(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float] | None:
