@@ -34,17 +34,19 @@ def _times(fns: list, frames: int) -> list[np.ndarray]:
     return out
 
 
-def _stages(model: str | None, data: bytes) -> tuple[CropRowDetector, dict]:
-    """The node's path for one model, and each of its stages alone, as callables."""
+def _stages(model: str | None, data: bytes) -> tuple[dict, dict]:
+    """The model's description, and the node's path for it and each of its stages alone, as callables."""
     detector = CropRowDetector(model)
     rgb, size = decode_compressed(data, "jpeg", detector.size)
+    about = {"model": Path(model).name if model else DEFAULT_MODEL.name, "input_size": detector.size,
+             "decoded": f"{rgb.shape[1]}x{rgb.shape[0]}"}
     prob = detector.segment(rgb)
 
     def end_to_end():
         img, sz = decode_compressed(data, "jpeg", detector.size)
         detector.detect(img, size=sz)
 
-    return detector, {"end_to_end": end_to_end,
+    return about, {"end_to_end": end_to_end,
                       "decode": lambda: decode_compressed(data, "jpeg", detector.size),
                       "unet": lambda: detector.segment(rgb),
                       "after_unet": lambda: detector.locate(prob, size),
@@ -61,8 +63,7 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60) -
     jpeg = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1]
     data = jpeg.tobytes()
     built = [_stages(m, data) for m in models]
-    results = [{"model": Path(m).name if m else DEFAULT_MODEL.name, "input_size": det.size}
-               for (det, _), m in zip(built, models)]
+    results = [about for about, _ in built]
     table = ("| model | threads | end-to-end median (ms) | p90 | ratio | decode | U-Net | after the U-Net "
              "| of which TSM |\n|---|---|---|---|---|---|---|---|---|\n")
     for threads in (1, 2):
@@ -82,6 +83,5 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60) -
                       f"{res[f'end_to_end_ms_p90{suffix}']:.2f} | {res[f'ratio{suffix}']:.2f} | "
                       f"{res[f'decode_ms_median{suffix}']:.2f} | {res[f'unet_ms_median{suffix}']:.2f} | "
                       f"{res[f'after_unet_ms_median{suffix}']:.2f} | {res[f'tsm_ms_median{suffix}']:.3f} |\n")
-    rgb, _ = decode_compressed(data, "jpeg", built[0][0].size)
-    return {"frame": f"1280x720 JPEG q{JPEG_QUALITY}", "decoded": f"{rgb.shape[1]}x{rgb.shape[0]}",
+    return {"frame": f"1280x720 JPEG q{JPEG_QUALITY}", "decoded": results[0]["decoded"],
             "frames": frames, "models": results, "table": table}
