@@ -1,13 +1,16 @@
-"""``croprow train`` as a user runs it (a tiny network, one epoch on the fixture frames) and its label thinning."""
+"""``croprow train`` as a user runs it (a tiny network, one epoch on the fixture frames), its label thinning,
+and the strided-stem network it can train."""
 import json
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+import torch
 
 from croprow_perception.dataset import read_label, thin_label
 from croprow_perception.groundtruth import central_row_from_label
+from croprow_perception.unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 
@@ -49,3 +52,60 @@ def test_train_one_epoch_exports_a_model_that_detect_loads(fixtures, tmp_path):
 
     model, extra = load_checkpoint(tmp_path / "m.pt")
     assert model.config.input_size == 64 and extra["train_config"]["label_thin"] == 1
+
+
+def _trained_looking(config: UNetConfig, seed: int) -> UNet:
+    """A network with non-trivial BatchNorm statistics (fresh ones are the identity)."""
+    torch.manual_seed(seed)
+    model = UNet(config)
+    for m in model.modules():
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.5, 0.5), m.running_var.uniform_(0.5, 2.0), m.weight.data.uniform_(0.5, 1.5)
+    return model.eval()
+
+
+def test_strided_stem_gives_full_size_logits_and_folds_its_batchnorm_exactly():
+    model = _trained_looking(UNetConfig(3, 4, 3, 48, stem_stride=2), 0)
+    assert model.inc[0].stride == (2, 2) and len(model.downs) == 2 and model.head.in_channels == 8
+    x = torch.randn(2, 3, 48, 48)
+    with torch.no_grad():
+        want = model(x)
+        got = fuse_batchnorm(model)(x)
+    assert want.shape == (2, 1, 48, 48)
+    assert torch.allclose(got, want, atol=1e-5)  # the folded stem keeps its stride
+
+
+def test_strided_stem_starts_from_a_full_resolution_models_lower_levels():
+    full = _trained_looking(UNetConfig(3, 4, 3, 48), 1)
+    strided = UNet(UNetConfig(3, 4, 3, 48, stem_stride=2))
+    fresh = strided_from_full(full, strided)
+    assert fresh == ["head.bias", "head.weight", "inc.0.weight", "inc.1.bias", "inc.1.num_batches_tracked",
+                     "inc.1.running_mean", "inc.1.running_var", "inc.1.weight"]
+    a, b = full.state_dict(), strided.state_dict()
+    assert torch.equal(b["downs.0.0.weight"], a["downs.1.0.weight"])
+    assert torch.equal(b["inc.3.weight"], a["downs.0.3.weight"])
+    assert torch.equal(b["ups.1.3.weight"], a["ups.1.3.weight"])
+    with pytest.raises(ValueError, match="cannot map"):
+        strided_from_full(full, UNet(UNetConfig(3, 4, 2, 48, stem_stride=2)))
+    with pytest.raises(ValueError, match="stem_stride must be 1 or 2"):
+        UNetConfig(stem_stride=4)
+
+
+def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_path):
+    from croprow_perception.model_io import load_checkpoint, save_checkpoint
+
+    save_checkpoint(tmp_path / "full.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 2))
+    field = fixtures / "field"
+    res = subprocess.run(CROPROW + ["train", "--data", str(field), "--val", str(field), "--epochs", "1",
+                                    "--input-size", "64", "--base-channels", "4", "--depth", "2", "--batch-size", "5",
+                                    "--stem-stride", "2", "--init", str(tmp_path / "full.pt"), "--threads", "1",
+                                    "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "full-resolution weights carried over; new: head.bias" in res.stdout
+    model, _ = load_checkpoint(tmp_path / "run" / "best.pt")
+    assert model.config.stem_stride == 2
+    bad = subprocess.run(CROPROW + ["train", "--data", str(field), "--epochs", "1", "--input-size", "64",
+                                    "--base-channels", "4", "--depth", "3", "--stem-stride", "2",
+                                    "--init", str(tmp_path / "full.pt"), "--out", str(tmp_path / "bad")],
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "has architecture" in bad.stderr and "Traceback" not in bad.stderr

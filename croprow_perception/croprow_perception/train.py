@@ -19,7 +19,7 @@ from .metrics import line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
 from .train_config import TrainConfig
 from .tsm import TSMParams, triangle_scan
-from .unet import UNet, UNetConfig
+from .unet import UNet, UNetConfig, strided_from_full
 
 
 def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:
@@ -72,12 +72,28 @@ def _score(stats: dict) -> float:
     return stats["dtheta_mean_deg"] / 1.5 + stats["dlx2_mean_px"] / 10 + 10 * (1 - stats["detection_rate"])
 
 
+def _init_weights(model: UNet, path: str) -> None:
+    """Start from a checkpoint's weights: the same architecture at any input size (the weights do not
+    depend on it), or a full-resolution model for a strided-stem one (its lower levels carried over)."""
+    init_model, _ = load_checkpoint(path)
+    same = replace(init_model.config, input_size=model.config.input_size)
+    if same == model.config:
+        model.load_state_dict(init_model.state_dict())
+    elif replace(same, stem_stride=model.config.stem_stride) == model.config and model.config.stem_stride == 2:
+        fresh = strided_from_full(init_model, model)
+        print(f"--init {path}: full-resolution weights carried over; new: {', '.join(fresh)}", flush=True)
+    else:
+        raise ConfigError(f"--init {path} has architecture {init_model.config}, not {model.config}")
+
+
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
     """Train, validate each epoch, keep last.pt (resumable) and best.pt; returns the best stats."""
     from tqdm import tqdm
 
     if cfg.label_thin < 0 or cfg.epochs < 1:
         raise ConfigError(f"--epochs must be >= 1 and --label-thin >= 0, got {cfg.epochs} and {cfg.label_thin}")
+    if cfg.stem_stride not in (1, 2):
+        raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
@@ -91,13 +107,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     if cfg.label_thin:  # thinner targets for training only: validation scores lines, not masks
         train_set = [replace(s, label=thin_label(s.label, cfg.label_thin)) for s in train_set]
     val_set = load_folder(Path(cfg.val_dir), cfg.input_size, progress) if cfg.val_dir else []
-    model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size)).to(device)
+    model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride)).to(device)
     if cfg.init:
-        init_model, _ = load_checkpoint(cfg.init)
-        # the weights do not depend on the input size: a model may be fine-tuned at another one
-        if replace(init_model.config, input_size=cfg.input_size) != model.config:
-            raise ConfigError(f"--init {cfg.init} has architecture {init_model.config}, not {model.config}")
-        model.load_state_dict(init_model.state_dict())
+        _init_weights(model, cfg.init)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.1)

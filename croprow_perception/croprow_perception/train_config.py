@@ -18,6 +18,7 @@ class TrainConfig:
     base_channels: int = 8
     depth: int = 4
     input_size: int = 256
+    stem_stride: int = 1  # 2: no full-resolution level (unet.UNetConfig.stem_stride)
     seed: int = 0
     device: str = "auto"
     threads: int = 0  # 0 = torch default

@@ -16,12 +16,20 @@ class UNetConfig:
     base_channels: int = 8
     depth: int = 4  # number of down-sampling stages
     input_size: int = 256  # square side the image is resized to
+    # 2: the first level is a stride-2 convolution and the logits are up-sampled x2 at the end. The
+    # full-resolution level (8 channels at 192x192) was ~12 of ~30 ms of convolution; without it the
+    # U-Net takes 0.6x the time (20.5 -> 12.5 ms at 192 px, 2 threads, session 8)
+    stem_stride: int = 1
+
+    def __post_init__(self) -> None:
+        if self.stem_stride not in (1, 2):
+            raise ValueError(f"stem_stride must be 1 or 2, got {self.stem_stride}")
 
 
 class _DoubleConv(nn.Sequential):
-    def __init__(self, c_in: int, c_out: int) -> None:
+    def __init__(self, c_in: int, c_out: int, stride: int = 1) -> None:
         super().__init__(
-            nn.Conv2d(c_in, c_out, 3, padding=1, bias=False),
+            nn.Conv2d(c_in, c_out, 3, stride=stride, padding=1, bias=False),
             nn.BatchNorm2d(c_out),
             nn.ReLU(inplace=True),
             nn.Conv2d(c_out, c_out, 3, padding=1, bias=False),
@@ -33,18 +41,19 @@ class _DoubleConv(nn.Sequential):
 class UNet(nn.Module):
     """Ronneberger's U-Net with configurable width/depth and bilinear up-sampling.
 
-    Returns logits (N, 1, H, W); apply a sigmoid for row probability.
+    Returns logits (N, 1, H, W); apply a sigmoid for row probability. With ``stem_stride`` 2 the
+    full-resolution level is left out: the first level (``widths[1]`` channels at H/2) comes from a
+    stride-2 convolution and the logits are up-sampled to H x W; the coarsest level stays at H/2**depth.
     """
 
     def __init__(self, config: UNetConfig = UNetConfig()) -> None:
         super().__init__()
         self.config = config
-        widths = [config.base_channels * 2**i for i in range(config.depth + 1)]
-        self.inc = _DoubleConv(config.in_channels, widths[0])
-        self.downs = nn.ModuleList(_DoubleConv(widths[i], widths[i + 1]) for i in range(config.depth))
-        self.ups = nn.ModuleList(
-            _DoubleConv(widths[i + 1] + widths[i], widths[i]) for i in reversed(range(config.depth))
-        )
+        widths = level_widths(config)
+        levels = len(widths) - 1
+        self.inc = _DoubleConv(config.in_channels, widths[0], stride=config.stem_stride)
+        self.downs = nn.ModuleList(_DoubleConv(widths[i], widths[i + 1]) for i in range(levels))
+        self.ups = nn.ModuleList(_DoubleConv(widths[i + 1] + widths[i], widths[i]) for i in reversed(range(levels)))
         self.head = nn.Conv2d(widths[0], 1, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -56,7 +65,41 @@ class UNet(nn.Module):
             skip = skips.pop()
             y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)
             y = up(torch.cat([y, skip], dim=1))
-        return self.head(y)
+        y = self.head(y)
+        if y.shape[-2:] != x.shape[-2:]:
+            y = F.interpolate(y, size=x.shape[-2:], mode="bilinear", align_corners=False)
+        return y
+
+
+def level_widths(config: UNetConfig) -> list[int]:
+    """Channels of each level, finest first (the full-resolution level is dropped with a strided stem)."""
+    widths = [config.base_channels * 2**i for i in range(config.depth + 1)]
+    return widths[config.stem_stride - 1:]
+
+
+def strided_from_full(full: UNet, strided: UNet) -> list[str]:
+    """Copy a full-resolution U-Net's weights into a strided-stem one of the same widths and depth:
+    its levels below the full-resolution one are the same layers (down-sampling block i + 1 → i; the
+    decoder without its last block), and the stem's second convolution is the first down block's. The
+    stem's first convolution and the head have other shapes and start fresh; their names are returned."""
+    if full.config.stem_stride != 1 or strided.config.stem_stride != 2 or \
+            (full.config.base_channels, full.config.depth) != (strided.config.base_channels, strided.config.depth):
+        raise ValueError(f"cannot map {full.config} onto {strided.config}")
+    source = full.state_dict()
+    renamed = {}
+    for name in strided.state_dict():
+        part, _, rest = name.partition(".")
+        if part == "downs":
+            index, _, rest = rest.partition(".")
+            renamed[name] = f"downs.{int(index) + 1}.{rest}"
+        elif part == "inc" and not rest.startswith(("0.", "1.")):
+            renamed[name] = f"downs.0.{rest}"
+        elif part == "ups":
+            renamed[name] = name
+    target = strided.state_dict()
+    copied = {k: source[v] for k, v in renamed.items() if source[v].shape == target[k].shape}
+    strided.load_state_dict(copied, strict=False)
+    return sorted(set(target) - set(copied))
 
 
 def count_parameters(model: nn.Module) -> int:
@@ -73,8 +116,8 @@ def fuse_batchnorm(model: UNet) -> UNet:
             if isinstance(layer, nn.BatchNorm2d) and isinstance(layers[i - 1], nn.Conv2d):
                 conv, bn = layers[i - 1], layer
                 scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-                fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, padding=conv.padding,
-                                  bias=True)
+                fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, stride=conv.stride,
+                                  padding=conv.padding, bias=True)
                 with torch.no_grad():
                     fused.weight.copy_(conv.weight * scale[:, None, None, None])
                     base = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
