@@ -29,6 +29,21 @@ def test_bench_graph_outside_publisher_is_a_process_on_stock_dds_settings(compre
     assert r["lines"] > 0 and 0 < r["frames_processed_share"] <= 1
     assert r["mean_bytes"] == 640 * 360 * 3 if not compressed else 10_000 < r["mean_bytes"] < 640 * 360 * 3
     assert "stock DDS settings" in r["table"]
+    cpu = r["cpu"]  # where the CPU went: each process's cores and the machine's shares
+    assert 0 < cpu["perception_cores"] <= cpu["cores"] and 0 < cpu["driver_cores"] <= cpu["cores"]
+    assert cpu["busy"] + cpu["idle"] + cpu["steal"] == pytest.approx(1.0)
+    assert "CPU cores used: perception" in r["table"] and "(steal)" in r["table"]
+
+
+def test_cpu_shares_from_two_proc_stat_readings():
+    from croprow_msgs_py.cpu import machine_shares, parse_proc_stat
+
+    before = parse_proc_stat("cpu  100 0 50 800 50 0 0 0 0 0\ncpu0 1 2 3 4\n")
+    after = parse_proc_stat("cpu  160 0 70 850 50 0 0 70 0 0\nintr 5\n")
+    assert machine_shares(before, after) == pytest.approx({"busy": 0.4, "idle": 0.25, "steal": 0.35})
+    assert parse_proc_stat("cpu 1 2 3 4\n")["steal"] == 0  # old kernels list fewer fields
+    with pytest.raises(ValueError, match="no aggregate"):
+        parse_proc_stat("cpu0 1 2 3 4\n")
 
 
 @pytest.mark.parametrize("deserialize", [False, True], ids=["raw", "messages"])

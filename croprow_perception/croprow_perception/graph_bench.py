@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -9,6 +10,7 @@ import time
 import numpy as np
 
 from croprow_msgs_py import names, qos
+from croprow_msgs_py.cpu import CpuMeter
 from croprow_msgs_py.errors import GraphError
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
 from croprow_msgs_py.line import STALE_AFTER_S
@@ -102,7 +104,17 @@ def _table(r: dict, width: int, height: int, compressed: bool) -> str:
         f"p90 {r['latency_ms_p90']:.1f} ms (first third {r['latency_ms_first_third']:.1f}, "
         f"last third {r['latency_ms_last_third']:.1f}; backlog: {'yes' if r['backlog'] else 'no'})\n"
         f"longest gap between lines {r['line_gap_ms_max']:.0f} ms "
-        f"({r['line_gaps_over_stale_limit']} gaps over the controller's {STALE_AFTER_S} s stale limit)")
+        f"({r['line_gaps_over_stale_limit']} gaps over the controller's {STALE_AFTER_S} s stale limit)\n"
+        f"{cpu_line(r['cpu'])}")
+
+
+def cpu_line(cpu: dict) -> str:
+    """One line on where the CPU went during the stream (cores used per process, the machine's shares)."""
+    procs = ", ".join(f"{k[:-6]} {v:.2f}" for k, v in cpu.items() if k.endswith("_cores") and v is not None)
+    if cpu.get("steal") is None:
+        return f"CPU cores used: {procs}"
+    return (f"CPU cores used: {procs} (of {cpu['cores']}); machine {cpu['busy']:.0%} busy, {cpu['idle']:.0%} idle, "
+            f"{cpu['steal']:.0%} taken by the hypervisor (steal)")
 
 
 def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, height: int = 360,
@@ -134,29 +146,37 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
         time.sleep(1.0)
         line_log.clear()
         cmd_log.clear()
+        meter = CpuMeter({name: session.graph.procs[name].pid for name in ("perception", "controller")}
+                         | {"bench": os.getpid()})
         if publisher.startswith("outside"):
             sent, seconds, size = _stream_outside(session.env, width, height, compressed, seconds, rate,
                                                   stock=publisher == "outside")
         else:
             sent, size = _stream(probe, pub, template, seconds, rate), len(template.data)
+        cpu = meter.read(children="driver" if publisher.startswith("outside") else None)
         time.sleep(0.5)
         result = latency_figures(list(line_log), list(cmd_log), sent, seconds)
     result.update(publisher=publisher, dds=dds, encoding="jpeg" if compressed else "rgb8", width=width, height=height,
-                  mean_bytes=float(size))
+                  mean_bytes=float(size), cpu=cpu)
     result["table"] = _table(result, width, height, compressed)
     return result
 
 
+def _share(value: float | None, fmt: str) -> str:
+    return "n/a" if value is None else format(value, fmt)
+
+
 def matrix_table(rows: list[dict]) -> str:
     """One markdown table of bench_graph results (``--matrix``)."""
-    out = ["| publisher | image | KB | answered | line gap max | camera → cmd_vel median / p90 |",
-           "|---|---|---:|---:|---:|---:|"]
+    out = ["| publisher | image | KB | answered | line gap max | camera → cmd_vel median / p90 | perception cores "
+           "| steal |", "|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         who = {"inside": "inside, croprow profile", "outside": "outside, stock DDS",
                "outside-profile": "outside, croprow dds env"}[r["publisher"]]
         out.append(f"| {who} | {r['width']}x{r['height']} {r['encoding']} | {r['mean_bytes'] / 1024:.0f} | "
                    f"{100 * r['frames_processed_share']:.0f} % ({r['lines']}/{r['frames_sent']}) | "
-                   f"{r['line_gap_ms_max']:.0f} ms | {r['latency_ms_median']:.0f} / {r['latency_ms_p90']:.0f} ms |")
+                   f"{r['line_gap_ms_max']:.0f} ms | {r['latency_ms_median']:.0f} / {r['latency_ms_p90']:.0f} ms | "
+                   f"{_share(r['cpu']['perception_cores'], '.2f')} | {_share(r['cpu']['steal'], '.0%')} |")
     return "\n".join(out)
 
 

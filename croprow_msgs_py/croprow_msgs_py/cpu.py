@@ -1,0 +1,86 @@
+"""Where the CPU went while a benchmark ran: the machine's shares (busy, idle, stolen by the hypervisor)
+from /proc/stat and the cores each process used (no ROS; Linux, else the figures are None).
+
+Why: on the project's 2-core VM the hypervisor took 28-43 % of the CPU ('steal' in vmstat) while
+`croprow bench graph` streamed 1280x720 JPEG at 30 Hz, and the perception node got 0.8 of a core; a
+benchmark that does not say so blames the software for the machine (session 8)."""
+from __future__ import annotations
+
+import os
+import resource
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+# /proc/stat's cpu line: user nice system idle iowait irq softirq steal (guest time is inside user)
+_FIELDS = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+
+
+def parse_proc_stat(text: str) -> dict[str, int]:
+    """The aggregate ``cpu`` line of /proc/stat as clock ticks per field (missing fields are 0)."""
+    for line in text.splitlines():
+        parts = line.split()
+        if parts and parts[0] == "cpu":
+            values = [int(v) for v in parts[1:1 + len(_FIELDS)]]
+            return dict(zip(_FIELDS, values + [0] * (len(_FIELDS) - len(values))))
+    raise ValueError("no aggregate 'cpu' line in /proc/stat")
+
+
+def machine_shares(before: dict[str, int], after: dict[str, int]) -> dict[str, float]:
+    """Shares of all cores' time between two /proc/stat readings: busy, idle (iowait included), steal."""
+    d = {k: after[k] - before[k] for k in _FIELDS}
+    total = sum(d.values())
+    if total <= 0:
+        return {"busy": float("nan"), "idle": float("nan"), "steal": float("nan")}
+    idle = d["idle"] + d["iowait"]
+    return {"busy": (total - idle - d["steal"]) / total, "idle": idle / total, "steal": d["steal"] / total}
+
+
+def _read_machine() -> dict[str, int] | None:
+    try:
+        return parse_proc_stat(Path("/proc/stat").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def process_cpu_seconds(pid: int) -> float | None:
+    """User + system CPU seconds of a live process (its threads included), None if unreadable."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime (fields 14, 15)
+
+
+def children_cpu_seconds() -> float:
+    """CPU seconds of this process's finished, waited-for children (a driver run with subprocess.run)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+@dataclass
+class CpuMeter:
+    """Start it, run the workload, ``read()``: the machine's shares and each named live process's cores
+    (CPU seconds per wall second) over the interval; ``children`` adds the cores of child processes
+    that finished inside it."""
+
+    pids: dict[str, int]
+
+    def __post_init__(self) -> None:
+        self._t = time.monotonic()
+        self._machine = _read_machine()
+        self._procs = {name: process_cpu_seconds(pid) for name, pid in self.pids.items()}
+        self._children = children_cpu_seconds()
+
+    def read(self, children: str | None = None) -> dict:
+        wall = max(time.monotonic() - self._t, 1e-9)
+        machine = _read_machine()
+        out: dict = {"cores": os.cpu_count()}
+        out.update({k: None for k in ("busy", "idle", "steal")} if machine is None or self._machine is None
+                   else machine_shares(self._machine, machine))
+        for name, pid in self.pids.items():
+            now, then = process_cpu_seconds(pid), self._procs[name]
+            out[f"{name}_cores"] = None if now is None or then is None else (now - then) / wall
+        if children:
+            out[f"{children}_cores"] = (children_cpu_seconds() - self._children) / wall
+        return out
