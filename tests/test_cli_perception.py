@@ -119,3 +119,5 @@ def test_bench_perception_compares_models_interleaved():
         for stage in ("end_to_end", "decode", "unet", "after_unet", "tsm"):
             assert 0 < m[f"{stage}_ms_median"] <= m[f"{stage}_ms_p90"] < 10_000
     assert rep["decoded"] == "640x360"  # the JPEG is decoded at half scale for both inputs
+    assert 0 < rep["cpu"]["bench_cores"] <= rep["cpu"]["cores"]  # and it says what the machine gave it
+    assert rep["cpu"]["busy"] + rep["cpu"]["idle"] + rep["cpu"]["steal"] == pytest.approx(1.0)

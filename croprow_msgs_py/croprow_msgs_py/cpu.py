@@ -84,3 +84,12 @@ class CpuMeter:
         if children:
             out[f"{children}_cores"] = (children_cpu_seconds() - self._children) / wall
         return out
+
+
+def describe(cpu: dict) -> str:
+    """One line on where the CPU went during the stream (cores used per process, the machine's shares)."""
+    procs = ", ".join(f"{k[:-6]} {v:.2f}" for k, v in cpu.items() if k.endswith("_cores") and v is not None)
+    if cpu.get("steal") is None:
+        return f"CPU cores used: {procs}"
+    return (f"CPU cores used: {procs} (of {cpu['cores']}); machine {cpu['busy']:.0%} busy, {cpu['idle']:.0%} idle, "
+            f"{cpu['steal']:.0%} taken by the hypervisor (steal)")

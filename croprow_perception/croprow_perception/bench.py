@@ -1,6 +1,7 @@
 """``croprow bench perception``: per-frame cost of the perception pipeline, stage by stage."""
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import numpy as np
 import torch
 
 from croprow_msgs_py.codec import decode_compressed
+from croprow_msgs_py.cpu import CpuMeter, describe
 
 from .detector import CropRowDetector
 from .model_io import DEFAULT_MODEL
@@ -64,6 +66,7 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60) -
     data = jpeg.tobytes()
     built = [_stages(m, data) for m in models]
     results = [about for about, _ in built]
+    meter = CpuMeter({"bench": os.getpid()})
     table = ("| model | threads | end-to-end median (ms) | p90 | ratio | decode | U-Net | after the U-Net "
              "| of which TSM |\n|---|---|---|---|---|---|---|---|---|\n")
     for threads in (1, 2):
@@ -83,5 +86,7 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60) -
                       f"{res[f'end_to_end_ms_p90{suffix}']:.2f} | {res[f'ratio{suffix}']:.2f} | "
                       f"{res[f'decode_ms_median{suffix}']:.2f} | {res[f'unet_ms_median{suffix}']:.2f} | "
                       f"{res[f'after_unet_ms_median{suffix}']:.2f} | {res[f'tsm_ms_median{suffix}']:.3f} |\n")
+    cpu = meter.read()  # a VM's hypervisor can take a third of the CPU: the figures above are of this machine now
+    table += f"\n{describe(cpu)}\n"
     return {"frame": f"1280x720 JPEG q{JPEG_QUALITY}", "decoded": results[0]["decoded"],
-            "frames": frames, "models": results, "table": table}
+            "frames": frames, "models": results, "cpu": cpu, "table": table}

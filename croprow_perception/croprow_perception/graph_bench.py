@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.cpu import CpuMeter
+from croprow_msgs_py.cpu import CpuMeter, describe
 from croprow_msgs_py.errors import GraphError
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
 from croprow_msgs_py.line import STALE_AFTER_S
@@ -105,16 +105,7 @@ def _table(r: dict, width: int, height: int, compressed: bool) -> str:
         f"last third {r['latency_ms_last_third']:.1f}; backlog: {'yes' if r['backlog'] else 'no'})\n"
         f"longest gap between lines {r['line_gap_ms_max']:.0f} ms "
         f"({r['line_gaps_over_stale_limit']} gaps over the controller's {STALE_AFTER_S} s stale limit)\n"
-        f"{cpu_line(r['cpu'])}")
-
-
-def cpu_line(cpu: dict) -> str:
-    """One line on where the CPU went during the stream (cores used per process, the machine's shares)."""
-    procs = ", ".join(f"{k[:-6]} {v:.2f}" for k, v in cpu.items() if k.endswith("_cores") and v is not None)
-    if cpu.get("steal") is None:
-        return f"CPU cores used: {procs}"
-    return (f"CPU cores used: {procs} (of {cpu['cores']}); machine {cpu['busy']:.0%} busy, {cpu['idle']:.0%} idle, "
-            f"{cpu['steal']:.0%} taken by the hypervisor (steal)")
+        f"{describe(r['cpu'])}")
 
 
 def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, height: int = 360,
