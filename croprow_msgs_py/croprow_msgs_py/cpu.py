@@ -7,7 +7,6 @@ benchmark that does not say so blames the software for the machine (session 8)."
 from __future__ import annotations
 
 import os
-import resource
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,17 +51,10 @@ def process_cpu_seconds(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime (fields 14, 15)
 
 
-def children_cpu_seconds() -> float:
-    """CPU seconds of this process's finished, waited-for children (a driver run with subprocess.run)."""
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
-
-
 @dataclass
 class CpuMeter:
     """Start it, run the workload, ``read()``: the machine's shares and each named live process's cores
-    (CPU seconds per wall second) over the interval; ``children`` adds the cores of child processes
-    that finished inside it."""
+    (CPU seconds per wall second) over the interval."""
 
     pids: dict[str, int]
 
@@ -70,9 +62,8 @@ class CpuMeter:
         self._t = time.monotonic()
         self._machine = _read_machine()
         self._procs = {name: process_cpu_seconds(pid) for name, pid in self.pids.items()}
-        self._children = children_cpu_seconds()
 
-    def read(self, children: str | None = None) -> dict:
+    def read(self) -> dict:
         wall = max(time.monotonic() - self._t, 1e-9)
         machine = _read_machine()
         out: dict = {"cores": os.cpu_count()}
@@ -81,13 +72,11 @@ class CpuMeter:
         for name, pid in self.pids.items():
             now, then = process_cpu_seconds(pid), self._procs[name]
             out[f"{name}_cores"] = None if now is None or then is None else (now - then) / wall
-        if children:
-            out[f"{children}_cores"] = (children_cpu_seconds() - self._children) / wall
         return out
 
 
 def describe(cpu: dict) -> str:
-    """One line on where the CPU went during the stream (cores used per process, the machine's shares)."""
+    """One line on where the CPU went (cores used per process, the machine's shares)."""
     procs = ", ".join(f"{k[:-6]} {v:.2f}" for k, v in cpu.items() if k.endswith("_cores") and v is not None)
     if cpu.get("steal") is None:
         return f"CPU cores used: {procs}"

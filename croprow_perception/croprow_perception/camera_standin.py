@@ -77,7 +77,7 @@ def publish(args: argparse.Namespace) -> dict:
         raise GraphError(f"nobody subscribed to {topic} within {args.wait:.0f} s")
     time.sleep(args.settle)
     sent, stamps, nbytes = 0, [], 0
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < args.seconds:
         stamp = node.get_clock().now().to_msg()
         msg = frames.message(sent, stamp, names.CAMERA_OPTICAL_FRAME)
@@ -86,12 +86,12 @@ def publish(args: argparse.Namespace) -> dict:
         stamps.append(stamp.sec + stamp.nanosec * 1e-9)
         sent += 1
         time.sleep(max(0.0, t0 + sent / args.rate - time.perf_counter()))
-    elapsed = time.perf_counter() - t0
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - cpu0  # the driver's own load (JPEG encoding)
     time.sleep(0.5)  # let the last frames leave before the participant goes
     node.destroy_node()
     rclpy.shutdown()
     return {"topic": topic, "frames_sent": sent, "seconds": elapsed, "first_stamp": stamps[0],
-            "last_stamp": stamps[-1], "mean_bytes": nbytes / max(1, sent)}
+            "last_stamp": stamps[-1], "mean_bytes": nbytes / max(1, sent), "cpu_seconds": cpu}
 
 
 def parser() -> argparse.ArgumentParser:

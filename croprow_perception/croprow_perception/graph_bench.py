@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -49,9 +50,9 @@ def _stream(probe, pub, template, seconds: float, rate: float) -> int:
 
 
 def _stream_outside(env: dict, width: int, height: int, compressed: bool, seconds: float,
-                    rate: float, stock: bool = True) -> tuple[int, float, float]:
+                    rate: float, stock: bool = True) -> tuple[int, float, float, float]:
     """Run the stand-in camera driver as its own process on stock DDS settings (or croprow's with
-    ``stock=False``); (frames sent, seconds, mean message bytes)."""
+    ``stock=False``); (frames sent, seconds, mean message bytes, the driver's CPU seconds streaming)."""
     cmd = [sys.executable, "-m", "croprow_perception.camera_standin", "--width", str(width), "--height", str(height),
            "--rate", str(rate), "--seconds", str(seconds), "--encoding", "jpeg" if compressed else "rgb8",
            "--settle", "0.5", "--wait", "30"]
@@ -61,7 +62,23 @@ def _stream_outside(env: dict, width: int, height: int, compressed: bool, second
     if proc.returncode != 0 or not lines:
         raise GraphError(f"the stand-in camera driver failed (exit {proc.returncode}): {proc.stderr.strip()[-800:]}")
     sent = json.loads(lines[-1])
-    return sent["frames_sent"], sent["seconds"], sent["mean_bytes"]
+    return sent["frames_sent"], sent["seconds"], sent["mean_bytes"], sent["cpu_seconds"]
+
+
+def _stream_metered(stream, pids: dict[str, int], line_log: list, seconds: float) -> tuple[tuple, dict]:
+    """Run ``stream()`` (the outside driver, a blocking call) beside a CPU meter over the stream alone:
+    from the first line perception answers until ``seconds`` − 0.5 s later (the driver's start-up,
+    ≈ 2 s of imports and waiting for subscribers, would otherwise count as idle time)."""
+    with ThreadPoolExecutor(1) as pool:
+        future = pool.submit(stream)
+        while not line_log and not future.done():
+            time.sleep(0.01)
+        meter = CpuMeter(pids)
+        start = time.monotonic()
+        while time.monotonic() - start < seconds - 0.5 and not future.done():
+            time.sleep(0.05)
+        cpu = meter.read()
+        return future.result(), cpu
 
 
 def _stat(fn, values: np.ndarray, *args) -> float:
@@ -137,14 +154,16 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
         time.sleep(1.0)
         line_log.clear()
         cmd_log.clear()
-        meter = CpuMeter({name: session.graph.procs[name].pid for name in ("perception", "controller")}
-                         | {"bench": os.getpid()})
+        pids = {name: session.graph.procs[name].pid for name in ("perception", "controller")} | {"bench": os.getpid()}
         if publisher.startswith("outside"):
-            sent, seconds, size = _stream_outside(session.env, width, height, compressed, seconds, rate,
-                                                  stock=publisher == "outside")
+            (sent, seconds, size, driver_cpu), cpu = _stream_metered(
+                lambda: _stream_outside(session.env, width, height, compressed, seconds, rate,
+                                        stock=publisher == "outside"), pids, line_log, seconds)
+            cpu["driver_cores"] = driver_cpu / seconds
         else:
+            meter = CpuMeter(pids)
             sent, size = _stream(probe, pub, template, seconds, rate), len(template.data)
-        cpu = meter.read(children="driver" if publisher.startswith("outside") else None)
+            cpu = meter.read()
         time.sleep(0.5)
         result = latency_figures(list(line_log), list(cmd_log), sent, seconds)
     result.update(publisher=publisher, dds=dds, encoding="jpeg" if compressed else "rgb8", width=width, height=height,
@@ -192,8 +211,8 @@ def bench_transport(seconds: float = 10.0, rate: float = 30.0, width: int = 1280
         probe = session.probe("croprow_bench_transport")
         log = probe.record(msg_type, topic, qos.CAMERA_SUB, clock="wall", raw=not deserialize)
         if publisher.startswith("outside"):
-            sent, seconds, size = _stream_outside(session.env, width, height, compressed, seconds, rate,
-                                                  stock=publisher == "outside")
+            sent, seconds, size, _ = _stream_outside(session.env, width, height, compressed, seconds, rate,
+                                                     stock=publisher == "outside")
         else:
             pub = probe.node.create_publisher(msg_type, topic, qos.CAMERA_PUB)
             template = _camera_message(width, height, compressed)
