@@ -43,10 +43,11 @@ def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tm
     assert "3 unreadable" in res.stderr
 
 
-# median |ΔLx2| (px @512) on the five fixture frames: the default (192 px) model 16.8, the 256 px model 12.1
-# (on the 250-image CRDLD test split both average 8.0–8.1)
-@pytest.mark.parametrize("model,bound", [([], 20), (["--model", "croprow_unet.pt"], 15)],
-                         ids=["default-192", "shipped-256"])
+# median |ΔLx2| (px @512) on the five fixture frames: the default (192 px) model 16.8, the 256 px model 12.1,
+# the strided 192 px model 14.6 (on the 250-image CRDLD test split all three average 8.0–8.1)
+@pytest.mark.parametrize("model,bound", [([], 20), (["--model", "croprow_unet.pt"], 15),
+                                         (["--model", "croprow_unet_192_strided.pt"], 18)],
+                         ids=["default-192", "shipped-256", "shipped-192-strided"])
 def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path, model, bound):
     from croprow_perception.dataset import read_label
     from croprow_perception.groundtruth import central_row_from_label
