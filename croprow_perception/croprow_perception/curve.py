@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -24,6 +25,10 @@ from .tsm import range_sums, row_sums
 
 NEAR_START = 2.5  # m: the first fit uses the rows up to here
 MIN_SPAN = 1.0  # m of ground the fitted rows must span: a blob is no row
+# the seed's histogram across the rows: 3 cm bins over ±2 m (made once: np.linspace costs ≈ 20 µs)
+_SEED_STEP, _SEED_HALF_RANGE = 0.03, 2.0
+_SEED_BINS = np.linspace(-_SEED_HALF_RANGE, _SEED_HALF_RANGE, int(round(2 * _SEED_HALF_RANGE / _SEED_STEP)) + 1)
+_SEED_CENTRES = 0.5 * (_SEED_BINS[:-1] + _SEED_BINS[1:])
 
 
 @dataclass(frozen=True)
@@ -75,18 +80,75 @@ class GroundRow:
 
 
 def _fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, prior: float, kmax: float) -> tuple[float, float, float]:
-    """Weighted least squares y = a + b·x + c·x²/2 with a ridge on c; c clipped to ±kmax."""
-    a_mat = np.stack([np.ones_like(x), x, 0.5 * x * x], axis=1)
-    aw = a_mat * w[:, None]
-    lhs = a_mat.T @ aw + np.diag([0.0, 0.0, prior * w.sum()])
-    try:
-        a, b, c = np.linalg.solve(lhs, aw.T @ y)
-        if abs(c) > kmax:  # refit the line with the curvature held at its bound
-            c = math.copysign(kmax, c)
-            a, b = np.linalg.solve(lhs[:2, :2], aw[:, :2].T @ (y - 0.5 * c * x * x))
-    except np.linalg.LinAlgError:
+    """Weighted least squares y = a + b·x + c·x²/2 with a ridge on c; c clipped to ±kmax.
+
+    All the weighted moments come from one 4 × 4 product of (1, x, x²/2, y) and the 3 × 3 normal
+    equations are solved in Python: np.stack + np.linalg.solve cost ≈ 15 times more at these sizes."""
+    p = np.empty((4, x.size))
+    p[0] = 1.0
+    p[1] = x
+    np.multiply(x, x, out=p[2])
+    p[2] *= 0.5
+    p[3] = y
+    g = ((p * w) @ p.T).tolist()
+    lhs = [g[0][:3], g[1][:3], g[2][:3]]
+    lhs[2][2] += prior * g[0][0]
+    sol = _solve(lhs, [g[0][3], g[1][3], g[2][3]])
+    if sol is None:
         return math.nan, math.nan, math.nan
+    a, b, c = sol
+    if abs(c) > kmax:  # refit the line with the curvature held at its bound
+        c = math.copysign(kmax, c)
+        sol = _solve([lhs[0][:2], lhs[1][:2]], [g[0][3] - c * g[0][2], g[1][3] - c * g[1][2]])
+        if sol is None:
+            return math.nan, math.nan, math.nan
+        a, b = sol
     return float(a), float(b), float(c)
+
+
+def _solve(m: list[list[float]], v: list[float]) -> list[float] | None:
+    """x with m·x = v for a 2 × 2 or 3 × 3 system, by cofactors (a Python loop or np.linalg.solve
+    costs 25–35 µs here); None when it is singular."""
+    if len(v) == 2:
+        (a, b), (c, d) = m
+        det = a * d - b * c
+        if det == 0.0 or not math.isfinite(det):
+            return None
+        return [(d * v[0] - b * v[1]) / det, (a * v[1] - c * v[0]) / det]
+    (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = m
+    c11, c12, c13 = a22 * a33 - a23 * a32, a23 * a31 - a21 * a33, a21 * a32 - a22 * a31
+    c21, c22, c23 = a13 * a32 - a12 * a33, a11 * a33 - a13 * a31, a12 * a31 - a11 * a32
+    c31, c32, c33 = a12 * a23 - a13 * a22, a13 * a21 - a11 * a23, a11 * a22 - a12 * a21
+    det = a11 * c11 + a12 * c12 + a13 * c13
+    if det == 0.0 or not math.isfinite(det):
+        return None
+    b1, b2, b3 = v
+    return [(c11 * b1 + c21 * b2 + c31 * b3) / det, (c12 * b1 + c22 * b2 + c32 * b3) / det,
+            (c13 * b1 + c23 * b2 + c33 * b3) / det]
+
+
+def _median(a: np.ndarray) -> float:
+    """np.median of a 1-D array without its wrappers (≈ 30 µs → 5 µs here)."""
+    n = a.size
+    part = np.partition(a, [(n - 1) // 2, n // 2])
+    return float(part[n // 2]) if n % 2 else float(0.5 * (part[n // 2 - 1] + part[n // 2]))
+
+
+def linspace(start: float, stop: float, num: int) -> np.ndarray:
+    """np.linspace(start, stop, num) for scalars, to the last bit, without its wrapper (≈ 20 µs here,
+    paid several times a frame)."""
+    if num == 1:
+        return np.array([float(start)])
+    y = _arange(num) * ((stop - start) / (num - 1)) + start
+    y[-1] = stop
+    return y
+
+
+@lru_cache(maxsize=8)
+def _arange(num: int) -> np.ndarray:
+    out = np.arange(num, dtype=np.float64)
+    out.flags.writeable = False
+    return out
 
 
 def _rotate(x: np.ndarray, y: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
@@ -99,7 +161,7 @@ def _curve_y(fit, rot: float, gx: np.ndarray) -> np.ndarray:
     a, b, c = fit
     if rot == 0.0:
         return a + b * gx + 0.5 * c * gx * gx
-    xs = np.linspace(-1.0, float(np.nanmax(gx)) / max(math.cos(rot), 0.3) + 2.0, 400)
+    xs = linspace(-1.0, float(gx.max()) / max(math.cos(rot), 0.3) + 2.0, 400)
     x0, y0 = _rotate(xs, a + b * xs + 0.5 * c * xs * xs, -rot)
     order = np.argsort(x0)
     return np.interp(gx, x0[order], y0[order])
@@ -170,19 +232,21 @@ def row_spacing(mask: np.ndarray, camera: GroundCamera, row: "GroundRow", reach:
         cover = np.minimum(_band_mass(img.csum, centres, half[None, :]) / (2 * half[None, :] + 1), 1.0)
         return (cover * inside).sum(axis=1) / np.maximum(inside.sum(axis=1), 1)
 
-    own = float(share(np.zeros(1))[0])
     shifts = np.arange(0.30, 1.2 + 1e-9, 0.01)
+    # the row itself and both sides in one pass
+    shares = share(np.concatenate([np.zeros(1), shifts, -shifts]))
+    own = float(shares[0])
     found = []
-    for side in (1.0, -1.0):
-        score = np.convolve(share(side * shifts), np.ones(5) / 5, mode="same")
+    for part in (shares[1:shifts.size + 1], shares[shifts.size + 1:]):
+        score = np.convolve(part, np.ones(5) / 5, mode="same")
         # the nearest local peak: the next-but-one row (2 × spacing) may score higher
-        peaks = [k for k in range(3, len(shifts) - 3) if score[k] >= 0.3 * own > 0
-                 and score[k] >= score[k - 1] and score[k] > score[k + 1]]
-        if peaks:
+        k = np.arange(3, len(shifts) - 3)
+        peaks = k[(score[k] >= 0.3 * own) & (score[k] >= score[k - 1]) & (score[k] > score[k + 1])]
+        if own > 0 and peaks.size:
             found.append(float(shifts[peaks[0]]))
     if not found:
         return None
-    return float(np.mean(found)) * math.cos(row.heading)  # shifts are along y; rows are spaced across
+    return sum(found) / len(found) * math.cos(row.heading)  # shifts are along y; rows are spaced across
 
 
 def seed_on_ground(mask_rows: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: float, reach: float,
@@ -197,33 +261,36 @@ def seed_on_ground(mask_rows: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: flo
         return None
     x = gx[rows][r_idx]
     y = (cx - u) * s[rows][r_idx]
-    step, half_range = 0.03, 2.0
-    n_bins = int(round(2 * half_range / step))
-    bins = np.linspace(-half_range, half_range, n_bins + 1)
+    n_bins = _SEED_CENTRES.size
 
     def profiles(angles: np.ndarray) -> np.ndarray:
-        """Histograms across the direction of each angle (one bincount for all of them)."""
+        """Histograms across the direction of each angle (one bincount for all of them; the points
+        outside ±2 m fall into a bin at each end that is dropped, cheaper than selecting them)."""
         tan = np.array([math.tan(a) for a in angles])[:, None]
         cos = np.array([math.cos(a) for a in angles])[:, None]
         d = (y[None, :] - x[None, :] * tan) * cos  # signed distance from the line through the robot
-        idx = np.floor((d + half_range) / step).astype(np.intp)
-        ok = (idx >= 0) & (idx < n_bins)
-        idx += np.arange(0, len(angles) * n_bins, n_bins)[:, None]
-        return np.bincount(idx[ok], minlength=len(angles) * n_bins).reshape(len(angles), n_bins).astype(np.float64)
+        d += _SEED_HALF_RANGE
+        d /= _SEED_STEP
+        np.floor(np.minimum(np.maximum(d, -1.0, out=d), n_bins, out=d), out=d)
+        idx = d.astype(np.intp)
+        idx += np.arange(1, len(angles) * (n_bins + 2), n_bins + 2)[:, None]
+        counts = np.bincount(idx.ravel(), minlength=len(angles) * (n_bins + 2)).reshape(len(angles), n_bins + 2)
+        return counts[:, 1:-1].astype(np.float64)
 
-    def sharpest(angles: np.ndarray) -> float:
+    def sharpest(angles: np.ndarray) -> tuple[float, np.ndarray]:
         h = profiles(angles)
-        return float(angles[int(np.argmax((h * h).sum(axis=1)))])
+        k = int(np.argmax((h * h).sum(axis=1)))
+        return float(angles[k]), h[k]
 
     # coarse 6° then 1° steps: the band fit that follows refines the direction anyway
-    best = sharpest(np.radians(np.arange(-max_angle_deg, max_angle_deg + 1e-9, 6.0)))
-    angle = sharpest(best + np.radians(np.arange(-3.0, 3.0 + 1e-9, 1.0)))
-    h = np.convolve(profiles(np.array([angle]))[0], [0.25, 0.5, 0.25], mode="same")
-    peaks = [i for i in range(1, len(h) - 1) if h[i] >= h[i - 1] and h[i] > h[i + 1] and h[i] >= 0.3 * h.max()]
-    if not peaks:
+    best, _ = sharpest(np.radians(np.arange(-max_angle_deg, max_angle_deg + 1e-9, 6.0)))
+    angle, profile = sharpest(best + np.radians(np.arange(-3.0, 3.0 + 1e-9, 1.0)))
+    h = np.convolve(profile, [0.25, 0.5, 0.25], mode="same")
+    c = h[1:-1]
+    peaks = np.nonzero((c >= h[:-2]) & (c > h[2:]) & (c >= 0.3 * h.max()))[0] + 1
+    if not peaks.size:
         return None
-    centres = 0.5 * (bins[:-1] + bins[1:])
-    d = min((centres[i] for i in peaks), key=abs)
+    d = float(_SEED_CENTRES[peaks[int(np.argmin(np.abs(_SEED_CENTRES[peaks])))]])  # the first of the nearest
     return d / math.cos(angle), math.tan(angle)
 
 
@@ -244,6 +311,14 @@ def errors_at_robot(y0: float, psi: float, kappa: float) -> tuple[float, float, 
     return sign * math.hypot(x, y), math.atan(dy), kappa / (1 + dy * dy) ** 1.5
 
 
+def _row_picker(idx: np.ndarray) -> slice | np.ndarray:
+    """An index for the sorted rows ``idx``: a slice when they are consecutive (as the rows in range
+    are: ground x falls with the image row), so that the arrays cut with it are views, not copies."""
+    if idx.size and int(idx[-1]) - int(idx[0]) + 1 == idx.size:
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
 class _ImageRows:
     """The mask's image rows within range, as ground geometry, with cumulative sums so that the row
     pixels inside any band (and their centroid) cost O(1) per image row."""
@@ -252,19 +327,28 @@ class _ImageRows:
                  sums: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         gx, s = cam.row_ground(np.arange(mask.shape[0], dtype=np.float64))
         self.rows = np.nonzero(np.isfinite(gx) & (gx <= max_range) & (gx > 0))[0]
-        self.gx, self.s, self.cx = gx[self.rows], s[self.rows], cam.cx
-        self.mask = mask[self.rows]
+        pick = _row_picker(self.rows)
+        self.gx, self.s, self.cx = gx[pick], s[pick], cam.cx
+        self.mask = mask[pick]
         # integer sums: exact, and ≈3x cheaper than float64 on these CPUs (0.9 → 0.3 ms at 256²)
-        self.csum, self.csum_u = row_sums(self.mask) if sums is None else (a[self.rows] for a in sums)
+        self.csum, self.csum_u = row_sums(self.mask) if sums is None else (a[pick] for a in sums)
+        self._within: dict[float, _ImageRows] = {}
 
     def within(self, max_range: float) -> "_ImageRows":
-        """The same rows up to ``max_range`` (m): one set built per frame serves every reach."""
-        keep = self.gx <= max_range
-        if keep.all():
+        """The same rows up to ``max_range`` (m): one set built per frame serves every reach (and each
+        reach is cut once)."""
+        sub = self._within.get(max_range)
+        if sub is not None:
+            return sub
+        keep = np.nonzero(self.gx <= max_range)[0]
+        if keep.size == self.gx.size:
             return self
+        pick = _row_picker(keep)
         sub = object.__new__(_ImageRows)
-        sub.rows, sub.gx, sub.s, sub.cx = self.rows[keep], self.gx[keep], self.s[keep], self.cx
-        sub.mask, sub.csum, sub.csum_u = self.mask[keep], self.csum[keep], self.csum_u[keep]
+        sub.rows, sub.gx, sub.s, sub.cx = self.rows[pick], self.gx[pick], self.s[pick], self.cx
+        sub.mask, sub.csum, sub.csum_u = self.mask[pick], self.csum[pick], self.csum_u[pick]
+        sub._within = {}
+        self._within[max_range] = sub
         return sub
 
     def centre_of(self, y: np.ndarray) -> np.ndarray:
@@ -275,8 +359,8 @@ class _ImageRows:
         """Per image row: row pixels inside the band, their centroid column, the half-width in pixels."""
         half = band / self.s
         mass, moment = _band_sums((self.csum, self.csum_u), centre_u, half)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cu = moment / mass
+        # NaN where the band is empty (np.errstate's context manager costs more than the division)
+        cu = np.divide(moment, mass, out=np.full(mass.shape, np.nan), where=mass > 0)
         return mass, cu, half
 
 
@@ -304,7 +388,7 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
     fit, rot = None, 0.0  # the last fit and the angle of the frame it was made in
     # grow outward: the near rows first (where the straight line is right even on a bend), then
     # farther, each time re-centring the band on the curve's prediction
-    reach = np.linspace(min(NEAR_START, params.max_range), params.max_range, params.iterations)
+    reach = linspace(min(NEAR_START, params.max_range), params.max_range, params.iterations)
     for it in range(params.iterations):
         mass, cu, half = img.band(centre_u, params.band)
         ok = (mass > params.min_mass) & keep & (gx <= reach[it])
@@ -338,7 +422,7 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
             xm, ym = _rotate(mem[:, 0], mem[:, 1], rot)
             mem_keep &= np.abs(ym - (fit[0] + fit[1] * xm + 0.5 * fit[2] * xm ** 2)) <= 2 * params.band
         if it < params.iterations - 1:
-            limit = max(0.5 * params.band, 3 * float(np.median(resid)))
+            limit = max(0.5 * params.band, 3 * _median(resid))
             keep[np.nonzero(ok)[0][resid[:n_now] > limit]] = False
             mem_keep[np.nonzero(mem_keep)[0][resid[n_now:] > limit]] = False
             centre_u = img.centre_of(y_curve)
@@ -359,7 +443,7 @@ def _result(fit, rot: float, x_now: np.ndarray, y_now: np.ndarray, resid: np.nda
     """The GroundRow of the last fit: errors at the robot, confidence, range, current inliers."""
     if x_now.max() - x_now.min() < MIN_SPAN:
         return None
-    rms = float(np.sqrt(np.average(resid ** 2, weights=weight)))
+    rms = math.sqrt(float((resid ** 2 * weight).sum() / weight.sum()))  # np.average, without its wrapper
     near = float(x_now.min())
     if len(mem):  # the remembered points reach nearer than the camera sees
         near = min(near, float(mem[:, 0].min()))

@@ -12,7 +12,7 @@ import torch
 from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
-from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, row_spacing
+from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace, row_spacing
 from .ground import GroundCamera, MountParams
 from .model_io import load_checkpoint, to_input
 from .row_end import RowEnd, RowEndParams, find_row_end
@@ -97,7 +97,7 @@ class CropRowDetector:
         """Row probability (size × size float32) for one RGB frame of any size."""
         check_image(rgb)
         small = cv2.resize(rgb, (self.size, self.size), interpolation=cv2.INTER_AREA)
-        logits = self.model(to_input(small).to(self.device).contiguous(memory_format=torch.channels_last))
+        logits = self.model(to_input(small, channels_last=True).to(self.device, memory_format=torch.channels_last))
         return torch.sigmoid(logits)[0, 0].float().cpu().numpy()
 
     def camera_for(self, width: int, height: int) -> GroundCamera:
@@ -137,7 +137,7 @@ class CropRowDetector:
             ground = fit_ground_row(prob, line.lx1, line.lx2, cam, self.curve, tsm.mask_threshold, remembered,
                                     rows)
             if ground is not None:
-                xs = np.linspace(ground.near, ground.far, CURVE_SAMPLES)
+                xs = linspace(ground.near, ground.far, CURVE_SAMPLES)
                 u, v = cam.ground_to_pixel(xs, ground.y_at(xs))
                 curve_px = tuple((float(a), float(b)) for a, b in zip(u, v) if np.isfinite(a) and np.isfinite(b))
                 end = find_row_end(mask, cam, ground, self.row_end, rows) if self.row_end.enabled else None

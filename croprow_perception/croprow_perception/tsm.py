@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -175,7 +176,7 @@ def line_scan(mask: np.ndarray, ax: float, ay: float, begin: float, cease: float
     rows = np.arange(int(ay), h_img)  # one sample per image row
     t = (rows.astype(np.float32) - ay) / max(1.0, (h_img - 1 - ay))
     xi = np.rint(ax + (px[:, None] - ax) * t[None, :]).astype(np.intp)
-    np.clip(xi, 0, w_img - 1, out=xi)
+    np.minimum(np.maximum(xi, 0, out=xi), w_img - 1, out=xi)  # np.clip's wrapper: ≈2x the time here
     xi += rows * w_img  # flat indices: one take is ≈1.6x faster than 2-D fancy indexing here
     sums = mask.ravel().take(xi).sum(axis=1)
     idx, peak = _plateau_centre(sums)
@@ -193,7 +194,8 @@ def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams,
     top, bottom = lx_top, lx_bottom
     for it in range(p.refine_iterations):
         # bounded before the integer cast: a line far outside the image must not wrap around
-        centre = np.clip(np.rint(top + (bottom - top) * ys / (h_img - 1)), -r - 1, w_img + r + 1).astype(np.intp)
+        centre = np.rint(top + (bottom - top) * ys / (h_img - 1))
+        centre = np.minimum(np.maximum(centre, -r - 1, out=centre), w_img + r + 1, out=centre).astype(np.intp)
         # the band's columns round(centre) ± r inside the image, from per-row cumulative sums: exact
         # integer masses and column moments without gathering the band
         mass, moment = range_sums(sums, centre - r, centre + r + 1)
@@ -223,11 +225,11 @@ def row_sums(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     pixels in columns [lo, hi) of row y number ``s[y, hi] − s[y, lo]``. Made once per frame for the
     refinement, the ground curve, the row end and the spacing."""
     h_img, w_img = mask.shape
-    m = (mask > 0).astype(np.int32)
+    m = mask if mask.dtype == np.bool_ else mask > 0
     csum = np.zeros((h_img, w_img + 1), np.int32)
-    np.cumsum(m, axis=1, out=csum[:, 1:])
+    np.cumsum(m, axis=1, dtype=np.int32, out=csum[:, 1:])
     csum_u = np.zeros_like(csum)
-    np.cumsum(m * np.arange(w_img, dtype=np.int32), axis=1, out=csum_u[:, 1:])
+    np.cumsum(np.multiply(m, np.arange(w_img, dtype=np.int32)), axis=1, out=csum_u[:, 1:])
     return csum, csum_u
 
 
@@ -271,6 +273,13 @@ def _best_line(mask: np.ndarray, anchors: list[tuple[float, float, bool]], param
     return best
 
 
+@lru_cache(maxsize=16)
+def _near_strip(params: TSMParams) -> TSMParams:
+    """The parameters of the near-strip anchor scan (a dataclass ``replace`` validates every field:
+    ≈0.1 ms a frame, once per parameter set here)."""
+    return replace(params, anchor_strip_start=params.near_strip_start, anchor_shift_steps=0)
+
+
 def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams(),
                   sums: tuple[np.ndarray, np.ndarray] | None = None) -> RowLine | None:
     """Run TSM on a row-probability (or binary) mask of shape (H, W); None when no row is found.
@@ -283,8 +292,7 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams(),
         return None
     best = _best_line(mask, anchor_scan(mask, params)[0], params)
     if params.near_strip_start > 0:
-        near_p = replace(params, anchor_strip_start=params.near_strip_start, anchor_shift_steps=0)
-        near = _best_line(mask, [a for a in anchor_scan(mask, near_p)[0] if not a[2]], params)
+        near = _best_line(mask, [a for a in anchor_scan(mask, _near_strip(params))[0] if not a[2]], params)
         if near is not None and near[2] > best[2] + params.near_strip_margin:
             best = near
     ax, lx2, score, ay, fallback = best
