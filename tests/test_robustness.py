@@ -178,7 +178,8 @@ def test_live_parameters_reach_the_law_and_the_triangle_scan():
         rclpy.shutdown()
 
 
-def test_perception_worker_survives_an_unexpected_error(fixtures):
+@pytest.mark.parametrize("stage", ["prepare", "locate"])  # the decoding stage and the network's
+def test_perception_worker_survives_an_unexpected_error(fixtures, stage):
     import cv2
 
     from croprow_msgs_py.image_conv import numpy_to_image
@@ -187,16 +188,16 @@ def test_perception_worker_survives_an_unexpected_error(fixtures):
     rclpy.init()
     try:
         per = PerceptionNode()
-        real_detect = per.detector.detect
+        real = getattr(per.detector, stage)
         calls = []
 
-        def flaky(rgb, *args):
+        def flaky(*args):
             calls.append(1)
             if len(calls) == 1:
                 raise RuntimeError("simulated failure inside the detector")
-            return real_detect(rgb, *args)
+            return real(*args)
 
-        per.detector.detect = flaky
+        setattr(per.detector, stage, flaky)
         frame = cv2.resize(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), (320, 180))
         for i in range(3):
             per.slot.put(numpy_to_image(np.ascontiguousarray(frame[..., ::-1]), "rgb8"))
@@ -204,7 +205,7 @@ def test_perception_worker_survives_an_unexpected_error(fixtures):
             while len(calls) <= i and time.monotonic() < end:
                 time.sleep(0.02)
             time.sleep(0.3)
-        assert per._worker.is_alive()
+        assert all(t.is_alive() for t in per._stages)
         assert per._stats["errors"] == 1 and per._stats["frames"] == 2
         assert "simulated failure" in per._last_error
         per.close()

@@ -92,13 +92,21 @@ class CropRowDetector:
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
             self.segment(np.zeros((self.size, self.size, 3), np.uint8))
 
-    @torch.inference_mode()
-    def segment(self, rgb: np.ndarray) -> np.ndarray:
-        """Row probability (size × size float32) for one RGB frame of any size."""
+    def prepare(self, rgb: np.ndarray) -> torch.Tensor:
+        """The network's input for one RGB frame of any size (checked, resized, normalised): the part
+        of segmenting that a node can do on another thread while the network runs on the last frame."""
         check_image(rgb)
         small = cv2.resize(rgb, (self.size, self.size), interpolation=cv2.INTER_AREA)
-        logits = self.model(to_input(small, channels_last=True).to(self.device, memory_format=torch.channels_last))
-        return torch.sigmoid(logits)[0, 0].float().cpu().numpy()
+        return to_input(small, channels_last=True).to(self.device, memory_format=torch.channels_last)
+
+    @torch.inference_mode()
+    def infer(self, x: torch.Tensor) -> np.ndarray:
+        """Row probability (size × size float32) for an input made by ``prepare``."""
+        return torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
+
+    def segment(self, rgb: np.ndarray) -> np.ndarray:
+        """Row probability (size × size float32) for one RGB frame of any size."""
+        return self.infer(self.prepare(rgb))
 
     def camera_for(self, width: int, height: int) -> GroundCamera:
         """The ground camera of a ``width`` × ``height`` frame (CameraInfo scaled to it, or the fov)."""

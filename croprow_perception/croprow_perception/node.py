@@ -71,6 +71,17 @@ class PerceptionSettings:
             raise ValueError("threads >= 1, diagnostics_period within 0.05..60 s and fallback_warn_rate within 0..1")
 
 
+@dataclass(frozen=True)
+class _Prepared:
+    """A decoded camera frame on its way from the decoding stage to the network."""
+
+    header: object  # std_msgs/Header of the camera message
+    rgb: np.ndarray  # as decoded (for the overlay)
+    size: tuple[int, int]  # the camera frame's (width, height): the line is in its pixels
+    x: object  # the network's input (torch tensor)
+    t0: float  # perf_counter when decoding began
+
+
 POSE_MATCH_S = 0.2  # an odometry pose this close to the image stamp is the robot's pose for that frame
 MEMORY_MIN_CONFIDENCE = 0.5  # only confident fits leave their points for later frames
 
@@ -112,8 +123,18 @@ class PerceptionNode(Node):
         self._last_error = ""
         self._last_error_time = -1e9
         self.create_timer(s.diagnostics_period, self._publish_diagnostics)
-        self._worker = threading.Thread(target=self._work, name="croprow-perception", daemon=True)
-        self._worker.start()
+        # two stages, each on its own thread and each keeping only the newest item: decoding the next
+        # frame (JPEG, resize, normalise: ≈ 12 ms of ≈ 45 on these CPUs) runs beside the network on
+        # the last one, on a core the network leaves
+        self.ready: LatestSlot[_Prepared] = LatestSlot()
+        self._busy_since: float | None = None  # monotonic time the network stage began its frame
+        self._stage_s = {"prepare": 0.0, "process": 0.0}  # running means of each stage's duration
+        self._stages = [threading.Thread(target=self._run_stage, args=(self.slot, self._prepare, self._decode_due),
+                                         name="croprow-decode", daemon=True),
+                        threading.Thread(target=self._run_stage, args=(self.ready, self._process),
+                                         name="croprow-perception", daemon=True)]
+        for t in self._stages:
+            t.start()
         self.get_logger().info(
             f"listening on {self.image_topic} ({msg_type.__name__}), publishing {s.line_topic}; "
             f"model input {self.detector.size} px, device {s.device}")
@@ -173,13 +194,17 @@ class PerceptionNode(Node):
         self.get_logger().info(f"ground geometry from camera_info: {msg.width}x{msg.height}, "
                                f"fx {msg.k[0]:.1f}, fy {msg.k[4]:.1f}")
 
-    def _work(self) -> None:
-        while not self.slot.closed:
-            msg = self.slot.take(timeout=0.2)
-            if msg is None:
+    def _run_stage(self, slot: LatestSlot, step, due=None) -> None:
+        """Hand the newest item of ``slot`` to ``step`` until the slot closes (each time ``due()`` says
+        so, when given)."""
+        while not slot.closed:
+            if due is not None and not due():
+                continue
+            item = slot.take(timeout=0.2)
+            if item is None:
                 continue
             try:
-                self._process(msg)
+                step(item)
             except Exception as exc:  # noqa: BLE001 — one broken frame must not end perception
                 if not self.context.ok():  # SIGINT/SIGTERM shut rclpy down while a frame was in flight
                     return
@@ -202,25 +227,62 @@ class PerceptionNode(Node):
             return compressed_to_rgb(msg), None
         return compressed_to_rgb_scaled(msg, self.detector.size)
 
-    def _process(self, msg) -> None:
-        """Detect the row in one camera message and publish line (and overlay)."""
-        t0 = time.perf_counter()
+    def _decode_due(self) -> bool:
+        """Whether the decoding stage takes the next camera frame now: once the network has taken the
+        last decoded one (else a third of the frames were decoded for nothing at 30 Hz here), and
+        so late that the decoding ends about when the network is free — with the newest frame then
+        (the margin of half a decoding favours a network that never waits over a fresher frame)."""
+        if not self.ready.wait_empty(timeout=0.2):
+            return False
+        since, stage = self._busy_since, self._stage_s
+        if since is not None:
+            lead = since + stage["process"] - 1.5 * stage["prepare"] - time.monotonic()
+            if lead > 0:
+                time.sleep(min(lead, 0.2))
+        return True
+
+    def _timed(self, stage: str, t0: float) -> None:
+        """Fold the duration of a stage that began at monotonic ``t0`` into its running mean."""
+        dt = time.monotonic() - t0
+        old = self._stage_s[stage]
+        self._stage_s[stage] = dt if old == 0.0 else 0.8 * old + 0.2 * dt
+
+    def _prepare(self, msg) -> None:
+        """Stage 1: decode one camera message and make the network's input; a bad frame is counted
+        and skipped here."""
+        t0, began = time.perf_counter(), time.monotonic()
         try:
             rgb, size = self._decode(msg)
-            pose = self._pose_at(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
-            if pose is None:
-                self.memory.reset()  # without odometry remembered points cannot be moved
-            det = self.detector.detect(rgb, self.memory.points_in(pose) if pose is not None else None,
-                                       self.window.params_for(self.detector.tsm), size)
+            x = self.detector.prepare(rgb)
         except (ImageConversionError, BadImageError) as exc:
             self._stats["bad"] += 1
             self._last_error = str(exc)
             self.get_logger().warning(f"frame skipped: {exc}", throttle_duration_sec=2.0)
             return
-        det.latency_ms = (time.perf_counter() - t0) * 1000  # conversion included
-        stamp = msg.header.stamp
+        self._timed("prepare", began)
+        self.ready.put(_Prepared(msg.header, rgb, size or (rgb.shape[1], rgb.shape[0]), x, t0))
+
+    def _process(self, frame: _Prepared) -> None:
+        """Stage 2: detect the row in a prepared frame and publish line (and overlay)."""
+        self._busy_since = time.monotonic()
+        try:
+            self._publish_detection(frame)
+        finally:
+            self._timed("process", self._busy_since)
+            self._busy_since = None
+
+    def _publish_detection(self, frame: _Prepared) -> None:
+        header, rgb = frame.header, frame.rgb
+        pose = self._pose_at(header.stamp.sec + header.stamp.nanosec * 1e-9)
+        if pose is None:
+            self.memory.reset()  # without odometry remembered points cannot be moved
+        det = self.detector.locate(self.detector.infer(frame.x), frame.size,
+                                   self.memory.points_in(pose) if pose is not None else None,
+                                   self.window.params_for(self.detector.tsm))
+        det.latency_ms = (time.perf_counter() - frame.t0) * 1000  # decoding and the wait between stages included
+        stamp = header.stamp
         line, verdict = self.tracker.update(det.to_line(stamp.sec, stamp.nanosec,
-                                                        msg.header.frame_id or names.CAMERA_OPTICAL_FRAME))
+                                                        header.frame_id or names.CAMERA_OPTICAL_FRAME))
         if verdict is not Verdict.GATED:  # a row outside the gate guides neither the window nor the memory
             self.window.update(det.line)
             if pose is not None and det.ground is not None and det.ground.confidence >= MEMORY_MIN_CONFIDENCE:
@@ -235,7 +297,7 @@ class PerceptionNode(Node):
             if (rgb.shape[1], rgb.shape[0]) != (det.width, det.height):
                 rgb = cv2.resize(rgb, (det.width, det.height), interpolation=cv2.INTER_LINEAR)
             img = draw_detection(rgb, det, self.detector.tsm)
-            self.overlay_pub.publish(numpy_to_image(img, "rgb8", stamp, msg.header.frame_id))
+            self.overlay_pub.publish(numpy_to_image(img, "rgb8", stamp, header.frame_id))
 
     def _publish_diagnostics(self) -> None:
         s = self._stats
@@ -252,7 +314,8 @@ class PerceptionNode(Node):
             level, message = diagnostics.ERROR, f"{s['errors']} frames failed: {self._last_error}"
         values = {"fps": fps, "latency_ms_median": float(np.median(self._latency)) if self._latency else 0.0,
                   "frames": s["frames"], "rows_found": s["found"], "anchor_fallback_rate": fallback_rate,
-                  "frames_dropped": self.slot.dropped, "bad_frames": s["bad"], "failed_frames": s["errors"],
+                  "frames_dropped": self.slot.dropped + self.ready.dropped, "bad_frames": s["bad"],
+                  "failed_frames": s["errors"],
                   "gated_frames": self.tracker.counts[Verdict.GATED],
                   "track_resets": self.tracker.counts[Verdict.RESET],
                   "last_error": self._last_error}
@@ -261,7 +324,9 @@ class PerceptionNode(Node):
 
     def close(self) -> None:
         self.slot.close()
-        self._worker.join(timeout=2.0)
+        self.ready.close()
+        for t in self._stages:
+            t.join(timeout=2.0)
 
 
 def main(argv: list[str] | None = None) -> int:
