@@ -42,24 +42,27 @@ def _stages(model: str | None, data: bytes) -> tuple[dict, dict]:
     rgb, size = decode_compressed(data, "jpeg", detector.size)
     about = {"model": Path(model).name if model else DEFAULT_MODEL.name, "input_size": detector.size,
              "decoded": f"{rgb.shape[1]}x{rgb.shape[0]}"}
-    prob = detector.segment(rgb)
+    x = detector.prepare(rgb)
+    prob = detector.infer(x)
 
     def end_to_end():
         img, sz = decode_compressed(data, "jpeg", detector.size)
         detector.detect(img, size=sz)
 
     return about, {"end_to_end": end_to_end,
-                      "decode": lambda: decode_compressed(data, "jpeg", detector.size),
-                      "unet": lambda: detector.segment(rgb),
-                      "after_unet": lambda: detector.locate(prob, size),
-                      "tsm": lambda: triangle_scan(prob, detector.tsm)}
+                   "decode": lambda: decode_compressed(data, "jpeg", detector.size),
+                   "prepare": lambda: detector.prepare(rgb),
+                   "unet": lambda: detector.infer(x),
+                   "after_unet": lambda: detector.locate(prob, size),
+                   "tsm": lambda: triangle_scan(prob, detector.tsm)}
 
 
 def bench_perception(models: list[str | None] | None = None, frames: int = 60) -> dict:
     """Median/p90 ms for the node's path from a 1280x720 JPEG to the line (decode at the reduced scale,
-    U-Net, Triangle Scan, ground curve, row end, spacing), and each stage alone, with 1 and 2 threads,
-    for each of ``models`` (None: the shipped default), measured interleaved; ``ratio`` is each
-    model's end-to-end time over the first's (median of per-frame ratios)."""
+    resize and normalise, U-Net, Triangle Scan, ground curve, row end, spacing), and each stage alone,
+    with 1 and 2 threads, for each of ``models`` (None: the shipped default), measured interleaved;
+    ``ratio`` is each model's end-to-end time over the first's (median of per-frame ratios);
+    ``stage_ms`` the slower of the node's two stages (decode + resize + normalise; U-Net + after)."""
     models = list(models or [None])
     frame = field_image()
     jpeg = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1]
@@ -67,8 +70,8 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60) -
     built = [_stages(m, data) for m in models]
     results = [about for about, _ in built]
     meter = CpuMeter({"bench": os.getpid()})
-    table = ("| model | threads | end-to-end median (ms) | p90 | ratio | decode | U-Net | after the U-Net "
-             "| of which TSM |\n|---|---|---|---|---|---|---|---|---|\n")
+    table = ("| model | threads | end-to-end median (ms) | p90 | ratio | decode | resize + normalise | U-Net "
+             "| after the U-Net | of which TSM | node's slower stage |\n" + "|---" * 11 + "|\n")
     for threads in (1, 2):
         torch.set_num_threads(threads)
         cv2.setNumThreads(threads)
@@ -82,10 +85,15 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60) -
                 if name == "end_to_end":
                     res[f"ratio{suffix}"] = float(np.median(t / times[0]))
         for res in results:
+            # the node decodes the next frame (decode + resize + normalise) while the network and what
+            # follows work on the last: with a core for each, the slower of the two sets the frame rate
+            res[f"stage_ms{suffix}"] = max(res[f"decode_ms_median{suffix}"] + res[f"prepare_ms_median{suffix}"],
+                                           res[f"unet_ms_median{suffix}"] + res[f"after_unet_ms_median{suffix}"])
             table += (f"| {res['model']} | {threads} | {res[f'end_to_end_ms_median{suffix}']:.2f} | "
                       f"{res[f'end_to_end_ms_p90{suffix}']:.2f} | {res[f'ratio{suffix}']:.2f} | "
-                      f"{res[f'decode_ms_median{suffix}']:.2f} | {res[f'unet_ms_median{suffix}']:.2f} | "
-                      f"{res[f'after_unet_ms_median{suffix}']:.2f} | {res[f'tsm_ms_median{suffix}']:.3f} |\n")
+                      f"{res[f'decode_ms_median{suffix}']:.2f} | {res[f'prepare_ms_median{suffix}']:.2f} | "
+                      f"{res[f'unet_ms_median{suffix}']:.2f} | {res[f'after_unet_ms_median{suffix}']:.2f} | "
+                      f"{res[f'tsm_ms_median{suffix}']:.3f} | {res[f'stage_ms{suffix}']:.2f} |\n")
     cpu = meter.read()  # a VM's hypervisor can take a third of the CPU: the figures above are of this machine now
     table += f"\n{describe(cpu)}\n"
     return {"frame": f"1280x720 JPEG q{JPEG_QUALITY}", "decoded": results[0]["decoded"],
