@@ -83,7 +83,7 @@ def _fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, prior: float, kmax: float)
     """Weighted least squares y = a + b·x + c·x²/2 with a ridge on c; c clipped to ±kmax.
 
     All the weighted moments come from one 4 × 4 product of (1, x, x²/2, y) and the 3 × 3 normal
-    equations are solved in Python: np.stack + np.linalg.solve cost ≈ 15 times more at these sizes."""
+    equations are solved in Python: 117 → 31 µs a fit here against np.stack + np.linalg.solve."""
     p = np.empty((4, x.size))
     p[0] = 1.0
     p[1] = x
@@ -107,8 +107,8 @@ def _fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, prior: float, kmax: float)
 
 
 def _solve(m: list[list[float]], v: list[float]) -> list[float] | None:
-    """x with m·x = v for a 2 × 2 or 3 × 3 system, by cofactors (a Python loop or np.linalg.solve
-    costs 25–35 µs here); None when it is singular."""
+    """x with m·x = v for a 2 × 2 or 3 × 3 system, by cofactors (2.6 µs here; np.linalg.solve 15–20
+    µs); None when it is singular."""
     if len(v) == 2:
         (a, b), (c, d) = m
         det = a * d - b * c
@@ -128,7 +128,7 @@ def _solve(m: list[list[float]], v: list[float]) -> list[float] | None:
 
 
 def _median(a: np.ndarray) -> float:
-    """np.median of a 1-D array without its wrappers (≈ 30 µs → 5 µs here)."""
+    """np.median of a 1-D array without its wrappers (≈ 60 → 12 µs at 150 values here)."""
     n = a.size
     part = np.partition(a, [(n - 1) // 2, n // 2])
     return float(part[n // 2]) if n % 2 else float(0.5 * (part[n // 2 - 1] + part[n // 2]))
@@ -359,8 +359,8 @@ class _ImageRows:
         """Per image row: row pixels inside the band, their centroid column, the half-width in pixels."""
         half = band / self.s
         mass, moment = _band_sums((self.csum, self.csum_u), centre_u, half)
-        # NaN where the band is empty (np.errstate's context manager costs more than the division)
-        cu = np.divide(moment, mass, out=np.full(mass.shape, np.nan), where=mass > 0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cu = moment / mass
         return mass, cu, half
 
 

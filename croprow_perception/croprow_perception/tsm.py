@@ -176,7 +176,7 @@ def line_scan(mask: np.ndarray, ax: float, ay: float, begin: float, cease: float
     rows = np.arange(int(ay), h_img)  # one sample per image row
     t = (rows.astype(np.float32) - ay) / max(1.0, (h_img - 1 - ay))
     xi = np.rint(ax + (px[:, None] - ax) * t[None, :]).astype(np.intp)
-    np.minimum(np.maximum(xi, 0, out=xi), w_img - 1, out=xi)  # np.clip's wrapper: ≈2x the time here
+    np.clip(xi, 0, w_img - 1, out=xi)
     xi += rows * w_img  # flat indices: one take is ≈1.6x faster than 2-D fancy indexing here
     sums = mask.ravel().take(xi).sum(axis=1)
     idx, peak = _plateau_centre(sums)
@@ -276,7 +276,7 @@ def _best_line(mask: np.ndarray, anchors: list[tuple[float, float, bool]], param
 @lru_cache(maxsize=16)
 def _near_strip(params: TSMParams) -> TSMParams:
     """The parameters of the near-strip anchor scan (a dataclass ``replace`` validates every field:
-    ≈0.1 ms a frame, once per parameter set here)."""
+    ≈ 30 µs a frame, once per parameter set here)."""
     return replace(params, anchor_strip_start=params.near_strip_start, anchor_shift_steps=0)
 
 
