@@ -1,6 +1,7 @@
 """Perception node: camera image → U-Net + TSM → crop-row line, overlay and diagnostics.
 
-A thin adapter: message conversion, parameters and a drop-oldest worker around CropRowDetector.
+A thin adapter: message conversion, parameters and two drop-oldest worker stages (decoding; the
+network and what follows) around CropRowDetector.
 """
 from __future__ import annotations
 
