@@ -125,8 +125,9 @@ class PerceptionNode(Node):
         self._last_error_time = -1e9
         self.create_timer(s.diagnostics_period, self._publish_diagnostics)
         # two stages, each on its own thread and each keeping only the newest item: decoding the next
-        # frame (JPEG, resize, normalise: ≈ 12 ms of ≈ 45 on these CPUs) runs beside the network on
-        # the last one, on a core the network leaves
+        # frame (JPEG, resize, normalise: ≈ 16 of ≈ 50 ms of CPU a frame here) runs beside the network
+        # on the last one, on a core the network leaves (1280x720 JPEG from an outside driver at 30 Hz:
+        # 54–60 % → 68–73 % of frames answered on the project's 2-core VM)
         self.ready: LatestSlot[_Prepared] = LatestSlot()
         self._busy_since: float | None = None  # monotonic time the network stage began its frame
         self._stage_s = {"prepare": 0.0, "process": 0.0}  # running means of each stage's duration
@@ -232,7 +233,8 @@ class PerceptionNode(Node):
         """Whether the decoding stage takes the next camera frame now: once the network has taken the
         last decoded one (else a third of the frames were decoded for nothing at 30 Hz here), and
         so late that the decoding ends about when the network is free — with the newest frame then
-        (the margin of half a decoding favours a network that never waits over a fresher frame)."""
+        (half a decoding early: a network that never waits over a fresher frame; starting exactly on
+        time answered 5–10 % fewer frames for 10–20 ms less latency)."""
         if not self.ready.wait_empty(timeout=0.2):
             return False
         since, stage = self._busy_since, self._stage_s
