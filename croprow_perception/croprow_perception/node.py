@@ -234,7 +234,7 @@ class PerceptionNode(Node):
         last decoded one (else a third of the frames were decoded for nothing at 30 Hz here), and
         so late that the decoding ends about when the network is free — with the newest frame then
         (half a decoding early: a network that never waits over a fresher frame; starting exactly on
-        time answered 5–10 % fewer frames for 10–20 ms less latency)."""
+        time answered 5–10 points fewer frames for 10–20 ms less latency)."""
         if not self.ready.wait_empty(timeout=0.2):
             return False
         since, stage = self._busy_since, self._stage_s
