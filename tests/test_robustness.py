@@ -212,3 +212,35 @@ def test_perception_worker_survives_an_unexpected_error(fixtures, stage):
         per.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_perception_counts_and_skips_bad_frames_and_answers_the_next_good_one(fixtures):
+    import cv2
+    from sensor_msgs.msg import CompressedImage, Image
+
+    from croprow_msgs_py.image_conv import numpy_to_image
+    from croprow_perception.node import PerceptionNode
+
+    rclpy.init()
+    try:
+        per = PerceptionNode()
+        frame = cv2.resize(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), (320, 180))
+        bad = [CompressedImage(format="jpeg", data=b"definitely not a jpeg"),
+               Image(height=4, width=4, encoding="rgb8", step=12, data=bytes(48)),  # too small to use
+               Image(height=180, width=320, encoding="rgb8", step=960, data=bytes(10))]  # data shorter than said
+        for msg in bad:
+            per.slot.put(msg)
+            end = time.monotonic() + 20
+            while per._stats["bad"] + per._stats["errors"] <= bad.index(msg) and time.monotonic() < end:
+                time.sleep(0.02)
+        per.slot.put(numpy_to_image(np.ascontiguousarray(frame[..., ::-1]), "rgb8"))
+        end = time.monotonic() + 30
+        while per._stats["frames"] < 1 and time.monotonic() < end:
+            time.sleep(0.02)
+        # each refused with its reason by the decoding stage, none an unexpected error
+        assert (per._stats["bad"], per._stats["errors"], per._stats["frames"]) == (3, 0, 1)
+        assert "does not match" in per._last_error and all(t.is_alive() for t in per._stages)
+        per.close()
+        per.destroy_node()
+    finally:
+        rclpy.shutdown()
