@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from croprow_perception.curve import _fit, _median, _row_picker, _solve, linspace
-from croprow_perception.model_io import to_input
+from croprow_perception.model_io import MEAN, STD, to_input
 
 
 @pytest.mark.parametrize("start, stop, num", [(-1.0, 9.3, 400), (2.5, 7.0, 4), (0.3, 0.3, 5), (1.25, 6.8, 12),
@@ -65,9 +65,11 @@ def test_consecutive_rows_are_cut_as_views():
     assert _row_picker(np.array([], np.intp)).size == 0
 
 
-def test_the_channels_last_input_has_the_same_values():
+def test_the_network_input_is_the_normalised_image_in_either_layout():
     rgb = np.random.default_rng(1).integers(0, 256, (2, 40, 56, 3), dtype=np.uint8)
+    expected = torch.from_numpy(((rgb.astype(np.float32) - MEAN) / STD).transpose(0, 3, 1, 2).copy())
     fast = to_input(rgb, channels_last=True)
     assert fast.is_contiguous(memory_format=torch.channels_last)
-    assert torch.equal(fast, to_input(rgb))
-    assert torch.equal(to_input(rgb[0], channels_last=True), to_input(rgb[0]))
+    assert to_input(rgb).is_contiguous()
+    assert torch.equal(fast, expected) and torch.equal(to_input(rgb), expected)
+    assert torch.equal(to_input(rgb[0], channels_last=True), expected[:1])

@@ -332,14 +332,9 @@ class _ImageRows:
         self.mask = mask[pick]
         # integer sums: exact, and ≈3x cheaper than float64 on these CPUs (0.9 → 0.3 ms at 256²)
         self.csum, self.csum_u = row_sums(self.mask) if sums is None else (a[pick] for a in sums)
-        self._within: dict[float, _ImageRows] = {}
 
     def within(self, max_range: float) -> "_ImageRows":
-        """The same rows up to ``max_range`` (m): one set built per frame serves every reach (and each
-        reach is cut once)."""
-        sub = self._within.get(max_range)
-        if sub is not None:
-            return sub
+        """The same rows up to ``max_range`` (m): one set built per frame serves every reach."""
         keep = np.nonzero(self.gx <= max_range)[0]
         if keep.size == self.gx.size:
             return self
@@ -347,8 +342,6 @@ class _ImageRows:
         sub = object.__new__(_ImageRows)
         sub.rows, sub.gx, sub.s, sub.cx = self.rows[pick], self.gx[pick], self.s[pick], self.cx
         sub.mask, sub.csum, sub.csum_u = self.mask[pick], self.csum[pick], self.csum_u[pick]
-        sub._within = {}
-        self._within[max_range] = sub
         return sub
 
     def centre_of(self, y: np.ndarray) -> np.ndarray:

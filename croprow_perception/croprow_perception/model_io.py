@@ -22,16 +22,13 @@ _STD_T = torch.from_numpy(STD).view(1, 3, 1, 1)
 
 
 def to_input(images: np.ndarray, channels_last: bool = False) -> torch.Tensor:
-    """(N,H,W,3) or (H,W,3) RGB uint8 → normalised (N,3,H,W) float tensor. ``channels_last``: in
+    """(N,H,W,3) or (H,W,3) RGB uint8 → normalised (N,3,H,W) float tensor. ``channels_last``: left in
     torch's channels-last memory layout, which is the (N,H,W,3) array's own, so nothing is transposed
-    (the same values; 1.7 → 0.9 ms at 192² here, the detector's path)."""
+    (1.7 → 0.9 ms at 192² here, the detector's path); else contiguous, as training batches it."""
     if images.ndim == 3:
         images = images[None]
-    if channels_last:
-        x = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float()
-        return x.sub_(_MEAN_T).div_(_STD_T)
-    x = (images.astype(np.float32) - MEAN) / STD
-    return torch.from_numpy(np.ascontiguousarray(x.transpose(0, 3, 1, 2)))
+    x = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().sub_(_MEAN_T).div_(_STD_T)
+    return x if channels_last else x.contiguous()
 
 
 def save_checkpoint(path: Path, model: UNet, extra: dict | None = None, half: bool = True) -> None:

@@ -194,8 +194,7 @@ def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams,
     top, bottom = lx_top, lx_bottom
     for it in range(p.refine_iterations):
         # bounded before the integer cast: a line far outside the image must not wrap around
-        centre = np.rint(top + (bottom - top) * ys / (h_img - 1))
-        centre = np.minimum(np.maximum(centre, -r - 1, out=centre), w_img + r + 1, out=centre).astype(np.intp)
+        centre = np.clip(np.rint(top + (bottom - top) * ys / (h_img - 1)), -r - 1, w_img + r + 1).astype(np.intp)
         # the band's columns round(centre) ± r inside the image, from per-row cumulative sums: exact
         # integer masses and column moments without gathering the band
         mass, moment = range_sums(sums, centre - r, centre + r + 1)
