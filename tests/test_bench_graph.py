@@ -33,6 +33,7 @@ def test_bench_graph_outside_publisher_is_a_process_on_stock_dds_settings(compre
     assert 0 < cpu["perception_cores"] <= cpu["cores"] and 0 < cpu["driver_cores"] <= cpu["cores"]
     assert cpu["busy"] + cpu["idle"] + cpu["steal"] == pytest.approx(1.0)
     assert "CPU cores used: perception" in r["table"] and "(steal)" in r["table"]
+    assert cpu["host"] and f"[{cpu['host']}]" in r["table"]  # the figures name the machine that gave them
 
 
 def test_cpu_shares_from_two_proc_stat_readings():
@@ -44,6 +45,20 @@ def test_cpu_shares_from_two_proc_stat_readings():
     assert parse_proc_stat("cpu 1 2 3 4\n")["steal"] == 0  # old kernels list fewer fields
     with pytest.raises(ValueError, match="no aggregate"):
         parse_proc_stat("cpu0 1 2 3 4\n")
+
+
+def test_the_host_is_named_with_its_widest_vector_instructions():
+    from croprow_msgs_py.cpu import describe, parse_cpuinfo
+
+    two = ("processor\t: 0\nmodel name\t: AMD EPYC  7B13\nflags\t\t: fpu sse4_2 avx fma avx2\n\n"
+           "processor\t: 1\nmodel name\t: AMD EPYC  7B13\nflags\t\t: fpu\n")
+    assert parse_cpuinfo(two) == "AMD EPYC 7B13, AVX2"
+    assert parse_cpuinfo("model name: Intel Xeon @ 2.00GHz\nflags: avx avx2 avx512f avx512bw\n") == \
+        "Intel Xeon @ 2.00GHz, AVX-512"
+    assert parse_cpuinfo("model name: ARM Neoverse\nflags: fp asimd\n") == "ARM Neoverse"
+    assert parse_cpuinfo("processor: 0\n") is None  # no model name (some ARM kernels): not guessed
+    line = describe({"cores": 2, "host": "AMD EPYC, AVX2", "busy": 0.5, "idle": 0.5, "steal": 0.0, "x_cores": 1.0})
+    assert line.endswith("(steal) [AMD EPYC, AVX2]")
 
 
 @pytest.mark.parametrize("deserialize", [False, True], ids=["raw", "messages"])

@@ -35,6 +35,32 @@ def machine_shares(before: dict[str, int], after: dict[str, int]) -> dict[str, f
     return {"busy": (total - idle - d["steal"]) / total, "idle": idle / total, "steal": d["steal"] / total}
 
 
+def parse_cpuinfo(text: str) -> str | None:
+    """The processor's name and its widest vector instructions from /proc/cpuinfo ('AMD EPYC, AVX2').
+
+    Why: the project's VM moved between hosts — a Xeon with AVX-512 that ran ≈ 3x slow (sessions 6-9),
+    an AMD EPYC with AVX2 at ≈ 2.5x that speed (session 10) — and a figure without its host misleads."""
+    name, flags = None, set()
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        key = key.strip()
+        if key == "model name" and name is None:
+            name = " ".join(value.split())
+        elif key == "flags" and not flags:
+            flags = set(value.split())
+    if name is None:
+        return None
+    vector = next((v.upper() for v in ("avx512f", "avx2", "avx") if v in flags), None)
+    return f"{name}, {vector.replace('AVX512F', 'AVX-512')}" if vector else name
+
+
+def _read_host() -> str | None:
+    try:
+        return parse_cpuinfo(Path("/proc/cpuinfo").read_text())
+    except OSError:
+        return None
+
+
 def _read_machine() -> dict[str, int] | None:
     try:
         return parse_proc_stat(Path("/proc/stat").read_text())
@@ -66,7 +92,7 @@ class CpuMeter:
     def read(self) -> dict:
         wall = max(time.monotonic() - self._t, 1e-9)
         machine = _read_machine()
-        out: dict = {"cores": os.cpu_count()}
+        out: dict = {"cores": os.cpu_count(), "host": _read_host()}
         out.update({k: None for k in ("busy", "idle", "steal")} if machine is None or self._machine is None
                    else machine_shares(self._machine, machine))
         for name, pid in self.pids.items():
@@ -78,7 +104,8 @@ class CpuMeter:
 def describe(cpu: dict) -> str:
     """One line on where the CPU went (cores used per process, the machine's shares)."""
     procs = ", ".join(f"{k[:-6]} {v:.2f}" for k, v in cpu.items() if k.endswith("_cores") and v is not None)
+    host = f" [{cpu['host']}]" if cpu.get("host") else ""
     if cpu.get("steal") is None:
-        return f"CPU cores used: {procs}"
+        return f"CPU cores used: {procs}{host}"
     return (f"CPU cores used: {procs} (of {cpu['cores']}); machine {cpu['busy']:.0%} busy, {cpu['idle']:.0%} idle, "
-            f"{cpu['steal']:.0%} taken by the hypervisor (steal)")
+            f"{cpu['steal']:.0%} taken by the hypervisor (steal){host}")
