@@ -39,13 +39,16 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (checkpoints, history)")
     for name, kind in (("epochs", int), ("batch_size", int), ("lr", float), ("base_channels", int),
                        ("depth", int), ("input_size", int), ("stem_stride", int), ("seed", int), ("threads", int),
-                       ("label_thin", int)):
+                       ("label_thin", int), ("distill", float)):
         p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=defaults[name],
                        help=f"default {defaults[name]}")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--export", type=Path, default=None, help="copy the best checkpoint here when done")
     p.add_argument("--init", type=Path, default=None, help="start from this checkpoint (fine-tuning)")
+    p.add_argument("--teacher", type=Path, default=None,
+                   help="distil: a trained checkpoint (same input size) whose probabilities are blended into "
+                        "the targets by --distill")
     p.set_defaults(func=cmd_train)
 
     p = verbs.verb("detect", help="detect the central crop row in images")
@@ -147,6 +150,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, base_channels=args.base_channels,
         depth=args.depth, input_size=args.input_size, stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
+        teacher=str(args.teacher) if args.teacher else None, distill=args.distill,
     )
     print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}) → {args.out}",
           file=sys.stderr)

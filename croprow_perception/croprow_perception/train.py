@@ -19,7 +19,7 @@ from .metrics import line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
 from .train_config import TrainConfig
 from .tsm import TSMParams, triangle_scan
-from .unet import UNet, UNetConfig, strided_from_full
+from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 
 def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:
@@ -86,6 +86,29 @@ def _init_weights(model: UNet, path: str) -> None:
         raise ConfigError(f"--init {path} has architecture {init_model.config}, not {model.config}")
 
 
+def _teacher(cfg: TrainConfig, device: torch.device):
+    """The distillation teacher (folded, frozen), or None; its input size must be the student's."""
+    if not cfg.teacher:
+        return None
+    if not 0.0 < cfg.distill <= 1.0:
+        raise ConfigError(f"--distill must be in (0, 1], got {cfg.distill}")
+    teacher, _ = load_checkpoint(cfg.teacher, str(device))
+    if teacher.config.input_size != cfg.input_size:
+        raise ConfigError(f"--teacher {cfg.teacher} takes {teacher.config.input_size} px, the student "
+                          f"{cfg.input_size} px")
+    return fuse_batchnorm(teacher).eval()
+
+
+def _targets(teacher, x: torch.Tensor, y: torch.Tensor, distill: float) -> torch.Tensor:
+    """The labels, blended with the teacher's probabilities on the same augmented images when there is
+    a teacher: a student without the full-resolution level learns where the teacher is unsure too."""
+    if teacher is None:
+        return y
+    with torch.no_grad():
+        soft = torch.sigmoid(teacher(x))
+    return (1.0 - distill) * y + distill * soft
+
+
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
     """Train, validate each epoch, keep last.pt (resumable) and best.pt; returns the best stats."""
     from tqdm import tqdm
@@ -110,6 +133,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride)).to(device)
     if cfg.init:
         _init_weights(model, cfg.init)
+    teacher = _teacher(cfg, device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.1)
@@ -132,7 +156,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not progress)
         for step in bar:
             x, y = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
-            loss = _loss(model(x.to(device)), y.to(device), cfg.pos_weight, cfg.dice_weight)
+            x, y = x.to(device), y.to(device)
+            loss = _loss(model(x), _targets(teacher, x, y, cfg.distill), cfg.pos_weight, cfg.dice_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
