@@ -111,37 +111,42 @@ def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_pa
     assert bad.returncode == 2 and "has architecture" in bad.stderr and "Traceback" not in bad.stderr
 
 
-def test_distillation_targets_blend_the_labels_with_the_teachers_probabilities():
+def test_distillation_targets_blend_the_labels_with_the_teachers_mean_probability():
+    import torch.nn.functional as F
+
     from croprow_perception.train import _targets
 
-    teacher = fuse_batchnorm(_trained_looking(UNetConfig(3, 4, 2, 64), 3)).eval()
+    t64 = fuse_batchnorm(_trained_looking(UNetConfig(3, 4, 2, 64), 3)).eval()
+    t96 = fuse_batchnorm(_trained_looking(UNetConfig(3, 4, 2, 96), 5)).eval()
     x = torch.rand(2, 3, 64, 64)
     y = (torch.rand(2, 1, 64, 64) > 0.9).float()
-    assert _targets(None, x, y, 0.5) is y
+    assert _targets([], x, y, 0.5) is y
     with torch.no_grad():
-        p = torch.sigmoid(teacher(x))
-    t = _targets(teacher, x, y, 0.25)
+        p64 = torch.sigmoid(t64(x))
+        up = F.interpolate(x, size=(96, 96), mode="bilinear", align_corners=False)
+        p96 = F.interpolate(torch.sigmoid(t96(up)), size=(64, 64), mode="bilinear", align_corners=False)
+    t = _targets([t64], x, y, 0.25)
     assert not t.requires_grad
-    assert torch.allclose(t, 0.75 * y + 0.25 * p)
-    assert torch.equal(_targets(teacher, x, y, 1.0), p)
+    assert torch.allclose(t, 0.75 * y + 0.25 * p64)
+    assert torch.equal(_targets([t64], x, y, 1.0), p64)
+    assert torch.allclose(_targets([t64, t96], x, y, 0.5), 0.5 * y + 0.25 * (p64 + p96), atol=1e-6)
 
 
-def test_train_distils_from_a_teacher_and_refuses_one_of_another_size(fixtures, tmp_path):
+def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
     from croprow_perception.model_io import load_checkpoint, save_checkpoint
 
-    save_checkpoint(tmp_path / "teacher.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 4))
-    save_checkpoint(tmp_path / "teacher96.pt", _trained_looking(UNetConfig(3, 4, 2, 96), 4))
+    save_checkpoint(tmp_path / "t64.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 4))
+    save_checkpoint(tmp_path / "t96.pt", _trained_looking(UNetConfig(3, 4, 2, 96), 4))
     field = fixtures / "field"
     args = ["train", "--data", str(field), "--val", str(field), "--epochs", "1", "--input-size", "64",
-            "--base-channels", "4", "--depth", "2", "--batch-size", "5", "--stem-stride", "2", "--threads", "1"]
-    res = subprocess.run(CROPROW + args + ["--teacher", str(tmp_path / "teacher.pt"), "--distill", "0.3",
+            "--base-channels", "4", "--depth", "2", "--batch-size", "5", "--stem-stride", "2", "--threads", "1",
+            "--teacher", str(tmp_path / "t64.pt")]
+    res = subprocess.run(CROPROW + args + ["--teacher", str(tmp_path / "t96.pt"), "--distill", "0.3",
                                            "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     _, extra = load_checkpoint(tmp_path / "run" / "best.pt")
-    assert extra["train_config"]["teacher"] == str(tmp_path / "teacher.pt")
+    assert extra["train_config"]["teachers"] == [str(tmp_path / "t64.pt"), str(tmp_path / "t96.pt")]
     assert extra["train_config"]["distill"] == 0.3
-    for bad, why in ((["--teacher", str(tmp_path / "teacher96.pt")], "takes 96 px, the student 64 px"),
-                     (["--teacher", str(tmp_path / "teacher.pt"), "--distill", "0"], "--distill must be in (0, 1]")):
-        r = subprocess.run(CROPROW + args + bad + ["--out", str(tmp_path / "bad")], capture_output=True, text=True,
-                           timeout=300)
-        assert r.returncode == 2 and why in r.stderr and "Traceback" not in r.stderr, r.stderr
+    bad = subprocess.run(CROPROW + args + ["--distill", "0", "--out", str(tmp_path / "bad")], capture_output=True,
+                         text=True, timeout=300)
+    assert bad.returncode == 2 and "--distill must be in (0, 1]" in bad.stderr and "Traceback" not in bad.stderr

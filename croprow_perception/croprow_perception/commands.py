@@ -46,9 +46,9 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--export", type=Path, default=None, help="copy the best checkpoint here when done")
     p.add_argument("--init", type=Path, default=None, help="start from this checkpoint (fine-tuning)")
-    p.add_argument("--teacher", type=Path, default=None,
-                   help="distil: a trained checkpoint (same input size) whose probabilities are blended into "
-                        "the targets by --distill")
+    p.add_argument("--teacher", type=Path, action="append", default=None,
+                   help="distil: a trained checkpoint whose row probabilities are blended into the targets by "
+                        "--distill; repeat for several (their mean)")
     p.set_defaults(func=cmd_train)
 
     p = verbs.verb("detect", help="detect the central crop row in images")
@@ -150,7 +150,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, base_channels=args.base_channels,
         depth=args.depth, input_size=args.input_size, stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
-        teacher=str(args.teacher) if args.teacher else None, distill=args.distill,
+        teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
     )
     print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}) → {args.out}",
           file=sys.stderr)

@@ -86,26 +86,33 @@ def _init_weights(model: UNet, path: str) -> None:
         raise ConfigError(f"--init {path} has architecture {init_model.config}, not {model.config}")
 
 
-def _teacher(cfg: TrainConfig, device: torch.device):
-    """The distillation teacher (folded, frozen), or None; its input size must be the student's."""
-    if not cfg.teacher:
-        return None
+def _teachers(cfg: TrainConfig, device: torch.device) -> list:
+    """The distillation teachers (folded, frozen); none without ``cfg.teachers``."""
+    if not cfg.teachers:
+        return []
     if not 0.0 < cfg.distill <= 1.0:
         raise ConfigError(f"--distill must be in (0, 1], got {cfg.distill}")
-    teacher, _ = load_checkpoint(cfg.teacher, str(device))
-    if teacher.config.input_size != cfg.input_size:
-        raise ConfigError(f"--teacher {cfg.teacher} takes {teacher.config.input_size} px, the student "
-                          f"{cfg.input_size} px")
-    return fuse_batchnorm(teacher).eval()
+    return [fuse_batchnorm(load_checkpoint(path, str(device))[0]).eval() for path in cfg.teachers]
 
 
-def _targets(teacher, x: torch.Tensor, y: torch.Tensor, distill: float) -> torch.Tensor:
-    """The labels, blended with the teacher's probabilities on the same augmented images when there is
-    a teacher: a student without the full-resolution level learns where the teacher is unsure too."""
-    if teacher is None:
+def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float) -> torch.Tensor:
+    """The labels, blended with the teachers' mean probability on the same augmented images: a student
+    learns where its teachers are unsure too, not only the labels' hard 0/1. A teacher of another input
+    size sees the batch resized to its size (bilinear), and its probabilities are resized back. Why
+    several: the 192 and 256 px models together score 1.08° / 7.67 px on the CRDLD test split, each
+    alone 1.14° / 8.1 (session 10)."""
+    if not teachers:
         return y
+    size = x.shape[-2:]
     with torch.no_grad():
-        soft = torch.sigmoid(teacher(x))
+        probs = []
+        for t in teachers:
+            n = t.config.input_size
+            xt = x if (n, n) == tuple(size) else F.interpolate(x, size=(n, n), mode="bilinear", align_corners=False)
+            p = torch.sigmoid(t(xt))
+            probs.append(p if p.shape[-2:] == size else F.interpolate(p, size=size, mode="bilinear",
+                                                                      align_corners=False))
+        soft = torch.stack(probs).mean(dim=0)
     return (1.0 - distill) * y + distill * soft
 
 
@@ -133,7 +140,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride)).to(device)
     if cfg.init:
         _init_weights(model, cfg.init)
-    teacher = _teacher(cfg, device)
+    teachers = _teachers(cfg, device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.1)
@@ -157,7 +164,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         for step in bar:
             x, y = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
             x, y = x.to(device), y.to(device)
-            loss = _loss(model(x), _targets(teacher, x, y, cfg.distill), cfg.pos_weight, cfg.dice_weight)
+            loss = _loss(model(x), _targets(teachers, x, y, cfg.distill), cfg.pos_weight, cfg.dice_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

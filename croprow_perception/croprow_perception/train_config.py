@@ -24,5 +24,5 @@ class TrainConfig:
     threads: int = 0  # 0 = torch default
     init: str | None = None  # start from this checkpoint's weights (fine-tuning)
     label_thin: int = 0  # px taken off each side of the training labels' rows at the network size (0 = as given)
-    teacher: str | None = None  # a trained checkpoint whose row probabilities join the labels as targets
-    distill: float = 0.5  # with a teacher: target = (1 − distill)·label + distill·teacher's probability
+    teachers: list[str] | None = None  # trained checkpoints whose mean row probability joins the labels as targets
+    distill: float = 0.5  # with teachers: target = (1 − distill)·label + distill·their mean probability
