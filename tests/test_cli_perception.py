@@ -71,6 +71,11 @@ def test_missing_or_corrupt_model_fails_with_a_clear_message(fixtures, tmp_path)
     bad.write_bytes(b"\x00" * 64)
     res = run("detect", fixtures / "field" / "image", "--model", bad)
     assert res.returncode != 0 and "not a readable torch checkpoint" in res.stderr
+    bad.write_text("not a checkpoint\n")  # torch's own message for this runs to a dozen lines
+    res = run("detect", fixtures / "field" / "image", "--model", bad)
+    lines = [ln for ln in res.stderr.splitlines() if ln.startswith("croprow:")]
+    assert res.returncode != 0 and len(lines) == 1 and "not a readable torch checkpoint" in lines[0]
+    assert res.stderr.strip().splitlines()[-1] == lines[0], res.stderr
 
 
 def test_eval_runs_detection_and_writes_reports(fixtures, tmp_path):

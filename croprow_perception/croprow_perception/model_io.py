@@ -52,8 +52,10 @@ def load_checkpoint(path: Path | str | None = None, device: str = "cpu") -> tupl
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for corrupt files
+        # the first sentence only: for a text file torch's weights_only message runs to a dozen lines
+        reason = (str(exc).strip().splitlines() or [""])[0].split(". ")[0].rstrip(".")[:160]
         raise ModelLoadError(f"model file {path} is not a readable torch checkpoint "
-                             f"({exc.__class__.__name__}: {exc})") from exc
+                             f"({exc.__class__.__name__}: {reason})") from exc
     if not isinstance(blob, dict) or blob.get("format") != "croprow-unet/1":
         raise ModelLoadError(f"model file {path} is not a croprow U-Net checkpoint")
     try:
