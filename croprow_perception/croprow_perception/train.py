@@ -90,8 +90,6 @@ def _teachers(cfg: TrainConfig, device: torch.device) -> list:
     """The distillation teachers (folded, frozen); none without ``cfg.teachers``."""
     if not cfg.teachers:
         return []
-    if not 0.0 < cfg.distill <= 1.0:
-        raise ConfigError(f"--distill must be in (0, 1], got {cfg.distill}")
     return [fuse_batchnorm(load_checkpoint(path, str(device))[0]).eval() for path in cfg.teachers]
 
 
@@ -124,6 +122,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--epochs must be >= 1 and --label-thin >= 0, got {cfg.epochs} and {cfg.label_thin}")
     if cfg.stem_stride not in (1, 2):
         raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
+    if cfg.teachers and not 0.0 < cfg.distill <= 1.0:
+        raise ConfigError(f"--distill must be in (0, 1], got {cfg.distill}")
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
@@ -132,6 +132,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
+    teachers = _teachers(cfg, device)  # before the data: a bad teacher file fails at once
     dirs = [cfg.train_dir] if isinstance(cfg.train_dir, str) else list(cfg.train_dir)
     train_set = [s for d in dirs for s in load_folder(Path(d), cfg.input_size, progress)]
     if cfg.label_thin:  # thinner targets for training only: validation scores lines, not masks
@@ -140,7 +141,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride)).to(device)
     if cfg.init:
         _init_weights(model, cfg.init)
-    teachers = _teachers(cfg, device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.1)
