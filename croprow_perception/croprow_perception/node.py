@@ -127,7 +127,7 @@ class PerceptionNode(Node):
         # two stages, each on its own thread and each keeping only the newest item: decoding the next
         # frame (JPEG, resize, normalise: ≈ 16 of ≈ 50 ms of CPU a frame here) runs beside the network
         # on the last one, on a core the network leaves (1280x720 JPEG from an outside driver at 30 Hz:
-        # 54–60 % → 68–73 % of frames answered on the project's 2-core VM)
+        # 54–60 % → 68–73 % of frames answered on the project's 2-core VM on its slower Xeon host)
         self.ready: LatestSlot[_Prepared] = LatestSlot()
         self._busy_since: float | None = None  # monotonic time the network stage began its frame
         self._stage_s = {"prepare": 0.0, "process": 0.0}  # running means of each stage's duration
