@@ -22,12 +22,17 @@ def test_bench_graph_measures_lines_and_commands(compressed):
 
 @pytest.mark.parametrize("compressed", [False, True], ids=["rgb8", "jpeg"])
 def test_bench_graph_outside_publisher_is_a_process_on_stock_dds_settings(compressed):
+    # raw frames at 320x180 (169 KB): they fit stock FastDDS's 512 KB shared-memory segment, so what is
+    # tested is the bench, not the stock transport's loss of larger raw frames (CI run 19: 640x360 rgb8
+    # lost every frame of the 1.5 s CPU window, perception used 0.00 cores; robot_path README section 1)
+    width, height = (640, 360) if compressed else (320, 180)
     r = bench_graph(seconds=2.0, rate=10.0, domain_id=int(os.environ["ROS_DOMAIN_ID"]), compressed=compressed,
-                    publisher="outside")
+                    publisher="outside", width=width, height=height)
     assert r["publisher"] == "outside" and r["encoding"] == ("jpeg" if compressed else "rgb8")
+    assert (r["width"], r["height"]) == (width, height)
     assert abs(r["frames_sent"] - 20) <= 1
     assert r["lines"] > 0 and 0 < r["frames_processed_share"] <= 1
-    assert r["mean_bytes"] == 640 * 360 * 3 if not compressed else 10_000 < r["mean_bytes"] < 640 * 360 * 3
+    assert r["mean_bytes"] == width * height * 3 if not compressed else 10_000 < r["mean_bytes"] < width * height * 3
     assert "stock DDS settings" in r["table"]
     cpu = r["cpu"]  # where the CPU went: each process's cores and the machine's shares
     assert 0 < cpu["perception_cores"] <= cpu["cores"] and 0 < cpu["driver_cores"] <= cpu["cores"]
