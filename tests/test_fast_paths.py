@@ -73,3 +73,106 @@ def test_the_network_input_is_the_normalised_image_in_either_layout():
     assert to_input(rgb).is_contiguous()
     assert torch.equal(fast, expected) and torch.equal(to_input(rgb), expected)
     assert torch.equal(to_input(rgb[0], channels_last=True), expected[:1])
+
+
+# the compiled loops (croprow_perception/kernels.py) against the numpy code they replaced (session 11)
+
+def _numpy_line_scan_sums(mask, ax, ay, b, c):
+    h_img, w_img = mask.shape
+    px = np.arange(b, c + 1, dtype=np.float32)
+    rows = np.arange(int(ay), h_img)
+    t = (rows.astype(np.float32) - ay) / max(1.0, (h_img - 1 - ay))
+    xi = np.rint(ax + (px[:, None] - ax) * t[None, :]).astype(np.intp)
+    np.clip(xi, 0, w_img - 1, out=xi)
+    return mask[rows[None, :], xi].sum(axis=1)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_line_scan_sums_are_the_float32_gathers_to_the_bit(seed):
+    from croprow_perception.kernels import line_scan_sums
+
+    rng = np.random.default_rng(seed)
+    mask = (rng.random((96 + 32 * seed, 160)) > 0.7).astype(np.float32)
+    for _ in range(20):
+        ax, ay = float(rng.uniform(-20, 180)), float(rng.integers(0, 60))
+        b, c = sorted(int(v) for v in rng.integers(0, 160, 2))
+        assert np.array_equal(line_scan_sums(mask, ax, ay, b, c), _numpy_line_scan_sums(mask, ax, ay, b, c))
+
+
+def _numpy_band_sums(csum, centres, half):
+    n, w1 = csum.shape
+    with np.errstate(invalid="ignore"):
+        lo = np.floor(centres - half).astype(np.intp)
+        hi = np.floor(centres + half).astype(np.intp) + 1
+    base = np.arange(0, n * w1, w1)
+    lo = np.minimum(np.maximum(lo, 0), w1 - 1) + base
+    hi = np.minimum(np.maximum(hi, 0), w1 - 1) + base
+    return csum.ravel().take(hi) - csum.ravel().take(lo)
+
+
+def test_band_sums_match_numpy_inside_outside_and_on_non_finite_centres():
+    from croprow_perception.kernels import band_range_sums
+    from croprow_perception.tsm import row_sums
+
+    rng = np.random.default_rng(1)
+    mask = rng.random((50, 120)) > 0.5
+    csum, csum_u = row_sums(mask)
+    centres = rng.uniform(-40, 160, (30, 50))
+    centres[0, :4] = [np.nan, np.inf, -np.inf, 1e30]  # as numpy casts them: column 0, nothing summed
+    half = rng.uniform(0.2, 9.0, 50)
+    for s in (csum, csum_u):
+        assert np.array_equal(band_range_sums(s, centres, half), _numpy_band_sums(s, centres, half))
+    assert not band_range_sums(csum, centres, half)[0, :4].any()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_seed_profiles_are_the_bincount_histograms(seed):
+    from croprow_perception.kernels import seed_profiles
+
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(1.2, 2.5, 900), rng.normal(0, 1.2, 900)
+    angles = np.radians(np.arange(-40.0, 40.1, 6.0))
+    tan, cos, n_bins = np.tan(angles), np.cos(angles), 133
+    d = (y[None, :] - x[None, :] * tan[:, None]) * cos[:, None]
+    d = np.floor((d + 2.0) / 0.03)
+    want = np.stack([np.bincount(row[(row >= 0) & (row < n_bins)].astype(int), minlength=n_bins) for row in d])
+    assert np.array_equal(seed_profiles(x, y, tan, cos, 2.0, 0.03, n_bins), want)
+
+
+def _numpy_refine(csum, csum_u, top, bottom, r, iterations, min_rows):
+    h, w1 = csum.shape
+    ys = np.arange(h)
+    for it in range(iterations):
+        centre = np.clip(np.rint(top + (bottom - top) * ys / (h - 1)), -r - 1, w1 + r).astype(np.intp)
+        lo, hi = np.clip(centre - r, 0, w1 - 1), np.clip(centre + r + 1, 0, w1 - 1)
+        mass = (csum[ys, hi] - csum[ys, lo]).astype(np.float64)
+        keep = mass > 0.5
+        if keep.sum() < min_rows:
+            return None
+        cx = (csum_u[ys, hi] - csum_u[ys, lo])[keep] / mass[keep]
+        yk, wk = ys[keep].astype(np.float64), np.minimum(mass[keep], 2.0 * r)
+        if it > 0:
+            wk = wk * (np.abs(cx - (top + (bottom - top) * yk / (h - 1))) < max(1.5, 0.5 * r))
+        if wk.sum() <= 0:
+            return None
+        a, b = np.polyfit(yk, cx, 1, w=np.sqrt(wk))
+        top, bottom = b, a * (h - 1) + b
+    return top, bottom
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_refinement_is_the_weighted_least_squares_line(seed):
+    from croprow_perception.kernels import refine_fit
+    from croprow_perception.tsm import row_sums
+
+    rng = np.random.default_rng(seed)
+    h, w = 120, 160
+    ys = np.arange(h)
+    centre = 70 + 0.3 * ys + rng.normal(0, 1.5, h)
+    mask = np.abs(np.arange(w)[None, :] - centre[:, None]) < 3 + 2 * rng.random((h, 1))
+    mask &= rng.random((h, w)) > 0.3  # broken, as the network's masks are
+    mask[:, 10:14] |= rng.random((h, 4)) > 0.5  # a neighbour row outside the band
+    csum, csum_u = row_sums(mask)
+    got = refine_fit(csum, csum_u, 60.0, 110.0, 6, 3, 12)
+    assert got[0] and np.allclose(got[1:], _numpy_refine(csum, csum_u, 60.0, 110.0, 6, 3, 12), rtol=0, atol=1e-9)
+    assert not refine_fit(csum, csum_u, -500.0, -500.0, 6, 3, 12)[0]  # no row in the band: nothing found

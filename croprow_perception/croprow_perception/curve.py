@@ -21,7 +21,8 @@ import numpy as np
 from croprow_msgs_py.config import setting
 
 from .ground import GroundCamera
-from .tsm import range_sums, row_sums
+from .kernels import band_range_sums, ground_points, seed_profiles
+from .tsm import row_sums
 
 NEAR_START = 2.5  # m: the first fit uses the rows up to here
 MIN_SPAN = 1.0  # m of ground the fitted rows must span: a blob is no row
@@ -168,17 +169,12 @@ def _curve_y(fit, rot: float, gx: np.ndarray) -> np.ndarray:
 
 
 def _band_mass(csum: np.ndarray, centre_u: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """Row pixels inside [centre − half, centre + half] per image row, from per-row cumulative sums;
-    ``centre_u`` may have a leading axis of candidates."""
-    return _band_sums((csum,), centre_u, half)[0]
-
-
-def _band_sums(sums: tuple[np.ndarray, ...], centre_u: np.ndarray, half: np.ndarray) -> list[np.ndarray]:
-    """``tsm.range_sums`` over the columns [centre − half, centre + half] of each image row."""
-    lo = np.floor(centre_u - half).astype(np.intp)
-    hi = np.floor(centre_u + half).astype(np.intp)
-    hi += 1
-    return range_sums(sums, lo, hi)
+    """Row pixels inside [centre − half, centre + half] per image row, from per-row cumulative sums
+    (``tsm.row_sums``); ``centre_u`` (N,) or (candidates, N), ``half`` (N,). Compiled: in numpy the
+    bounds, clips and flat takes were ≈ 10 calls a band, 20–25 bands a frame."""
+    if centre_u.ndim == 1:
+        return band_range_sums(csum, centre_u[None, :], half)[0]
+    return band_range_sums(csum, centre_u, half)
 
 
 def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: float, fit, band: float,
@@ -194,7 +190,7 @@ def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: fl
     shifts = np.arange(-1.2, 1.2 + 1e-9, band / 3)
     y = a + b * gx[near] + 0.5 * c * gx[near] ** 2
     centres = cx - (y[None, :] + shifts[:, None]) / s[near][None, :]
-    score = _band_mass(csum[near], centres, (band / s[near])[None, :]).sum(axis=1)
+    score = _band_mass(csum[near], centres, band / s[near]).sum(axis=1)
     if score.max() <= 0:
         return 0.0
     peaks = [i for i in range(len(shifts)) if score[i] >= 0.5 * score.max()
@@ -229,7 +225,7 @@ def row_spacing(mask: np.ndarray, camera: GroundCamera, row: "GroundRow", reach:
     def share(shift: np.ndarray) -> np.ndarray:  # mean share of the band covered by row pixels
         centres = img.cx - (y[None, :] + shift[:, None]) / img.s[None, :]
         inside = (centres >= 0) & (centres <= w - 1)
-        cover = np.minimum(_band_mass(img.csum, centres, half[None, :]) / (2 * half[None, :] + 1), 1.0)
+        cover = np.minimum(_band_mass(img.csum, centres, half) / (2 * half[None, :] + 1), 1.0)
         return (cover * inside).sum(axis=1) / np.maximum(inside.sum(axis=1), 1)
 
     shifts = np.arange(0.30, 1.2 + 1e-9, 0.01)
@@ -255,27 +251,17 @@ def seed_on_ground(mask_rows: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: flo
     on the ground, the direction along which they line up best (sharpest histogram across it), and
     of that histogram's peaks the one nearest the robot centre. Independent of the Triangle Scan,
     whose line at large headings may lie on a neighbour row or between rows."""
-    rows = np.nonzero(gx <= reach)[0]
-    r_idx, u = np.nonzero(mask_rows[rows])
-    if len(u) < 20:
+    x, y = ground_points(mask_rows, gx, s, cx, reach)
+    if len(x) < 20:
         return None
-    x = gx[rows][r_idx]
-    y = (cx - u) * s[rows][r_idx]
     n_bins = _SEED_CENTRES.size
 
     def profiles(angles: np.ndarray) -> np.ndarray:
-        """Histograms across the direction of each angle (one bincount for all of them; the points
-        outside ±2 m fall into a bin at each end that is dropped, cheaper than selecting them)."""
-        tan = np.array([math.tan(a) for a in angles])[:, None]
-        cos = np.array([math.cos(a) for a in angles])[:, None]
-        d = (y[None, :] - x[None, :] * tan) * cos  # signed distance from the line through the robot
-        d += _SEED_HALF_RANGE
-        d /= _SEED_STEP
-        np.floor(np.minimum(np.maximum(d, -1.0, out=d), n_bins, out=d), out=d)
-        idx = d.astype(np.intp)
-        idx += np.arange(1, len(angles) * (n_bins + 2), n_bins + 2)[:, None]
-        counts = np.bincount(idx.ravel(), minlength=len(angles) * (n_bins + 2)).reshape(len(angles), n_bins + 2)
-        return counts[:, 1:-1].astype(np.float64)
+        """Histograms across the direction of each angle (compiled: in numpy, (angles × points)
+        arrays and a bincount were 0.45 of the curve's 1.1 ms a frame)."""
+        tan = np.array([math.tan(a) for a in angles])
+        cos = np.array([math.cos(a) for a in angles])
+        return seed_profiles(x, y, tan, cos, _SEED_HALF_RANGE, _SEED_STEP, n_bins)
 
     def sharpest(angles: np.ndarray) -> tuple[float, np.ndarray]:
         h = profiles(angles)
@@ -351,7 +337,7 @@ class _ImageRows:
     def band(self, centre_u: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per image row: row pixels inside the band, their centroid column, the half-width in pixels."""
         half = band / self.s
-        mass, moment = _band_sums((self.csum, self.csum_u), centre_u, half)
+        mass, moment = _band_mass(self.csum, centre_u, half), _band_mass(self.csum_u, centre_u, half)
         with np.errstate(invalid="ignore", divide="ignore"):
             cu = moment / mass
         return mass, cu, half

@@ -1,8 +1,8 @@
 """Triangle Scan Method (de Silva et al. 2023, sec. 4.2) plus a sub-pixel line refinement.
 
-Pure numpy. Every hyperparameter is resolution independent: positions are fractions of the
-image width, heights fractions of the image height. Paper values (512 px): B = 190, C = 350,
-preset anchor 277, s = 0.2, anchor threshold 0.4·h.
+Numpy, with the inner loops compiled (``kernels``). Every hyperparameter is resolution independent:
+positions are fractions of the image width, heights fractions of the image height. Paper values
+(512 px): B = 190, C = 350, preset anchor 277, s = 0.2, anchor threshold 0.4·h.
 """
 from __future__ import annotations
 
@@ -13,6 +13,8 @@ from functools import lru_cache
 import numpy as np
 
 from croprow_msgs_py.config import setting
+
+from .kernels import line_scan_sums, refine_fit
 
 
 @dataclass(frozen=True)
@@ -172,15 +174,11 @@ def line_scan(mask: np.ndarray, ax: float, ay: float, begin: float, cease: float
     h_img, w_img = mask.shape
     b = int(round(begin * (w_img - 1)))
     c = int(round(cease * (w_img - 1)))
-    px = np.arange(b, c + 1, dtype=np.float32)  # candidate bottom points
-    rows = np.arange(int(ay), h_img)  # one sample per image row
-    t = (rows.astype(np.float32) - ay) / max(1.0, (h_img - 1 - ay))
-    xi = np.rint(ax + (px[:, None] - ax) * t[None, :]).astype(np.intp)
-    np.clip(xi, 0, w_img - 1, out=xi)
-    xi += rows * w_img  # flat indices: one take is ≈1.6x faster than 2-D fancy indexing here
-    sums = mask.ravel().take(xi).sum(axis=1)
+    # one sample per image row from the anchor down, for every candidate (compiled: the gather of
+    # ≈ 100 × 190 samples cost 50–60 µs a scan in numpy, 2–4 scans a frame)
+    sums = line_scan_sums(mask, ax, ay, b, c)
     idx, peak = _plateau_centre(sums)
-    return float(px[idx]), peak / rows.size
+    return float(b + idx), peak / (h_img - int(ay))
 
 
 def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams,
@@ -189,34 +187,11 @@ def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams,
     ``row_sums(mask)`` when already made."""
     h_img, w_img = mask.shape
     r = max(2, int(round(p.refine_band * w_img)))
-    sums = sums or row_sums(mask)
-    ys = np.arange(h_img)
-    top, bottom = lx_top, lx_bottom
-    for it in range(p.refine_iterations):
-        # bounded before the integer cast: a line far outside the image must not wrap around
-        centre = np.clip(np.rint(top + (bottom - top) * ys / (h_img - 1)), -r - 1, w_img + r + 1).astype(np.intp)
-        # the band's columns round(centre) ± r inside the image, from per-row cumulative sums: exact
-        # integer masses and column moments without gathering the band
-        mass, moment = range_sums(sums, centre - r, centre + r + 1)
-        mass = mass.astype(np.float64)
-        keep = mass > 0.5
-        if keep.sum() < max(8, h_img // 10):
-            return None
-        mk = mass[keep]
-        cx = moment[keep] / mk
-        yk = ys[keep].astype(np.float64)
-        wk = np.minimum(mk, 2.0 * r)  # rows where neighbours merge must not dominate
-        if it > 0:  # drop rows far from the previous fit (a neighbour row entering the band)
-            resid = np.abs(cx - (top + (bottom - top) * yk / (h_img - 1)))
-            wk = wk * (resid < max(1.5, 0.5 * r))
-            if wk.sum() <= 0:
-                return None
-        fit = _weighted_line(yk, cx, wk)
-        if fit is None:
-            return None
-        a, b = fit
-        top, bottom = b, a * (h_img - 1) + b
-    return top, bottom
+    csum, csum_u = sums or row_sums(mask)
+    # compiled: each round was ≈ 20 array operations on 190 rows (0.24 ms a frame in numpy)
+    found, top, bottom = refine_fit(csum, csum_u, float(lx_top), float(lx_bottom), r, p.refine_iterations,
+                                    max(8, h_img // 10))
+    return (top, bottom) if found else None
 
 
 def row_sums(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -230,32 +205,6 @@ def row_sums(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     csum_u = np.zeros_like(csum)
     np.cumsum(np.multiply(m, np.arange(w_img, dtype=np.int32)), axis=1, out=csum_u[:, 1:])
     return csum, csum_u
-
-
-def range_sums(sums: tuple[np.ndarray, ...], lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
-    """For per-row cumulative sums (each (N, W+1), as ``row_sums``) and integer column bounds ``lo``,
-    ``hi`` of shape (…, N), clipped to the image: the sums over columns [lo, hi) of each row, one array
-    per entry of ``sums``. Bounds by ufuncs and flat takes: np.clip's wrapper and 2-D fancy indexing cost
-    more than the arithmetic at these sizes (a 91 × 150 candidate grid for the spacing)."""
-    n, w1 = sums[0].shape
-    base = np.arange(0, n * w1, w1)
-    lo = np.minimum(np.maximum(lo, 0), w1 - 1) + base
-    hi = np.minimum(np.maximum(hi, 0), w1 - 1) + base
-    return [s.ravel().take(hi) - s.ravel().take(lo) for s in sums]
-
-
-def _weighted_line(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float] | None:
-    """(a, b) of y = a·x + b minimising Σ w·(y − a·x − b)² (closed form; polyfit's SVD cost ≈0.1 ms)."""
-    sw = float(w.sum())
-    if sw <= 0:
-        return None
-    mx, my = float(w @ x) / sw, float(w @ y) / sw
-    dx = x - mx
-    sxx = float(w @ (dx * dx))
-    if sxx <= 0:
-        return None
-    a = float(w @ (dx * (y - my))) / sxx
-    return a, my - a * mx
 
 
 def _best_line(mask: np.ndarray, anchors: list[tuple[float, float, bool]], params: TSMParams):
