@@ -126,17 +126,60 @@ def test_band_sums_match_numpy_inside_outside_and_on_non_finite_centres():
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_seed_profiles_are_the_bincount_histograms(seed):
-    from croprow_perception.kernels import seed_profiles
+def test_the_sharpest_seed_profile_is_the_bincount_histogram_with_most_squared_counts(seed):
+    from croprow_perception.kernels import sharpest_profile
 
     rng = np.random.default_rng(seed)
-    x, y = rng.uniform(1.2, 2.5, 900), rng.normal(0, 1.2, 900)
+    x = rng.uniform(1.2, 2.5, 900)
+    y = np.where(rng.random(900) < 0.5, 0.2 + 0.1 * x, -0.5 + 0.1 * x) + rng.normal(0, 0.02, 900)  # two rows
+    y[:100] = rng.uniform(-3, 3, 100)  # and weeds, some outside ±2 m
     angles = np.radians(np.arange(-40.0, 40.1, 6.0))
     tan, cos, n_bins = np.tan(angles), np.cos(angles), 133
     d = (y[None, :] - x[None, :] * tan[:, None]) * cos[:, None]
     d = np.floor((d + 2.0) / 0.03)
-    want = np.stack([np.bincount(row[(row >= 0) & (row < n_bins)].astype(int), minlength=n_bins) for row in d])
-    assert np.array_equal(seed_profiles(x, y, tan, cos, 2.0, 0.03, n_bins), want)
+    hist = np.stack([np.bincount(row[(row >= 0) & (row < n_bins)].astype(int), minlength=n_bins) for row in d])
+    k, profile = sharpest_profile(x, y, tan, cos, 2.0, 0.03, n_bins)
+    assert k == int(np.argmax((hist.astype(float) ** 2).sum(axis=1))) and np.array_equal(profile, hist[k])
+    assert abs(angles[k] - np.arctan(0.1)) < np.radians(6)
+
+
+def test_band_centroids_and_cover_match_numpy():
+    from croprow_perception.kernels import band_centroids, band_cover, cumulative_row_sums
+    from croprow_perception.tsm import row_sums
+
+    rng = np.random.default_rng(2)
+    mask = rng.random((60, 100)) > 0.6
+    csum, csum_u = cumulative_row_sums(mask)
+    m = mask.astype(np.int64)
+    assert np.array_equal(csum[:, 1:], np.cumsum(m, axis=1)) and not csum[:, 0].any()
+    assert np.array_equal(csum_u[:, 1:], np.cumsum(m * np.arange(100), axis=1))
+    assert all(np.array_equal(a, b) for a, b in zip(row_sums(mask.astype(np.float32)), (csum, csum_u)))
+    centre, half = rng.uniform(-10, 110, 60), rng.uniform(0.5, 6.0, 60)
+    mass, cu = band_centroids(csum, csum_u, centre, half)
+    want_m, want_u = _numpy_band_sums(csum, centre[None], half)[0], _numpy_band_sums(csum_u, centre[None], half)[0]
+    assert np.array_equal(mass, want_m)
+    seen = want_m > 0
+    assert np.array_equal(np.isnan(cu), ~seen) and np.allclose(cu[seen], want_u[seen] / want_m[seen])
+    cx, s = 50.0, rng.uniform(0.005, 0.03, 60)
+    y, shifts = rng.normal(0, 0.2, 60), np.linspace(-1.0, 1.0, 41)
+    centres = cx - (y[None, :] + shifts[:, None]) / s[None, :]
+    inside = (centres >= 0) & (centres <= 99)
+    cover = np.minimum(_numpy_band_sums(csum, centres, half) / (2 * half[None, :] + 1), 1.0)
+    want = (cover * inside).sum(axis=1) / np.maximum(inside.sum(axis=1), 1)
+    assert np.allclose(band_cover(csum, cx, y, s, shifts, half, 100), want, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("rot", [0.05, -0.3, 0.8])
+def test_the_rotated_curve_is_numpys_rotation_sort_and_interpolation(rot):
+    from croprow_perception.curve import _rotate
+    from croprow_perception.kernels import rotated_curve_y
+
+    a, b, c = 0.1, 0.2, 0.04
+    xs, gx = np.linspace(-1.0, 12.0, 400), np.linspace(1.2, 7.0, 150)
+    x0, y0 = _rotate(xs, a + b * xs + 0.5 * c * xs * xs, -rot)
+    order = np.argsort(x0)
+    assert np.allclose(rotated_curve_y(a, b, c, rot, gx, xs), np.interp(gx, x0[order], y0[order]), rtol=0,
+                       atol=1e-12)
 
 
 def _numpy_refine(csum, csum_u, top, bottom, r, iterations, min_rows):

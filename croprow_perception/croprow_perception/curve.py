@@ -21,7 +21,15 @@ import numpy as np
 from croprow_msgs_py.config import setting
 
 from .ground import GroundCamera
-from .kernels import band_range_sums, ground_points, seed_profiles
+from .kernels import (
+    band_centroids,
+    band_cover,
+    band_range_sums,
+    fit_moments,
+    ground_points,
+    rotated_curve_y,
+    sharpest_profile,
+)
 from .tsm import row_sums
 
 NEAR_START = 2.5  # m: the first fit uses the rows up to here
@@ -83,15 +91,10 @@ class GroundRow:
 def _fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, prior: float, kmax: float) -> tuple[float, float, float]:
     """Weighted least squares y = a + b·x + c·x²/2 with a ridge on c; c clipped to ±kmax.
 
-    All the weighted moments come from one 4 × 4 product of (1, x, x²/2, y) and the 3 × 3 normal
-    equations are solved in Python: 117 → 31 µs a fit here against np.stack + np.linalg.solve."""
-    p = np.empty((4, x.size))
-    p[0] = 1.0
-    p[1] = x
-    np.multiply(x, x, out=p[2])
-    p[2] *= 0.5
-    p[3] = y
-    g = ((p * w) @ p.T).tolist()
+    All the weighted moments come from one compiled pass over (1, x, x²/2, y) and the 3 × 3 normal
+    equations are solved in Python (117 µs a fit with np.stack + np.linalg.solve, 31 with a 4 × 4
+    matrix product, now ≈ 10 here)."""
+    g = fit_moments(x, y, w).tolist()
     lhs = [g[0][:3], g[1][:3], g[2][:3]]
     lhs[2][2] += prior * g[0][0]
     sol = _solve(lhs, [g[0][3], g[1][3], g[2][3]])
@@ -163,9 +166,7 @@ def _curve_y(fit, rot: float, gx: np.ndarray) -> np.ndarray:
     if rot == 0.0:
         return a + b * gx + 0.5 * c * gx * gx
     xs = linspace(-1.0, float(gx.max()) / max(math.cos(rot), 0.3) + 2.0, 400)
-    x0, y0 = _rotate(xs, a + b * xs + 0.5 * c * xs * xs, -rot)
-    order = np.argsort(x0)
-    return np.interp(gx, x0[order], y0[order])
+    return rotated_curve_y(a, b, c, rot, gx, xs)  # compiled: 8 array operations and a sort in numpy
 
 
 def _band_mass(csum: np.ndarray, centre_u: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -222,15 +223,10 @@ def row_spacing(mask: np.ndarray, camera: GroundCamera, row: "GroundRow", reach:
     y = row.y_at(img.gx)
     half = band / img.s
 
-    def share(shift: np.ndarray) -> np.ndarray:  # mean share of the band covered by row pixels
-        centres = img.cx - (y[None, :] + shift[:, None]) / img.s[None, :]
-        inside = (centres >= 0) & (centres <= w - 1)
-        cover = np.minimum(_band_mass(img.csum, centres, half) / (2 * half[None, :] + 1), 1.0)
-        return (cover * inside).sum(axis=1) / np.maximum(inside.sum(axis=1), 1)
-
     shifts = np.arange(0.30, 1.2 + 1e-9, 0.01)
-    # the row itself and both sides in one pass
-    shares = share(np.concatenate([np.zeros(1), shifts, -shifts]))
+    # the row itself and both sides in one pass (compiled: 183 shifts × ≈ 150 image rows were ten
+    # (183, 150) arrays in numpy, 0.3 ms a frame)
+    shares = band_cover(img.csum, img.cx, y, img.s, np.concatenate([np.zeros(1), shifts, -shifts]), half, w)
     own = float(shares[0])
     found = []
     for part in (shares[1:shifts.size + 1], shares[shifts.size + 1:]):
@@ -245,6 +241,16 @@ def row_spacing(mask: np.ndarray, camera: GroundCamera, row: "GroundRow", reach:
     return sum(found) / len(found) * math.cos(row.heading)  # shifts are along y; rows are spaced across
 
 
+_FINE_STEPS = np.radians(np.arange(-3.0, 3.0 + 1e-9, 1.0))
+
+
+@lru_cache(maxsize=4)
+def _coarse_directions(max_angle_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The seed's first directions, 6° apart over ±``max_angle_deg``: angles, their tangents, cosines."""
+    angles = np.radians(np.arange(-max_angle_deg, max_angle_deg + 1e-9, 6.0))
+    return angles, np.array([math.tan(a) for a in angles]), np.array([math.cos(a) for a in angles])
+
+
 def seed_on_ground(mask_rows: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: float, reach: float,
                    max_angle_deg: float = 40.0) -> tuple[float, float] | None:
     """(y0, slope) of the straight row nearest the robot, from the mask alone: the near mask pixels
@@ -254,23 +260,17 @@ def seed_on_ground(mask_rows: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: flo
     x, y = ground_points(mask_rows, gx, s, cx, reach)
     if len(x) < 20:
         return None
-    n_bins = _SEED_CENTRES.size
 
-    def profiles(angles: np.ndarray) -> np.ndarray:
-        """Histograms across the direction of each angle (compiled: in numpy, (angles × points)
-        arrays and a bincount were 0.45 of the curve's 1.1 ms a frame)."""
-        tan = np.array([math.tan(a) for a in angles])
-        cos = np.array([math.cos(a) for a in angles])
-        return seed_profiles(x, y, tan, cos, _SEED_HALF_RANGE, _SEED_STEP, n_bins)
-
-    def sharpest(angles: np.ndarray) -> tuple[float, np.ndarray]:
-        h = profiles(angles)
-        k = int(np.argmax((h * h).sum(axis=1)))
-        return float(angles[k]), h[k]
+    def sharpest(angles: np.ndarray, tan: np.ndarray, cos: np.ndarray) -> tuple[float, np.ndarray]:
+        """The angle across which the points line up best, and their histogram across it (compiled:
+        in numpy, (angles × points) arrays and a bincount were 0.45 of the curve's 1.1 ms a frame)."""
+        k, profile = sharpest_profile(x, y, tan, cos, _SEED_HALF_RANGE, _SEED_STEP, _SEED_CENTRES.size)
+        return float(angles[k]), profile
 
     # coarse 6° then 1° steps: the band fit that follows refines the direction anyway
-    best, _ = sharpest(np.radians(np.arange(-max_angle_deg, max_angle_deg + 1e-9, 6.0)))
-    angle, profile = sharpest(best + np.radians(np.arange(-3.0, 3.0 + 1e-9, 1.0)))
+    best, _ = sharpest(*_coarse_directions(max_angle_deg))
+    fine = best + _FINE_STEPS
+    angle, profile = sharpest(fine, np.array([math.tan(a) for a in fine]), np.array([math.cos(a) for a in fine]))
     h = np.convolve(profile, [0.25, 0.5, 0.25], mode="same")
     c = h[1:-1]
     peaks = np.nonzero((c >= h[:-2]) & (c > h[2:]) & (c >= 0.3 * h.max()))[0] + 1
@@ -337,9 +337,7 @@ class _ImageRows:
     def band(self, centre_u: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per image row: row pixels inside the band, their centroid column, the half-width in pixels."""
         half = band / self.s
-        mass, moment = _band_mass(self.csum, centre_u, half), _band_mass(self.csum_u, centre_u, half)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cu = moment / mass
+        mass, cu = band_centroids(self.csum, self.csum_u, centre_u, half)
         return mass, cu, half
 
 

@@ -64,20 +64,30 @@ def band_range_sums(csum: np.ndarray, centres: np.ndarray, half: np.ndarray) -> 
 
 
 @njit(cache=True, nogil=True)
-def seed_profiles(x: np.ndarray, y: np.ndarray, tans: np.ndarray, coss: np.ndarray, half_range: float,
-                  step: float, n_bins: int) -> np.ndarray:
-    """For each direction (tan, cos): the histogram (``n_bins`` bins of ``step`` m over ±``half_range``)
-    of the points' signed distances from the line through the origin; points outside are dropped."""
-    out = np.zeros((tans.size, n_bins))
+def sharpest_profile(x: np.ndarray, y: np.ndarray, tans: np.ndarray, coss: np.ndarray, half_range: float,
+                     step: float, n_bins: int) -> tuple:
+    """Of the directions (tan, cos), the one across which the points' histogram is sharpest (largest
+    sum of squared counts; the first on a tie): (its index, that histogram of the points' signed
+    distances from the line through the origin, ``n_bins`` bins of ``step`` m over ±``half_range``)."""
+    best, best_k = -1.0, 0
+    out = np.zeros(n_bins)
+    h = np.empty(n_bins)
     for a in range(tans.size):
+        h[:] = 0.0
         t, c = tans[a], coss[a]
         for i in range(x.size):
             d = (y[i] - x[i] * t) * c
             d += half_range
             d /= step
             if d >= 0.0 and d < n_bins:
-                out[a, int(d)] += 1.0
-    return out
+                h[int(d)] += 1.0
+        sharp = 0.0
+        for j in range(n_bins):
+            sharp += h[j] * h[j]  # integers: exact in any order
+        if sharp > best:
+            best, best_k = sharp, a
+            out[:] = h
+    return best_k, out
 
 
 @njit(cache=True, nogil=True)
@@ -153,3 +163,97 @@ def refine_fit(csum: np.ndarray, csum_u: np.ndarray, top: float, bottom: float, 
         intercept = my - slope * mx
         top, bottom = intercept, slope * (h - 1) + intercept
     return True, top, bottom
+
+
+@njit(cache=True, nogil=True)
+def band_cover(csum: np.ndarray, cx: float, y: np.ndarray, s: np.ndarray, shifts: np.ndarray, half: np.ndarray,
+               width: int) -> np.ndarray:
+    """For each lateral shift: the mean share of a band (``half`` columns either side) around the
+    curve ``y`` + shift that row pixels cover, over the image rows where the band's centre lies in
+    the picture (row i: ground y → column ``cx − y / s[i]``; 0 where it lies in none)."""
+    n = y.size
+    w1 = csum.shape[1]
+    out = np.zeros(shifts.size)
+    for k in range(shifts.size):
+        total = 0.0
+        count = 0
+        for i in range(n):
+            c = cx - (y[i] + shifts[k]) / s[i]
+            if c >= 0 and c <= width - 1:
+                lo = min(max(_column(c - half[i]), 0), w1 - 1)
+                hi = min(max(_column(c + half[i]) + 1, 0), w1 - 1)
+                total += min((csum[i, hi] - csum[i, lo]) / (2 * half[i] + 1), 1.0)
+                count += 1
+        out[k] = total / max(count, 1)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def cumulative_row_sums(mask: np.ndarray) -> tuple:
+    """Per-row cumulative sums of a 0/1 mask and of its column index, (H, W+1) int32 each."""
+    h, w = mask.shape
+    csum = np.zeros((h, w + 1), np.int32)
+    csum_u = np.zeros((h, w + 1), np.int32)
+    for i in range(h):
+        a = 0
+        b = 0
+        for u in range(w):
+            if mask[i, u]:
+                a += 1
+                b += u
+            csum[i, u + 1] = a
+            csum_u[i, u + 1] = b
+    return csum, csum_u
+
+
+@njit(cache=True, nogil=True)
+def fit_moments(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The weighted moments Σ w·pᵢ·pⱼ of p = (1, x, x²/2, y), 4 × 4, for the curve's normal equations."""
+    g = np.zeros((4, 4))
+    for k in range(x.size):
+        p1, p2, p3 = x[k], 0.5 * (x[k] * x[k]), y[k]
+        wk = w[k]
+        g[0, 0] += wk
+        g[0, 1] += wk * p1
+        g[0, 2] += wk * p2
+        g[0, 3] += wk * p3
+        g[1, 1] += wk * p1 * p1
+        g[1, 2] += wk * p1 * p2
+        g[1, 3] += wk * p1 * p3
+        g[2, 2] += wk * p2 * p2
+        g[2, 3] += wk * p2 * p3
+        g[3, 3] += wk * p3 * p3
+    for i in range(4):
+        for j in range(i):
+            g[i, j] = g[j, i]
+    return g
+
+
+@njit(cache=True, nogil=True)
+def rotated_curve_y(a: float, b: float, c: float, rot: float, gx: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """y at base_link x = ``gx`` of the curve y'(x') = a + b·x' + c·x'²/2 of a frame turned by ``rot``,
+    from its samples at x' = ``xs`` turned back into base_link (sorted by x) and interpolated."""
+    cs, sn = np.cos(-rot), np.sin(-rot)
+    yc = a + b * xs + 0.5 * c * xs * xs
+    x0 = xs * cs + yc * sn
+    y0 = -xs * sn + yc * cs
+    order = np.argsort(x0)
+    return np.interp(gx, x0[order], y0[order])
+
+
+@njit(cache=True, nogil=True)
+def band_centroids(csum: np.ndarray, csum_u: np.ndarray, centre_u: np.ndarray, half: np.ndarray) -> tuple:
+    """Per image row: the row pixels in the band floor(c − h) … floor(c + h) (clipped to the image)
+    and their mean column (NaN where there are none), from ``tsm.row_sums``' cumulative sums."""
+    n = centre_u.size
+    w1 = csum.shape[1]
+    mass = np.empty(n, np.int64)
+    cu = np.empty(n)
+    for i in range(n):
+        c, h = centre_u[i], half[i]
+        lo = min(max(_column(c - h), 0), w1 - 1)
+        hi = min(max(_column(c + h) + 1, 0), w1 - 1)
+        m = csum[i, hi] - csum[i, lo]
+        mass[i] = m
+        cu[i] = (csum_u[i, hi] - csum_u[i, lo]) / m if m != 0 else np.nan
+    return mass, cu

@@ -14,7 +14,7 @@ import numpy as np
 
 from croprow_msgs_py.config import setting
 
-from .kernels import line_scan_sums, refine_fit
+from .kernels import cumulative_row_sums, line_scan_sums, refine_fit
 
 
 @dataclass(frozen=True)
@@ -198,13 +198,7 @@ def row_sums(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-row cumulative sums of a 0/1 mask and of its column index ((H, W+1) int32, exact): the row
     pixels in columns [lo, hi) of row y number ``s[y, hi] − s[y, lo]``. Made once per frame for the
     refinement, the ground curve, the row end and the spacing."""
-    h_img, w_img = mask.shape
-    m = mask if mask.dtype == np.bool_ else mask > 0
-    csum = np.zeros((h_img, w_img + 1), np.int32)
-    np.cumsum(m, axis=1, dtype=np.int32, out=csum[:, 1:])
-    csum_u = np.zeros_like(csum)
-    np.cumsum(np.multiply(m, np.arange(w_img, dtype=np.int32)), axis=1, out=csum_u[:, 1:])
-    return csum, csum_u
+    return cumulative_row_sums(mask if mask.dtype == np.bool_ else mask > 0)
 
 
 def _best_line(mask: np.ndarray, anchors: list[tuple[float, float, bool]], params: TSMParams):
