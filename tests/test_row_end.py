@@ -71,3 +71,20 @@ def test_grass_in_the_headland_is_not_more_row(detector):
         assert line.has_row_end and line.row_end_m == pytest.approx(3.0, abs=0.2)
     finally:
         sim.close()
+
+
+def test_the_steering_part_alone_is_what_the_whole_detection_steers_by(detector):
+    """``row_curve`` (what `croprow bench perception` times as 'TSM + curve') is the first part of
+    ``locate``: the same line and ground row, without the row end and the spacing."""
+    sim = Simulation(load_scenario("default", ["field.curvature=0.04"]))
+    try:
+        sim.reset(1.0)
+        rgb = sim.render()
+    finally:
+        sim.close()
+    prob = detector.segment(rgb)
+    size = (rgb.shape[1], rgb.shape[0])
+    whole = detector.locate(prob, size)
+    _, _, line, _, ground, _ = detector.row_curve(prob, size)
+    assert ground is not None and ground == whole.ground
+    assert line.scaled(*size) == whole.line

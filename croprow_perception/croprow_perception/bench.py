@@ -54,12 +54,14 @@ def _stages(model: str | None, data: bytes) -> tuple[dict, dict]:
                    "prepare": lambda: detector.prepare(rgb),
                    "unet": lambda: detector.infer(x),
                    "after_unet": lambda: detector.locate(prob, size),
-                   "tsm": lambda: triangle_scan(prob, detector.tsm)}
+                   "tsm": lambda: triangle_scan(prob, detector.tsm),
+                   "line_curve": lambda: detector.row_curve(prob, size)}
 
 
 def bench_perception(models: list[str | None] | None = None, frames: int = 60) -> dict:
     """Median/p90 ms for the node's path from a 1280x720 JPEG to the line (decode at the reduced scale,
-    resize and normalise, U-Net, Triangle Scan, ground curve, row end, spacing), and each stage alone,
+    resize and normalise, U-Net, Triangle Scan, ground curve, row end, spacing), and each stage alone
+    (with ``line_curve``: the Triangle Scan with its refinement and the ground curve, what steers),
     with 1 and 2 threads, for each of ``models`` (None: the shipped default), measured interleaved;
     ``ratio`` is each model's end-to-end time over the first's (median of per-frame ratios);
     ``stage_ms`` the slower of the node's two stages (decode + resize + normalise; U-Net + after)."""
@@ -71,7 +73,7 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60) -
     results = [about for about, _ in built]
     meter = CpuMeter({"bench": os.getpid()})
     table = ("| model | threads | end-to-end median (ms) | p90 | ratio | decode | resize + normalise | U-Net "
-             "| after the U-Net | of which TSM | node's slower stage |\n" + "|---" * 11 + "|\n")
+             "| after the U-Net | of which TSM | TSM + curve | node's slower stage |\n" + "|---" * 12 + "|\n")
     for threads in (1, 2):
         torch.set_num_threads(threads)
         cv2.setNumThreads(threads)
@@ -93,7 +95,8 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60) -
                       f"{res[f'end_to_end_ms_p90{suffix}']:.2f} | {res[f'ratio{suffix}']:.2f} | "
                       f"{res[f'decode_ms_median{suffix}']:.2f} | {res[f'prepare_ms_median{suffix}']:.2f} | "
                       f"{res[f'unet_ms_median{suffix}']:.2f} | {res[f'after_unet_ms_median{suffix}']:.2f} | "
-                      f"{res[f'tsm_ms_median{suffix}']:.3f} | {res[f'stage_ms{suffix}']:.2f} |\n")
+                      f"{res[f'tsm_ms_median{suffix}']:.3f} | {res[f'line_curve_ms_median{suffix}']:.3f} | "
+                      f"{res[f'stage_ms{suffix}']:.2f} |\n")
     cpu = meter.read()  # a VM's hypervisor can take a third of the CPU: the figures above are of this machine now
     table += f"\n{describe(cpu)}\n"
     return {"frame": f"1280x720 JPEG q{JPEG_QUALITY}", "decoded": results[0]["decoded"],

@@ -131,31 +131,39 @@ class CropRowDetector:
         det.latency_ms = (time.perf_counter() - t0) * 1000
         return det
 
-    def locate(self, prob: np.ndarray, size: tuple[int, int], remembered: np.ndarray | None = None,
-               tsm: TSMParams | None = None) -> Detection:
-        """Everything after the network: the row in the probability map ``prob`` of a camera frame of
-        ``size`` (width, height) — Triangle Scan, ground curve, row end, spacing."""
-        t0 = time.perf_counter()
+    def row_curve(self, prob: np.ndarray, size: tuple[int, int], remembered: np.ndarray | None = None,
+                  tsm: TSMParams | None = None) -> tuple:
+        """The first part of ``locate``: the Triangle Scan's line (refined) and the ground curve — what
+        steering needs (issue #13 times it apart). (mask, row sums, line in the mask's pixels, image
+        rows, ground row, camera); the last three None without a line or with the curve off."""
         tsm = tsm or self.tsm
         mask = prob > tsm.mask_threshold
         # one set of per-row sums of the mask for the refinement, the curve fit, the row end and the
         # spacing (each made its own before)
         sums = row_sums(mask) if tsm.refine or self.curve.enabled else None
         line = triangle_scan(prob, tsm, sums)
+        if line is None or not self.curve.enabled:
+            return mask, sums, line, None, None, None
+        cam = self.camera_for(*size)
+        rows = image_rows(mask, cam, max(self.curve.max_range, self.row_end.max_range, SPACING_REACH), sums)
+        ground = fit_ground_row(prob, line.lx1, line.lx2, cam, self.curve, tsm.mask_threshold, remembered, rows)
+        return mask, sums, line, rows, ground, cam
+
+    def locate(self, prob: np.ndarray, size: tuple[int, int], remembered: np.ndarray | None = None,
+               tsm: TSMParams | None = None) -> Detection:
+        """Everything after the network: the row in the probability map ``prob`` of a camera frame of
+        ``size`` (width, height) — Triangle Scan, ground curve, row end, spacing."""
+        t0 = time.perf_counter()
+        mask, _, line, rows, ground, cam = self.row_curve(prob, size, remembered, tsm)
         w, h = size
-        ground, curve_px, end, spacing, end_px = None, (), None, None, None
-        if line is not None and self.curve.enabled:
-            cam = self.camera_for(w, h)
-            rows = image_rows(mask, cam, max(self.curve.max_range, self.row_end.max_range, SPACING_REACH), sums)
-            ground = fit_ground_row(prob, line.lx1, line.lx2, cam, self.curve, tsm.mask_threshold, remembered,
-                                    rows)
-            if ground is not None:
-                xs = linspace(ground.near, ground.far, CURVE_SAMPLES)
-                u, v = cam.ground_to_pixel(xs, ground.y_at(xs))
-                curve_px = tuple((float(a), float(b)) for a, b in zip(u, v) if np.isfinite(a) and np.isfinite(b))
-                end = find_row_end(mask, cam, ground, self.row_end, rows) if self.row_end.enabled else None
-                spacing = row_spacing(mask, cam, ground, SPACING_REACH, rows=rows)
-                end_px = _end_in_pixels(cam, end)
+        curve_px, end, spacing, end_px = (), None, None, None
+        if ground is not None:
+            xs = linspace(ground.near, ground.far, CURVE_SAMPLES)
+            u, v = cam.ground_to_pixel(xs, ground.y_at(xs))
+            curve_px = tuple((float(a), float(b)) for a, b in zip(u, v) if np.isfinite(a) and np.isfinite(b))
+            end = find_row_end(mask, cam, ground, self.row_end, rows) if self.row_end.enabled else None
+            spacing = row_spacing(mask, cam, ground, SPACING_REACH, rows=rows)
+            end_px = _end_in_pixels(cam, end)
         if line is not None:
             line = line.scaled(w, h)
         return Detection(line, prob, (time.perf_counter() - t0) * 1000, w, h, ground, curve_px, end, spacing, end_px)
