@@ -1,12 +1,15 @@
 """Compiled inner loops of the Triangle Scan and the ground curve (numba; no ROS).
 
-What is left after the U-Net is hundreds of small array operations a frame, and on these CPUs
-numpy's cost per call (2–10 µs), not the arithmetic, is what a frame pays: ≈ 895 calls, 2.3 ms on
+What was left after the U-Net is hundreds of small array operations a frame, and on these CPUs
+numpy's cost per call (2–10 µs), not the arithmetic, is what a frame paid: ≈ 895 calls, 2.3 ms on
 the AMD EPYC host (session 10). Each kernel here is one of those loops written out once, compiled
-on first use and cached next to this file (``cache=True``: a fresh checkout compiles them once, in
-≈ 5 s; every later process loads them in milliseconds). The arithmetic is the numpy code's, in the
-same order and the same float widths, so the answers are the same (the Triangle Scan's line scan to
-the bit: it works in float32 as the array code did).
+on first use and cached next to this file (``cache=True``; where that folder is read-only numba
+uses the user's cache): a fresh checkout compiles them once, ≈ 2.5 s, which ``CropRowDetector``
+pays at start-up, not on the first frame; a later process loads them in ≈ 0.3 s. The arithmetic is
+the numpy code's, in the same order and the same float widths (the Triangle Scan's line scan to the
+bit: it works in float32 as the array code did); sums run in another order, so a fit may differ in
+its last bits (250 test masks × 4 settings: 3.4e-11 relative at most, the same lines, curves, ends
+and spacings). ``tests/test_fast_paths.py`` holds each kernel to the numpy code it replaced.
 """
 from __future__ import annotations
 
@@ -47,6 +50,12 @@ def _column(v: float) -> int:
 
 
 @njit(cache=True, nogil=True)
+def _band_bounds(c: float, h: float, w1: int) -> tuple:
+    """Cumulative-sum indices [lo, hi) of the columns floor(c − h) … floor(c + h), clipped to the image."""
+    return min(max(_column(c - h), 0), w1 - 1), min(max(_column(c + h) + 1, 0), w1 - 1)
+
+
+@njit(cache=True, nogil=True)
 def band_range_sums(csum: np.ndarray, centres: np.ndarray, half: np.ndarray) -> np.ndarray:
     """For per-row cumulative sums ``csum`` (N, W+1), band centres (K, N) and half-widths (N,) in
     columns: the sum over the columns floor(c − h) … floor(c + h) (clipped to the image) of each
@@ -56,9 +65,7 @@ def band_range_sums(csum: np.ndarray, centres: np.ndarray, half: np.ndarray) -> 
     out = np.empty((k_n, n), np.int64)
     for k in range(k_n):
         for i in range(n):
-            c, h = centres[k, i], half[i]
-            lo = min(max(_column(c - h), 0), w1 - 1)
-            hi = min(max(_column(c + h) + 1, 0), w1 - 1)
+            lo, hi = _band_bounds(centres[k, i], half[i], w1)
             out[k, i] = csum[i, hi] - csum[i, lo]
     return out
 
@@ -180,8 +187,7 @@ def band_cover(csum: np.ndarray, cx: float, y: np.ndarray, s: np.ndarray, shifts
         for i in range(n):
             c = cx - (y[i] + shifts[k]) / s[i]
             if c >= 0 and c <= width - 1:
-                lo = min(max(_column(c - half[i]), 0), w1 - 1)
-                hi = min(max(_column(c + half[i]) + 1, 0), w1 - 1)
+                lo, hi = _band_bounds(c, half[i], w1)
                 total += min((csum[i, hi] - csum[i, lo]) / (2 * half[i] + 1), 1.0)
                 count += 1
         out[k] = total / max(count, 1)
@@ -250,9 +256,7 @@ def band_centroids(csum: np.ndarray, csum_u: np.ndarray, centre_u: np.ndarray, h
     mass = np.empty(n, np.int64)
     cu = np.empty(n)
     for i in range(n):
-        c, h = centre_u[i], half[i]
-        lo = min(max(_column(c - h), 0), w1 - 1)
-        hi = min(max(_column(c + h) + 1, 0), w1 - 1)
+        lo, hi = _band_bounds(centre_u[i], half[i], w1)
         m = csum[i, hi] - csum[i, lo]
         mass[i] = m
         cu[i] = (csum_u[i, hi] - csum_u[i, lo]) / m if m != 0 else np.nan
