@@ -219,3 +219,26 @@ def test_the_refinement_is_the_weighted_least_squares_line(seed):
     got = refine_fit(csum, csum_u, 60.0, 110.0, 6, 3, 12)
     assert got[0] and np.allclose(got[1:], _numpy_refine(csum, csum_u, 60.0, 110.0, 6, 3, 12), rtol=0, atol=1e-9)
     assert not refine_fit(csum, csum_u, -500.0, -500.0, 6, 3, 12)[0]  # no row in the band: nothing found
+
+
+def test_after_the_detector_starts_no_frame_waits_for_a_compile():
+    """Every kernel is compiled at start-up for the types the frames bring (a new type would compile
+    on a frame: ≈ 0.3–1 s of no line); the rare paths too — the parallel-row search, remembered points."""
+    from croprow_perception import kernels
+    from croprow_perception.curve import CurveParams
+    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.synthetic import field_image
+
+    detector = CropRowDetector(threads=1)
+    compiled = {n: len(getattr(kernels, n).signatures) for n in dir(kernels)  # the helpers are compiled
+                if hasattr(getattr(kernels, n), "signatures") and not n.startswith("_")}  # into these
+    assert compiled and all(compiled.values())
+    prob = detector.segment(field_image())
+    for nearest in (True, False):
+        detector.curve = CurveParams(nearest_row=nearest)
+        memory = None
+        for shift in (0, 9, -9):
+            det = detector.locate(np.roll(prob, shift, axis=1), (1280, 720), remembered=memory)
+            memory = det.ground.inliers[::2] if det.ground is not None else None
+        assert det.line is not None and memory is not None
+    assert {n: len(getattr(kernels, n).signatures) for n in compiled} == compiled

@@ -12,6 +12,7 @@ import torch
 from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
+from . import kernels
 from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace, row_spacing
 from .ground import GroundCamera, MountParams
 from .model_io import load_checkpoint, to_input
@@ -91,11 +92,9 @@ class CropRowDetector:
         self.camera: GroundCamera | None = None  # from CameraInfo; else the mount's field of view
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
             self.segment(np.zeros((self.size, self.size, 3), np.uint8))
-        # and the compiled loops after it (``kernels``) are compiled or loaded from their cache on first
-        # use — 2.4 s in a fresh checkout, 0.3 s later (measured here): a row down the middle runs them all
-        row = np.zeros((self.size, self.size), np.float32)
-        row[:, self.size // 2 - self.size // 24:self.size // 2 + self.size // 24] = 1.0
-        self.locate(row, (640, 360))
+        # and the compiled loops after it are compiled or loaded from their cache on first use — 2.5 s
+        # in a fresh checkout, 0.3 s later (measured here)
+        kernels.warm_up()
 
     def prepare(self, rgb: np.ndarray) -> torch.Tensor:
         """The network's input for one RGB frame of any size (checked, resized, normalised): the part

@@ -261,3 +261,20 @@ def band_centroids(csum: np.ndarray, csum_u: np.ndarray, centre_u: np.ndarray, h
         mass[i] = m
         cu[i] = (csum_u[i, hi] - csum_u[i, lo]) / m if m != 0 else np.nan
     return mass, cu
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel for the array types the detector hands them, so
+    that no frame waits for it — some run only on rare frames (the parallel-row search when the
+    ground seed finds nothing)."""
+    f64, i32 = np.zeros(4), np.zeros((4, 5), np.int32)
+    line_scan_sums(np.zeros((4, 4), np.float32), 1.0, 0.0, 0, 3)
+    band_range_sums(i32, np.zeros((2, 4)), f64)
+    sharpest_profile(f64, f64, f64, f64, 1.0, 0.5, 4)
+    ground_points(np.zeros((4, 4), np.bool_), f64, f64, 1.0, 1.0)
+    refine_fit(i32, i32, 1.0, 1.0, 2, 1, 8)
+    band_cover(i32, 1.0, f64, f64 + 1.0, f64, f64, 4)
+    cumulative_row_sums(np.zeros((4, 4), np.bool_))
+    fit_moments(f64, f64, f64)
+    rotated_curve_y(0.0, 0.0, 0.0, 0.1, f64, np.arange(4.0))
+    band_centroids(i32, i32, f64, f64)
