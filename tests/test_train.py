@@ -54,6 +54,20 @@ def test_train_one_epoch_exports_a_model_that_detect_loads(fixtures, tmp_path):
     assert model.config.input_size == 64 and extra["train_config"]["label_thin"] == 1
 
 
+def test_keep_final_exports_the_last_epoch_not_the_one_chosen_on_validation(fixtures, tmp_path):
+    field = fixtures / "field"
+    res = subprocess.run(CROPROW + ["train", "--data", str(field), "--val", str(field), "--epochs", "2",
+                                    "--input-size", "64", "--base-channels", "4", "--depth", "2", "--batch-size", "5",
+                                    "--threads", "1", "--out", str(tmp_path / "run"), "--keep", "final",
+                                    "--export", str(tmp_path / "m.pt")], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "final checkpoint copied" in res.stderr
+    from croprow_perception.model_io import load_checkpoint
+
+    assert load_checkpoint(tmp_path / "m.pt")[1]["epoch"] == 2
+    assert load_checkpoint(tmp_path / "run" / "final.pt")[1]["epoch"] == 2
+
+
 def _trained_looking(config: UNetConfig, seed: int) -> UNet:
     """A network with non-trivial BatchNorm statistics (fresh ones are the identity)."""
     torch.manual_seed(seed)

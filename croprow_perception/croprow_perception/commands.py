@@ -44,7 +44,10 @@ def register(verbs: Verbs) -> None:
                        help=f"default {defaults[name]}")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
-    p.add_argument("--export", type=Path, default=None, help="copy the best checkpoint here when done")
+    p.add_argument("--export", type=Path, default=None, help="copy the --keep checkpoint here when done")
+    p.add_argument("--keep", choices=("best", "final"), default="best",
+                   help="which epoch --export copies: the best on the validation set (best.pt) or the last "
+                        "(final.pt: no choice made on the validation set)")
     p.add_argument("--init", type=Path, default=None, help="start from this checkpoint (fine-tuning)")
     p.add_argument("--teacher", type=Path, action="append", default=None,
                    help="distil: a trained checkpoint whose row probabilities are blended into the targets by "
@@ -158,8 +161,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     print(json.dumps({k: best.get(k) for k in ("iou", "dtheta_mean_deg", "dlx2_mean_px", "detection_rate")}))
     if args.export:
         args.export.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(args.out / "best.pt", args.export)
-        print(f"best checkpoint copied to {args.export}", file=sys.stderr)
+        shutil.copy(args.out / f"{args.keep}.pt", args.export)
+        print(f"{args.keep} checkpoint copied to {args.export}", file=sys.stderr)
     return 0
 
 

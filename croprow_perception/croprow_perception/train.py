@@ -115,7 +115,8 @@ def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float) -
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
-    """Train, validate each epoch, keep last.pt (resumable) and best.pt; returns the best stats."""
+    """Train, validate each epoch, keep last.pt (resumable), best.pt and final.pt (the newest epoch);
+    returns the best stats."""
     from tqdm import tqdm
 
     if cfg.label_thin < 0 or cfg.epochs < 1:
@@ -184,6 +185,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         if score < best or best == math.inf:  # until an epoch finds rows, the newest model is the best
             best, best_stats = score, stats
             save_checkpoint(out / "best.pt", model, extra)
+        save_checkpoint(out / "final.pt", model, extra)  # the newest epoch, for `--keep final`
         torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
                     "epoch": epoch, "best": best, "history": history}, last)
         (out / "history.json").write_text(json.dumps(history, indent=1))
