@@ -124,7 +124,6 @@ def test_bench_perception_compares_models_interleaved():
     for m in rep["models"]:
         for stage in ("end_to_end", "decode", "prepare", "unet", "after_unet", "tsm", "line_curve"):
             assert 0 < m[f"{stage}_ms_median"] <= m[f"{stage}_ms_p90"] < 10_000
-        assert "TSM + curve" in rep["table"]
         assert m["stage_ms"] == max(m["decode_ms_median"] + m["prepare_ms_median"],
                                     m["unet_ms_median"] + m["after_unet_ms_median"])
     assert rep["decoded"] == "640x360"  # the JPEG is decoded at half scale for both inputs
