@@ -44,7 +44,7 @@ def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tm
 
 
 # median |ΔLx2| (px @512) on the five fixture frames: the default (192 px) model 16.8, the 256 px model 12.1,
-# the strided 192 px model 14.6 (on the 250-image CRDLD test split all three average 8.0–8.1)
+# the strided 192 px model 16.9 (session 11's; on the 250-image CRDLD test split 8.1, 8.0 and 7.8 px)
 @pytest.mark.parametrize("model,bound", [([], 20), (["--model", "croprow_unet.pt"], 15),
                                          (["--model", "croprow_unet_192_strided.pt"], 18)],
                          ids=["default-192", "shipped-256", "shipped-192-strided"])
