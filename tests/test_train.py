@@ -35,12 +35,17 @@ def test_thin_labels_keep_the_central_row(fixtures):
         assert (b.lx1, b.lx2) == pytest.approx((a.lx1, a.lx2), abs=2.0)
 
 
+def _train_tiny(field, out, *flags, epochs: int = 1) -> subprocess.CompletedProcess:
+    """`croprow train` of a tiny network (64 px, 4 channels, depth 2) on the fixture frames, validated on them."""
+    return subprocess.run(CROPROW + ["train", "--data", str(field), "--val", str(field), "--epochs", str(epochs),
+                                     "--input-size", "64", "--base-channels", "4", "--depth", "2", "--batch-size", "5",
+                                     "--threads", "1", "--out", str(out), *map(str, flags)],
+                          capture_output=True, text=True, timeout=300)
+
+
 def test_train_one_epoch_exports_a_model_that_detect_loads(fixtures, tmp_path):
     field = fixtures / "field"
-    res = subprocess.run(CROPROW + ["train", "--data", str(field), "--val", str(field), "--epochs", "1",
-                                    "--input-size", "64", "--base-channels", "4", "--depth", "2", "--batch-size", "5",
-                                    "--label-thin", "1", "--threads", "1", "--out", str(tmp_path / "run"),
-                                    "--export", str(tmp_path / "m.pt")], capture_output=True, text=True, timeout=300)
+    res = _train_tiny(field, tmp_path / "run", "--label-thin", 1, "--export", tmp_path / "m.pt")
     assert res.returncode == 0, res.stderr
     best = json.loads(res.stdout.strip().splitlines()[-1])
     assert set(best) == {"iou", "dtheta_mean_deg", "dlx2_mean_px", "detection_rate"}
@@ -56,10 +61,7 @@ def test_train_one_epoch_exports_a_model_that_detect_loads(fixtures, tmp_path):
 
 def test_keep_final_exports_the_last_epoch_not_the_one_chosen_on_validation(fixtures, tmp_path):
     field = fixtures / "field"
-    res = subprocess.run(CROPROW + ["train", "--data", str(field), "--val", str(field), "--epochs", "2",
-                                    "--input-size", "64", "--base-channels", "4", "--depth", "2", "--batch-size", "5",
-                                    "--threads", "1", "--out", str(tmp_path / "run"), "--keep", "final",
-                                    "--export", str(tmp_path / "m.pt")], capture_output=True, text=True, timeout=300)
+    res = _train_tiny(field, tmp_path / "run", "--keep", "final", "--export", tmp_path / "m.pt", epochs=2)
     assert res.returncode == 0, res.stderr
     assert "final checkpoint copied" in res.stderr
     from croprow_perception.model_io import load_checkpoint
@@ -110,10 +112,7 @@ def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_pa
 
     save_checkpoint(tmp_path / "full.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 2))
     field = fixtures / "field"
-    res = subprocess.run(CROPROW + ["train", "--data", str(field), "--val", str(field), "--epochs", "1",
-                                    "--input-size", "64", "--base-channels", "4", "--depth", "2", "--batch-size", "5",
-                                    "--stem-stride", "2", "--init", str(tmp_path / "full.pt"), "--threads", "1",
-                                    "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=300)
+    res = _train_tiny(field, tmp_path / "run", "--stem-stride", 2, "--init", tmp_path / "full.pt")
     assert res.returncode == 0, res.stderr
     assert "full-resolution weights carried over; new: head.bias" in res.stdout
     model, _ = load_checkpoint(tmp_path / "run" / "best.pt")
@@ -152,15 +151,11 @@ def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
     save_checkpoint(tmp_path / "t64.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 4))
     save_checkpoint(tmp_path / "t96.pt", _trained_looking(UNetConfig(3, 4, 2, 96), 4))
     field = fixtures / "field"
-    args = ["train", "--data", str(field), "--val", str(field), "--epochs", "1", "--input-size", "64",
-            "--base-channels", "4", "--depth", "2", "--batch-size", "5", "--stem-stride", "2", "--threads", "1",
-            "--teacher", str(tmp_path / "t64.pt")]
-    res = subprocess.run(CROPROW + args + ["--teacher", str(tmp_path / "t96.pt"), "--distill", "0.3",
-                                           "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=300)
+    flags = ["--stem-stride", 2, "--teacher", tmp_path / "t64.pt"]
+    res = _train_tiny(field, tmp_path / "run", *flags, "--teacher", tmp_path / "t96.pt", "--distill", 0.3)
     assert res.returncode == 0, res.stderr
     _, extra = load_checkpoint(tmp_path / "run" / "best.pt")
     assert extra["train_config"]["teachers"] == [str(tmp_path / "t64.pt"), str(tmp_path / "t96.pt")]
     assert extra["train_config"]["distill"] == 0.3
-    bad = subprocess.run(CROPROW + args + ["--distill", "0", "--out", str(tmp_path / "bad")], capture_output=True,
-                         text=True, timeout=300)
+    bad = _train_tiny(field, tmp_path / "bad", *flags, "--distill", 0)
     assert bad.returncode == 2 and "--distill must be in (0, 1]" in bad.stderr and "Traceback" not in bad.stderr
