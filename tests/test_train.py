@@ -145,6 +145,13 @@ def test_distillation_targets_blend_the_labels_with_the_teachers_mean_probabilit
     assert torch.allclose(_targets([t64, t96], x, y, 0.5), 0.5 * y + 0.25 * (p64 + p96), atol=1e-6)
 
 
+def test_a_bad_init_or_teacher_fails_before_the_data_is_read(fixtures, tmp_path):
+    for flag in ("--init", "--teacher"):
+        res = _train_tiny(fixtures / "field", tmp_path / "run", flag, tmp_path / "none.pt", "--distill", 0.5)
+        assert res.returncode == 2 and "model file not found" in res.stderr, res.stderr
+        assert "loading" not in res.stderr and "Traceback" not in res.stderr
+
+
 def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
     from croprow_perception.model_io import load_checkpoint, save_checkpoint
 

@@ -133,15 +133,16 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
-    teachers = _teachers(cfg, device)  # before the data: a bad teacher file fails at once
+    # the model, its --init and the teachers before the data: a bad file or architecture fails at once
+    model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride)).to(device)
+    if cfg.init:
+        _init_weights(model, cfg.init)
+    teachers = _teachers(cfg, device)
     dirs = [cfg.train_dir] if isinstance(cfg.train_dir, str) else list(cfg.train_dir)
     train_set = [s for d in dirs for s in load_folder(Path(d), cfg.input_size, progress)]
     if cfg.label_thin:  # thinner targets for training only: validation scores lines, not masks
         train_set = [replace(s, label=thin_label(s.label, cfg.label_thin)) for s in train_set]
     val_set = load_folder(Path(cfg.val_dir), cfg.input_size, progress) if cfg.val_dir else []
-    model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride)).to(device)
-    if cfg.init:
-        _init_weights(model, cfg.init)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.1)
