@@ -132,13 +132,15 @@ def refine_fit(csum: np.ndarray, csum_u: np.ndarray, top: float, bottom: float, 
         n = 0
         for y in range(h):
             centre = np.rint(top + (bottom - top) * y / (h - 1))
+            # bounded before the integer cast: a line far outside the image must not wrap around
             centre = int(min(max(centre, -r - 1.0), w + r + 1.0))
+            # the band's columns round(centre) ± r inside the image: exact integer mass and moment
             a = min(max(centre - r, 0), w1 - 1)
             e = min(max(centre + r + 1, 0), w1 - 1)
             mass = float(csum[y, e] - csum[y, a])
             if mass > 0.5:
                 cx[n] = (csum_u[y, e] - csum_u[y, a]) / mass
-                wt[n] = min(mass, 2.0 * r)
+                wt[n] = min(mass, 2.0 * r)  # rows where neighbours merge must not dominate
                 ys[n] = y
                 n += 1
         if n < min_rows:
