@@ -85,6 +85,6 @@ def test_the_steering_part_alone_is_what_the_whole_detection_steers_by(detector)
     prob = detector.segment(rgb)
     size = (rgb.shape[1], rgb.shape[0])
     whole = detector.locate(prob, size)
-    _, _, line, _, ground, _ = detector.row_curve(prob, size)
-    assert ground is not None and ground == whole.ground
-    assert line.scaled(*size) == whole.line
+    part = detector.row_curve(prob, size)
+    assert part.ground is not None and part.ground == whole.ground
+    assert part.line.scaled(*size) == whole.line

@@ -169,15 +169,6 @@ def _curve_y(fit, rot: float, gx: np.ndarray) -> np.ndarray:
     return rotated_curve_y(a, b, c, rot, gx, xs)  # compiled: 8 array operations and a sort in numpy
 
 
-def _band_mass(csum: np.ndarray, centre_u: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """Row pixels inside [centre − half, centre + half] per image row, from per-row cumulative sums
-    (``tsm.row_sums``); ``centre_u`` (N,) or (candidates, N), ``half`` (N,). Compiled: in numpy the
-    bounds, clips and flat takes were ≈ 10 calls a band, 20–25 bands a frame."""
-    if centre_u.ndim == 1:
-        return band_range_sums(csum, centre_u[None, :], half)[0]
-    return band_range_sums(csum, centre_u, half)
-
-
 def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: float, fit, band: float,
                          near: np.ndarray) -> float:
     """Lateral shift (m) of the fitted row to the parallel row nearest the robot centre.
@@ -191,7 +182,7 @@ def nearest_parallel_row(csum: np.ndarray, gx: np.ndarray, s: np.ndarray, cx: fl
     shifts = np.arange(-1.2, 1.2 + 1e-9, band / 3)
     y = a + b * gx[near] + 0.5 * c * gx[near] ** 2
     centres = cx - (y[None, :] + shifts[:, None]) / s[near][None, :]
-    score = _band_mass(csum[near], centres, band / s[near]).sum(axis=1)
+    score = band_range_sums(csum[near], centres, band / s[near]).sum(axis=1)  # compiled band sums
     if score.max() <= 0:
         return 0.0
     peaks = [i for i in range(len(shifts)) if score[i] >= 0.5 * score.max()

@@ -4,6 +4,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -72,6 +73,18 @@ class Detection:
                            ln.confidence, ln.anchor_fallback, self.latency_ms, **curve)
 
 
+class RowCurve(NamedTuple):
+    """What ``CropRowDetector.row_curve`` finds; ``rows``, ``ground`` and ``camera`` are None without a
+    line or with the curve off."""
+
+    mask: np.ndarray  # the thresholded probability map
+    sums: tuple | None  # tsm.row_sums of the mask
+    line: RowLine | None  # in the mask's pixels
+    rows: object = None  # curve.image_rows of the mask
+    ground: GroundRow | None = None
+    camera: GroundCamera | None = None
+
+
 class CropRowDetector:
     """Loads the U-Net once and detects the central row in RGB frames."""
 
@@ -131,10 +144,9 @@ class CropRowDetector:
         return det
 
     def row_curve(self, prob: np.ndarray, size: tuple[int, int], remembered: np.ndarray | None = None,
-                  tsm: TSMParams | None = None) -> tuple:
+                  tsm: TSMParams | None = None) -> RowCurve:
         """The first part of ``locate``: the Triangle Scan's line (refined) and the ground curve — what
-        steering needs (issue #13 times it apart). (mask, row sums, line in the mask's pixels, image
-        rows, ground row, camera); the last three None without a line or with the curve off."""
+        steering needs (issue #13 times it apart)."""
         tsm = tsm or self.tsm
         mask = prob > tsm.mask_threshold
         # one set of per-row sums of the mask for the refinement, the curve fit, the row end and the
@@ -142,11 +154,11 @@ class CropRowDetector:
         sums = row_sums(mask) if tsm.refine or self.curve.enabled else None
         line = triangle_scan(prob, tsm, sums)
         if line is None or not self.curve.enabled:
-            return mask, sums, line, None, None, None
+            return RowCurve(mask, sums, line)
         cam = self.camera_for(*size)
         rows = image_rows(mask, cam, max(self.curve.max_range, self.row_end.max_range, SPACING_REACH), sums)
         ground = fit_ground_row(prob, line.lx1, line.lx2, cam, self.curve, tsm.mask_threshold, remembered, rows)
-        return mask, sums, line, rows, ground, cam
+        return RowCurve(mask, sums, line, rows, ground, cam)
 
     def locate(self, prob: np.ndarray, size: tuple[int, int], remembered: np.ndarray | None = None,
                tsm: TSMParams | None = None) -> Detection:
@@ -156,7 +168,7 @@ class CropRowDetector:
         mask, _, line, rows, ground, cam = self.row_curve(prob, size, remembered, tsm)
         w, h = size
         curve_px, end, spacing, end_px = (), None, None, None
-        if ground is not None:
+        if ground is not None:  # then so are rows and cam
             xs = linspace(ground.near, ground.far, CURVE_SAMPLES)
             u, v = cam.ground_to_pixel(xs, ground.y_at(xs))
             curve_px = tuple((float(a), float(b)) for a, b in zip(u, v) if np.isfinite(a) and np.isfinite(b))
