@@ -1,5 +1,6 @@
 """The wrapper-free numpy paths after the U-Net give what numpy's own functions give (they were made to
 cut the per-frame cost, not to change an answer)."""
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -73,6 +74,44 @@ def test_the_network_input_is_the_normalised_image_in_either_layout():
     assert to_input(rgb).is_contiguous()
     assert torch.equal(fast, expected) and torch.equal(to_input(rgb), expected)
     assert torch.equal(to_input(rgb[0], channels_last=True), expected[:1])
+
+
+
+def _cv2_input(rgb, size):
+    return to_input(cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA), channels_last=True)
+
+
+@pytest.mark.parametrize("h, w, size", [(360, 640, 192), (720, 1280, 192), (512, 512, 192), (480, 640, 256),
+                                        (200, 199, 192), (192, 640, 192), (1000, 259, 37), (17, 31, 16)])
+def test_the_compiled_area_resize_is_cv2s_inter_area_then_to_input_bit_for_bit(h, w, size):
+    """Its weights, float32 sums in OpenCV's order and rounding half to even: the network sees the same
+    numbers (camera frames, CRDLD's squares, one axis not reduced, an odd factor, a tiny frame)."""
+    from croprow_perception.kernels import area_resize_normalised
+
+    rng = np.random.default_rng(h * w)
+    noise = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    smooth = cv2.GaussianBlur(noise, (0, 0), 3)  # sums landing near .5 are where a rounding would differ
+    for rgb in (noise, smooth, np.full((h, w, 3), 255, np.uint8), np.zeros((h, w, 3), np.uint8)):
+        got = torch.from_numpy(area_resize_normalised(rgb, size, size, MEAN, STD))[None].permute(0, 3, 1, 2)
+        assert torch.equal(got, _cv2_input(rgb, size))
+
+
+@pytest.fixture(scope="module")
+def detector():
+    from croprow_perception.detector import CropRowDetector
+
+    return CropRowDetector(threads=1)
+
+
+@pytest.mark.parametrize("shape", [(360, 640), (384, 384), (100, 120), (720, 1280)])
+def test_the_detector_input_is_cv2s_for_every_frame_size_and_layout(detector, shape):
+    """The compiled pass for a reduction by a factor that is not an integer; cv2 for the rest (an integer
+    factor: its fast path rounds otherwise; an enlargement); a mirrored view is made contiguous first."""
+    rgb = np.random.default_rng(7).integers(0, 256, (*shape, 3), dtype=np.uint8)
+    for frame in (rgb, rgb[:, ::-1]):
+        x = detector.prepare(frame)
+        assert x.is_contiguous(memory_format=torch.channels_last)
+        assert torch.equal(x, _cv2_input(np.ascontiguousarray(frame), detector.size))
 
 
 # the compiled loops (croprow_perception/kernels.py) against the numpy code they replaced (session 11)

@@ -16,7 +16,7 @@ from croprow_msgs_py.line import CropRowLine
 from . import kernels
 from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace, row_spacing
 from .ground import GroundCamera, MountParams
-from .model_io import load_checkpoint, to_input
+from .model_io import MEAN, STD, load_checkpoint, to_input
 from .row_end import RowEnd, RowEndParams, find_row_end
 from .tsm import RowLine, TSMParams, row_sums, triangle_scan
 from .unet import fuse_batchnorm
@@ -105,16 +105,23 @@ class CropRowDetector:
         self.camera: GroundCamera | None = None  # from CameraInfo; else the mount's field of view
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
             self.segment(np.zeros((self.size, self.size, 3), np.uint8))
-        # and the compiled loops after it are compiled or loaded from their cache on first use — 2.5 s
-        # in a fresh checkout, 0.3 s later (measured here)
+        # and the compiled loops are compiled or loaded from their cache on first use — ≈ 12 s in a
+        # fresh checkout, 0.4 s later (measured here, session 12)
         kernels.warm_up()
 
     def prepare(self, rgb: np.ndarray) -> torch.Tensor:
         """The network's input for one RGB frame of any size (checked, resized, normalised): the part
         of segmenting that a node can do on another thread while the network runs on the last frame."""
         check_image(rgb)
-        small = cv2.resize(rgb, (self.size, self.size), interpolation=cv2.INTER_AREA)
-        return to_input(small, channels_last=True).to(self.device, memory_format=torch.channels_last)
+        h, w = rgb.shape[:2]
+        if h >= self.size and w >= self.size and (h % self.size or w % self.size):
+            # cv2's INTER_AREA + to_input in one compiled pass, the same numbers: 1.5 → 0.9 ms at
+            # 640×360 → 192×192 (a reduction by a factor that is not an integer is cv2's slow path)
+            x = kernels.area_resize_normalised(np.ascontiguousarray(rgb), self.size, self.size, MEAN, STD)
+            x = torch.from_numpy(x)[None].permute(0, 3, 1, 2)  # channels-last, as to_input leaves it
+        else:  # an enlargement, or a reduction by integers (cv2's fast path)
+            x = to_input(cv2.resize(rgb, (self.size, self.size), interpolation=cv2.INTER_AREA), channels_last=True)
+        return x.to(self.device, memory_format=torch.channels_last)
 
     @torch.inference_mode()
     def infer(self, x: torch.Tensor) -> np.ndarray:

@@ -1,15 +1,17 @@
-"""Compiled inner loops of the Triangle Scan and the ground curve (numba; no ROS).
+"""Compiled inner loops of the Triangle Scan and the ground curve, and the network's input (numba; no ROS).
 
 What was left after the U-Net is hundreds of small array operations a frame, and on these CPUs
 numpy's cost per call (2–10 µs), not the arithmetic, is what a frame paid: ≈ 895 calls, 2.3 ms on
 the AMD EPYC host (session 10). Each kernel here is one of those loops written out once, compiled
 on first use and cached next to this file (``cache=True``; where that folder is read-only numba
-uses the user's cache): a fresh checkout compiles them once, ≈ 2.5 s, which ``CropRowDetector``
-pays at start-up, not on the first frame; a later process loads them in ≈ 0.3 s. The arithmetic is
+uses the user's cache): a fresh checkout compiles them once, ≈ 12 s here (session 12; 10.7 s
+before the input resize joined), which ``CropRowDetector`` pays at start-up, not on the first
+frame; a later process loads them in ≈ 0.4 s. The arithmetic is
 the numpy code's, in the same order and the same float widths (the Triangle Scan's line scan to the
 bit: it works in float32 as the array code did); sums run in another order, so a fit may differ in
 its last bits (250 test masks × 4 settings: 3.4e-11 relative at most, the same lines, curves, ends
-and spacings). ``tests/test_fast_paths.py`` holds each kernel to the numpy code it replaced.
+and spacings). The input's area resize is OpenCV's own algorithm, bit for bit (session 12).
+``tests/test_fast_paths.py`` holds each kernel to the numpy (or OpenCV) code it replaced.
 """
 from __future__ import annotations
 
@@ -265,6 +267,84 @@ def band_centroids(csum: np.ndarray, csum_u: np.ndarray, centre_u: np.ndarray, h
     return mass, cu
 
 
+@njit(cache=True, nogil=True)
+def _area_table(src: int, dst: int):
+    """OpenCV's ``computeResizeAreaTab`` for one axis (a reduction, ``src`` ≥ ``dst``): for each
+    contribution the destination and source index and its weight (float32, as OpenCV stores it)."""
+    scale = src / dst
+    n_max = dst * (int(np.ceil(scale)) + 2)
+    di = np.empty(n_max, np.int64)
+    si = np.empty(n_max, np.int64)
+    alpha = np.empty(n_max, np.float32)
+    k = 0
+    for d in range(dst):
+        f1 = d * scale
+        f2 = f1 + scale
+        cell = min(scale, src - f1)
+        s1 = int(np.ceil(f1))
+        s2 = min(int(np.floor(f2)), src - 1)
+        s1 = min(s1, s2)
+        if s1 - f1 > 1e-3:
+            di[k], si[k], alpha[k] = d, s1 - 1, np.float32((s1 - f1) / cell)
+            k += 1
+        for s in range(s1, s2):
+            di[k], si[k], alpha[k] = d, s, np.float32(1.0 / cell)
+            k += 1
+        if f2 - s2 > 1e-3:
+            di[k], si[k], alpha[k] = d, s2, np.float32(min(min(f2 - s2, 1.0), cell) / cell)
+            k += 1
+    return di[:k], si[:k], alpha[:k]
+
+
+@njit(cache=True, nogil=True)
+def area_resize_normalised(rgb: np.ndarray, out_w: int, out_h: int, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
+    """``cv2.resize(rgb, (out_w, out_h), interpolation=cv2.INTER_AREA)`` of an (H, W, 3) uint8 image for
+    a reduction in both axes by a factor that is not an integer in both (OpenCV's general area
+    algorithm: its weight tables, float32 sums in its order, rounded half to even to uint8), then
+    ``(pixel − mean) / std`` in float32: the network's (out_h, out_w, 3) input, bit for bit."""
+    h, w, _ = rgb.shape
+    xd, xs, xa = _area_table(w, out_w)
+    yd, ys, ya = _area_table(h, out_h)
+    first = np.searchsorted(xd, np.arange(out_w + 1))  # each output column's terms lie together, in order
+    xs3 = 3 * xs
+    flat = rgb.reshape(h, w * 3)
+    row = np.empty(out_w * 3, np.float32)
+    acc = np.zeros(out_w * 3, np.float32)
+    out = np.empty((out_h, out_w * 3), np.float32)
+    prev_dy, prev_sy = -1, -1
+    for j in range(yd.size):
+        dy, sy, beta = yd[j], ys[j], ya[j]
+        if sy != prev_sy:  # a source row shared by two output rows is summed once (the same sums)
+            prev_sy = sy
+            src = flat[sy]
+            for d in range(out_w):
+                r = g = b = np.float32(0)
+                for k in range(first[d], first[d + 1]):
+                    a, s = xa[k], xs3[k]
+                    r += np.float32(src[s]) * a
+                    g += np.float32(src[s + 1]) * a
+                    b += np.float32(src[s + 2]) * a
+                row[3 * d], row[3 * d + 1], row[3 * d + 2] = r, g, b
+        if dy != prev_dy:
+            if prev_dy >= 0:
+                _normalise_row(acc, out[prev_dy], mean, std)
+            prev_dy = dy
+            for i in range(acc.size):
+                acc[i] = beta * row[i]
+        else:
+            for i in range(acc.size):
+                acc[i] += beta * row[i]
+    _normalise_row(acc, out[prev_dy], mean, std)
+    return out.reshape(out_h, out_w, 3)
+
+
+@njit(cache=True, nogil=True)
+def _normalise_row(acc: np.ndarray, out: np.ndarray, mean: np.ndarray, std: np.ndarray) -> None:
+    """One finished row of area sums → uint8 as OpenCV rounds it (half to even, saturated) → normalised."""
+    for i in range(acc.size):
+        v = min(max(np.rint(acc[i]), np.float32(0)), np.float32(255))
+        out[i] = (v - mean[i % 3]) / std[i % 3]
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel for the array types the detector hands them, so
     that no frame waits for it — some run only on rare frames (the parallel-row search when the
@@ -280,3 +360,4 @@ def warm_up() -> None:
     fit_moments(f64, f64, f64)
     rotated_curve_y(0.0, 0.0, 0.0, 0.1, f64, np.arange(4.0))
     band_centroids(i32, i32, f64, f64)
+    area_resize_normalised(np.zeros((6, 5, 3), np.uint8), 4, 4, np.zeros(3, np.float32), np.ones(3, np.float32))
