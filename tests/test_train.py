@@ -4,11 +4,12 @@ import json
 import subprocess
 import sys
 
+import cv2
 import numpy as np
 import pytest
 import torch
 
-from croprow_perception.dataset import read_label, thin_label
+from croprow_perception.dataset import Augmenter, Sample, erase_rows, read_label, read_rgb, thin_label
 from croprow_perception.groundtruth import central_row_from_label
 from croprow_perception.unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
@@ -33,6 +34,53 @@ def test_thin_labels_keep_the_central_row(fixtures):
         assert 0.3 < thin.sum() / lab.sum() < 0.8
         a, b = central_row_from_label(lab), central_row_from_label(thin)
         assert (b.lx1, b.lx2) == pytest.approx((a.lx1, a.lx2), abs=2.0)
+
+
+
+def _fixture_pairs(fixtures, size=192):
+    from croprow_perception.dataset import list_pairs
+
+    for img_path, lab_path in list_pairs(fixtures / "field"):
+        img, lab = read_rgb(img_path), read_label(lab_path, (size, size))
+        yield cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA), lab
+
+
+def test_erased_rows_are_painted_with_the_soil_beside_them_and_the_label_kept(fixtures):
+    """Each painted stretch lies in the lower 65 %, covers row pixels, and is a copy of the same image
+    rows shifted sideways onto ground the label has no row in."""
+    for k, (img, lab) in enumerate(_fixture_pairs(fixtures)):
+        before = lab.copy()
+        out = erase_rows(img, lab, np.random.default_rng(k), patches=1)
+        assert np.array_equal(lab, before) and out.shape == img.shape and out.dtype == np.uint8
+        ys, xs = np.nonzero((out != img).any(axis=2))
+        assert ys.size and ys.min() >= int(0.35 * lab.shape[0])
+        y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+        assert lab[y0:y1, x0:x1].any()
+        patch = out[y0:y1, x0:x1]
+        sources = [a for a in range(lab.shape[1] - (x1 - x0) + 1)
+                   if np.array_equal(img[y0:y1, a:a + x1 - x0], patch) and not lab[y0:y1, a:a + x1 - x0].any()]
+        assert sources, "the paint is not the row-free ground of the same rows"
+        assert np.array_equal(erase_rows(img, lab, np.random.default_rng(k), patches=1), out)
+    assert np.array_equal(erase_rows(img, np.zeros_like(lab), np.random.default_rng(0)), img)
+
+
+def test_without_row_erasure_the_augmentation_draws_what_it_drew_before(fixtures):
+    """``row_erase`` 0 takes nothing from the random stream: the shipped models' training runs replay."""
+    img, lab = next(_fixture_pairs(fixtures))
+    aug = Augmenter(np.random.default_rng(5))
+    state = aug.rng.bit_generator.state
+    assert aug.erased(img, lab) is img and aug.rng.bit_generator.state == state
+
+
+def test_the_teachers_see_each_training_image_before_its_rows_are_painted(fixtures):
+    from croprow_perception.train import _batch
+
+    samples = [Sample(str(i), img, lab) for i, (img, lab) in enumerate(_fixture_pairs(fixtures))]
+    one = np.array([0])  # (the painting draws from the stream: a second image would be augmented otherwise)
+    x, y, seen = _batch(samples, one, Augmenter(np.random.default_rng(2), row_erase=1.0))
+    plain = _batch(samples, one, Augmenter(np.random.default_rng(2)))
+    assert torch.equal(seen, plain[0]) and torch.equal(y, plain[1]) and not torch.equal(x, seen)
+    assert plain[2] is plain[0]
 
 
 def _train_tiny(field, out, *flags, epochs: int = 1) -> subprocess.CompletedProcess:
@@ -159,10 +207,13 @@ def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
     save_checkpoint(tmp_path / "t96.pt", _trained_looking(UNetConfig(3, 4, 2, 96), 4))
     field = fixtures / "field"
     flags = ["--stem-stride", 2, "--teacher", tmp_path / "t64.pt"]
-    res = _train_tiny(field, tmp_path / "run", *flags, "--teacher", tmp_path / "t96.pt", "--distill", 0.3)
+    res = _train_tiny(field, tmp_path / "run", *flags, "--teacher", tmp_path / "t96.pt", "--distill", 0.3,
+                      "--row-erase", 0.5)
     assert res.returncode == 0, res.stderr
     _, extra = load_checkpoint(tmp_path / "run" / "best.pt")
     assert extra["train_config"]["teachers"] == [str(tmp_path / "t64.pt"), str(tmp_path / "t96.pt")]
-    assert extra["train_config"]["distill"] == 0.3
-    bad = _train_tiny(field, tmp_path / "bad", *flags, "--distill", 0)
-    assert bad.returncode == 2 and "--distill must be in (0, 1]" in bad.stderr and "Traceback" not in bad.stderr
+    assert extra["train_config"]["distill"] == 0.3 and extra["train_config"]["row_erase"] == 0.5
+    for bad_flags, message in ((("--distill", 0), "--distill must be in (0, 1]"),
+                               (("--row-erase", 1.5), "--row-erase must be in [0, 1]")):
+        bad = _train_tiny(field, tmp_path / "bad", *flags, *bad_flags)
+        assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr

@@ -104,11 +104,43 @@ def load_folder(folder: Path, size: int, progress: bool = True) -> list[Sample]:
     return samples
 
 
-class Augmenter:
-    """Photometric and mild geometric augmentation that keeps the central row central."""
+def erase_rows(img: np.ndarray, lab: np.ndarray, rng: np.random.Generator, patches: int = 2) -> np.ndarray:
+    """``img`` with up to ``patches`` stretches of row in its lower 65 % painted over by the soil beside
+    them (the same image rows, shifted sideways to where the label has no row), the label unchanged: the
+    row as a field shows it where plants are missing or tiny — the frames where both shipped networks
+    lose the central row near the robot and the line follows its far end (session 12: CRDLD test
+    frames 111, 113, 114, 120, 122, 123 carry 8 of the default's 12 largest errors)."""
+    h, w = lab.shape
+    out = img.copy()
+    for _ in range(int(rng.integers(1, patches + 1))):
+        ph = max(2, int(rng.uniform(0.08, 0.3) * h))
+        pw = max(2, int(rng.uniform(0.04, 0.1) * w))
+        y0 = int(rng.integers(int(0.35 * h), h - ph + 1))
+        ys, xs = np.nonzero(lab[y0:y0 + ph])
+        if xs.size == 0:
+            continue
+        x0 = int(np.clip(xs[rng.integers(xs.size)] - pw // 2, 0, w - pw))
+        for dx in rng.permutation(np.arange(-3 * pw, 3 * pw + 1)):
+            a = x0 + int(dx)
+            if abs(dx) >= pw and 0 <= a <= w - pw and not lab[y0:y0 + ph, a:a + pw].any():
+                out[y0:y0 + ph, x0:x0 + pw] = img[y0:y0 + ph, a:a + pw]
+                break
+    return out
 
-    def __init__(self, rng: np.random.Generator) -> None:
+
+class Augmenter:
+    """Photometric and mild geometric augmentation that keeps the central row central; with
+    ``row_erase`` > 0 that share of images also has stretches of row painted over (``erase_rows``),
+    which ``erased`` returns beside the image the teachers see."""
+
+    def __init__(self, rng: np.random.Generator, row_erase: float = 0.0) -> None:
         self.rng = rng
+        self.row_erase = row_erase
+
+    def erased(self, img: np.ndarray, lab: np.ndarray) -> np.ndarray:
+        """The student's view of an augmented image: ``img`` itself, or (with probability ``row_erase``)
+        it with rows painted over."""
+        return erase_rows(img, lab, self.rng) if self.row_erase and self.rng.random() < self.row_erase else img
 
     def __call__(self, img: np.ndarray, lab: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rng = self.rng

@@ -31,15 +31,20 @@ def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_we
 
 
 def _batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None):
-    imgs, labs = [], []
+    """(input, labels, the teachers' input): the teachers see each augmented image before its rows are
+    painted over (``Augmenter.row_erase``), so their probabilities keep the row the student must find."""
+    imgs, labs, seen = [], [], []
     for i in idx:
         s = samples[i]
         img, lab = aug(s.image, s.label) if aug else (s.image, s.label)
-        imgs.append(img)
+        student = aug.erased(img, lab) if aug else img
+        imgs.append(student)
         labs.append(lab)
+        seen.append(img)
     x = to_input(np.stack(imgs))
     y = torch.from_numpy(np.stack(labs).astype(np.float32))[:, None]
-    return x, y
+    same = all(a is b for a, b in zip(imgs, seen))
+    return x, y, (x if same else to_input(np.stack(seen)))
 
 
 @torch.inference_mode()
@@ -50,7 +55,7 @@ def validate(model: UNet, samples: list[Sample], device: torch.device, tsm: TSMP
     errors = []
     for start in range(0, len(samples), 16):
         chunk = samples[start : start + 16]
-        x, y = _batch(chunk, np.arange(len(chunk)), None)
+        x, y, _ = _batch(chunk, np.arange(len(chunk)), None)
         prob = torch.sigmoid(model(x.to(device))).cpu().numpy()[:, 0]
         pred = prob > 0.5
         lab = y.numpy()[:, 0] > 0.5
@@ -123,6 +128,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--epochs must be >= 1 and --label-thin >= 0, got {cfg.epochs} and {cfg.label_thin}")
     if cfg.stem_stride not in (1, 2):
         raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
+    if not 0.0 <= cfg.row_erase <= 1.0:
+        raise ConfigError(f"--row-erase must be in [0, 1], got {cfg.row_erase}")
     if cfg.teachers and not 0.0 < cfg.distill <= 1.0:
         raise ConfigError(f"--distill must be in (0, 1], got {cfg.distill}")
     if cfg.threads:
@@ -155,7 +162,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         sched.load_state_dict(state["sched"])
         start_epoch, best, history = state["epoch"] + 1, state["best"], state["history"]
         rng = np.random.default_rng(cfg.seed + start_epoch)
-    aug = Augmenter(rng)
+    aug = Augmenter(rng, cfg.row_erase)
     tsm = TSMParams()
     best_stats: dict = {}
     for epoch in range(start_epoch, cfg.epochs):
@@ -164,9 +171,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         t0, total = time.time(), 0.0
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not progress)
         for step in bar:
-            x, y = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
-            x, y = x.to(device), y.to(device)
-            loss = _loss(model(x), _targets(teachers, x, y, cfg.distill), cfg.pos_weight, cfg.dice_weight)
+            x, y, xt = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
+            x, y, xt = x.to(device), y.to(device), xt.to(device)
+            loss = _loss(model(x), _targets(teachers, xt, y, cfg.distill), cfg.pos_weight, cfg.dice_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
