@@ -232,7 +232,7 @@ def _numpy_refine(csum, csum_u, top, bottom, r, iterations, min_rows):
         if keep.sum() < min_rows:
             return None
         cx = (csum_u[ys, hi] - csum_u[ys, lo])[keep] / mass[keep]
-        yk, wk = ys[keep].astype(np.float64), np.minimum(mass[keep], 2.0 * r)
+        yk, wk = ys[keep].astype(np.float64), np.ones(int(keep.sum()))  # each image row one vote
         if it > 0:
             wk = wk * (np.abs(cx - (top + (bottom - top) * yk / (h - 1))) < max(1.5, 0.5 * r))
         if wk.sum() <= 0:

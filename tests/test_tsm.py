@@ -148,7 +148,8 @@ def test_multi_anchor_ignores_a_strong_column_without_a_row_below():
 
 
 def _refine_by_gathering(mask, top, bottom, p):
-    """The refinement written out plainly: gather each image row's band, centroid, weighted line fit."""
+    """The refinement written out plainly: gather each image row's band, centroid, line fit with each
+    image row one vote."""
     h, w = mask.shape
     r = max(2, int(round(p.refine_band * w)))
     for it in range(p.refine_iterations):
@@ -159,7 +160,7 @@ def _refine_by_gathering(mask, top, bottom, p):
             vals = mask[y, cols] if cols.size else np.zeros(0)
             if vals.sum() > 0.5:
                 x = float((vals * cols).sum() / vals.sum())
-                wt = min(float(vals.sum()), 2.0 * r)
+                wt = 1.0
                 if it > 0 and abs(x - (top + (bottom - top) * y / (h - 1))) >= max(1.5, 0.5 * r):
                     wt = 0.0
                 ys.append(y), cx.append(x), wk.append(wt)

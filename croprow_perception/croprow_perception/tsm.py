@@ -183,8 +183,8 @@ def line_scan(mask: np.ndarray, ax: float, ay: float, begin: float, cease: float
 
 def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams,
                 sums: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[float, float] | None:
-    """Least-squares fit x = a·y + b to per-row mask centroids inside a band around a line; ``sums``:
-    ``row_sums(mask)`` when already made."""
+    """Least-squares fit x = a·y + b to per-row mask centroids inside a band around a line, each image row
+    with mask in the band one vote; ``sums``: ``row_sums(mask)`` when already made."""
     h_img, w_img = mask.shape
     r = max(2, int(round(p.refine_band * w_img)))
     csum, csum_u = sums or row_sums(mask)
