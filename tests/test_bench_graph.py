@@ -64,6 +64,16 @@ def test_the_host_is_named_with_its_widest_vector_instructions():
     assert parse_cpuinfo("processor: 0\n") is None  # no model name (some ARM kernels): not guessed
     line = describe({"cores": 2, "host": "AMD EPYC, AVX2", "busy": 0.5, "idle": 0.5, "steal": 0.0, "x_cores": 1.0})
     assert line.endswith("(steal) [AMD EPYC, AVX2]")
+    line = describe({"cores": 2, "host": "AMD EPYC, AVX2", "busy": 0.5, "idle": 0.5, "steal": 0.0, "x_cores": 1.0,
+                     "reference_ms": [19.6, 35.2]})
+    assert line.endswith("[AMD EPYC, AVX2]; a reference Python loop 20 → 35 ms (the machine's speed, start → end)")
+
+
+def test_the_meter_times_the_machine_at_both_ends():
+    from croprow_msgs_py.cpu import CpuMeter
+
+    start, end = CpuMeter({"me": os.getpid()}).read()["reference_ms"]
+    assert 0 < start < 1000 and 0 < end < 1000
 
 
 @pytest.mark.parametrize("deserialize", [False, True], ids=["raw", "messages"])

@@ -77,14 +77,29 @@ def process_cpu_seconds(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime (fields 14, 15)
 
 
+def reference_ms(repeats: int = 3) -> float:
+    """The fastest of ``repeats`` runs of a fixed pure-Python loop, in ms: the machine's own speed now.
+
+    Why: in session 12 the VM ran a loop like this in 19-20 ms at one hour and 35 ms at the next, and
+    every stage of ``croprow bench perception`` with it, while /proc/stat showed no steal; a benchmark
+    that times this before and after says whether the machine changed under it."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sum(range(1_000_000))
+        best = min(best, time.perf_counter() - t0)
+    return best * 1000
+
+
 @dataclass
 class CpuMeter:
     """Start it, run the workload, ``read()``: the machine's shares and each named live process's cores
-    (CPU seconds per wall second) over the interval."""
+    (CPU seconds per wall second) over the interval, and the reference loop's time at both ends."""
 
     pids: dict[str, int]
 
     def __post_init__(self) -> None:
+        self._reference = reference_ms()
         self._t = time.monotonic()
         self._machine = _read_machine()
         self._procs = {name: process_cpu_seconds(pid) for name, pid in self.pids.items()}
@@ -98,6 +113,7 @@ class CpuMeter:
         for name, pid in self.pids.items():
             now, then = process_cpu_seconds(pid), self._procs[name]
             out[f"{name}_cores"] = None if now is None or then is None else (now - then) / wall
+        out["reference_ms"] = [self._reference, reference_ms()]  # at the start, at the end
         return out
 
 
@@ -105,6 +121,9 @@ def describe(cpu: dict) -> str:
     """One line on where the CPU went (cores used per process, the machine's shares)."""
     procs = ", ".join(f"{k[:-6]} {v:.2f}" for k, v in cpu.items() if k.endswith("_cores") and v is not None)
     host = f" [{cpu['host']}]" if cpu.get("host") else ""
+    ref = cpu.get("reference_ms")
+    if ref:
+        host += f"; a reference Python loop {ref[0]:.0f} → {ref[1]:.0f} ms (the machine's speed, start → end)"
     if cpu.get("steal") is None:
         return f"CPU cores used: {procs}{host}"
     return (f"CPU cores used: {procs} (of {cpu['cores']}); machine {cpu['busy']:.0%} busy, {cpu['idle']:.0%} idle, "
