@@ -272,7 +272,12 @@ def test_after_the_detector_starts_no_frame_waits_for_a_compile():
     compiled = {n: len(getattr(kernels, n).signatures) for n in dir(kernels)  # the helpers are compiled
                 if hasattr(getattr(kernels, n), "signatures") and not n.startswith("_")}  # into these
     assert compiled and all(compiled.values())
-    prob = detector.segment(field_image())
+    frame = field_image()
+    readonly = np.frombuffer(frame.tobytes(), np.uint8).reshape(frame.shape)  # as a message's buffer may be
+    assert not readonly.flags.writeable
+    for view in (frame[:, ::-1], readonly):
+        detector.segment(view)
+    prob = detector.segment(frame)
     for nearest in (True, False):
         detector.curve = CurveParams(nearest_row=nearest)
         memory = None

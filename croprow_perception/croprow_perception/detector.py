@@ -116,8 +116,11 @@ class CropRowDetector:
         h, w = rgb.shape[:2]
         if h >= self.size and w >= self.size and (h % self.size or w % self.size):
             # cv2's INTER_AREA + to_input in one compiled pass, the same numbers: 1.5 → 0.9 ms at
-            # 640×360 → 192×192 (a reduction by a factor that is not an integer is cv2's slow path)
-            x = kernels.area_resize_normalised(np.ascontiguousarray(rgb), self.size, self.size, MEAN, STD)
+            # 640×360 → 192×192 (a reduction by a factor that is not an integer is cv2's slow path). The
+            # frame made contiguous and writeable, the one array type compiled at start-up: a message's
+            # read-only buffer would be another type, compiled (≈ 3 s) on a frame
+            rgb = np.require(rgb, requirements=("C", "W"))
+            x = kernels.area_resize_normalised(rgb, self.size, self.size, MEAN, STD)
             x = torch.from_numpy(x)[None].permute(0, 3, 1, 2)  # channels-last, as to_input leaves it
         else:  # an enlargement, or a reduction by integers (cv2's fast path)
             x = to_input(cv2.resize(rgb, (self.size, self.size), interpolation=cv2.INTER_AREA), channels_last=True)
