@@ -348,6 +348,7 @@ def _normalise_row(acc: np.ndarray, out: np.ndarray, mean: np.ndarray, std: np.n
         v = min(max(np.rint(acc[i]), np.float32(0)), np.float32(255))
         out[i] = (v - mean[i % 3]) / std[i % 3]
 
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel for the array types the detector hands them, so
     that no frame waits for it — some run only on rare frames (the parallel-row search when the
