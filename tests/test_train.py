@@ -11,7 +11,7 @@ import torch
 
 from croprow_perception.dataset import Augmenter, Sample, erase_rows, read_label, read_rgb, thin_label
 from croprow_perception.groundtruth import central_row_from_label
-from croprow_perception.unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full, subpixel_from_bilinear
+from croprow_perception.unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 
@@ -170,42 +170,6 @@ def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_pa
                                     "--init", str(tmp_path / "full.pt"), "--out", str(tmp_path / "bad")],
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "has architecture" in bad.stderr and "Traceback" not in bad.stderr
-
-
-def test_the_subpixel_head_starts_as_the_bilinear_one_borders_included_and_folds():
-    bilinear = _trained_looking(UNetConfig(3, 4, 3, 48, stem_stride=2), 6)
-    with torch.no_grad():  # a head that is not a constant, so that every phase and border is checked
-        bilinear.head.weight.normal_(), bilinear.head.bias.fill_(0.3)
-    sub = UNet(UNetConfig(3, 4, 3, 48, stem_stride=2, subpixel_head=True))
-    subpixel_from_bilinear(bilinear, sub)
-    sub.eval()
-    assert sub.head.out_channels == 4 and sub.head.kernel_size == (3, 3)
-    x = torch.randn(2, 3, 48, 48)
-    with torch.no_grad():
-        want = bilinear(x)
-        got = sub(x)
-        folded = fuse_batchnorm(sub)(x)
-    assert got.shape == want.shape == (2, 1, 48, 48)
-    assert torch.allclose(got, want, atol=1e-5) and torch.allclose(folded, want, atol=1e-5)
-    with torch.no_grad():  # and it is not the bilinear head once its phases differ
-        sub.head.weight[3].mul_(-1)
-        assert (sub(x) - want).abs().amax() > 0.1
-    with pytest.raises(ValueError, match="cannot map"):
-        subpixel_from_bilinear(bilinear, UNet(UNetConfig(3, 4, 2, 48, stem_stride=2, subpixel_head=True)))
-    with pytest.raises(ValueError, match="subpixel_head needs stem_stride 2"):
-        UNetConfig(subpixel_head=True)
-
-
-def test_train_a_subpixel_head_from_a_strided_checkpoint(fixtures, tmp_path):
-    from croprow_perception.model_io import load_checkpoint, save_checkpoint
-
-    save_checkpoint(tmp_path / "strided.pt", _trained_looking(UNetConfig(3, 4, 2, 64, stem_stride=2), 7))
-    res = _train_tiny(fixtures / "field", tmp_path / "run", "--stem-stride", 2, "--subpixel-head",
-                      "--init", tmp_path / "strided.pt")
-    assert res.returncode == 0, res.stderr
-    assert "the sub-pixel head starts as the bilinear one" in res.stdout
-    model, extra = load_checkpoint(tmp_path / "run" / "best.pt")
-    assert model.config.subpixel_head and extra["train_config"]["subpixel_head"] is True
 
 
 def test_distillation_targets_blend_the_labels_with_the_teachers_mean_probability():

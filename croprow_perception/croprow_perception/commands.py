@@ -42,9 +42,6 @@ def register(verbs: Verbs) -> None:
                        ("label_thin", int), ("distill", float), ("row_erase", float)):
         p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=defaults[name],
                        help=f"default {defaults[name]}")
-    p.add_argument("--subpixel-head", action="store_true",
-                   help="with --stem-stride 2: predict each 2x2 block's logits (pixel shuffle) instead of "
-                        "up-sampling them; --init from a strided model starts it as that model")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--export", type=Path, default=None, help="copy the --keep checkpoint here when done")
@@ -154,9 +151,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(
         train_dir=[str(d) for d in train_dirs], val_dir=str(val_dir) if val_dir else None, out_dir=str(args.out),
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, base_channels=args.base_channels,
-        depth=args.depth, input_size=args.input_size, stem_stride=args.stem_stride, subpixel_head=args.subpixel_head,
-        seed=args.seed, device=args.device, threads=args.threads, init=str(args.init) if args.init else None,
-        label_thin=args.label_thin,
+        depth=args.depth, input_size=args.input_size, stem_stride=args.stem_stride, seed=args.seed, device=args.device,
+        threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
         row_erase=args.row_erase,
     )

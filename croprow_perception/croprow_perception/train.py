@@ -19,7 +19,7 @@ from .metrics import line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
 from .train_config import TrainConfig
 from .tsm import TSMParams, triangle_scan
-from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full, subpixel_from_bilinear
+from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 
 def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:
@@ -79,18 +79,12 @@ def _score(stats: dict) -> float:
 
 def _init_weights(model: UNet, path: str) -> None:
     """Start from a checkpoint's weights: the same architecture at any input size (the weights do not
-    depend on it), a strided model with the bilinear head for one with the sub-pixel head (the same
-    function to start with), or a full-resolution model for a strided-stem one (its lower levels carried
-    over)."""
+    depend on it), or a full-resolution model for a strided-stem one (its lower levels carried over)."""
     init_model, _ = load_checkpoint(path)
     same = replace(init_model.config, input_size=model.config.input_size)
     if same == model.config:
         model.load_state_dict(init_model.state_dict())
-    elif replace(same, subpixel_head=True) == model.config and same.stem_stride == 2:
-        subpixel_from_bilinear(init_model, model)
-        print(f"--init {path}: the sub-pixel head starts as the bilinear one", flush=True)
-    elif same.stem_stride == 1 and replace(same, stem_stride=2,
-                                           subpixel_head=model.config.subpixel_head) == model.config:
+    elif replace(same, stem_stride=model.config.stem_stride) == model.config and model.config.stem_stride == 2:
         fresh = strided_from_full(init_model, model)
         print(f"--init {path}: full-resolution weights carried over; new: {', '.join(fresh)}", flush=True)
     else:
@@ -134,8 +128,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--epochs must be >= 1 and --label-thin >= 0, got {cfg.epochs} and {cfg.label_thin}")
     if cfg.stem_stride not in (1, 2):
         raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
-    if cfg.subpixel_head and cfg.stem_stride != 2:
-        raise ConfigError("--subpixel-head needs --stem-stride 2")
     if not 0.0 <= cfg.row_erase <= 1.0:
         raise ConfigError(f"--row-erase must be in [0, 1], got {cfg.row_erase}")
     if cfg.teachers and not 0.0 < cfg.distill <= 1.0:
@@ -149,8 +141,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     # the model, its --init and the teachers before the data: a bad file or architecture fails at once
-    model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride,
-                            cfg.subpixel_head)).to(device)
+    model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride)).to(device)
     if cfg.init:
         _init_weights(model, cfg.init)
     teachers = _teachers(cfg, device)

@@ -19,7 +19,6 @@ class TrainConfig:
     depth: int = 4
     input_size: int = 256
     stem_stride: int = 1  # 2: no full-resolution level (unet.UNetConfig.stem_stride)
-    subpixel_head: bool = False  # with stem_stride 2: the sub-pixel head (unet.UNetConfig.subpixel_head)
     seed: int = 0
     device: str = "auto"
     threads: int = 0  # 0 = torch default

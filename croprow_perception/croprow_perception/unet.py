@@ -1,7 +1,7 @@
 """A slim U-Net for crop-row line segmentation (plain torch, no ROS)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -20,17 +20,10 @@ class UNetConfig:
     # full-resolution level (8 channels at 192x192) was ~12 of ~30 ms of convolution; without it the
     # U-Net takes 0.6x the time (20.5 -> 12.5 ms at 192 px, 2 threads, session 8)
     stem_stride: int = 1
-    # with stem_stride 2: the head predicts each 2x2 block's four logits from a 3x3 neighbourhood of
-    # the H/2 features (a sub-pixel convolution + pixel shuffle) instead of up-sampling one logit
-    # bilinearly — the strided network's masks lose the row centre's last pixel at 96x96 (session 8);
-    # this head can place it, for ≈ 0.2 ms (session 13). It starts as the bilinear one (subpixel_from_bilinear)
-    subpixel_head: bool = False
 
     def __post_init__(self) -> None:
         if self.stem_stride not in (1, 2):
             raise ValueError(f"stem_stride must be 1 or 2, got {self.stem_stride}")
-        if self.subpixel_head and self.stem_stride != 2:
-            raise ValueError("subpixel_head needs stem_stride 2 (a full-resolution network has no ×2 to make up)")
 
 
 class _DoubleConv(nn.Sequential):
@@ -61,11 +54,7 @@ class UNet(nn.Module):
         self.inc = _DoubleConv(config.in_channels, widths[0], stride=config.stem_stride)
         self.downs = nn.ModuleList(_DoubleConv(widths[i], widths[i + 1]) for i in range(levels))
         self.ups = nn.ModuleList(_DoubleConv(widths[i + 1] + widths[i], widths[i]) for i in reversed(range(levels)))
-        if config.subpixel_head:
-            # replicate padding: the bilinear up-sampling it starts as clamps at the borders
-            self.head = nn.Conv2d(widths[0], 4, 3, padding=1, padding_mode="replicate")
-        else:
-            self.head = nn.Conv2d(widths[0], 1, 1)
+        self.head = nn.Conv2d(widths[0], 1, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         skips = [self.inc(x)]
@@ -77,8 +66,6 @@ class UNet(nn.Module):
             y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)
             y = up(torch.cat([y, skip], dim=1))
         y = self.head(y)
-        if self.config.subpixel_head:
-            y = F.pixel_shuffle(y, 2)
         if y.shape[-2:] != x.shape[-2:]:
             y = F.interpolate(y, size=x.shape[-2:], mode="bilinear", align_corners=False)
         return y
@@ -113,27 +100,6 @@ def strided_from_full(full: UNet, strided: UNet) -> list[str]:
     copied = {k: source[v] for k, v in renamed.items() if source[v].shape == target[k].shape}
     strided.load_state_dict(copied, strict=False)
     return sorted(set(target) - set(copied))
-
-
-# ×2 bilinear up-sampling (align_corners=False) as 3-tap filters at the low resolution: an even output
-# pixel is 1/4 of its left neighbour + 3/4 of its own, an odd one 3/4 of its own + 1/4 of its right one
-_BILINEAR_PHASES = ((0.25, 0.75, 0.0), (0.0, 0.75, 0.25))
-
-
-def subpixel_from_bilinear(bilinear: UNet, subpixel: UNet) -> None:
-    """Copy a strided network with the bilinear head into one with the sub-pixel head so that both give
-    the same logits (to float rounding, borders included): every layer but the head is shared, and the
-    sub-pixel head's four phases are the bilinear filters times the 1x1 head's weights."""
-    want = replace(bilinear.config, subpixel_head=True)
-    if bilinear.config.subpixel_head or replace(subpixel.config, input_size=want.input_size) != want:
-        raise ValueError(f"cannot map {bilinear.config} onto {subpixel.config}")
-    state = {k: v for k, v in bilinear.state_dict().items() if not k.startswith("head.")}
-    w1 = bilinear.head.weight.detach()[0, :, 0, 0]
-    taps = torch.tensor(_BILINEAR_PHASES)
-    weight = torch.stack([w1[:, None, None] * torch.outer(taps[p], taps[q]) for p in (0, 1) for q in (0, 1)])
-    state["head.weight"] = weight  # pixel_shuffle takes channel 2p + q to the block's row p, column q
-    state["head.bias"] = bilinear.head.bias.detach().expand(4).clone()
-    subpixel.load_state_dict(state)
 
 
 def count_parameters(model: nn.Module) -> int:
