@@ -24,8 +24,6 @@ CASES = [
     (["train", "--data", "tests/fixtures/field", "--epochs", "0", "--out", "unused"], "--epochs must be >= 1"),
     (["train", "--data", "tests/fixtures/field", "--stem-stride", "3", "--out", "unused"],
      "--stem-stride must be 1 or 2"),
-    (["train", "--data", "tests/fixtures/field", "--aspect-crop", "1.5", "--out", "unused"],
-     "--aspect-crop must be in [0, 1]"),
     (["experiment", "servoing", "--set", "nodot"], "section.key=value"),
     (["experiment", "servoing", "--trials", "0"], "--trials must be at least 1"),
     (["experiment", "servoing", "--scenario", "nope"], "scenario file not found"),

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from croprow_perception.dataset import Augmenter, Sample, erase_rows, narrower, read_label, read_rgb, thin_label
+from croprow_perception.dataset import Augmenter, Sample, erase_rows, read_label, read_rgb, thin_label
 from croprow_perception.groundtruth import central_row_from_label
 from croprow_perception.unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
@@ -70,19 +70,6 @@ def test_without_row_erasure_the_augmentation_draws_what_it_drew_before(fixtures
     aug = Augmenter(np.random.default_rng(5))
     state = aug.rng.bit_generator.state
     assert aug.erased(img, lab) is img and aug.rng.bit_generator.state == state
-
-
-def test_a_narrower_frame_is_the_central_window_stretched_with_its_label():
-    lab = np.zeros((8, 192), np.uint8)
-    lab[:, 96] = lab[:, 40] = 1
-    img = np.repeat(lab[:, :, None] * 200, 3, axis=2)
-    out, out_lab = narrower(img, lab, 0.75)  # columns 24..167 stretched by 4/3
-    assert out.shape == img.shape and out_lab.shape == lab.shape and out_lab.dtype == lab.dtype
-    cols = np.flatnonzero(out_lab[0])
-    left, centre = cols[cols < 60], cols[cols >= 60]
-    assert abs(left.mean() - (40 - 24) * 4 / 3) <= 1.0 and abs(centre.mean() - 96.5) <= 1.0
-    assert abs(np.argmax(out[0, :60, 0]) - left.mean()) <= 1.0 and abs(60 + np.argmax(out[0, 60:, 0]) - 96.5) <= 1.0
-    assert all(np.array_equal(a, b) for a, b in zip(narrower(img, lab, 1.0), (img, lab)))
 
 
 def test_the_teachers_see_each_training_image_before_its_rows_are_painted(fixtures):

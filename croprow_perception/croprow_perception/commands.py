@@ -39,7 +39,7 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (checkpoints, history)")
     for name, kind in (("epochs", int), ("batch_size", int), ("lr", float), ("base_channels", int),
                        ("depth", int), ("input_size", int), ("stem_stride", int), ("seed", int), ("threads", int),
-                       ("label_thin", int), ("distill", float), ("row_erase", float), ("aspect_crop", float)):
+                       ("label_thin", int), ("distill", float), ("row_erase", float)):
         p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=defaults[name],
                        help=f"default {defaults[name]}")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
@@ -154,7 +154,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         depth=args.depth, input_size=args.input_size, stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
-        row_erase=args.row_erase, aspect_crop=args.aspect_crop,
+        row_erase=args.row_erase,
     )
     print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}) → {args.out}",
           file=sys.stderr)

@@ -128,27 +128,14 @@ def erase_rows(img: np.ndarray, lab: np.ndarray, rng: np.random.Generator, patch
     return out
 
 
-def narrower(img: np.ndarray, lab: np.ndarray, share: float) -> tuple[np.ndarray, np.ndarray]:
-    """The central ``share`` of the width, stretched back to the whole width: the frame of a narrower
-    camera. A 4:3 frame squeezed to a square is the central 3/4 of a 16:9 one (CRDLD's) stretched; the
-    shipped model scored 1.40° on such frames against 1.13° (session 13, docs/…/camera_aspect.py)."""
-    h, w = lab.shape
-    keep = max(1, int(round(w * share)))
-    x0 = (w - keep) // 2
-    return (cv2.resize(np.ascontiguousarray(img[:, x0:x0 + keep]), (w, h), interpolation=cv2.INTER_LINEAR),
-            cv2.resize(np.ascontiguousarray(lab[:, x0:x0 + keep]), (w, h), interpolation=cv2.INTER_NEAREST))
-
-
 class Augmenter:
     """Photometric and mild geometric augmentation that keeps the central row central; with
     ``row_erase`` > 0 that share of images also has stretches of row painted over (``erase_rows``),
-    which ``erased`` returns beside the image the teachers see; with ``aspect_crop`` > 0 that share is
-    cut to a narrower central window and stretched back (a camera with a narrower frame)."""
+    which ``erased`` returns beside the image the teachers see."""
 
-    def __init__(self, rng: np.random.Generator, row_erase: float = 0.0, aspect_crop: float = 0.0) -> None:
+    def __init__(self, rng: np.random.Generator, row_erase: float = 0.0) -> None:
         self.rng = rng
         self.row_erase = row_erase
-        self.aspect_crop = aspect_crop
 
     def erased(self, img: np.ndarray, lab: np.ndarray) -> np.ndarray:
         """The student's view of an augmented image: ``img`` itself, or (with probability ``row_erase``)
@@ -160,8 +147,6 @@ class Augmenter:
         h, w = lab.shape
         if rng.random() < 0.5:
             img, lab = img[:, ::-1], lab[:, ::-1]
-        if self.aspect_crop and rng.random() < self.aspect_crop:  # drawn only when asked: old runs repeat
-            img, lab = narrower(img, lab, rng.uniform(0.75, 1.0))
         if rng.random() < 0.7:  # small rotation / scale / shift about the bottom centre
             ang = rng.uniform(-8, 8)
             scale = rng.uniform(0.9, 1.15)

@@ -26,5 +26,4 @@ class TrainConfig:
     label_thin: int = 0  # px taken off each side of the training labels' rows at the network size (0 = as given)
     teachers: list[str] | None = None  # trained checkpoints whose mean row probability joins the labels as targets
     distill: float = 0.5  # with teachers: target = (1 − distill)·label + distill·their mean probability
-    aspect_crop: float = 0.0  # share of training images cut to a narrower central window (dataset.Augmenter)
     row_erase: float = 0.0  # share of training images with stretches of row painted over (dataset.erase_rows)
