@@ -167,6 +167,21 @@ def test_row_end_estimates_below_the_confidence_are_ignored():
     assert m.row_end is None and m.state is State.FOLLOW
 
 
+def test_false_ends_seen_from_the_blind_zone_do_not_move_the_end_it_drives_to():
+    """In the last 2 m the camera cannot see the end; frames that report one 2.2 m ahead (the sim's
+    headland weeds seen by a low-confidence frame, session 13) must not outvote the end seen before."""
+    def camera(world):
+        to_end = END - world.x
+        if 0.9 < to_end < 1.9:  # the blind zone: a run of frames with a far, false end
+            return row_line(0.0, 0.0, end=2.2)
+        return world.camera()
+
+    m, world = mission(), World()
+    states, cmd = drive(m, world, camera=camera)
+    assert states == [State.FOLLOW, State.END_APPROACH, State.AT_END, State.DONE]
+    assert world.x - END == pytest.approx(m.p.end_offset, abs=0.03)
+
+
 @pytest.mark.parametrize("state_frames", [60, 200, 420, 760])  # FOLLOW, END_APPROACH, TURN, ENTER
 def test_stale_odometry_stops_the_robot_where_it_is_needed(state_frames):
     m, world = mission(at_row_end="serpentine", rows=3), World(x=2.0)

@@ -13,7 +13,7 @@ States (``State``) and what drives them::
   reports (``CropRowLine.row_end_m``) as a point in the odometry frame, the median of the last few.
 * END_APPROACH: the last ≈ 2 m of row leave the camera's view (it starts ≈ 1.2 m ahead of the base),
   so the robot drives them on odometry along the row it saw last, slowing to stop ``end_offset`` m
-  past the last plant.
+  past the last plant; estimates of the end still refine it, but only within ``END_GATE`` of it.
 * TURN: out of the row by ``turn_out`` m, pivot 90°, cross one row spacing (the parameter, or the
   spacing perception measured), pivot 90° again: a footprint that keeps the body out of the crop and
   inside the headland.
@@ -43,6 +43,12 @@ TRACK = 150  # frames (≈ 2 m at 0.4 m/s and 30 Hz) of the robot's path along t
 # zone: over 1 m the path of a robot still settling onto a 0.04 1/m row turned at 0.016 1/m (5 cm, 3° off)
 CURVATURE_MIN_SPAN = 1.5  # m of row a fit must span for its curvature to count
 END_SAMPLES = 5  # row-end estimates whose median is the end (the nearest ones are the most accurate)
+# m: in END_APPROACH the end is the point seen when the approach began; an estimate this far from it is
+# not that end. As the end enters the camera's blind zone (≈ 1.2 m), low-confidence frames can report
+# a row end 2 m ahead (headland weeds, the remembered row): session 13 saw six such frames in a row
+# outvote the median and the robot stop 1.35 m past the last plant (straight field, seed 1). Gated
+# against the moving median instead, estimates just inside the gate dragged it along (a unit test)
+END_GATE = 0.3
 
 
 class State(Enum):
@@ -212,6 +218,7 @@ class Mission:
         self.rows_done = 0
         self.turns = 0
         self._ends: deque[tuple[float, float]] = deque(maxlen=END_SAMPLES)
+        self._approach_end: tuple[float, float] | None = None  # the end as END_APPROACH began (END_GATE)
         self._ref: RowRef | None = None
         self._track: deque[tuple[Pose, float, float, float]] = deque(maxlen=TRACK)
         self._spacing: deque[float] = deque(maxlen=30)
@@ -268,6 +275,8 @@ class Mission:
     def _go(self, state: State, reason: str) -> None:
         self.state, self.reason = state, reason
         self.history.append(state)
+        if state is State.END_APPROACH:
+            self._approach_end = self.row_end
 
     def step(self, now: float, line: CropRowLine, usable: bool, pose: Pose | None, dt: float) -> Command:
         """The command for this line; ``usable``: the law can steer by it (and safety agrees)."""
@@ -298,7 +307,12 @@ class Mission:
                 and line.row_end_confidence >= self.p.min_end_confidence:
             d = line.row_end_m
             lateral = line.row_offset_m + math.tan(line.row_heading_rad) * d + 0.5 * line.row_curvature * d * d
-            self._ends.append(pose.to_odom(d, lateral))
+            end = pose.to_odom(d, lateral)
+            seen = self._approach_end
+            if self.state is State.END_APPROACH and seen is not None \
+                    and math.hypot(end[0] - seen[0], end[1] - seen[1]) > END_GATE:
+                return
+            self._ends.append(end)
 
     def _blind_ref(self) -> RowRef | None:
         """The row for the blind zone, from the robot's own recent path along it (``path_ref``)."""
