@@ -119,7 +119,7 @@ def test_bench_perception_compares_models_interleaved():
     rep = json.loads(res.stdout)
     first, second = rep["models"]
     assert (first["model"], first["input_size"], second["model"], second["input_size"]) == (
-        "croprow_unet.pt", 256, "croprow_unet_192.pt", 192)
+        "croprow_unet.pt", "256x256", "croprow_unet_192.pt", "192x192")
     assert first["ratio"] == first["ratio_1thread"] == 1.0 and second["ratio"] > 0
     for m in rep["models"]:
         for stage in ("end_to_end", "decode", "prepare", "unet", "after_unet", "tsm", "line_curve"):

@@ -78,21 +78,24 @@ def test_the_network_input_is_the_normalised_image_in_either_layout():
 
 
 def _cv2_input(rgb, size):
-    return to_input(cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA), channels_last=True)
+    return to_input(cv2.resize(rgb, size, interpolation=cv2.INTER_AREA), channels_last=True)
 
 
-@pytest.mark.parametrize("h, w, size", [(360, 640, 192), (720, 1280, 192), (512, 512, 192), (480, 640, 256),
-                                        (200, 199, 192), (192, 640, 192), (1000, 259, 37), (17, 31, 16)])
+@pytest.mark.parametrize("h, w, size", [(360, 640, (192, 192)), (720, 1280, (192, 192)), (512, 512, (192, 192)),
+                                        (480, 640, (256, 256)), (200, 199, (192, 192)), (192, 640, (192, 192)),
+                                        (1000, 259, (37, 37)), (17, 31, (16, 16)), (180, 320, (224, 160)),
+                                        (360, 640, (224, 160)), (512, 512, (224, 160))])
 def test_the_compiled_area_resize_is_cv2s_inter_area_then_to_input_bit_for_bit(h, w, size):
     """Its weights, float32 sums in OpenCV's order and rounding half to even: the network sees the same
-    numbers (camera frames, CRDLD's squares, one axis not reduced, an odd factor, a tiny frame)."""
+    numbers (camera frames, CRDLD's squares, one axis not reduced, an odd factor, a tiny frame, a
+    non-square input from a 1/4- and a 1/2-scale camera frame and from a square)."""
     from croprow_perception.kernels import area_resize_normalised
 
     rng = np.random.default_rng(h * w)
     noise = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
     smooth = cv2.GaussianBlur(noise, (0, 0), 3)  # sums landing near .5 are where a rounding would differ
     for rgb in (noise, smooth, np.full((h, w, 3), 255, np.uint8), np.zeros((h, w, 3), np.uint8)):
-        got = torch.from_numpy(area_resize_normalised(rgb, size, size, MEAN, STD))[None].permute(0, 3, 1, 2)
+        got = torch.from_numpy(area_resize_normalised(rgb, *size, MEAN, STD))[None].permute(0, 3, 1, 2)
         assert torch.equal(got, _cv2_input(rgb, size))
 
 

@@ -172,6 +172,28 @@ def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_pa
     assert bad.returncode == 2 and "has architecture" in bad.stderr and "Traceback" not in bad.stderr
 
 
+def test_a_non_square_input_is_trained_and_detected_in_the_camera_frames_pixels(fixtures, tmp_path):
+    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.model_io import load_checkpoint, save_checkpoint
+
+    save_checkpoint(tmp_path / "square.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 8))
+    res = _train_tiny(fixtures / "field", tmp_path / "run", "--input-size", 96, "--input-height", 64,
+                      "--init", tmp_path / "square.pt")  # a square model's weights serve any input shape
+    assert res.returncode == 0, res.stderr
+    model, extra = load_checkpoint(tmp_path / "run" / "best.pt")
+    assert model.config.input_shape == (64, 96) and extra["train_config"]["input_height"] == 64
+    det = CropRowDetector(tmp_path / "run" / "best.pt", threads=1)
+    assert det.size == (96, 64)
+    frame = np.random.default_rng(0).integers(0, 256, (360, 640, 3), dtype=np.uint8)
+    x = det.prepare(frame)
+    assert tuple(x.shape) == (1, 3, 64, 96)
+    assert det.segment(frame).shape == (64, 96)
+    d = det.detect(frame)
+    assert (d.width, d.height) == (640, 360) and (d.line is None or (d.line.width, d.line.height) == (640, 360))
+    bad = _train_tiny(fixtures / "field", tmp_path / "bad", "--input-height", -1)
+    assert bad.returncode == 2 and "--input-height must be >= 0" in bad.stderr
+
+
 def test_distillation_targets_blend_the_labels_with_the_teachers_mean_probability():
     import torch.nn.functional as F
 

@@ -33,16 +33,19 @@ _REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_RE
             8: cv2.IMREAD_REDUCED_COLOR_8}
 
 
-def decode_compressed(data: bytes, fmt: str = "", min_side: int | None = None) -> tuple[np.ndarray, tuple[int, int]]:
+def decode_compressed(data: bytes, fmt: str = "", min_size: tuple[int, int] | None = None,
+                      ) -> tuple[np.ndarray, tuple[int, int]]:
     """(RGB, (width, height) of the full frame) of JPEG/PNG bytes (``fmt``: image_transport's format
-    string, empty = guess); with ``min_side`` a JPEG is decoded at the smallest 1/2, 1/4 or 1/8 scale
-    whose sides are still ≥ ``min_side`` (a network that sees 256x256 gains nothing from 1280x720)."""
+    string, empty = guess); with ``min_size`` (width, height) a JPEG is decoded at the smallest 1/2, 1/4
+    or 1/8 scale that is still at least that wide and high (a network that sees 256x256 gains nothing
+    from 1280x720)."""
     if fmt and not any(k in fmt.lower() for k in ("jpeg", "jpg", "png")):
         raise ImageConversionError(f"unsupported compressed format {fmt!r} (jpeg or png)")
     if len(data) == 0:
         raise ImageConversionError("empty compressed image")
-    header = compressed_size(data) if min_side and data[:2] == b"\xff\xd8" else None
-    factor = max((k for k in _REDUCED if header and min(header) // k >= min_side), default=1)
+    header = compressed_size(data) if min_size and data[:2] == b"\xff\xd8" else None
+    factor = max((k for k in _REDUCED if header and header[0] // k >= min_size[0] and header[1] // k >= min_size[1]),
+                 default=1)
     bgr = cv2.imdecode(np.frombuffer(data, np.uint8), _REDUCED[factor])
     if bgr is None:
         raise ImageConversionError(f"compressed image ({fmt or 'no format'}) could not be decoded")

@@ -96,11 +96,11 @@ def compressed_to_rgb(msg: CompressedImage) -> np.ndarray:
     return compressed_to_rgb_scaled(msg, None)[0]
 
 
-def compressed_to_rgb_scaled(msg: CompressedImage, min_side: int | None) -> tuple[np.ndarray, tuple[int, int]]:
-    """(RGB, (width, height) of the camera frame) of a CompressedImage; with ``min_side`` a JPEG is
-    decoded at the smallest 1/2, 1/4 or 1/8 scale whose sides are still ≥ ``min_side``
-    (``codec.decode_compressed``)."""
-    return decode_compressed(bytes(msg.data), msg.format or "", min_side)
+def compressed_to_rgb_scaled(msg: CompressedImage, min_size: tuple[int, int] | None,
+                             ) -> tuple[np.ndarray, tuple[int, int]]:
+    """(RGB, (width, height) of the camera frame) of a CompressedImage; with ``min_size`` (width, height)
+    a JPEG is decoded at the smallest 1/2, 1/4 or 1/8 scale still that large (``codec.decode_compressed``)."""
+    return decode_compressed(bytes(msg.data), msg.format or "", min_size)
 
 
 def rgb_to_compressed(rgb: np.ndarray, fmt: str = "jpeg", quality: int = 90, stamp=None,

@@ -40,7 +40,7 @@ def _stages(model: str | None, data: bytes) -> tuple[dict, dict]:
     """The model's description, and the node's path for it and each of its stages alone, as callables."""
     detector = CropRowDetector(model)
     rgb, size = decode_compressed(data, "jpeg", detector.size)
-    about = {"model": Path(model).name if model else DEFAULT_MODEL.name, "input_size": detector.size,
+    about = {"model": Path(model).name if model else DEFAULT_MODEL.name, "input_size": "{}x{}".format(*detector.size),
              "decoded": f"{rgb.shape[1]}x{rgb.shape[0]}"}
     x = detector.prepare(rgb)
     prob = detector.infer(x)

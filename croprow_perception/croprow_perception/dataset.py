@@ -92,15 +92,15 @@ def thin_label(label: np.ndarray, px: int) -> np.ndarray:
     return out
 
 
-def load_folder(folder: Path, size: int, progress: bool = True) -> list[Sample]:
-    """Load every pair of a folder into memory at the network resolution."""
+def load_folder(folder: Path, size: tuple[int, int], progress: bool = True) -> list[Sample]:
+    """Load every pair of a folder into memory at the network resolution ``size`` (width, height)."""
     from tqdm import tqdm
 
     samples = []
     pairs = list_pairs(folder)
     for img_p, lab_p in tqdm(pairs, desc=f"loading {Path(folder).name}", disable=not progress):
-        img = cv2.resize(read_rgb(img_p), (size, size), interpolation=cv2.INTER_AREA)
-        samples.append(Sample(img_p.stem, img, read_label(lab_p, (size, size))))
+        img = cv2.resize(read_rgb(img_p), size, interpolation=cv2.INTER_AREA)
+        samples.append(Sample(img_p.stem, img, read_label(lab_p, size)))
     return samples
 
 

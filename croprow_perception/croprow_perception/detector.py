@@ -97,14 +97,14 @@ class CropRowDetector:
         # folded BatchNorm + channels-last memory: ≈1.6x faster on these CPUs than the plain model
         self.model = fuse_batchnorm(model).to(memory_format=torch.channels_last)
         self.device = torch.device(device)
-        self.size = model.config.input_size
+        self.size = model.config.input_shape[::-1]  # (width, height) of the network's input
         self.tsm = tsm
         self.curve = curve
         self.mount = mount
         self.row_end = row_end
         self.camera: GroundCamera | None = None  # from CameraInfo; else the mount's field of view
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
-            self.segment(np.zeros((self.size, self.size, 3), np.uint8))
+            self.segment(np.zeros((self.size[1], self.size[0], 3), np.uint8))
         # and the compiled loops are compiled or loaded from their cache on first use — ≈ 12 s in a
         # fresh checkout, 0.4 s later (measured here, session 12)
         kernels.warm_up()
@@ -114,25 +114,26 @@ class CropRowDetector:
         of segmenting that a node can do on another thread while the network runs on the last frame."""
         check_image(rgb)
         h, w = rgb.shape[:2]
-        if h >= self.size and w >= self.size and (h % self.size or w % self.size):
+        nw, nh = self.size
+        if h >= nh and w >= nw and (h % nh or w % nw):
             # cv2's INTER_AREA + to_input in one compiled pass, the same numbers: 1.5 → 0.9 ms at
             # 640×360 → 192×192 (a reduction by a factor that is not an integer is cv2's slow path). The
             # frame made contiguous and writeable, the one array type compiled at start-up: a message's
             # read-only buffer would be another type, compiled (≈ 3 s) on a frame
             rgb = np.require(rgb, requirements=("C", "W"))
-            x = kernels.area_resize_normalised(rgb, self.size, self.size, MEAN, STD)
+            x = kernels.area_resize_normalised(rgb, nw, nh, MEAN, STD)
             x = torch.from_numpy(x)[None].permute(0, 3, 1, 2)  # channels-last, as to_input leaves it
         else:  # an enlargement, or a reduction by integers (cv2's fast path)
-            x = to_input(cv2.resize(rgb, (self.size, self.size), interpolation=cv2.INTER_AREA), channels_last=True)
+            x = to_input(cv2.resize(rgb, self.size, interpolation=cv2.INTER_AREA), channels_last=True)
         return x.to(self.device, memory_format=torch.channels_last)
 
     @torch.inference_mode()
     def infer(self, x: torch.Tensor) -> np.ndarray:
-        """Row probability (size × size float32) for an input made by ``prepare``."""
+        """Row probability (the input's height × width, float32) for an input made by ``prepare``."""
         return torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
 
     def segment(self, rgb: np.ndarray) -> np.ndarray:
-        """Row probability (size × size float32) for one RGB frame of any size."""
+        """Row probability (the input's height × width, float32) for one RGB frame of any size."""
         return self.infer(self.prepare(rgb))
 
     def camera_for(self, width: int, height: int) -> GroundCamera:

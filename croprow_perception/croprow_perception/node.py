@@ -139,7 +139,7 @@ class PerceptionNode(Node):
             t.start()
         self.get_logger().info(
             f"listening on {self.image_topic} ({msg_type.__name__}), publishing {s.line_topic}; "
-            f"model input {self.detector.size} px, device {s.device}")
+            f"model input {self.detector.size[0]}x{self.detector.size[1]} px, device {s.device}")
 
     def _on_params(self, group: str, value) -> None:
         # each is read once per frame by the worker

@@ -15,7 +15,7 @@ from croprow_msgs_py.errors import ConfigError
 
 from .dataset import Augmenter, Sample, load_folder, thin_label
 from .groundtruth import central_row_from_label
-from .metrics import line_error, summarise
+from .metrics import REFERENCE_WIDTH, line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
 from .train_config import TrainConfig
 from .tsm import TSMParams, triangle_scan
@@ -47,6 +47,9 @@ def _batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None):
     return x, y, (x if same else to_input(np.stack(seen)))
 
 
+_SQUARE = (REFERENCE_WIDTH, REFERENCE_WIDTH)
+
+
 @torch.inference_mode()
 def validate(model: UNet, samples: list[Sample], device: torch.device, tsm: TSMParams) -> dict:
     """Pixel IoU and the paper's line metrics on a validation set."""
@@ -63,8 +66,8 @@ def validate(model: UNet, samples: list[Sample], device: torch.device, tsm: TSMP
         union += float((pred | lab).sum())
         for s, pm in zip(chunk, prob):
             truth = central_row_from_label(s.label)
-            if truth is not None:
-                errors.append(line_error(s.name, triangle_scan(pm, tsm), truth))
+            if truth is not None:  # in a square frame's pixels (a non-square input too), as croprow eval's
+                errors.append(line_error(s.name, triangle_scan(pm, tsm), truth.scaled(*_SQUARE)))
     stats = summarise(errors)
     stats["iou"] = inter / max(union, 1.0)
     return stats
@@ -81,7 +84,7 @@ def _init_weights(model: UNet, path: str) -> None:
     """Start from a checkpoint's weights: the same architecture at any input size (the weights do not
     depend on it), or a full-resolution model for a strided-stem one (its lower levels carried over)."""
     init_model, _ = load_checkpoint(path)
-    same = replace(init_model.config, input_size=model.config.input_size)
+    same = replace(init_model.config, input_size=model.config.input_size, input_height=model.config.input_height)
     if same == model.config:
         model.load_state_dict(init_model.state_dict())
     elif replace(same, stem_stride=model.config.stem_stride) == model.config and model.config.stem_stride == 2:
@@ -110,8 +113,8 @@ def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float) -
     with torch.no_grad():
         probs = []
         for t in teachers:
-            n = t.config.input_size
-            xt = x if (n, n) == tuple(size) else F.interpolate(x, size=(n, n), mode="bilinear", align_corners=False)
+            n = t.config.input_shape
+            xt = x if n == tuple(size) else F.interpolate(x, size=n, mode="bilinear", align_corners=False)
             p = torch.sigmoid(t(xt))
             probs.append(p if p.shape[-2:] == size else F.interpolate(p, size=size, mode="bilinear",
                                                                       align_corners=False))
@@ -126,6 +129,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
 
     if cfg.label_thin < 0 or cfg.epochs < 1:
         raise ConfigError(f"--epochs must be >= 1 and --label-thin >= 0, got {cfg.epochs} and {cfg.label_thin}")
+    if cfg.input_height < 0:
+        raise ConfigError(f"--input-height must be >= 0 (0: a square input), got {cfg.input_height}")
     if cfg.stem_stride not in (1, 2):
         raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
     if not 0.0 <= cfg.row_erase <= 1.0:
@@ -141,15 +146,17 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
     # the model, its --init and the teachers before the data: a bad file or architecture fails at once
-    model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride)).to(device)
+    model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride,
+                            cfg.input_height)).to(device)
     if cfg.init:
         _init_weights(model, cfg.init)
     teachers = _teachers(cfg, device)
     dirs = [cfg.train_dir] if isinstance(cfg.train_dir, str) else list(cfg.train_dir)
-    train_set = [s for d in dirs for s in load_folder(Path(d), cfg.input_size, progress)]
+    size = model.config.input_shape[::-1]  # (width, height)
+    train_set = [s for d in dirs for s in load_folder(Path(d), size, progress)]
     if cfg.label_thin:  # thinner targets for training only: validation scores lines, not masks
         train_set = [replace(s, label=thin_label(s.label, cfg.label_thin)) for s in train_set]
-    val_set = load_folder(Path(cfg.val_dir), cfg.input_size, progress) if cfg.val_dir else []
+    val_set = load_folder(Path(cfg.val_dir), size, progress) if cfg.val_dir else []
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.1)

@@ -17,7 +17,8 @@ class TrainConfig:
     dice_weight: float = 1.0
     base_channels: int = 8
     depth: int = 4
-    input_size: int = 256
+    input_size: int = 256  # the input's side (its width with input_height)
+    input_height: int = 0  # > 0: a non-square input, input_size wide (unet.UNetConfig.input_height)
     stem_stride: int = 1  # 2: no full-resolution level (unet.UNetConfig.stem_stride)
     seed: int = 0
     device: str = "auto"

@@ -15,15 +15,26 @@ class UNetConfig:
     in_channels: int = 3  # RGB (stored in every checkpoint)
     base_channels: int = 8
     depth: int = 4  # number of down-sampling stages
-    input_size: int = 256  # square side the image is resized to
+    input_size: int = 256  # the side of the square the image is resized to; its width with input_height
     # 2: the first level is a stride-2 convolution and the logits are up-sampled x2 at the end. The
     # full-resolution level (8 channels at 192x192) was ~12 of ~30 ms of convolution; without it the
     # U-Net takes 0.6x the time (20.5 -> 12.5 ms at 192 px, 2 threads, session 8)
     stem_stride: int = 1
+    # > 0: the input is input_size wide and input_height high, not square. A 16:9 frame seen as 224x160
+    # instead of 192x192 (3 % fewer pixels) has 1.17x the horizontal resolution, which is where a row's
+    # position is read (session 13)
+    input_height: int = 0
 
     def __post_init__(self) -> None:
         if self.stem_stride not in (1, 2):
             raise ValueError(f"stem_stride must be 1 or 2, got {self.stem_stride}")
+        if self.input_height < 0:
+            raise ValueError(f"input_height must be >= 0 (0: square), got {self.input_height}")
+
+    @property
+    def input_shape(self) -> tuple[int, int]:
+        """(height, width) of the network's input."""
+        return self.input_height or self.input_size, self.input_size
 
 
 class _DoubleConv(nn.Sequential):
