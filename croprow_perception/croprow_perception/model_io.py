@@ -12,7 +12,9 @@ from .unet import UNet, UNetConfig
 MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32) * 255
 STD = np.array([0.229, 0.224, 0.225], dtype=np.float32) * 255
 MODELS = Path(__file__).resolve().parent / "models"
-DEFAULT_MODEL = MODELS / "croprow_unet_192.pt"  # 0.7x the time of croprow_unet.pt, same accuracy (models/README.md)
+# the 192 px network at a 224x160 input: CRDLD test 1.05° / 7.54 px against 1.13° / 8.14, end to end 0.94x
+# its time (session 13, models/README.md)
+DEFAULT_MODEL = MODELS / "croprow_unet_224x160.pt"
 
 
 from croprow_msgs_py.errors import ModelLoadError  # noqa: E402  (re-exported)
