@@ -46,7 +46,7 @@ def main() -> None:
     half = cv2.resize(frame, (640, 360), interpolation=cv2.INTER_AREA)
 
     def with_cv2(rgb):
-        return to_input(cv2.resize(rgb, (det.size, det.size), interpolation=cv2.INTER_AREA), channels_last=True)
+        return to_input(cv2.resize(rgb, det.size, interpolation=cv2.INTER_AREA), channels_last=True)
 
     def path(prepare):
         img, size = decode_compressed(data, "jpeg", det.size)
@@ -54,7 +54,8 @@ def main() -> None:
 
     assert torch.equal(det.prepare(half), with_cv2(half))
     a, b = interleaved(lambda: det.prepare(half), lambda: with_cv2(half), 1000)
-    print(f"threads {args.threads}: input 640x360 -> {det.size}: compiled {a:.3f} ms, cv2 + to_input {b:.3f} ms")
+    print(f"threads {args.threads}: input 640x360 -> {det.size[0]}x{det.size[1]}: compiled {a:.3f} ms, "
+          f"cv2 + to_input {b:.3f} ms")
     a, b = interleaved(lambda: path(det.prepare), lambda: path(with_cv2), 200)
     print(f"threads {args.threads}: end to end: compiled input {a:.2f} ms, cv2 input {b:.2f} ms")
 
