@@ -1,5 +1,5 @@
 """``croprow train`` as a user runs it (a tiny network, one epoch on the fixture frames), its label thinning,
-its average of epochs and the strided-stem network it can train."""
+and the strided-stem network it can train."""
 import json
 import subprocess
 import sys
@@ -239,53 +239,3 @@ def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
                                (("--row-erase", 1.5), "--row-erase must be in [0, 1]")):
         bad = _train_tiny(field, tmp_path / "bad", *flags, *bad_flags)
         assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr
-
-
-def test_the_average_of_epochs_is_the_mean_of_their_weights():
-    from croprow_perception.train import _averaged
-
-    models = [_trained_looking(UNetConfig(3, 4, 2, 64), seed) for seed in (1, 2, 3)]
-    mean, n = None, 0
-    for m in models:
-        mean, n = _averaged(m, mean, n), n + 1
-    for name, value in mean.items():
-        expected = sum(m.state_dict()[name] for m in models) / 3
-        torch.testing.assert_close(value, expected, rtol=0, atol=1e-6)
-    assert "inc.1.num_batches_tracked" not in mean  # integer buffers are not averaged
-
-
-def test_batchnorm_statistics_are_recomputed_as_the_mean_over_the_training_batches(fixtures):
-    from croprow_perception.dataset import load_folder
-    from croprow_perception.train import _batch, recompute_batchnorm
-
-    samples = load_folder(fixtures / "field", (64, 64), progress=False)
-    model = _trained_looking(UNetConfig(3, 4, 2, 64), 5)
-    recompute_batchnorm(model, samples, None, 2, torch.device("cpu"), np.random.default_rng(3))
-    order = np.random.default_rng(3).permutation(len(samples))
-    batches = [order[i : i + 2] for i in range(0, len(samples), 2)]
-    with torch.no_grad():
-        means = [model.inc[0](_batch(samples, idx, None)[0]).mean(dim=(0, 2, 3)) for idx in batches]
-    torch.testing.assert_close(model.inc[1].running_mean, torch.stack(means).mean(dim=0), rtol=0, atol=1e-5)
-    assert model.inc[1].momentum == 0.1  # restored
-
-
-def test_keep_average_exports_the_mean_of_the_last_epochs_with_statistics_of_its_own(fixtures, tmp_path):
-    from croprow_perception.model_io import load_checkpoint
-
-    field = fixtures / "field"
-    res = _train_tiny(field, tmp_path / "run", "--average", 1, "--keep", "average", "--export", tmp_path / "m.pt",
-                      epochs=2)
-    assert res.returncode == 0, res.stderr
-    assert "average checkpoint copied" in res.stderr
-    average, extra = load_checkpoint(tmp_path / "m.pt")
-    final, _ = load_checkpoint(tmp_path / "run" / "final.pt")
-    assert extra["average"] == 1
-    a, f = average.state_dict(), final.state_dict()
-    torch.testing.assert_close(a["inc.0.weight"], f["inc.0.weight"], rtol=0, atol=0)  # the mean of one epoch
-    assert not torch.equal(a["inc.1.running_var"], f["inc.1.running_var"])  # its own statistics
-    history = json.loads((tmp_path / "run" / "history.json").read_text())
-    assert history[-1]["average"] == 1 and "dtheta_mean_deg" in history[-1]
-    for bad_flags, message in ((("--keep", "average"), "--keep average needs --average N"),
-                               (("--average", 3), "--average must be in [0, --epochs]")):
-        bad = _train_tiny(field, tmp_path / "bad", *bad_flags, epochs=2)
-        assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr, bad.stderr

@@ -40,16 +40,15 @@ def register(verbs: Verbs) -> None:
     for name, kind in (("epochs", int), ("batch_size", int), ("lr", float), ("base_channels", int),
                        ("depth", int), ("input_size", int), ("input_height", int), ("stem_stride", int),
                        ("seed", int), ("threads", int),
-                       ("label_thin", int), ("distill", float), ("row_erase", float), ("average", int)):
+                       ("label_thin", int), ("distill", float), ("row_erase", float)):
         p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=defaults[name],
                        help=f"default {defaults[name]}")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--export", type=Path, default=None, help="copy the --keep checkpoint here when done")
-    p.add_argument("--keep", choices=("best", "final", "average"), default="best",
-                   help="which epoch --export copies: the best on the validation set (best.pt), the last "
-                        "(final.pt: no choice made on the validation set) or, with --average N, the mean of the "
-                        "last N epochs' weights (average.pt)")
+    p.add_argument("--keep", choices=("best", "final"), default="best",
+                   help="which epoch --export copies: the best on the validation set (best.pt) or the last "
+                        "(final.pt: no choice made on the validation set)")
     p.add_argument("--init", type=Path, default=None, help="start from this checkpoint (fine-tuning)")
     p.add_argument("--teacher", type=Path, action="append", default=None,
                    help="distil: a trained checkpoint whose row probabilities are blended into the targets by "
@@ -143,8 +142,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     from .train import train
     from .train_config import TrainConfig
 
-    if args.keep == "average" and args.average < 1:
-        raise ConfigError("--keep average needs --average N (N >= 1): there is no average.pt to export")
     train_dirs = [_split(d, "train") for d in (args.data or [None])]
     val_dir = args.val
     if val_dir is None:
@@ -159,7 +156,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
-        row_erase=args.row_erase, average=args.average,
+        row_erase=args.row_erase,
     )
     print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}) → {args.out}",
           file=sys.stderr)

@@ -122,54 +122,9 @@ def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float) -
     return (1.0 - distill) * y + distill * soft
 
 
-@torch.no_grad()
-def recompute_batchnorm(model: UNet, samples: list[Sample], aug: Augmenter | None, batch_size: int,
-                        device: torch.device, rng: np.random.Generator) -> None:
-    """Set every BatchNorm's running statistics to their mean over one pass of the (augmented) training
-    images, in batches drawn as in training: averaged weights need their own statistics — the average
-    of each epoch's is not them. The order matters: batches of one folder each (real or sim) lack the
-    variance between the two, and the 224×160 default scored 1.24° instead of 1.05° with such statistics."""
-    norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)]
-    momenta = [m.momentum for m in norms]
-    for m in norms:
-        m.reset_running_stats()
-        m.momentum = None  # a cumulative mean over the pass
-    model.train()
-    order = rng.permutation(len(samples))
-    for start in range(0, len(samples), batch_size):
-        x, _, _ = _batch(samples, order[start : start + batch_size], aug)
-        model(x.to(device))
-    for m, momentum in zip(norms, momenta):
-        m.momentum = momentum
-
-
-def _averaged(model: UNet, mean: dict[str, torch.Tensor] | None, n: int) -> dict[str, torch.Tensor]:
-    """The running mean of the parameters over ``n`` + 1 epochs' ends, given the mean over ``n``."""
-    weights = {k: v.detach().clone().float() for k, v in model.state_dict().items() if v.is_floating_point()}
-    if mean is None:
-        return weights
-    return {k: mean[k] + (weights[k] - mean[k]) / (n + 1) for k in weights}
-
-
-def _save_average(model: UNet, mean: dict, n: int, train_set: list[Sample], aug: Augmenter, cfg: TrainConfig,
-                  device: torch.device, val_set: list[Sample], tsm: TSMParams, history: list, out: Path) -> None:
-    """average.pt: the mean of the last ``n`` epochs' weights with BatchNorm statistics of its own,
-    validated like an epoch (its record in history.json has "average": n)."""
-    model.load_state_dict({**model.state_dict(), **mean})
-    recompute_batchnorm(model, train_set, aug, cfg.batch_size, device, aug.rng)
-    record: dict = {"average": n}
-    stats = validate(model, val_set, device, tsm) if val_set else {}
-    record.update({k: stats[k] for k in ("iou", "dtheta_mean_deg", "dlx2_mean_px", "detection_rate") if k in stats})
-    history.append(record)
-    print(json.dumps(record), flush=True)
-    save_checkpoint(out / "average.pt", model, {"train_config": asdict(cfg), "epoch": cfg.epochs, "average": n,
-                                                "val": stats})
-    (out / "history.json").write_text(json.dumps(history, indent=1))
-
-
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
     """Train, validate each epoch, keep last.pt (resumable), best.pt and final.pt (the newest epoch);
-    with ``cfg.average`` also average.pt, the mean of the last epochs' weights; returns the best stats."""
+    returns the best stats."""
     from tqdm import tqdm
 
     if cfg.label_thin < 0 or cfg.epochs < 1:
@@ -180,8 +135,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
     if not 0.0 <= cfg.row_erase <= 1.0:
         raise ConfigError(f"--row-erase must be in [0, 1], got {cfg.row_erase}")
-    if not 0 <= cfg.average <= cfg.epochs:
-        raise ConfigError(f"--average must be in [0, --epochs], got {cfg.average}")
     if cfg.teachers and not 0.0 < cfg.distill <= 1.0:
         raise ConfigError(f"--distill must be in (0, 1], got {cfg.distill}")
     if cfg.threads:
@@ -208,7 +161,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.1)
     start_epoch, best, history = 0, math.inf, []
-    mean, n_mean = None, 0  # the running mean of the weights over the last cfg.average epochs' ends
     last = out / "last.pt"
     if resume and last.is_file():
         state = torch.load(last, map_location="cpu", weights_only=False)
@@ -216,7 +168,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         opt.load_state_dict(state["opt"])
         sched.load_state_dict(state["sched"])
         start_epoch, best, history = state["epoch"] + 1, state["best"], state["history"]
-        mean, n_mean = state.get("mean"), state.get("n_mean", 0)
         rng = np.random.default_rng(cfg.seed + start_epoch)
     aug = Augmenter(rng, cfg.row_erase)
     tsm = TSMParams()
@@ -250,13 +201,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
             best, best_stats = score, stats
             save_checkpoint(out / "best.pt", model, extra)
         save_checkpoint(out / "final.pt", model, extra)  # the newest epoch, for `--keep final`
-        if epoch >= cfg.epochs - cfg.average:
-            mean, n_mean = _averaged(model, mean, n_mean), n_mean + 1
         torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
-                    "epoch": epoch, "best": best, "history": history, "mean": mean, "n_mean": n_mean}, last)
+                    "epoch": epoch, "best": best, "history": history}, last)
         (out / "history.json").write_text(json.dumps(history, indent=1))
-    if mean is not None and start_epoch < cfg.epochs:
-        _save_average(model, mean, n_mean, train_set, aug, cfg, device, val_set, tsm, history, out)
     if not best_stats and (out / "best.pt").is_file():
         best_stats = load_checkpoint(out / "best.pt")[1].get("val", {})
     return best_stats

@@ -28,4 +28,3 @@ class TrainConfig:
     teachers: list[str] | None = None  # trained checkpoints whose mean row probability joins the labels as targets
     distill: float = 0.5  # with teachers: target = (1 − distill)·label + distill·their mean probability
     row_erase: float = 0.0  # share of training images with stretches of row painted over (dataset.erase_rows)
-    average: int = 0  # > 0: also keep the mean of the weights at the ends of the last N epochs (average.pt)
