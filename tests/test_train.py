@@ -1,5 +1,5 @@
 """``croprow train`` as a user runs it (a tiny network, one epoch on the fixture frames), its label thinning,
-and the strided-stem network it can train."""
+the strided-stem network it can train and the inference form of a trained one."""
 import json
 import subprocess
 import sys
@@ -8,10 +8,18 @@ import cv2
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
+from torch import nn
 
 from croprow_perception.dataset import Augmenter, Sample, erase_rows, read_label, read_rgb, thin_label
 from croprow_perception.groundtruth import central_row_from_label
-from croprow_perception.unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
+from croprow_perception.unet import (
+    InferenceUNet,
+    UNet,
+    UNetConfig,
+    fuse_batchnorm,
+    strided_from_full,
+)
 
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 
@@ -139,6 +147,30 @@ def test_strided_stem_gives_full_size_logits_and_folds_its_batchnorm_exactly():
     assert torch.allclose(got, want, atol=1e-5)  # the folded stem keeps its stride
 
 
+@pytest.mark.parametrize("config", [UNetConfig(3, 4, 3, 64), UNetConfig(3, 4, 3, 64, input_height=48),
+                                    UNetConfig(3, 4, 3, 48, stem_stride=2), UNetConfig(3, 8, 4, 96)],
+                         ids=["square", "non-square", "strided", "default-widths"])
+def test_the_inference_network_computes_the_trained_networks_function(config):
+    model = _trained_looking(config, 2)
+    fast = InferenceUNet(model)
+    h, w = config.input_shape
+    x = torch.randn(2, 3, h, w).to(memory_format=torch.channels_last)
+    with torch.inference_mode():
+        want, got = model(x), fast(x)
+    assert got.shape == want.shape == (2, 1, h, w)
+    torch.testing.assert_close(got, want, rtol=0, atol=2e-5)
+    assert not any(isinstance(m, nn.BatchNorm2d) for m in fast.modules())
+    assert any(isinstance(m, nn.BatchNorm2d) for m in model.modules())  # the trained network is left as it was
+
+
+def test_strided_maxima_pool_as_max_pool2d_does_odd_sides_included():
+    from croprow_perception.unet import _max_pool2
+
+    for h, w in ((160, 224), (11, 13), (2, 3)):
+        x = torch.randn(1, 8, h, w).to(memory_format=torch.channels_last)
+        assert torch.equal(_max_pool2(x), F.max_pool2d(x, 2))
+
+
 def test_strided_stem_starts_from_a_full_resolution_models_lower_levels():
     full = _trained_looking(UNetConfig(3, 4, 3, 48), 1)
     strided = UNet(UNetConfig(3, 4, 3, 48, stem_stride=2))
@@ -239,3 +271,4 @@ def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
                                (("--row-erase", 1.5), "--row-erase must be in [0, 1]")):
         bad = _train_tiny(field, tmp_path / "bad", *flags, *bad_flags)
         assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr
+

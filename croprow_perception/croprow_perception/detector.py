@@ -19,7 +19,7 @@ from .ground import GroundCamera, MountParams
 from .model_io import MEAN, STD, load_checkpoint, to_input
 from .row_end import RowEnd, RowEndParams, find_row_end
 from .tsm import RowLine, TSMParams, row_sums, triangle_scan
-from .unet import fuse_batchnorm
+from .unet import InferenceUNet
 
 MIN_SIDE = 16
 CURVE_SAMPLES = 12  # points of the ground curve carried in the line message (overlay, viewers)
@@ -94,8 +94,9 @@ class CropRowDetector:
         if threads:
             torch.set_num_threads(threads)
         model, self.info = load_checkpoint(model_path, device)
-        # folded BatchNorm + channels-last memory: ≈1.6x faster on these CPUs than the plain model
-        self.model = fuse_batchnorm(model).to(memory_format=torch.channels_last)
+        # folded BatchNorm + channels-last memory: ≈1.6x faster on these CPUs than the plain model; and
+        # the inference rewrites (unet.InferenceUNet)
+        self.model = InferenceUNet(model)
         self.device = torch.device(device)
         self.size = model.config.input_shape[::-1]  # (width, height) of the network's input
         self.tsm = tsm

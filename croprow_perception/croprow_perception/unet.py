@@ -1,6 +1,7 @@
 """A slim U-Net for crop-row line segmentation (plain torch, no ROS)."""
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import torch
@@ -136,3 +137,73 @@ def fuse_batchnorm(model: UNet) -> UNet:
                 block[i - 1] = fused
                 block[i] = nn.Identity()
     return model
+
+
+def _max_pool2(x: torch.Tensor) -> torch.Tensor:
+    """``F.max_pool2d(x, 2)`` as the maxima of strided views of a channels-last tensor (an odd last row
+    or column dropped, as there): the same numbers; 0.26 → 0.10 ms for 8 channels at 160×224, where
+    PyTorch's pooling of 8-channel channels-last memory is slow."""
+    h, w = x.shape[-2] // 2 * 2, x.shape[-1] // 2 * 2
+    v = x.permute(0, 2, 3, 1)
+    rows = torch.maximum(v[:, 0:h:2], v[:, 1:h:2])
+    return torch.maximum(rows[:, :, 0:w:2], rows[:, :, 1:w:2]).permute(0, 3, 1, 2)
+
+
+class _SplitUp(nn.Module):
+    """A folded decoder block without its concatenation: the first convolution of ``cat([up, skip])``
+    is the sum of one convolution of ``up`` and one of ``skip`` (its weights split by input channel),
+    so the 24-, 48-, … channel tensor is never written."""
+
+    def __init__(self, block: nn.Sequential, up_channels: int) -> None:
+        super().__init__()
+        conv = block[0]
+        self.up = nn.Conv2d(up_channels, conv.out_channels, 3, padding=1, bias=True)
+        self.skip = nn.Conv2d(conv.in_channels - up_channels, conv.out_channels, 3, padding=1, bias=False)
+        with torch.no_grad():
+            self.up.weight.copy_(conv.weight[:, :up_channels])
+            self.up.bias.copy_(conv.bias)
+            self.skip.weight.copy_(conv.weight[:, up_channels:])
+        self.rest = nn.Sequential(*[layer for layer in list(block)[1:] if not isinstance(layer, nn.Identity)])
+
+    def forward(self, up: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+        y = self.up(up)
+        y += self.skip(skip)
+        return self.rest(y)
+
+
+class InferenceUNet(nn.Module):
+    """A trained UNet for inference: BatchNorm folded, channels-last, and three rewrites that compute the
+    same function in fewer passes over memory — pooling by strided maxima, decoder blocks without their
+    concatenation (``_SplitUp``) and the 1×1 head as one matrix product over channels. Outputs within
+    2e-5 of the UNet's logits (row probabilities within 3e-6 on the CRDLD test frames, at most one mask pixel
+    in 9 M changed); the 224×160 default's forward pass 0.97–0.98× the folded network's, 2 threads (three
+    runs of 1000 calls interleaved, `docs/results/perception_v2/inference_unet_ab.py`), the strided one
+    unchanged (0.997–1.015×)."""
+
+    def __init__(self, model: UNet) -> None:
+        super().__init__()
+        folded = fuse_batchnorm(copy.deepcopy(model)).eval()
+        self.config = model.config
+        widths = level_widths(model.config)
+        self.inc, self.downs = folded.inc, folded.downs
+        self.ups = nn.ModuleList(_SplitUp(block, widths[i + 1])
+                                 for i, block in zip(reversed(range(len(widths) - 1)), folded.ups))
+        self.head_weight = nn.Parameter(folded.head.weight.detach().reshape(1, -1).t().contiguous(),
+                                        requires_grad=False)
+        self.head_bias = nn.Parameter(folded.head.bias.detach().clone(), requires_grad=False)
+        self.to(memory_format=torch.channels_last).eval()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        skips = [self.inc(x)]
+        for down in self.downs:
+            skips.append(down(_max_pool2(skips[-1])))
+        y = skips.pop()
+        for up in self.ups:
+            skip = skips.pop()
+            y = up(F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False), skip)
+        n, c, h, w = y.shape
+        y = torch.addmm(self.head_bias, y.permute(0, 2, 3, 1).reshape(-1, c), self.head_weight)
+        y = y.reshape(n, h, w, 1).permute(0, 3, 1, 2)
+        if y.shape[-2:] != x.shape[-2:]:
+            y = F.interpolate(y, size=x.shape[-2:], mode="bilinear", align_corners=False)
+        return y
