@@ -18,8 +18,6 @@ from croprow_perception.unet import (
     UNet,
     UNetConfig,
     fuse_batchnorm,
-    level_widths,
-    narrowed_from,
     strided_from_full,
 )
 
@@ -150,9 +148,8 @@ def test_strided_stem_gives_full_size_logits_and_folds_its_batchnorm_exactly():
 
 
 @pytest.mark.parametrize("config", [UNetConfig(3, 4, 3, 64), UNetConfig(3, 4, 3, 64, input_height=48),
-                                    UNetConfig(3, 4, 3, 48, stem_stride=2), UNetConfig(3, 8, 4, 96),
-                                    UNetConfig(3, 8, 4, 96, max_channels=48)],
-                         ids=["square", "non-square", "strided", "default-widths", "narrowed"])
+                                    UNetConfig(3, 4, 3, 48, stem_stride=2), UNetConfig(3, 8, 4, 96)],
+                         ids=["square", "non-square", "strided", "default-widths"])
 def test_the_inference_network_computes_the_trained_networks_function(config):
     model = _trained_looking(config, 2)
     fast = InferenceUNet(model)
@@ -164,45 +161,6 @@ def test_the_inference_network_computes_the_trained_networks_function(config):
     torch.testing.assert_close(got, want, rtol=0, atol=2e-5)
     assert not any(isinstance(m, nn.BatchNorm2d) for m in fast.modules())
     assert any(isinstance(m, nn.BatchNorm2d) for m in model.modules())  # the trained network is left as it was
-
-
-@pytest.mark.parametrize("stem_stride", [1, 2])
-def test_a_narrowed_network_keeps_the_strongest_channels_and_what_they_compute(stem_stride):
-    """Channels whose BatchNorm is zero (γ = β = 0) output nothing: a wide network where only the
-    channels a narrower one can hold are alive computes the narrower network's function exactly, which
-    checks every index — the skips' offset in each decoder block's input included."""
-    wide = _trained_looking(UNetConfig(3, 4, 3, 48, stem_stride=stem_stride), 6)
-    narrow_config = UNetConfig(3, 4, 3, 48, stem_stride=stem_stride, max_channels=8)
-    gen = torch.Generator().manual_seed(0)
-    for m in wide.modules():
-        if isinstance(m, nn.BatchNorm2d) and m.num_features > 8:
-            dead = torch.randperm(m.num_features, generator=gen)[8:]
-            m.weight.data[dead] = 0.0
-            m.bias.data[dead] = 0.0
-    narrow = UNet(narrow_config)
-    narrowed_from(wide, narrow)
-    assert level_widths(narrow_config) == ([4, 8, 8, 8] if stem_stride == 1 else [8, 8, 8])
-    x = torch.randn(2, 3, 48, 48)
-    with torch.no_grad():
-        torch.testing.assert_close(narrow.eval()(x), wide(x), rtol=0, atol=1e-5)
-    with pytest.raises(ValueError, match="cannot narrow"):
-        narrowed_from(narrow, UNet(UNetConfig(3, 4, 3, 48, stem_stride=stem_stride)))  # wider, not narrower
-    with pytest.raises(ValueError, match="max_channels must be >= 0"):
-        UNetConfig(max_channels=-1)
-
-
-def test_train_a_narrowed_network_from_a_wider_checkpoint(fixtures, tmp_path):
-    from croprow_perception.model_io import load_checkpoint, save_checkpoint
-
-    save_checkpoint(tmp_path / "wide.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 7))
-    res = _train_tiny(fixtures / "field", tmp_path / "run", "--init", tmp_path / "wide.pt", "--max-channels", 8)
-    assert res.returncode == 0, res.stderr
-    assert "narrowed to [4, 8, 8] channels" in res.stdout
-    model, extra = load_checkpoint(tmp_path / "run" / "final.pt")
-    assert model.config.max_channels == 8 and model.downs[1][0].out_channels == 8
-    assert extra["train_config"]["max_channels"] == 8
-    bad = _train_tiny(fixtures / "field", tmp_path / "bad", "--max-channels", -2)
-    assert bad.returncode == 2 and "--max-channels must be >= 0" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_strided_maxima_pool_as_max_pool2d_does_odd_sides_included():

@@ -39,7 +39,6 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (checkpoints, history)")
     for name, kind in (("epochs", int), ("batch_size", int), ("lr", float), ("base_channels", int),
                        ("depth", int), ("input_size", int), ("input_height", int), ("stem_stride", int),
-                       ("max_channels", int),
                        ("seed", int), ("threads", int),
                        ("label_thin", int), ("distill", float), ("row_erase", float)):
         p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=defaults[name],
@@ -154,7 +153,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         train_dir=[str(d) for d in train_dirs], val_dir=str(val_dir) if val_dir else None, out_dir=str(args.out),
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, base_channels=args.base_channels,
         depth=args.depth, input_size=args.input_size, input_height=args.input_height,
-        stem_stride=args.stem_stride, max_channels=args.max_channels, seed=args.seed, device=args.device,
+        stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
         row_erase=args.row_erase,

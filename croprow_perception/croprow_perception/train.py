@@ -19,7 +19,7 @@ from .metrics import REFERENCE_WIDTH, line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
 from .train_config import TrainConfig
 from .tsm import TSMParams, triangle_scan
-from .unet import UNet, UNetConfig, fuse_batchnorm, level_widths, narrowed_from, strided_from_full
+from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 
 def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:
@@ -82,16 +82,11 @@ def _score(stats: dict) -> float:
 
 def _init_weights(model: UNet, path: str) -> None:
     """Start from a checkpoint's weights: the same architecture at any input size (the weights do not
-    depend on it), a wider one for a network with fewer channels (``unet.narrowed_from``), or a
-    full-resolution model for a strided-stem one (its lower levels carried over)."""
+    depend on it), or a full-resolution model for a strided-stem one (its lower levels carried over)."""
     init_model, _ = load_checkpoint(path)
     same = replace(init_model.config, input_size=model.config.input_size, input_height=model.config.input_height)
     if same == model.config:
         model.load_state_dict(init_model.state_dict())
-    elif replace(same, max_channels=model.config.max_channels) == model.config and \
-            all(n <= w for n, w in zip(level_widths(model.config), level_widths(same))):
-        narrowed_from(init_model, model)
-        print(f"--init {path}: narrowed to {level_widths(model.config)} channels (the strongest kept)", flush=True)
     elif replace(same, stem_stride=model.config.stem_stride) == model.config and model.config.stem_stride == 2:
         fresh = strided_from_full(init_model, model)
         print(f"--init {path}: full-resolution weights carried over; new: {', '.join(fresh)}", flush=True)
@@ -136,8 +131,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--epochs must be >= 1 and --label-thin >= 0, got {cfg.epochs} and {cfg.label_thin}")
     if cfg.input_height < 0:
         raise ConfigError(f"--input-height must be >= 0 (0: a square input), got {cfg.input_height}")
-    if cfg.max_channels < 0:
-        raise ConfigError(f"--max-channels must be >= 0 (0: no limit), got {cfg.max_channels}")
     if cfg.stem_stride not in (1, 2):
         raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
     if not 0.0 <= cfg.row_erase <= 1.0:
@@ -154,7 +147,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     torch.manual_seed(cfg.seed)
     # the model, its --init and the teachers before the data: a bad file or architecture fails at once
     model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride,
-                            cfg.input_height, cfg.max_channels)).to(device)
+                            cfg.input_height)).to(device)
     if cfg.init:
         _init_weights(model, cfg.init)
     teachers = _teachers(cfg, device)

@@ -25,17 +25,12 @@ class UNetConfig:
     # instead of 192x192 (3 % fewer pixels) has 1.17x the horizontal resolution, which is where a row's
     # position is read (session 13)
     input_height: int = 0
-    # > 0: no level has more channels than this. The coarse levels' convolutions run near the CPU's peak
-    # (the 20×28 decoder block ≈ 100 GFLOP/s of ≈ 160), so their time is their channels squared
-    max_channels: int = 0
 
     def __post_init__(self) -> None:
         if self.stem_stride not in (1, 2):
             raise ValueError(f"stem_stride must be 1 or 2, got {self.stem_stride}")
         if self.input_height < 0:
             raise ValueError(f"input_height must be >= 0 (0: square), got {self.input_height}")
-        if self.max_channels < 0:
-            raise ValueError(f"max_channels must be >= 0 (0: no limit), got {self.max_channels}")
 
     @property
     def input_shape(self) -> tuple[int, int]:
@@ -91,8 +86,6 @@ class UNet(nn.Module):
 def level_widths(config: UNetConfig) -> list[int]:
     """Channels of each level, finest first (the full-resolution level is dropped with a strided stem)."""
     widths = [config.base_channels * 2**i for i in range(config.depth + 1)]
-    if config.max_channels:
-        widths = [min(w, config.max_channels) for w in widths]
     return widths[config.stem_stride - 1:]
 
 
@@ -119,46 +112,6 @@ def strided_from_full(full: UNet, strided: UNet) -> list[str]:
     copied = {k: source[v] for k, v in renamed.items() if source[v].shape == target[k].shape}
     strided.load_state_dict(copied, strict=False)
     return sorted(set(target) - set(copied))
-
-
-def narrowed_from(wide: UNet, narrow: UNet) -> None:
-    """Start a U-Net with fewer channels in some levels (``max_channels``) from a trained wider one of the
-    same depth and stem: each convolution keeps the output channels whose BatchNorm scale |γ| is largest
-    (network slimming), and its inputs follow the channels kept upstream — the skip and the up-sampled
-    path of each decoder block apart. Levels as wide as before are copied whole."""
-    wc, nc = wide.config, narrow.config
-    wide_w, narrow_w = level_widths(wc), level_widths(nc)
-    if (wc.in_channels, wc.base_channels, wc.depth, wc.stem_stride) != \
-            (nc.in_channels, nc.base_channels, nc.depth, nc.stem_stride) or \
-            any(n > w for n, w in zip(narrow_w, wide_w)):
-        raise ValueError(f"cannot narrow {wc} to {nc}")
-    source, target = wide.state_dict(), {}
-
-    def strongest(norm: str, n: int) -> torch.Tensor:
-        return torch.sort(torch.topk(source[f"{norm}.weight"].abs(), n).indices).values
-
-    def block(name: str, inputs: torch.Tensor, n: int) -> torch.Tensor:
-        """Copy a _DoubleConv (conv 0, BatchNorm 1, conv 3, BatchNorm 4); the channels it keeps."""
-        mid, out = strongest(f"{name}.1", n), strongest(f"{name}.4", n)
-        target[f"{name}.0.weight"] = source[f"{name}.0.weight"][mid][:, inputs]
-        target[f"{name}.3.weight"] = source[f"{name}.3.weight"][out][:, mid]
-        for norm, kept in ((f"{name}.1", mid), (f"{name}.4", out)):
-            for part in ("weight", "bias", "running_mean", "running_var"):
-                target[f"{norm}.{part}"] = source[f"{norm}.{part}"][kept]
-            target[f"{norm}.num_batches_tracked"] = source[f"{norm}.num_batches_tracked"]
-        return out
-
-    levels = len(wide_w) - 1
-    kept = [block("inc", torch.arange(wc.in_channels), narrow_w[0])]
-    for i in range(levels):
-        kept.append(block(f"downs.{i}", kept[-1], narrow_w[i + 1]))
-    y = kept.pop()
-    for j, level in enumerate(reversed(range(levels))):  # ups.0 is the coarsest decoder block
-        inputs = torch.cat([y, wide_w[level + 1] + kept.pop()])  # cat([up-sampled path, skip])
-        y = block(f"ups.{j}", inputs, narrow_w[level])
-    target["head.weight"] = source["head.weight"][:, y]
-    target["head.bias"] = source["head.bias"]
-    narrow.load_state_dict(target)
 
 
 def count_parameters(model: nn.Module) -> int:
