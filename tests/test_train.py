@@ -80,40 +80,6 @@ def test_without_row_erasure_the_augmentation_draws_what_it_drew_before(fixtures
     assert aug.erased(img, lab) is img and aug.rng.bit_generator.state == state
 
 
-def test_the_yaw_homography_turns_the_view_about_the_worlds_vertical():
-    """Turning about the vertical leaves the nadir's image point where it is, turns compose, and no
-    turn is the identity."""
-    from croprow_perception.dataset import yaw_homography
-
-    assert np.allclose(yaw_homography(224, 160, 0.0), np.eye(3))
-    h5, h7 = yaw_homography(224, 160, 5.0), yaw_homography(224, 160, 7.0)
-    assert np.allclose(h5 @ h7, yaw_homography(224, 160, 12.0), atol=1e-9)
-    fx = 112 / np.tan(np.radians(34.5))
-    nadir = np.array([112.0, 80.0 + fx * 160 / 224 * 16 / 9 / np.tan(np.radians(25.0)), 1.0])  # straight down
-    moved = h5 @ nadir
-    assert np.allclose(moved[:2] / moved[2], nadir[:2], atol=1e-6)
-    shifts = []
-    for yaw in (5.0, -5.0):
-        centre = yaw_homography(224, 160, yaw) @ np.array([112.0, 80.0, 1.0])
-        shifts.append(centre[0] / centre[2] - 112)
-    assert 0.8 * fx * np.tan(np.radians(5)) < shifts[0] < 1.2 * fx * np.tan(np.radians(5))  # sideways, by ≈ f·tan 5°
-    assert np.isclose(shifts[1], -shifts[0], rtol=0.05)
-
-
-def test_the_yaw_augmentation_warps_image_and_label_alike(fixtures):
-    img, lab = next(_fixture_pairs(fixtures))
-    stripe = np.zeros_like(lab)
-    stripe[:, 90:102] = 255
-    plain = np.dstack([stripe] * 3)
-    for seed in range(6):  # photometric changes aside, the row drawn in the image is where its label is
-        out, out_lab = Augmenter(np.random.default_rng(seed), yaw=10.0)(plain, stripe)
-        bright = out.mean(axis=2) > 127
-        assert (bright == (out_lab > 127)).mean() > 0.97
-    state = np.random.default_rng(5)
-    a, b = Augmenter(state, yaw=0.0)(img, lab), Augmenter(np.random.default_rng(5))(img, lab)
-    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])  # yaw 0 draws what it drew before
-
-
 def test_the_teachers_see_each_training_image_before_its_rows_are_painted(fixtures):
     from croprow_perception.train import _batch
 

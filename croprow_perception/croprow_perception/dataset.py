@@ -128,31 +128,14 @@ def erase_rows(img: np.ndarray, lab: np.ndarray, rng: np.random.Generator, patch
     return out
 
 
-def yaw_homography(width: int, height: int, yaw_deg: float, pitch_deg: float = 25.0, hfov_deg: float = 69.0,
-                   aspect: float = 16 / 9) -> np.ndarray:
-    """The 3×3 image homography of the robot turning by ``yaw_deg`` about the vertical, for a camera
-    pitched down by ``pitch_deg`` with a horizontal field of view of ``hfov_deg`` (the D435i's colour
-    camera: 69°) whose ``aspect`` frame was squeezed to ``width`` × ``height``: K·R·K⁻¹, R the rotation
-    about the world's vertical seen in the camera's frame (x right, y down, z forward)."""
-    fx = width / 2 / np.tan(np.radians(hfov_deg) / 2)
-    fy = fx * height / width * aspect  # square pixels in the unsqueezed frame
-    k = np.array([[fx, 0, width / 2], [0, fy, height / 2], [0, 0, 1]])
-    p, a = np.radians(pitch_deg), np.radians(yaw_deg)
-    axis = np.array([0.0, np.cos(p), np.sin(p)])  # the world's "down" in the pitched camera's frame
-    cross = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    rot = np.eye(3) + np.sin(a) * cross + (1 - np.cos(a)) * cross @ cross  # Rodrigues
-    return k @ rot @ np.linalg.inv(k)
-
-
 class Augmenter:
     """Photometric and mild geometric augmentation that keeps the central row central; with
     ``row_erase`` > 0 that share of images also has stretches of row painted over (``erase_rows``),
     which ``erased`` returns beside the image the teachers see."""
 
-    def __init__(self, rng: np.random.Generator, row_erase: float = 0.0, yaw: float = 0.0) -> None:
+    def __init__(self, rng: np.random.Generator, row_erase: float = 0.0) -> None:
         self.rng = rng
         self.row_erase = row_erase
-        self.yaw = yaw  # > 0: half the images seen as if the robot had turned by up to ±yaw degrees
 
     def erased(self, img: np.ndarray, lab: np.ndarray) -> np.ndarray:
         """The student's view of an augmented image: ``img`` itself, or (with probability ``row_erase``)
@@ -164,11 +147,6 @@ class Augmenter:
         h, w = lab.shape
         if rng.random() < 0.5:
             img, lab = img[:, ::-1], lab[:, ::-1]
-        if self.yaw and rng.random() < 0.5:  # the camera's perspective of a turned robot (yaw_homography)
-            hom = yaw_homography(w, h, rng.uniform(-self.yaw, self.yaw))
-            img = cv2.warpPerspective(np.ascontiguousarray(img), hom, (w, h), borderMode=cv2.BORDER_REFLECT)
-            lab = cv2.warpPerspective(np.ascontiguousarray(lab), hom, (w, h), flags=cv2.INTER_NEAREST,
-                                      borderMode=cv2.BORDER_REFLECT)  # the mirrored rows are rows too
         if rng.random() < 0.7:  # small rotation / scale / shift about the bottom centre
             ang = rng.uniform(-8, 8)
             scale = rng.uniform(0.9, 1.15)

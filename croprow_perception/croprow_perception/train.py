@@ -135,8 +135,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
     if not 0.0 <= cfg.row_erase <= 1.0:
         raise ConfigError(f"--row-erase must be in [0, 1], got {cfg.row_erase}")
-    if not 0.0 <= cfg.yaw <= 45.0:
-        raise ConfigError(f"--yaw must be in [0, 45] degrees, got {cfg.yaw}")
     if cfg.teachers and not 0.0 < cfg.distill <= 1.0:
         raise ConfigError(f"--distill must be in (0, 1], got {cfg.distill}")
     if cfg.threads:
@@ -171,7 +169,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         sched.load_state_dict(state["sched"])
         start_epoch, best, history = state["epoch"] + 1, state["best"], state["history"]
         rng = np.random.default_rng(cfg.seed + start_epoch)
-    aug = Augmenter(rng, cfg.row_erase, cfg.yaw)
+    aug = Augmenter(rng, cfg.row_erase)
     tsm = TSMParams()
     best_stats: dict = {}
     for epoch in range(start_epoch, cfg.epochs):

@@ -28,4 +28,3 @@ class TrainConfig:
     teachers: list[str] | None = None  # trained checkpoints whose mean row probability joins the labels as targets
     distill: float = 0.5  # with teachers: target = (1 − distill)·label + distill·their mean probability
     row_erase: float = 0.0  # share of training images with stretches of row painted over (dataset.erase_rows)
-    yaw: float = 0.0  # > 0: half the training images warped as if the robot had turned by up to ±yaw degrees
