@@ -95,7 +95,7 @@ class CropRowDetector:
             torch.set_num_threads(threads)
         model, self.info = load_checkpoint(model_path, device)
         # folded BatchNorm + channels-last memory: ≈1.6x faster on these CPUs than the plain model; and
-        # the inference rewrites (unet.InferenceUNet)
+        # three rewrites of the same function (unet.InferenceUNet): 0.97–0.98x the default's forward pass
         self.model = InferenceUNet(model)
         self.device = torch.device(device)
         self.size = model.config.input_shape[::-1]  # (width, height) of the network's input
