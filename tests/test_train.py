@@ -163,6 +163,13 @@ def test_the_inference_network_computes_the_trained_networks_function(config):
     assert any(isinstance(m, nn.BatchNorm2d) for m in model.modules())  # the trained network is left as it was
 
 
+def test_the_folded_and_inference_networks_stay_on_the_trained_networks_device():
+    """No GPU here: the meta device stands for one (a layer made on the CPU would show)."""
+    model = UNet(UNetConfig(3, 4, 2, 32)).to("meta").eval()
+    assert {p.device.type for p in InferenceUNet(model).parameters()} == {"meta"}
+    assert {p.device.type for p in fuse_batchnorm(model).parameters()} == {"meta"}
+
+
 def test_strided_maxima_pool_as_max_pool2d_does_odd_sides_included():
     from croprow_perception.unet import _max_pool2
 

@@ -118,6 +118,12 @@ def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
 
 
+def _placed_as(conv: nn.Conv2d) -> dict:
+    """The device and dtype of ``conv``'s weights, for a layer that replaces it: a model on a GPU
+    stays there (a new layer is made on the CPU)."""
+    return {"device": conv.weight.device, "dtype": conv.weight.dtype}
+
+
 def fuse_batchnorm(model: UNet) -> UNet:
     """Fold every BatchNorm into the preceding convolution (inference only, in place)."""
     for block in model.modules():
@@ -129,7 +135,7 @@ def fuse_batchnorm(model: UNet) -> UNet:
                 conv, bn = layers[i - 1], layer
                 scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
                 fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, stride=conv.stride,
-                                  padding=conv.padding, bias=True)
+                                  padding=conv.padding, bias=True, **_placed_as(conv))
                 with torch.no_grad():
                     fused.weight.copy_(conv.weight * scale[:, None, None, None])
                     base = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
@@ -157,8 +163,9 @@ class _SplitUp(nn.Module):
     def __init__(self, block: nn.Sequential, up_channels: int) -> None:
         super().__init__()
         conv = block[0]
-        self.up = nn.Conv2d(up_channels, conv.out_channels, 3, padding=1, bias=True)
-        self.skip = nn.Conv2d(conv.in_channels - up_channels, conv.out_channels, 3, padding=1, bias=False)
+        self.up = nn.Conv2d(up_channels, conv.out_channels, 3, padding=1, bias=True, **_placed_as(conv))
+        self.skip = nn.Conv2d(conv.in_channels - up_channels, conv.out_channels, 3, padding=1, bias=False,
+                              **_placed_as(conv))
         with torch.no_grad():
             self.up.weight.copy_(conv.weight[:, :up_channels])
             self.up.bias.copy_(conv.bias)
