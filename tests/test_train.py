@@ -275,29 +275,7 @@ def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
     assert extra["train_config"]["teachers"] == [str(tmp_path / "t64.pt"), str(tmp_path / "t96.pt")]
     assert extra["train_config"]["distill"] == 0.3 and extra["train_config"]["row_erase"] == 0.5
     for bad_flags, message in ((("--distill", 0), "--distill must be in (0, 1]"),
-                               (("--row-erase", 1.5), "--row-erase must be in [0, 1]"),
-                               (("--cldice-weight", -1), "--cldice-weight must be >= 0")):
+                               (("--row-erase", 1.5), "--row-erase must be in [0, 1]")):
         bad = _train_tiny(field, tmp_path / "bad", *flags, *bad_flags)
         assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr
 
-
-
-def test_the_soft_skeleton_is_a_rows_centre_line_and_cldice_counts_a_break_along_it():
-    from croprow_perception.train import _cldice, _loss, _soft_skeleton
-
-    row = np.zeros((1, 1, 160, 224), np.float32)
-    cv2.line(row[0, 0], (100, 159), (120, 0), 1.0, 5)
-    row = torch.from_numpy(row)
-    skel = _soft_skeleton(row)
-    assert ((skel > 0.5).sum(dim=-1) == 1).all()  # one centre pixel in each image row, inside the row
-    assert (skel <= row).all() and skel.max() <= 1.0
-    assert _cldice(row, row).item() == pytest.approx(0.0, abs=1e-6)
-    broken = row.clone()
-    broken[..., 100:140, :] = 0  # a quarter of the row missing near the robot
-    narrowed = row * torch.from_numpy(cv2.erode(row[0, 0].numpy(), np.ones((1, 3), np.uint8)))[None, None]
-    assert _cldice(broken, row).item() > 0.1 > _cldice(narrowed, row).item()  # a break costs, a thinner row not
-    logits = torch.randn(2, 1, 32, 32, requires_grad=True)
-    target = (torch.rand(2, 1, 32, 32) > 0.8).float()
-    assert _loss(logits, target, 4.0, 1.0, 0.0).item() < _loss(logits, target, 4.0, 1.0, 1.0).item()
-    _loss(logits, target, 4.0, 1.0, 1.0).backward()
-    assert torch.isfinite(logits.grad).all() and logits.grad.abs().sum() > 0

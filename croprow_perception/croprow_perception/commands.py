@@ -40,7 +40,7 @@ def register(verbs: Verbs) -> None:
     for name, kind in (("epochs", int), ("batch_size", int), ("lr", float), ("base_channels", int),
                        ("depth", int), ("input_size", int), ("input_height", int), ("stem_stride", int),
                        ("seed", int), ("threads", int),
-                       ("label_thin", int), ("distill", float), ("row_erase", float), ("cldice_weight", float)):
+                       ("label_thin", int), ("distill", float), ("row_erase", float)):
         p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=defaults[name],
                        help=f"default {defaults[name]}")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
@@ -156,7 +156,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
-        row_erase=args.row_erase, cldice_weight=args.cldice_weight,
+        row_erase=args.row_erase,
     )
     print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}) → {args.out}",
           file=sys.stderr)

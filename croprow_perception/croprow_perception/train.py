@@ -22,43 +22,12 @@ from .tsm import TSMParams, triangle_scan
 from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 
-def _soft_erode(x: torch.Tensor) -> torch.Tensor:
-    return torch.minimum(-F.max_pool2d(-x, (3, 1), 1, (1, 0)), -F.max_pool2d(-x, (1, 3), 1, (0, 1)))
-
-
-def _soft_skeleton(x: torch.Tensor, iters: int = 5) -> torch.Tensor:
-    """A differentiable skeleton of a probability map (Shit et al. 2021, clDice): what each round of
-    erosion removes that an opening does not restore. Five rounds: CRDLD's rows are ≈ 5 px wide at a
-    224 px wide input."""
-    def opened(t: torch.Tensor) -> torch.Tensor:
-        return F.max_pool2d(_soft_erode(t), 3, 1, 1)
-
-    skel = F.relu(x - opened(x))
-    for _ in range(iters):
-        x = _soft_erode(x)
-        delta = F.relu(x - opened(x))
-        skel = skel + F.relu(delta - skel * delta)
-    return skel
-
-
-def _cldice(p: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """1 − the harmonic mean of the predicted skeleton's share inside the rows and the rows' skeleton's
-    share covered by the prediction: a row broken along its centre line costs what its width does not."""
-    dims = (1, 2, 3)
-    sp, st = _soft_skeleton(p), _soft_skeleton(target)
-    prec = ((sp * target).sum(dims) + 1) / (sp.sum(dims) + 1)
-    sens = ((st * p).sum(dims) + 1) / (st.sum(dims) + 1)
-    return 1 - 2 * prec * sens / (prec + sens)
-
-
-def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float,
-          cldice_weight: float = 0.0) -> torch.Tensor:
+def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:
     bce = F.binary_cross_entropy_with_logits(logits, target, pos_weight=torch.tensor(pos_weight, device=logits.device))
     p = torch.sigmoid(logits)
     inter = (p * target).sum(dim=(1, 2, 3))
     dice = 1 - (2 * inter + 1) / (p.sum(dim=(1, 2, 3)) + target.sum(dim=(1, 2, 3)) + 1)
-    loss = bce + dice_weight * dice.mean()
-    return loss + cldice_weight * _cldice(p, target).mean() if cldice_weight else loss
+    return bce + dice_weight * dice.mean()
 
 
 def _batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None):
@@ -166,8 +135,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
     if not 0.0 <= cfg.row_erase <= 1.0:
         raise ConfigError(f"--row-erase must be in [0, 1], got {cfg.row_erase}")
-    if cfg.cldice_weight < 0:
-        raise ConfigError(f"--cldice-weight must be >= 0, got {cfg.cldice_weight}")
     if cfg.teachers and not 0.0 < cfg.distill <= 1.0:
         raise ConfigError(f"--distill must be in (0, 1], got {cfg.distill}")
     if cfg.threads:
@@ -213,8 +180,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         for step in bar:
             x, y, xt = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
             x, y, xt = x.to(device), y.to(device), xt.to(device)
-            loss = _loss(model(x), _targets(teachers, xt, y, cfg.distill), cfg.pos_weight, cfg.dice_weight,
-                         cfg.cldice_weight)
+            loss = _loss(model(x), _targets(teachers, xt, y, cfg.distill), cfg.pos_weight, cfg.dice_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

@@ -15,7 +15,6 @@ class TrainConfig:
     weight_decay: float = 1e-4
     pos_weight: float = 4.0  # BCE weight of row pixels (rows are ~6 % of the image)
     dice_weight: float = 1.0
-    cldice_weight: float = 0.0  # > 0: adds clDice (the rows' centre lines, train._cldice) with this weight
     base_channels: int = 8
     depth: int = 4
     input_size: int = 256  # the input's side (its width with input_height)
