@@ -279,3 +279,51 @@ def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
         bad = _train_tiny(field, tmp_path / "bad", *flags, *bad_flags)
         assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr
 
+
+
+def test_a_soup_is_the_mean_of_its_networks_weights_and_batchnorm_statistics():
+    from croprow_msgs_py.errors import ConfigError
+    from croprow_perception.train import soup
+
+    config = UNetConfig(3, 4, 2, 64)
+    nets = [_trained_looking(config, s) for s in (1, 2, 3)]
+    mixed = soup(nets)
+    states = [n.state_dict() for n in nets]
+    for name, value in mixed.state_dict().items():
+        if value.is_floating_point():
+            assert torch.allclose(value, sum(st[name] for st in states) / 3, atol=1e-7), name
+        else:
+            assert torch.equal(value, states[0][name]), name
+    assert not mixed.training and mixed.config == config
+    assert all(torch.equal(n.state_dict()["head.weight"], st["head.weight"]) for n, st in zip(nets, states))
+    x = torch.rand(1, 3, 64, 64)
+    with torch.no_grad():
+        assert torch.allclose(soup(nets[:1])(x), nets[0](x))  # a soup of one is that network
+    with pytest.raises(ConfigError, match="different architectures"):
+        soup([nets[0], _trained_looking(UNetConfig(3, 4, 2, 64, stem_stride=2), 1)])
+    with pytest.raises(ConfigError, match="at least one"):
+        soup([])
+
+
+def test_croprow_soup_writes_a_model_detect_loads_and_refuses_a_mix_in_one_line(fixtures, tmp_path):
+    from croprow_perception.model_io import load_checkpoint, save_checkpoint
+
+    for s in (1, 2):
+        save_checkpoint(tmp_path / f"s{s}.pt", _trained_looking(UNetConfig(3, 4, 2, 64), s), {"epoch": s})
+    save_checkpoint(tmp_path / "other.pt", _trained_looking(UNetConfig(3, 4, 2, 96), 3))
+    res = subprocess.run(CROPROW + ["soup", str(tmp_path / "s1.pt"), str(tmp_path / "s2.pt"),
+                                    "--out", str(tmp_path / "soup.pt")], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    model, extra = load_checkpoint(tmp_path / "soup.pt")
+    assert extra == {"epoch": 1, "soup_of": [str(tmp_path / "s1.pt"), str(tmp_path / "s2.pt")]}
+    a, b = (load_checkpoint(tmp_path / f"s{s}.pt")[0].state_dict() for s in (1, 2))
+    assert torch.allclose(model.state_dict()["head.weight"], ((a["head.weight"] + b["head.weight"]) / 2).half().float())
+    det = subprocess.run(CROPROW + ["detect", str(fixtures / "field" / "image"), "--model", str(tmp_path / "soup.pt")],
+                         capture_output=True, text=True, timeout=300)
+    assert det.returncode == 0, det.stderr
+    for bad, message in (([tmp_path / "s1.pt", tmp_path / "other.pt"], "different architectures"),
+                         ([tmp_path / "s1.pt", tmp_path / "none.pt"], "model file not found")):
+        res = subprocess.run(CROPROW + ["soup", *map(str, bad), "--out", str(tmp_path / "bad.pt")],
+                             capture_output=True, text=True, timeout=120)
+        assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr, res.stderr
+        assert res.stderr.strip().startswith("croprow:") and not (tmp_path / "bad.pt").exists()

@@ -55,6 +55,12 @@ def register(verbs: Verbs) -> None:
                         "--distill; repeat for several (their mean)")
     p.set_defaults(func=cmd_train)
 
+    p = verbs.verb("soup", help="average the weights of networks fine-tuned from one checkpoint (e.g. several "
+                                "--seed runs) into one model")
+    p.add_argument("models", nargs="+", type=Path, help="checkpoints of one architecture")
+    p.add_argument("--out", type=Path, required=True, help="the averaged checkpoint")
+    p.set_defaults(func=cmd_soup)
+
     p = verbs.verb("detect", help="detect the central crop row in images")
     p.add_argument("paths", nargs="+", type=Path, help="image files or folders")
     p.add_argument("--out", default="-", help="JSON-lines output file (default: stdout)")
@@ -166,6 +172,17 @@ def cmd_train(args: argparse.Namespace) -> int:
         args.export.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(args.out / f"{args.keep}.pt", args.export)
         print(f"{args.keep} checkpoint copied to {args.export}", file=sys.stderr)
+    return 0
+
+
+def cmd_soup(args: argparse.Namespace) -> int:
+    from .model_io import load_checkpoint, save_checkpoint
+    from .train import soup
+
+    loaded = [load_checkpoint(p) for p in args.models]
+    extra = dict(loaded[0][1], soup_of=[str(p) for p in args.models])
+    save_checkpoint(args.out, soup([m for m, _ in loaded]), extra)
+    print(f"the mean of {len(loaded)} models written to {args.out}", file=sys.stderr)
     return 0
 
 

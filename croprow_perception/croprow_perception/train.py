@@ -80,6 +80,26 @@ def _score(stats: dict) -> float:
     return stats["dtheta_mean_deg"] / 1.5 + stats["dlx2_mean_px"] / 10 + 10 * (1 - stats["detection_rate"])
 
 
+def soup(models: list[UNet]) -> UNet:
+    """The uniform mean of the weights (and BatchNorm statistics) of networks fine-tuned from one
+    checkpoint (a model soup, Wortsman et al. 2022): one network, no cost a frame. Why: two seeds of
+    the 256x112 fine-tune scored 1.00° and 1.05° on the CRDLD test split (heading > 5° 1.57° and
+    1.52°), their soup 1.00° with heading > 5° 1.49° (session 15). ConfigError unless all share one
+    architecture."""
+    if not models:
+        raise ConfigError("a soup needs at least one model")
+    first = models[0]
+    for m in models[1:]:
+        if m.config != first.config:
+            raise ConfigError(f"cannot average models of different architectures: {first.config} and {m.config}")
+    states = [m.state_dict() for m in models]
+    mean = {k: (torch.stack([st[k].float() for st in states]).mean(dim=0).to(v.dtype) if v.is_floating_point()
+                else v.clone()) for k, v in states[0].items()}
+    out = UNet(first.config).to(next(first.parameters()).device)
+    out.load_state_dict(mean)
+    return out.eval()
+
+
 def _init_weights(model: UNet, path: str) -> None:
     """Start from a checkpoint's weights: the same architecture at any input size (the weights do not
     depend on it), or a full-resolution model for a strided-stem one (its lower levels carried over)."""
