@@ -84,7 +84,8 @@ def _cv2_input(rgb, size):
 @pytest.mark.parametrize("h, w, size", [(360, 640, (192, 192)), (720, 1280, (192, 192)), (512, 512, (192, 192)),
                                         (480, 640, (256, 256)), (200, 199, (192, 192)), (192, 640, (192, 192)),
                                         (1000, 259, (37, 37)), (17, 31, (16, 16)), (180, 320, (224, 160)),
-                                        (360, 640, (224, 160)), (512, 512, (224, 160))])
+                                        (360, 640, (224, 160)), (512, 512, (224, 160)), (180, 320, (256, 112)),
+                                        (512, 512, (256, 112))])
 def test_the_compiled_area_resize_is_cv2s_inter_area_then_to_input_bit_for_bit(h, w, size):
     """Its weights, float32 sums in OpenCV's order and rounding half to even: the network sees the same
     numbers (camera frames, CRDLD's squares, one axis not reduced, an odd factor, a tiny frame, a

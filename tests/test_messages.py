@@ -92,13 +92,14 @@ def test_compressed_size_reads_the_header_and_reduced_decoding_keeps_the_sides_a
     assert compressed_size(bytes(msg.data)) == size
     out, camera = compressed_to_rgb_scaled(msg, (256, 256))
     wide, _ = compressed_to_rgb_scaled(msg, (224, 160))  # a non-square network input
+    low, _ = compressed_to_rgb_scaled(msg, (256, 112))  # the default's
     assert camera == size
     if fmt == "jpeg" and size == (1280, 720):
         assert out.shape == (360, 640, 3)  # 1/2: 1/4 would be 180 px high, below the network's 256
-        assert wide.shape == (180, 320, 3)  # 1/4: 320x180 still holds 224x160
+        assert wide.shape == low.shape == (180, 320, 3)  # 1/4: 320x180 still holds 224x160 and 256x112
     elif fmt == "jpeg":
         assert out.shape == (359, 641, 3)  # 1/2 would be below 256 px
-        assert wide.shape == (180, 321, 3)  # 1/2 (odd sides round up); 1/4 would be 90 px high
+        assert wide.shape == low.shape == (180, 321, 3)  # 1/2 (odd sides round up); 1/4 would be 90 px high
     else:
         assert out.shape == wide.shape == (size[1], size[0], 3)  # PNG: always whole
     assert compressed_size(b"not an image at all") is None
