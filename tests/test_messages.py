@@ -92,7 +92,7 @@ def test_compressed_size_reads_the_header_and_reduced_decoding_keeps_the_sides_a
     assert compressed_size(bytes(msg.data)) == size
     out, camera = compressed_to_rgb_scaled(msg, (256, 256))
     wide, _ = compressed_to_rgb_scaled(msg, (224, 160))  # a non-square network input
-    low, _ = compressed_to_rgb_scaled(msg, (256, 112))  # the default's
+    low, _ = compressed_to_rgb_scaled(msg, (256, 112))  # croprow_unet_256x112.pt's input
     assert camera == size
     if fmt == "jpeg" and size == (1280, 720):
         assert out.shape == (360, 640, 3)  # 1/2: 1/4 would be 180 px high, below the network's 256

@@ -280,7 +280,6 @@ def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
         assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr
 
 
-
 def test_a_soup_is_the_mean_of_its_networks_weights_and_batchnorm_statistics():
     from croprow_msgs_py.errors import ConfigError
     from croprow_perception.train import soup
