@@ -18,7 +18,7 @@ from .tsm import TSMParams
 
 
 def _model_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", default=None, help="checkpoint (default: the shipped croprow_unet_192.pt)")
+    p.add_argument("--model", default=None, help="checkpoint (default: the shipped default model, models/README.md)")
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     add_flags(p, TSMParams, "tsm", "Triangle Scan Method (positions are fractions of the image width)")
