@@ -1,0 +1,31 @@
+"""A soup across input shapes (session 16): the U-Net is fully convolutional, so networks fine-tuned
+from one checkpoint at different input shapes have weights of one shape and can be averaged; the
+soup is written with the input shape given. Which networks and shape: the command line.
+
+    python docs/results/perception_v2/session16/shape_soup.py --shape 256x112 --out runs/mix.pt A.pt B.pt ...
+"""
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+
+from croprow_perception.model_io import load_checkpoint, save_checkpoint
+from croprow_perception.train import soup
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("models", nargs="+")
+    ap.add_argument("--shape", required=True, help="WIDTHxHEIGHT of the soup's input")
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args()
+    w, h = (int(x) for x in a.shape.split("x"))
+    nets = [load_checkpoint(p)[0] for p in a.models]
+    for n in nets:  # one input shape for all, so that train.soup's same-architecture check holds
+        n.config = replace(n.config, input_size=w, input_height=h)
+    save_checkpoint(a.out, soup(nets), {"soup_of": a.models, "shape": a.shape})
+    print(f"the mean of {len(nets)} models at {w}x{h} written to {a.out}")
+
+
+if __name__ == "__main__":
+    main()
