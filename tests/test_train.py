@@ -151,10 +151,9 @@ def test_strided_stem_gives_full_size_logits_and_folds_its_batchnorm_exactly():
 @pytest.mark.parametrize("config", [UNetConfig(3, 4, 3, 64), UNetConfig(3, 4, 3, 64, input_height=48),
                                     UNetConfig(3, 4, 3, 48, stem_stride=2), UNetConfig(3, 8, 4, 96),
                                     UNetConfig(3, 8, 4, 96, input_height=64, decoder="add"),
-                                    UNetConfig(3, 4, 3, 48, stem_stride=2, decoder="add"),
-                                    UNetConfig(3, 4, 3, 64, decoder="add-coarse")],
+                                    UNetConfig(3, 4, 3, 48, stem_stride=2, decoder="add")],
                          ids=["square", "non-square", "strided", "default-widths", "light-decoder",
-                              "light-decoder-strided", "light-coarse-levels"])
+                              "light-decoder-strided"])
 def test_the_inference_network_computes_the_trained_networks_function(config):
     model = _trained_looking(config, 2)
     fast = InferenceUNet(model)
@@ -212,9 +211,6 @@ def test_a_light_decoder_starts_from_another_networks_encoder_and_one_fresh_deco
     assert all(torch.equal(b[k], a[k]) for k in b if not k.startswith("ups."))
     assert all(torch.equal(b[k], c[k]) for k in b)
     assert b["ups.0.reduce.0.weight"].shape == (16, 32, 1, 1) and b["ups.2.conv.0.weight"].shape == (4, 4, 3, 3)
-    coarse = UNet(UNetConfig(3, 4, 3, 64, input_height=48, decoder="add-coarse"))
-    fresh_coarse = encoder_from(source, coarse)
-    assert set(fresh_coarse) < set(fresh) and torch.equal(coarse.state_dict()["ups.2.0.weight"], a["ups.2.0.weight"])
     with pytest.raises(ValueError, match="cannot map"):
         encoder_from(source, UNet(UNetConfig(3, 8, 3, 64, decoder="add")))
     with pytest.raises(ValueError, match="decoder must be one of concat, add"):

@@ -43,9 +43,9 @@ def register(verbs: Verbs) -> None:
                        ("label_thin", int), ("distill", float), ("row_erase", float)):
         p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=defaults[name],
                        help=f"default {defaults[name]}")
-    p.add_argument("--decoder", choices=("concat", "add", "add-coarse"), default=defaults["decoder"],
+    p.add_argument("--decoder", choices=("concat", "add"), default=defaults["decoder"],
                    help="concat: U-Net decoder blocks; add: the light decoder (additive skips, 0.65x the "
-                        "U-Net's time); add-coarse: light blocks but the finest (0.79x); default %(default)s")
+                        "U-Net's time); default %(default)s")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--export", type=Path, default=None, help="copy the --keep checkpoint here when done")

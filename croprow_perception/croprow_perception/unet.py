@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-DECODERS = ("concat", "add", "add-coarse")
+DECODERS = ("concat", "add")
 
 
 @dataclass(frozen=True)
@@ -31,8 +31,7 @@ class UNetConfig:
     # up-sampled, added to the skip, then one 3x3 convolution — LinkNet's additive skips (Chaurasia &
     # Culurciello 2017) — instead of one 3x3 convolution of their concatenation and a second one. The
     # decoder did 2/3 of the default's multiply-adds; the U-Net takes 0.65x the time (10.2-10.9 against
-    # 15.7-16.8 ms at 224x160, 2 threads, random weights interleaved, session 17). "add-coarse": light
-    # blocks in the coarser levels, the U-Net's own block at the finest (0.79x)
+    # 15.7-16.8 ms at 224x160, 2 threads, random weights interleaved, session 17)
     decoder: str = "concat"
 
     def __post_init__(self) -> None:
@@ -92,9 +91,8 @@ class UNet(nn.Module):
         levels = len(widths) - 1
         self.inc = _DoubleConv(config.in_channels, widths[0], stride=config.stem_stride)
         self.downs = nn.ModuleList(_DoubleConv(widths[i], widths[i + 1]) for i in range(levels))
-        light = {"concat": levels, "add": 0, "add-coarse": 1}[config.decoder]  # the first level with _AddUp
-        self.ups = nn.ModuleList(_AddUp(widths[i + 1], widths[i]) if i >= light else
-                                 _DoubleConv(widths[i + 1] + widths[i], widths[i]) for i in reversed(range(levels)))
+        block = _AddUp if config.decoder == "add" else (lambda c_in, c_out: _DoubleConv(c_in + c_out, c_out))
+        self.ups = nn.ModuleList(block(widths[i + 1], widths[i]) for i in reversed(range(levels)))
         self.head = nn.Conv2d(widths[0], 1, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -147,17 +145,17 @@ def strided_from_full(full: UNet, strided: UNet) -> list[str]:
 
 
 def encoder_from(source: UNet, target: UNet) -> list[str]:
-    """Copy ``source``'s encoder, head and the decoder blocks the two share into ``target``, a network of
-    the same widths and depth with another decoder; its other blocks start from the initialisation of
-    ``UNet(target.config)`` under seed 0, so that runs of different ``--seed`` from one checkpoint start
-    from one network (and can be souped, ``train.soup``). The names that start fresh are returned."""
+    """Copy ``source``'s encoder and head into ``target``, a network of the same widths and depth with
+    another decoder; the decoder starts from the initialisation of ``UNet(target.config)`` under seed 0,
+    so that runs of different ``--seed`` from one checkpoint start from one network (and can be souped,
+    ``train.soup``). The names that start fresh are returned."""
     keep = ("stem_stride", "base_channels", "depth", "in_channels")
     if any(getattr(source.config, k) != getattr(target.config, k) for k in keep):
         raise ValueError(f"cannot map {source.config} onto {target.config}")
     with torch.random.fork_rng():
         torch.manual_seed(0)
         state = UNet(target.config).state_dict()
-    shared = {k: v for k, v in source.state_dict().items() if k in state and v.shape == state[k].shape}
+    shared = {k: v for k, v in source.state_dict().items() if not k.startswith("ups.")}
     state.update(shared)
     target.load_state_dict(state)
     return sorted(set(state) - set(shared))
