@@ -17,7 +17,6 @@ from croprow_perception.unet import (
     InferenceUNet,
     UNet,
     UNetConfig,
-    encoder_from,
     fuse_batchnorm,
     strided_from_full,
 )
@@ -149,11 +148,8 @@ def test_strided_stem_gives_full_size_logits_and_folds_its_batchnorm_exactly():
 
 
 @pytest.mark.parametrize("config", [UNetConfig(3, 4, 3, 64), UNetConfig(3, 4, 3, 64, input_height=48),
-                                    UNetConfig(3, 4, 3, 48, stem_stride=2), UNetConfig(3, 8, 4, 96),
-                                    UNetConfig(3, 8, 4, 96, input_height=64, decoder="add"),
-                                    UNetConfig(3, 4, 3, 48, stem_stride=2, decoder="add")],
-                         ids=["square", "non-square", "strided", "default-widths", "light-decoder",
-                              "light-decoder-strided"])
+                                    UNetConfig(3, 4, 3, 48, stem_stride=2), UNetConfig(3, 8, 4, 96)],
+                         ids=["square", "non-square", "strided", "default-widths"])
 def test_the_inference_network_computes_the_trained_networks_function(config):
     model = _trained_looking(config, 2)
     fast = InferenceUNet(model)
@@ -196,36 +192,6 @@ def test_strided_stem_starts_from_a_full_resolution_models_lower_levels():
         strided_from_full(full, UNet(UNetConfig(3, 4, 2, 48, stem_stride=2)))
     with pytest.raises(ValueError, match="stem_stride must be 1 or 2"):
         UNetConfig(stem_stride=4)
-
-
-def test_a_light_decoder_starts_from_another_networks_encoder_and_one_fresh_decoder_for_every_seed():
-    source = _trained_looking(UNetConfig(3, 4, 3, 64, input_height=48), 1)
-    config = UNetConfig(3, 4, 3, 64, input_height=48, decoder="add")
-    light = [UNet(config), UNet(config)]
-    torch.manual_seed(5)  # the caller's seed does not reach the fresh decoder
-    fresh = encoder_from(source, light[0])
-    torch.manual_seed(6)
-    assert encoder_from(source, light[1]) == fresh
-    assert fresh and all(name.startswith("ups.") for name in fresh)
-    a, b, c = source.state_dict(), light[0].state_dict(), light[1].state_dict()
-    assert all(torch.equal(b[k], a[k]) for k in b if not k.startswith("ups."))
-    assert all(torch.equal(b[k], c[k]) for k in b)
-    assert b["ups.0.reduce.0.weight"].shape == (16, 32, 1, 1) and b["ups.2.conv.0.weight"].shape == (4, 4, 3, 3)
-    with pytest.raises(ValueError, match="cannot map"):
-        encoder_from(source, UNet(UNetConfig(3, 8, 3, 64, decoder="add")))
-    with pytest.raises(ValueError, match="decoder must be one of concat, add"):
-        UNetConfig(decoder="sum")
-
-
-def test_train_a_light_decoder_from_a_concat_checkpoint(fixtures, tmp_path):
-    from croprow_perception.model_io import load_checkpoint, save_checkpoint
-
-    save_checkpoint(tmp_path / "full.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 2))
-    res = _train_tiny(fixtures / "field", tmp_path / "run", "--decoder", "add", "--init", tmp_path / "full.pt")
-    assert res.returncode == 0, res.stderr
-    assert "encoder and head carried over; new: 24 decoder tensors" in res.stdout
-    model, extra = load_checkpoint(tmp_path / "run" / "best.pt")
-    assert model.config.decoder == "add" and extra["train_config"]["decoder"] == "add"
 
 
 def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_path):

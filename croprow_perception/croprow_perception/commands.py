@@ -43,9 +43,6 @@ def register(verbs: Verbs) -> None:
                        ("label_thin", int), ("distill", float), ("row_erase", float)):
         p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=defaults[name],
                        help=f"default {defaults[name]}")
-    p.add_argument("--decoder", choices=("concat", "add"), default=defaults["decoder"],
-                   help="concat: U-Net decoder blocks; add: the light decoder (additive skips, 0.65x the "
-                        "U-Net's time); default %(default)s")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--export", type=Path, default=None, help="copy the --keep checkpoint here when done")
@@ -162,7 +159,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         train_dir=[str(d) for d in train_dirs], val_dir=str(val_dir) if val_dir else None, out_dir=str(args.out),
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, base_channels=args.base_channels,
         depth=args.depth, input_size=args.input_size, input_height=args.input_height,
-        stem_stride=args.stem_stride, decoder=args.decoder, seed=args.seed, device=args.device,
+        stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
         row_erase=args.row_erase,

@@ -19,7 +19,7 @@ from .metrics import REFERENCE_WIDTH, line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
 from .train_config import TrainConfig
 from .tsm import TSMParams, triangle_scan
-from .unet import DECODERS, UNet, UNetConfig, encoder_from, fuse_batchnorm, strided_from_full
+from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 
 def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:
@@ -102,8 +102,7 @@ def soup(models: list[UNet]) -> UNet:
 
 def _init_weights(model: UNet, path: str) -> None:
     """Start from a checkpoint's weights: the same architecture at any input size (the weights do not
-    depend on it), a full-resolution model for a strided-stem one (its lower levels carried over), or a
-    model of another decoder (its encoder and head carried over)."""
+    depend on it), or a full-resolution model for a strided-stem one (its lower levels carried over)."""
     init_model, _ = load_checkpoint(path)
     same = replace(init_model.config, input_size=model.config.input_size, input_height=model.config.input_height)
     if same == model.config:
@@ -111,9 +110,6 @@ def _init_weights(model: UNet, path: str) -> None:
     elif replace(same, stem_stride=model.config.stem_stride) == model.config and model.config.stem_stride == 2:
         fresh = strided_from_full(init_model, model)
         print(f"--init {path}: full-resolution weights carried over; new: {', '.join(fresh)}", flush=True)
-    elif replace(same, decoder=model.config.decoder) == model.config:
-        fresh = encoder_from(init_model, model)
-        print(f"--init {path}: encoder and head carried over; new: {len(fresh)} decoder tensors", flush=True)
     else:
         raise ConfigError(f"--init {path} has architecture {init_model.config}, not {model.config}")
 
@@ -157,8 +153,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--input-height must be >= 0 (0: a square input), got {cfg.input_height}")
     if cfg.stem_stride not in (1, 2):
         raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
-    if cfg.decoder not in DECODERS:
-        raise ConfigError(f"--decoder must be one of {', '.join(DECODERS)}, got {cfg.decoder!r}")
     if not 0.0 <= cfg.row_erase <= 1.0:
         raise ConfigError(f"--row-erase must be in [0, 1], got {cfg.row_erase}")
     if cfg.teachers and not 0.0 < cfg.distill <= 1.0:
@@ -173,7 +167,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     torch.manual_seed(cfg.seed)
     # the model, its --init and the teachers before the data: a bad file or architecture fails at once
     model = UNet(UNetConfig(3, cfg.base_channels, cfg.depth, cfg.input_size, cfg.stem_stride,
-                            cfg.input_height, cfg.decoder)).to(device)
+                            cfg.input_height)).to(device)
     if cfg.init:
         _init_weights(model, cfg.init)
     teachers = _teachers(cfg, device)

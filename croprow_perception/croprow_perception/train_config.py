@@ -20,7 +20,6 @@ class TrainConfig:
     input_size: int = 256  # the input's side (its width with input_height)
     input_height: int = 0  # > 0: a non-square input, input_size wide (unet.UNetConfig.input_height)
     stem_stride: int = 1  # 2: no full-resolution level (unet.UNetConfig.stem_stride)
-    decoder: str = "concat"  # "add": the light decoder (unet.UNetConfig.decoder)
     seed: int = 0
     device: str = "auto"
     threads: int = 0  # 0 = torch default

@@ -8,8 +8,6 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-DECODERS = ("concat", "add")
-
 
 @dataclass(frozen=True)
 class UNetConfig:
@@ -27,18 +25,10 @@ class UNetConfig:
     # instead of 192x192 (3 % fewer pixels) has 1.17x the horizontal resolution, which is where a row's
     # position is read (session 13)
     input_height: int = 0
-    # "add": a light decoder (``_AddUp``): the coarser level's features reduced by a 1x1 convolution,
-    # up-sampled, added to the skip, then one 3x3 convolution — LinkNet's additive skips (Chaurasia &
-    # Culurciello 2017) — instead of one 3x3 convolution of their concatenation and a second one. The
-    # decoder did 2/3 of the default's multiply-adds; the U-Net takes 0.65x the time (10.2-10.9 against
-    # 15.7-16.8 ms at 224x160, 2 threads, random weights interleaved, session 17)
-    decoder: str = "concat"
 
     def __post_init__(self) -> None:
         if self.stem_stride not in (1, 2):
             raise ValueError(f"stem_stride must be 1 or 2, got {self.stem_stride}")
-        if self.decoder not in DECODERS:
-            raise ValueError(f"decoder must be one of {', '.join(DECODERS)}, got {self.decoder!r}")
         if self.input_height < 0:
             raise ValueError(f"input_height must be >= 0 (0: square), got {self.input_height}")
 
@@ -60,22 +50,6 @@ class _DoubleConv(nn.Sequential):
         )
 
 
-class _AddUp(nn.Module):
-    """A light decoder block: ``conv(relu(up(reduce(y)) + skip))``. The 1x1 reduction runs at the coarser
-    level's resolution (it commutes with bilinear up-sampling), so the finer level sees one addition and
-    one 3x3 convolution of ``c_out`` channels."""
-
-    def __init__(self, c_in: int, c_out: int) -> None:
-        super().__init__()
-        self.reduce = nn.Sequential(nn.Conv2d(c_in, c_out, 1, bias=False), nn.BatchNorm2d(c_out))
-        self.conv = nn.Sequential(nn.Conv2d(c_out, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out),
-                                  nn.ReLU(inplace=True))
-
-    def forward(self, y: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
-        y = F.interpolate(self.reduce(y), size=skip.shape[-2:], mode="bilinear", align_corners=False)
-        return self.conv(torch.relu_(y + skip))
-
-
 class UNet(nn.Module):
     """Ronneberger's U-Net with configurable width/depth and bilinear up-sampling.
 
@@ -91,8 +65,7 @@ class UNet(nn.Module):
         levels = len(widths) - 1
         self.inc = _DoubleConv(config.in_channels, widths[0], stride=config.stem_stride)
         self.downs = nn.ModuleList(_DoubleConv(widths[i], widths[i + 1]) for i in range(levels))
-        block = _AddUp if config.decoder == "add" else (lambda c_in, c_out: _DoubleConv(c_in + c_out, c_out))
-        self.ups = nn.ModuleList(block(widths[i + 1], widths[i]) for i in reversed(range(levels)))
+        self.ups = nn.ModuleList(_DoubleConv(widths[i + 1] + widths[i], widths[i]) for i in reversed(range(levels)))
         self.head = nn.Conv2d(widths[0], 1, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -102,11 +75,8 @@ class UNet(nn.Module):
         y = skips.pop()
         for up in self.ups:
             skip = skips.pop()
-            if isinstance(up, _AddUp):
-                y = up(y, skip)
-            else:
-                y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)
-                y = up(torch.cat([y, skip], dim=1))
+            y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)
+            y = up(torch.cat([y, skip], dim=1))
         y = self.head(y)
         if y.shape[-2:] != x.shape[-2:]:
             y = F.interpolate(y, size=x.shape[-2:], mode="bilinear", align_corners=False)
@@ -144,23 +114,6 @@ def strided_from_full(full: UNet, strided: UNet) -> list[str]:
     return sorted(set(target) - set(copied))
 
 
-def encoder_from(source: UNet, target: UNet) -> list[str]:
-    """Copy ``source``'s encoder and head into ``target``, a network of the same widths and depth with
-    another decoder; the decoder starts from the initialisation of ``UNet(target.config)`` under seed 0,
-    so that runs of different ``--seed`` from one checkpoint start from one network (and can be souped,
-    ``train.soup``). The names that start fresh are returned."""
-    keep = ("stem_stride", "base_channels", "depth", "in_channels")
-    if any(getattr(source.config, k) != getattr(target.config, k) for k in keep):
-        raise ValueError(f"cannot map {source.config} onto {target.config}")
-    with torch.random.fork_rng():
-        torch.manual_seed(0)
-        state = UNet(target.config).state_dict()
-    shared = {k: v for k, v in source.state_dict().items() if not k.startswith("ups.")}
-    state.update(shared)
-    target.load_state_dict(state)
-    return sorted(set(state) - set(shared))
-
-
 def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
 
@@ -174,7 +127,7 @@ def _placed_as(conv: nn.Conv2d) -> dict:
 def fuse_batchnorm(model: UNet) -> UNet:
     """Fold every BatchNorm into the preceding convolution (inference only, in place)."""
     for block in model.modules():
-        if not isinstance(block, nn.Sequential):
+        if not isinstance(block, _DoubleConv):
             continue
         layers = list(block)
         for i, layer in enumerate(layers):
@@ -219,8 +172,8 @@ class _SplitUp(nn.Module):
             self.skip.weight.copy_(conv.weight[:, up_channels:])
         self.rest = nn.Sequential(*[layer for layer in list(block)[1:] if not isinstance(layer, nn.Identity)])
 
-    def forward(self, coarse: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
-        y = self.up(F.interpolate(coarse, size=skip.shape[-2:], mode="bilinear", align_corners=False))
+    def forward(self, up: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+        y = self.up(up)
         y += self.skip(skip)
         return self.rest(y)
 
@@ -240,7 +193,7 @@ class InferenceUNet(nn.Module):
         self.config = model.config
         widths = level_widths(model.config)
         self.inc, self.downs = folded.inc, folded.downs
-        self.ups = nn.ModuleList(block if isinstance(block, _AddUp) else _SplitUp(block, widths[i + 1])
+        self.ups = nn.ModuleList(_SplitUp(block, widths[i + 1])
                                  for i, block in zip(reversed(range(len(widths) - 1)), folded.ups))
         self.head_weight = nn.Parameter(folded.head.weight.detach().reshape(1, -1).t().contiguous(),
                                         requires_grad=False)
@@ -253,7 +206,8 @@ class InferenceUNet(nn.Module):
             skips.append(down(_max_pool2(skips[-1])))
         y = skips.pop()
         for up in self.ups:
-            y = up(y, skips.pop())
+            skip = skips.pop()
+            y = up(F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False), skip)
         n, c, h, w = y.shape
         y = torch.addmm(self.head_bias, y.permute(0, 2, 3, 1).reshape(-1, c), self.head_weight)
         y = y.reshape(n, h, w, 1).permute(0, 3, 1, 2)
