@@ -110,6 +110,46 @@ def test_eval_of_given_predictions_with_categories(fixtures, tmp_path):
     assert rep["overall"]["dlx2_mean_px"] == pytest.approx(8.0 / 4, abs=0.01)
     assert rep["categories"]["small crops"]["images"] == 2 and rep["categories"]["sunny"]["images"] == 1
     assert rep["categories"]["uncategorised"]["images"] == 2
+    lo, hi = rep["overall"]["dlx2_interval_px"]
+    assert lo == pytest.approx(0.0, abs=1e-9) and 0 < hi <= 8.0  # one image of four off by 8 px
+
+
+def test_eval_against_a_baseline_reports_the_paired_difference(fixtures, tmp_path):
+    """The same predictions against themselves differ by nothing; a second set with one line 8 px off at
+    512 differs by 8 px on that image (2 px over four) and its interval holds that."""
+    from croprow_perception.dataset import read_label
+    from croprow_perception.groundtruth import central_row_from_label
+
+    runs = {}
+    for name, shift in (("exact", 0.0), ("shifted", 5.0)):
+        preds = tmp_path / f"{name}.jsonl"
+        recs = []
+        for lab in sorted((fixtures / "field" / "label").glob("*.png"))[:4]:
+            t = central_row_from_label(read_label(lab)).scaled(320, 320)
+            off = shift if lab.stem == "0" else 0.0
+            recs.append({"image": f"x/{lab.stem}.jpg", "width": 320, "height": 320, "lx1": t.lx1, "lx2": t.lx2 + off})
+        preds.write_text("\n".join(map(json.dumps, recs)) + "\n")
+        runs[name] = preds
+    data = tmp_path / "four"
+    for sub in ("image", "label"):
+        (data / sub).mkdir(parents=True)
+        for f in sorted((fixtures / "field" / sub).iterdir())[:4]:
+            (data / sub / f.name).write_bytes(f.read_bytes())
+    assert run("eval", "--data", data, "--pred", runs["exact"], "--out", tmp_path / "a").returncode == 0
+    res = run("eval", "--data", data, "--pred", runs["shifted"], "--out", tmp_path / "b",
+              "--baseline", tmp_path / "a")
+    assert res.returncode == 0, res.stderr
+    diff = json.loads((tmp_path / "b" / "eval.json").read_text())["baseline"]
+    assert diff["images"] == 4 and diff["dlx2_diff_px"] == pytest.approx(2.0, abs=0.01)
+    lo, hi = diff["dlx2_diff_interval_px"]
+    # three of four draws are 0 px: a mean of 8 px (all four the shifted image) has p = 1/256, one of 6 px or
+    # more p = 13/256, so the upper end is 6 px
+    assert lo == pytest.approx(0.0, abs=1e-9) and hi == pytest.approx(6.0)
+    assert "Against" in (tmp_path / "b" / "eval.md").read_text()
+    same = run("eval", "--data", data, "--pred", runs["exact"], "--out", tmp_path / "c",
+               "--baseline", tmp_path / "a" / "per_image.jsonl")
+    d = json.loads((tmp_path / "c" / "eval.json").read_text())["baseline"]
+    assert same.returncode == 0 and d["dtheta_diff_deg"] == 0.0 and (d["dtheta_better"], d["dtheta_worse"]) == (0, 0)
 
 
 def test_bench_perception_compares_models_interleaved():

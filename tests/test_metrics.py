@@ -7,10 +7,12 @@ import pytest
 from croprow_perception.groundtruth import central_row_from_label
 from croprow_perception.metrics import (
     LineError,
+    bootstrap_interval,
     by_category,
     confidence_report,
     line_error,
     markdown_table,
+    paired_difference,
     summarise,
 )
 from croprow_perception.synthetic import converging_rows, row_mask
@@ -94,3 +96,28 @@ def test_confidence_report_ranks_confidence_against_error():
     assert rep["others_dtheta_mean_deg"] == pytest.approx(sum(range(18)) / 18)
     same = [LineError(f"i{k}", float(k), 1.0, ("all",), 1.0) for k in range(20)]
     assert confidence_report(same) == {} and confidence_report(errs[:5]) == {}
+
+
+def test_the_bootstrap_interval_holds_the_mean_repeats_exactly_and_narrows_with_more_images():
+    assert bootstrap_interval([0.7] * 30) == pytest.approx((0.7, 0.7))
+    assert bootstrap_interval([]) == (None, None)
+    v = np.random.default_rng(3).exponential(1.0, 250)
+    lo, hi = bootstrap_interval(v)
+    assert lo < v.mean() < hi and bootstrap_interval(v) == (lo, hi)
+    # the interval of a mean shrinks as 1/sqrt(n): four times the images, about half the width
+    lo4, hi4 = bootstrap_interval(np.tile(v, 4))
+    assert (hi4 - lo4) / (hi - lo) == pytest.approx(0.5, abs=0.06)
+    assert hi - lo == pytest.approx(2 * 1.96 * v.std() / np.sqrt(v.size), rel=0.1)  # the normal approximation
+
+
+def test_a_paired_difference_counts_only_images_both_detected():
+    truth = _line(256, 256)
+    errs = [line_error(str(i), _line(256, 256 + i), truth) for i in range(5)] + [line_error("5", None, truth)]
+    base = {e.name: (e.dtheta_deg + 0.5, e.dlx2_px + 2.0) for e in errs if e.detected}
+    base["4"] = None  # the baseline missed image 4; image 5 this run missed; image 9 only the baseline has
+    base["9"] = (1.0, 1.0)
+    d = paired_difference(errs, base)
+    assert d["images"] == 4 and (d["dtheta_better"], d["dtheta_worse"]) == (4, 0)
+    assert d["dtheta_diff_deg"] == pytest.approx(-0.5) and d["dlx2_diff_px"] == pytest.approx(-2.0)
+    assert d["dtheta_diff_interval_deg"] == pytest.approx((-0.5, -0.5))
+    assert paired_difference(errs, {}) == {"images": 0}

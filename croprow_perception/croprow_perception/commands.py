@@ -75,6 +75,9 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="folder for eval.md, eval.json, eval.png")
     p.add_argument("--categories", type=Path, default=None, help="CSV name,category… (paper letters a–k allowed)")
     p.add_argument("--overlays", action="store_true", help="also write OUT/overlays/*.png (prediction red, truth blue)")
+    p.add_argument("--baseline", type=Path, default=None,
+                   help="another croprow eval folder (or its per_image.jsonl) on the same images: report the paired "
+                        "difference to it with its bootstrap interval")
     _model_args(p)
     p.set_defaults(func=cmd_eval)
 
@@ -249,12 +252,14 @@ def cmd_detect(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from .evaluate import evaluate_folder
+    from .evaluate import evaluate_folder, load_baseline
 
     data = _split(args.data, "test")
+    if args.baseline:
+        load_baseline(args.baseline)  # a bad baseline fails before the model loads
     detector = None if args.pred else _load_detector(args)
     report = evaluate_folder(data, args.out, detector=detector, pred_path=args.pred,
-                             categories_csv=args.categories, overlays=args.overlays)
+                             categories_csv=args.categories, overlays=args.overlays, baseline=args.baseline)
     print(report["markdown"])
     print(f"written: {args.out}/eval.md, eval.json, eval.png, per_image.jsonl", file=sys.stderr)
     return 0

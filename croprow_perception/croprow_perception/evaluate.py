@@ -20,6 +20,7 @@ from .metrics import (
     confidence_report,
     line_error,
     markdown_table,
+    paired_difference,
     summarise,
 )
 from .tsm import RowLine
@@ -42,6 +43,39 @@ def _load_predictions(path: Path) -> dict[str, RowLine | None]:
                 preds[stem] = RowLine(rec["lx1"], rec["lx2"], rec["width"], rec["height"],
                                       rec.get("confidence", 1.0), bool(rec.get("anchor_fallback")))
     return preds
+
+
+def load_baseline(path: Path) -> dict[str, tuple[float, float] | None]:
+    """(|Δθ|, |ΔLx2|) per image stem (None: not detected) from another run's ``per_image.jsonl`` (or the
+    ``croprow eval`` folder holding it), for ``--baseline``."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "per_image.jsonl"
+    if not path.is_file():
+        raise DataError(f"baseline not found: {path} (give a croprow eval folder or its per_image.jsonl)")
+    out: dict[str, tuple[float, float] | None] = {}
+    with open(path) as fh:
+        for n, raw in enumerate(fh, 1):
+            if not raw.strip():
+                continue
+            try:
+                rec = json.loads(raw)
+                th, lx = rec["dtheta_deg"], rec["dlx2_px"]
+                out[Path(rec["image"]).stem] = None if th is None else (float(th), float(lx))
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+                raise DataError(f"{path}:{n}: not a croprow eval per-image record ({exc})") from None
+    return out
+
+
+def _baseline_line(diff: dict, name: str) -> str:
+    """One sentence of eval.md for a paired comparison (``metrics.paired_difference``)."""
+    if not diff["images"]:
+        return f"\nAgainst {name}: no image detected by both.\n"
+    (a, b), (c, d) = diff["dtheta_diff_interval_deg"], diff["dlx2_diff_interval_px"]
+    return (f"\nAgainst {name} on the {diff['images']} images both detected (this run minus the baseline; "
+            f"paired bootstrap, {100 * diff['level']:.0f} %): Δθ {diff['dtheta_diff_deg']:+.3f}° "
+            f"({a:+.3f} … {b:+.3f}), ΔLx2 {diff['dlx2_diff_px']:+.2f} px ({c:+.2f} … {d:+.2f}); "
+            f"Δθ smaller on {diff['dtheta_better']}, larger on {diff['dtheta_worse']}.\n")
 
 
 def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
@@ -69,8 +103,10 @@ def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
 
 
 def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None = None,
-                    categories_csv: Path | None = None, overlays: bool = False, progress: bool = True) -> dict:
-    """Detect (or read predictions), compare with the label-derived central row, write reports."""
+                    categories_csv: Path | None = None, overlays: bool = False, progress: bool = True,
+                    baseline: Path | None = None) -> dict:
+    """Detect (or read predictions), compare with the label-derived central row, write reports; with
+    ``baseline`` (another run's per_image.jsonl or its folder) also the paired difference to it."""
     from tqdm import tqdm
 
     from .overlay import draw_overlay
@@ -79,6 +115,7 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     if overlays:
         (out / "overlays").mkdir(exist_ok=True)
     preds = _load_predictions(pred_path) if pred_path else None
+    base = load_baseline(baseline) if baseline else None  # a bad file fails before the detection runs
     cat_table = read_category_csv(categories_csv) if categories_csv else None
     errors, per_image, missing_pred = [], [], 0
     for img_p, lab_p in tqdm(list_pairs(data), desc="eval", unit="img", disable=not progress, file=sys.stderr):
@@ -126,11 +163,16 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
                f"confident images {conf['least_confident_dtheta_mean_deg']:.2f}° / "
                f"{conf['least_confident_dlx2_mean_px']:.1f} px, the others {conf['others_dtheta_mean_deg']:.2f}° / "
                f"{conf['others_dlx2_mean_px']:.1f} px.\n")
+    diff = None
+    if base is not None:
+        diff = paired_difference(errors, base)
+        diff["baseline"] = str(baseline)
+        md += _baseline_line(diff, baseline)
     (out / "eval.md").write_text(md)
     (out / "eval.json").write_text(json.dumps({"data": str(data), "overall": overall, "confidence": conf,
-                                                   "categories": cats}, indent=1))
+                                                   "categories": cats, "baseline": diff}, indent=1))
     with open(out / "per_image.jsonl", "w") as fh:
         for rec in per_image:
             fh.write(json.dumps(rec) + "\n")
     _plot(out / "eval.png", errors, cats)
-    return {"overall": overall, "categories": cats, "confidence": conf, "markdown": md}
+    return {"overall": overall, "categories": cats, "confidence": conf, "baseline": diff, "markdown": md}

@@ -86,6 +86,7 @@ def summarise(errors: list[LineError], theta_max: float | None = None, lx2_max: 
         out.update(dict.fromkeys(
             ["dtheta_mean_deg", "dtheta_median_deg", "dtheta_p90_deg", "dlx2_mean_px", "dlx2_median_px",
              "dlx2_p90_px", "epsilon", "theta_max_deg", "lx2_max_px"], None))
+        out.update(dtheta_interval_deg=(None, None), dlx2_interval_px=(None, None))
         return out
     th = np.array([e.dtheta_deg for e in found])
     lx = np.array([e.dlx2_px for e in found])
@@ -99,8 +100,45 @@ def summarise(errors: list[LineError], theta_max: float | None = None, lx2_max: 
         dtheta_p90_deg=float(np.percentile(th, 90)), dlx2_mean_px=float(lx.mean()),
         dlx2_median_px=float(np.median(lx)), dlx2_p90_px=float(np.percentile(lx, 90)),
         epsilon=float(1 - sum(terms) / (2 * n)), theta_max_deg=tmax, lx2_max_px=lmax,
+        dtheta_interval_deg=bootstrap_interval(th), dlx2_interval_px=bootstrap_interval(lx),
     )
     return out
+
+
+BOOTSTRAP_DRAWS = 2000
+
+
+def bootstrap_interval(values, level: float = 0.95, draws: int = BOOTSTRAP_DRAWS, seed: int = 0) -> tuple:
+    """The percentile bootstrap interval of the mean of ``values`` (images drawn with replacement,
+    ``draws`` times, from a fixed seed, so a report repeats exactly). Why: on the 250 CRDLD test frames
+    the default's mean Δθ of 1.05° has an interval ≈ ±0.1°, and networks 0.05° apart were ranked in
+    opposite orders by a second image set (session 16) — a mean without its interval overstates what
+    a test split can tell apart."""
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        return (None, None)
+    idx = np.random.default_rng(seed).integers(0, v.size, size=(draws, v.size))
+    means = v[idx].mean(axis=1)
+    tail = (1 - level) / 2 * 100
+    return float(np.percentile(means, tail)), float(np.percentile(means, 100 - tail))
+
+
+def paired_difference(errors: list[LineError], baseline: dict[str, tuple[float, float]],
+                      level: float = 0.95) -> dict:
+    """``errors`` against a baseline's (|Δθ|, |ΔLx2|) of the same images (by name): the mean difference
+    (negative: ``errors`` smaller) with its paired bootstrap interval, over the images both detected, and
+    on how many of them each was the better in Δθ. The pairing removes what the images share — the hard
+    frames are hard for both — so it separates two models the unpaired intervals cannot."""
+    pairs = [(e.dtheta_deg, e.dlx2_px, *baseline[e.name]) for e in errors
+             if e.detected and baseline.get(e.name) is not None]
+    if not pairs:
+        return {"images": 0}
+    a = np.array(pairs, dtype=float)
+    dth, dlx = a[:, 0] - a[:, 2], a[:, 1] - a[:, 3]
+    return {"images": len(pairs), "dtheta_diff_deg": float(dth.mean()),
+            "dtheta_diff_interval_deg": bootstrap_interval(dth, level),
+            "dlx2_diff_px": float(dlx.mean()), "dlx2_diff_interval_px": bootstrap_interval(dlx, level),
+            "dtheta_better": int((dth < 0).sum()), "dtheta_worse": int((dth > 0).sum()), "level": level}
 
 
 def by_category(errors: list[LineError]) -> dict[str, dict]:
@@ -118,15 +156,19 @@ def by_category(errors: list[LineError]) -> dict[str, dict]:
 
 def markdown_table(rows: dict[str, dict]) -> str:
     """A markdown table of summaries keyed by row name."""
-    head = (f"| set | images | detected | Δθ mean (°) | Δθ median | ΔLx2 mean (px@{REFERENCE_WIDTH}) | "
-            "ΔLx2 median | ε |\n")
-    head += "|---|---|---|---|---|---|---|---|\n"
+    head = (f"| set | images | detected | Δθ mean (°) | 95 % interval | Δθ median | ΔLx2 mean (px@{REFERENCE_WIDTH}) "
+            "| 95 % interval | ΔLx2 median | ε |\n")
+    head += "|---|---|---|---|---|---|---|---|---|---|\n"
 
     def f(v, nd=2):
         return "–" if v is None else f"{v:.{nd}f}"
 
+    def span(interval, nd=2):
+        lo, hi = interval if interval else (None, None)
+        return "–" if lo is None else f"{lo:.{nd}f}–{hi:.{nd}f}"
+
     for name, s in rows.items():
         head += (f"| {name} | {s['images']} | {100 * s['detection_rate']:.1f} % | {f(s['dtheta_mean_deg'])} | "
-                 f"{f(s['dtheta_median_deg'])} | {f(s['dlx2_mean_px'])} | {f(s['dlx2_median_px'])} | "
-                 f"{f(s['epsilon'], 3)} |\n")
+                 f"{span(s.get('dtheta_interval_deg'))} | {f(s['dtheta_median_deg'])} | {f(s['dlx2_mean_px'])} | "
+                 f"{span(s.get('dlx2_interval_px'), 1)} | {f(s['dlx2_median_px'])} | {f(s['epsilon'], 3)} |\n")
     return head
