@@ -34,17 +34,41 @@ def _end_seen(detector, sim: Simulation, x: float):
     return detector.detect(sim.render()).to_line()
 
 
-@pytest.mark.parametrize("ahead", [2.4, 3.5, 4.5])
-def test_the_end_of_a_row_is_found_where_its_last_plant_stands(detector, ahead):
-    sim = Simulation(load_scenario("default", FIELD))
-    try:
-        last = sim.field.row_extent(sim.field.central_row)[1]
-        line = _end_seen(detector, sim, last - ahead)
-        assert line.has_row_end and line.row_end_confidence == pytest.approx(1.0)
-        assert line.row_end_m == pytest.approx(ahead, abs=0.15)  # measured: 0.01–0.08 m
-        assert line.row_spacing_m == pytest.approx(0.60, abs=0.03)
-    finally:
-        sim.close()
+AHEAD = (2.4, 3.5, 4.5)
+FIELD_SEEDS = (0, 1, 2, 3)
+
+
+@pytest.fixture(scope="module")
+def row_end_views(detector):
+    """{(field seed, metres ahead): the line} — the robot that far before the central row's last plant on
+    four fields (plants, weeds and soil drawn from the seed): one field's view can pass or fail by where
+    its last plants fell, four say what the model does (session 16: over eight fields both shipped models
+    miss 0.15 m on one or two views)."""
+    views = {}
+    for seed in FIELD_SEEDS:
+        sim = Simulation(load_scenario("default", FIELD + [f"field.seed={seed}"]))
+        try:
+            last = sim.field.row_extent(sim.field.central_row)[1]
+            for ahead in AHEAD:
+                views[seed, ahead] = _end_seen(detector, sim, last - ahead)
+        finally:
+            sim.close()
+    return views
+
+
+def test_the_end_of_a_row_is_found_on_every_field_within_a_plant_and_a_mask_row(row_end_views):
+    """An estimate is off by whole mask rows (up to 0.09 m at 4.5 m with 160 of them) and whole plants
+    (0.16 m apart: a far one missed or one more seen)."""
+    for (seed, ahead), line in row_end_views.items():
+        assert line.has_row_end and line.row_end_confidence == pytest.approx(1.0), (seed, ahead)
+        assert line.row_end_m == pytest.approx(ahead, abs=0.25), (seed, ahead)  # measured: ≤ 0.11 m
+        assert line.row_spacing_m == pytest.approx(0.60, abs=0.03), (seed, ahead)
+
+
+@pytest.mark.parametrize("ahead", AHEAD)
+def test_over_four_fields_the_end_is_placed_within_a_tenth_of_a_metre(row_end_views, ahead):
+    errors = [abs(row_end_views[seed, ahead].row_end_m - ahead) for seed in FIELD_SEEDS]
+    assert np.mean(errors) <= 0.10, errors  # measured: 0.066 / 0.084 / 0.048 m at 2.4 / 3.5 / 4.5 m
 
 
 def test_a_one_metre_gap_in_the_row_is_never_an_end(detector):
