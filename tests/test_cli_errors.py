@@ -22,6 +22,8 @@ CASES = [
     (["eval", "--data", "tests/fixtures/field", "--baseline", "missing", "--out", "unused"], "baseline not found"),
     (["eval", "--data", "tests/fixtures/field", "--baseline", "README.md", "--out", "unused"],
      "not a croprow eval per-image record"),
+    (["eval", "--data", "tests/fixtures/field", "--pred", "README.md", "--out", "unused"],
+     "not a croprow detect record"),
     (["train"], "no data folder"),
     (["train", "--data", "tests/fixtures/field", "--label-thin", "-1", "--out", "unused"], "--label-thin >= 0"),
     (["train", "--data", "tests/fixtures/field", "--epochs", "0", "--out", "unused"], "--epochs must be >= 1"),

@@ -26,23 +26,37 @@ from .metrics import (
 from .tsm import RowLine
 
 
-def _load_predictions(path: Path) -> dict[str, RowLine | None]:
-    preds: dict[str, RowLine | None] = {}
+def _records(path: Path, kind: str, parse) -> dict:
+    """{stem: value} from a JSON-lines file, ``parse(record)`` giving (stem, value) for each line; a line
+    it cannot read is a DataError naming the file, the line and ``kind``."""
+    out: dict = {}
     with open(path) as fh:
         for n, raw in enumerate(fh, 1):
             if not raw.strip():
                 continue
             try:
-                rec = json.loads(raw)
-                stem = Path(rec["image"]).stem
-            except (json.JSONDecodeError, KeyError, TypeError) as exc:
-                raise DataError(f"{path}:{n}: not a croprow detect record ({exc})") from None
-            if rec.get("lx1") is None or rec.get("lx2") is None or "width" not in rec:
-                preds[stem] = None
-            else:
-                preds[stem] = RowLine(rec["lx1"], rec["lx2"], rec["width"], rec["height"],
-                                      rec.get("confidence", 1.0), bool(rec.get("anchor_fallback")))
-    return preds
+                stem, value = parse(json.loads(raw))
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+                raise DataError(f"{path}:{n}: not a {kind} ({exc})") from None
+            out[stem] = value
+    return out
+
+
+def _prediction(rec: dict) -> tuple[str, RowLine | None]:
+    stem = Path(rec["image"]).stem
+    if rec.get("lx1") is None or rec.get("lx2") is None or "width" not in rec:
+        return stem, None
+    return stem, RowLine(rec["lx1"], rec["lx2"], rec["width"], rec["height"], rec.get("confidence", 1.0),
+                         bool(rec.get("anchor_fallback")))
+
+
+def _load_predictions(path: Path) -> dict[str, RowLine | None]:
+    return _records(path, "croprow detect record", _prediction)
+
+
+def _image_error(rec: dict) -> tuple[str, tuple[float, float] | None]:
+    th, lx = rec["dtheta_deg"], rec["dlx2_px"]
+    return Path(rec["image"]).stem, None if th is None else (float(th), float(lx))
 
 
 def load_baseline(path: Path) -> dict[str, tuple[float, float] | None]:
@@ -53,18 +67,7 @@ def load_baseline(path: Path) -> dict[str, tuple[float, float] | None]:
         path = path / "per_image.jsonl"
     if not path.is_file():
         raise DataError(f"baseline not found: {path} (give a croprow eval folder or its per_image.jsonl)")
-    out: dict[str, tuple[float, float] | None] = {}
-    with open(path) as fh:
-        for n, raw in enumerate(fh, 1):
-            if not raw.strip():
-                continue
-            try:
-                rec = json.loads(raw)
-                th, lx = rec["dtheta_deg"], rec["dlx2_px"]
-                out[Path(rec["image"]).stem] = None if th is None else (float(th), float(lx))
-            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-                raise DataError(f"{path}:{n}: not a croprow eval per-image record ({exc})") from None
-    return out
+    return _records(path, "croprow eval per-image record", _image_error)
 
 
 def _baseline_line(diff: dict, name: str) -> str:
@@ -111,12 +114,13 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
 
     from .overlay import draw_overlay
 
+    # the given files first: a bad one fails before anything is written or detected
+    preds = _load_predictions(pred_path) if pred_path else None
+    base = load_baseline(baseline) if baseline else None
+    cat_table = read_category_csv(categories_csv) if categories_csv else None
     out.mkdir(parents=True, exist_ok=True)
     if overlays:
         (out / "overlays").mkdir(exist_ok=True)
-    preds = _load_predictions(pred_path) if pred_path else None
-    base = load_baseline(baseline) if baseline else None  # a bad file fails before the detection runs
-    cat_table = read_category_csv(categories_csv) if categories_csv else None
     errors, per_image, missing_pred = [], [], 0
     for img_p, lab_p in tqdm(list_pairs(data), desc="eval", unit="img", disable=not progress, file=sys.stderr):
         rgb = read_rgb(img_p)
