@@ -113,7 +113,9 @@ def bootstrap_interval(values, level: float = 0.95, draws: int = BOOTSTRAP_DRAWS
     ``draws`` times, from a fixed seed, so a report repeats exactly). Why: on the 250 CRDLD test frames
     the default's mean Δθ of 1.05° has an interval ≈ ±0.1°, and networks 0.05° apart were ranked in
     opposite orders by a second image set (session 16) — a mean without its interval overstates what
-    a test split can tell apart."""
+    a test split can tell apart. The images are taken as independent; consecutive frames of one drive
+    are not (CRDLD test: lag-1 autocorrelation of |Δθ| 0.15, blocks of 10 frames widen the default's
+    interval from 0.93–1.19° to 0.85–1.28°), so the interval is a lower bound on the uncertainty."""
     v = np.asarray(values, dtype=float)
     if v.size == 0:
         return (None, None)
