@@ -255,11 +255,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from .evaluate import evaluate_folder, load_baseline
 
     data = _split(args.data, "test")
-    if args.baseline:
-        load_baseline(args.baseline)  # a bad baseline fails before the model loads
+    baseline = load_baseline(args.baseline) if args.baseline else None  # a bad one fails before the model loads
     detector = None if args.pred else _load_detector(args)
-    report = evaluate_folder(data, args.out, detector=detector, pred_path=args.pred,
-                             categories_csv=args.categories, overlays=args.overlays, baseline=args.baseline)
+    report = evaluate_folder(data, args.out, detector=detector, pred_path=args.pred, categories_csv=args.categories,
+                             overlays=args.overlays, baseline=baseline, baseline_name=str(args.baseline))
     print(report["markdown"])
     print(f"written: {args.out}/eval.md, eval.json, eval.png, per_image.jsonl", file=sys.stderr)
     return 0

@@ -107,16 +107,15 @@ def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
 
 def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None = None,
                     categories_csv: Path | None = None, overlays: bool = False, progress: bool = True,
-                    baseline: Path | None = None) -> dict:
+                    baseline: dict | None = None, baseline_name: str = "the baseline") -> dict:
     """Detect (or read predictions), compare with the label-derived central row, write reports; with
-    ``baseline`` (another run's per_image.jsonl or its folder) also the paired difference to it."""
+    ``baseline`` (another run's errors, ``load_baseline``) also the paired difference to it."""
     from tqdm import tqdm
 
     from .overlay import draw_overlay
 
     # the given files first: a bad one fails before anything is written or detected
     preds = _load_predictions(pred_path) if pred_path else None
-    base = load_baseline(baseline) if baseline else None
     cat_table = read_category_csv(categories_csv) if categories_csv else None
     out.mkdir(parents=True, exist_ok=True)
     if overlays:
@@ -168,10 +167,10 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
                f"{conf['least_confident_dlx2_mean_px']:.1f} px, the others {conf['others_dtheta_mean_deg']:.2f}° / "
                f"{conf['others_dlx2_mean_px']:.1f} px.\n")
     diff = None
-    if base is not None:
-        diff = paired_difference(errors, base)
-        diff["baseline"] = str(baseline)
-        md += _baseline_line(diff, baseline)
+    if baseline is not None:
+        diff = paired_difference(errors, baseline)
+        diff["baseline"] = baseline_name
+        md += _baseline_line(diff, baseline_name)
     (out / "eval.md").write_text(md)
     (out / "eval.json").write_text(json.dumps({"data": str(data), "overall": overall, "confidence": conf,
                                                    "categories": cats, "baseline": diff}, indent=1))
