@@ -150,6 +150,24 @@ def test_eval_against_a_baseline_reports_the_paired_difference(fixtures, tmp_pat
                "--baseline", tmp_path / "a" / "per_image.jsonl")
     d = json.loads((tmp_path / "c" / "eval.json").read_text())["baseline"]
     assert same.returncode == 0 and d["dtheta_diff_deg"] == 0.0 and (d["dtheta_better"], d["dtheta_worse"]) == (0, 0)
+    # the intervals' resampling is in the report: chosen (four images: single ones) or given
+    assert json.loads((tmp_path / "a" / "eval.json").read_text())["bootstrap"]["block"] == 1
+    blocks = run("eval", "--data", data, "--pred", runs["exact"], "--out", tmp_path / "d", "--block", "2")
+    rep = json.loads((tmp_path / "d" / "eval.json").read_text())
+    assert blocks.returncode == 0 and rep["bootstrap"]["block"] == 2 and not rep["bootstrap"]["block_chosen"]
+    assert "runs of 2 consecutive images (--block)" in (tmp_path / "d" / "eval.md").read_text()
+
+
+def test_eval_of_predictions_that_found_nothing_is_a_report_not_a_crash(fixtures, tmp_path):
+    preds = tmp_path / "none.jsonl"
+    names = sorted(p.name for p in (fixtures / "field" / "image").iterdir())
+    preds.write_text("".join(json.dumps({"image": n, "found": False, "lx1": None, "lx2": None}) + "\n"
+                             for n in names))
+    res = run("eval", "--data", fixtures / "field", "--pred", preds, "--out", tmp_path / "e")
+    assert res.returncode == 0, res.stderr
+    rep = json.loads((tmp_path / "e" / "eval.json").read_text())
+    assert rep["overall"]["images"] == len(names) and rep["overall"]["detected"] == 0
+    assert f"No row detected in any of the {len(names)} images" in (tmp_path / "e" / "eval.md").read_text()
 
 
 def test_bench_perception_compares_models_interleaved():

@@ -7,6 +7,8 @@ import pytest
 from croprow_perception.groundtruth import central_row_from_label
 from croprow_perception.metrics import (
     LineError,
+    autocorrelation,
+    block_length,
     bootstrap_interval,
     by_category,
     confidence_report,
@@ -108,6 +110,41 @@ def test_the_bootstrap_interval_holds_the_mean_repeats_exactly_and_narrows_with_
     lo4, hi4 = bootstrap_interval(np.tile(v, 4))
     assert (hi4 - lo4) / (hi - lo) == pytest.approx(0.5, abs=0.06)
     assert hi - lo == pytest.approx(2 * 1.96 * v.std() / np.sqrt(v.size), rel=0.1)  # the normal approximation
+
+
+def _ar1(phi: float, n: int, seed: int) -> np.ndarray:
+    """A first-order autoregressive series: what the errors of consecutive frames of a drive look like."""
+    e = np.random.default_rng(seed).normal(size=n)
+    x = np.empty(n)
+    x[0] = e[0] / np.sqrt(1 - phi * phi)
+    for i in range(1, n):
+        x[i] = phi * x[i - 1] + e[i]
+    return x
+
+
+def test_the_autocorrelation_of_known_series():
+    assert autocorrelation([1.0, -1.0] * 50, 2) == pytest.approx([-0.99, 0.98])
+    assert autocorrelation([2.0] * 10, 3).tolist() == [0.0, 0.0, 0.0]
+    assert autocorrelation(_ar1(0.8, 20000, 1), 2) == pytest.approx([0.8, 0.64], abs=0.02)
+
+
+def test_blocks_follow_the_serial_correlation_and_widen_the_interval_as_it_requires():
+    # independent values: mostly single values (an estimate from 250 values: seeds 0–29 give 1–7, median 1);
+    # a drive-like series (phi 0.8): long blocks
+    blocks = [block_length(np.random.default_rng(s).normal(size=250)) for s in range(30)]
+    assert np.median(blocks) == 1 and sum(b <= 3 for b in blocks) >= 25
+    assert block_length([1.0] * 50) == 1 and block_length([1.0, 2.0]) == 1
+    x = _ar1(0.8, 2000, 2)
+    b = block_length(x)
+    assert 10 <= b <= 3 * np.sqrt(x.size)
+    # the mean of such a series varies sqrt((1 + phi) / (1 - phi)) = 3x as much as independent values'
+    lo1, hi1 = bootstrap_interval(x)
+    lo, hi = bootstrap_interval(x, block=b)
+    assert (hi - lo) / (hi1 - lo1) == pytest.approx(3.0, rel=0.25)
+    # block 1 is the plain bootstrap, draw for draw; a block is at most a third of the values
+    v = np.random.default_rng(3).exponential(1.0, 250)
+    assert bootstrap_interval(v, block=1) == bootstrap_interval(v)
+    assert bootstrap_interval(v[:6], block=50) == bootstrap_interval(v[:6], block=2)
 
 
 def test_a_paired_difference_counts_only_images_both_detected():

@@ -78,6 +78,10 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--baseline", type=Path, default=None,
                    help="another croprow eval folder (or its per_image.jsonl) on the same images: report the paired "
                         "difference to it with its bootstrap interval")
+    p.add_argument("--block", default="auto",
+                   help="the intervals' bootstrap resamples runs of this many consecutive images (frames of a drive "
+                        "or a bag are not independent); 1: single images; auto (default): from the errors' "
+                        "autocorrelation")
     _model_args(p)
     p.set_defaults(func=cmd_eval)
 
@@ -255,13 +259,24 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from .evaluate import evaluate_folder, load_baseline
 
     data = _split(args.data, "test")
+    block = _block(args.block)
     baseline = load_baseline(args.baseline) if args.baseline else None  # a bad one fails before the model loads
     detector = None if args.pred else _load_detector(args)
     report = evaluate_folder(data, args.out, detector=detector, pred_path=args.pred, categories_csv=args.categories,
-                             overlays=args.overlays, baseline=baseline, baseline_name=str(args.baseline))
+                             overlays=args.overlays, baseline=baseline, baseline_name=str(args.baseline),
+                             block=block)
     print(report["markdown"])
     print(f"written: {args.out}/eval.md, eval.json, eval.png, per_image.jsonl", file=sys.stderr)
     return 0
+
+
+def _block(text: str) -> int | None:
+    """``--block``: None for auto, else a whole number of images ≥ 1."""
+    if text == "auto":
+        return None
+    if not text.isdigit() or int(text) < 1:
+        raise ConfigError(f"--block must be auto or a whole number of images >= 1, not {text!r}")
+    return int(text)
 
 
 def cmd_bench_perception(args: argparse.Namespace) -> int:

@@ -14,13 +14,16 @@ from .categories import auto_categories, read_category_csv
 from .dataset import list_pairs, read_label, read_rgb
 from .groundtruth import central_row_from_label
 from .metrics import (
+    BOOTSTRAP_DRAWS,
     REFERENCE_WIDTH,
     LineError,
+    autocorrelation,
     by_category,
     confidence_report,
     line_error,
     markdown_table,
     paired_difference,
+    report_block,
     summarise,
 )
 from .tsm import RowLine
@@ -51,7 +54,10 @@ def _prediction(rec: dict) -> tuple[str, RowLine | None]:
 
 
 def _load_predictions(path: Path) -> dict[str, RowLine | None]:
-    return _records(path, "croprow detect record", _prediction)
+    preds = _records(path, "croprow detect record", _prediction)
+    if not preds:  # every image would count as missed: a wrong file, not a result
+        raise DataError(f"{path}: no croprow detect records")
+    return preds
 
 
 def _image_error(rec: dict) -> tuple[str, tuple[float, float] | None]:
@@ -81,6 +87,33 @@ def _baseline_line(diff: dict, name: str) -> str:
             f"Δθ smaller on {diff['dtheta_better']}, larger on {diff['dtheta_worse']}.\n")
 
 
+def _normaliser_line(overall: dict) -> str:
+    """The sentence of eval.md under the table: ΔLx2's unit and ε's normalisers (none: nothing detected)."""
+    if overall["theta_max_deg"] is None:
+        return f"\nNo row detected in any of the {overall['images']} images: no errors to average.\n"
+    return (f"\nΔLx2 in pixels of a {REFERENCE_WIDTH} px wide image; ε normalised by the set's maxima "
+            f"(Δθmax {overall['theta_max_deg']:.2f}°, ΔLx2max {overall['lx2_max_px']:.1f} px).\n")
+
+
+def _bootstrap(errors: list[LineError], block: int | None) -> dict:
+    """How the report's intervals resample: the block length (given, or chosen from the errors'
+    autocorrelation) and the lag-1 autocorrelation of |Δθ| in the set's order that argues for it."""
+    th = [e.dtheta_deg for e in errors if e.detected]
+    return {"block": report_block(errors) if block is None else int(block),
+            "block_chosen": block is None, "draws": BOOTSTRAP_DRAWS,
+            "lag1_autocorrelation_dtheta": float(autocorrelation(th, 1)[0]) if len(th) > 1 else None}
+
+
+def _bootstrap_line(boot: dict) -> str:
+    """The sentence of eval.md that says what the intervals assume."""
+    how = ("images taken as independent" if boot["block"] == 1 else
+           f"circular block bootstrap, runs of {boot['block']} consecutive images")
+    why = " (from the errors' autocorrelation, Politis & White 2004)" if boot["block_chosen"] else " (--block)"
+    lag1 = boot["lag1_autocorrelation_dtheta"]
+    return (f"Intervals: 95 %, {boot['draws']} resamples, {how}{why}; lag-1 autocorrelation of |Δθ| in the "
+            f"set's order {'–' if lag1 is None else f'{lag1:+.2f}'}.\n")
+
+
 def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
     import matplotlib
 
@@ -107,9 +140,12 @@ def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
 
 def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None = None,
                     categories_csv: Path | None = None, overlays: bool = False, progress: bool = True,
-                    baseline: dict | None = None, baseline_name: str = "the baseline") -> dict:
+                    baseline: dict | None = None, baseline_name: str = "the baseline",
+                    block: int | None = None) -> dict:
     """Detect (or read predictions), compare with the label-derived central row, write reports; with
-    ``baseline`` (another run's errors, ``load_baseline``) also the paired difference to it."""
+    ``baseline`` (another run's errors, ``load_baseline``) also the paired difference to it. The
+    intervals resample blocks of ``block`` consecutive images (None: the length the errors'
+    autocorrelation calls for, ``metrics.report_block``; 1: images taken as independent)."""
     from tqdm import tqdm
 
     from .overlay import draw_overlay
@@ -154,12 +190,12 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     if missing_pred:
         print(f"warning: {missing_pred} images had no prediction in {pred_path}; counted as not detected",
               file=sys.stderr)
-    overall = summarise(errors)
-    cats = by_category(errors)
+    boot = _bootstrap(errors, block)
+    overall = summarise(errors, block=boot["block"])
+    cats = by_category(errors, boot["block"])
     conf = confidence_report(errors)
-    md = f"# croprow eval — {'/'.join(Path(data).resolve().parts[-3:])}\n\n" + markdown_table(cats) + (
-        f"\nΔLx2 in pixels of a {REFERENCE_WIDTH} px wide image; ε normalised by the set's maxima "
-        f"(Δθmax {overall['theta_max_deg']:.2f}°, ΔLx2max {overall['lx2_max_px']:.1f} px).\n")
+    md = (f"# croprow eval — {'/'.join(Path(data).resolve().parts[-3:])}\n\n" + markdown_table(cats)
+          + _normaliser_line(overall) + (_bootstrap_line(boot) if overall["detected"] else ""))
     if conf:
         md += (f"\nConfidence vs error: Spearman ρ {conf['spearman_confidence_dtheta']:+.2f} with |Δθ|, "
                f"{conf['spearman_confidence_dlx2']:+.2f} with |ΔLx2|; the {conf['least_confident_images']} least "
@@ -168,12 +204,12 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
                f"{conf['others_dlx2_mean_px']:.1f} px.\n")
     diff = None
     if baseline is not None:
-        diff = paired_difference(errors, baseline)
+        diff = paired_difference(errors, baseline, block=boot["block"])
         diff["baseline"] = baseline_name
         md += _baseline_line(diff, baseline_name)
     (out / "eval.md").write_text(md)
     (out / "eval.json").write_text(json.dumps({"data": str(data), "overall": overall, "confidence": conf,
-                                                   "categories": cats, "baseline": diff}, indent=1))
+                                                   "categories": cats, "baseline": diff, "bootstrap": boot}, indent=1))
     with open(out / "per_image.jsonl", "w") as fh:
         for rec in per_image:
             fh.write(json.dumps(rec) + "\n")

@@ -77,8 +77,10 @@ def confidence_report(errors: list[LineError], share: float = 0.1) -> dict:
             "others_dlx2_mean_px": float(lx[rest].mean()) if len(rest) else None}
 
 
-def summarise(errors: list[LineError], theta_max: float | None = None, lx2_max: float | None = None) -> dict:
-    """Means, medians, p90s, detection rate and ε with explicit normalisers (default: the maxima)."""
+def summarise(errors: list[LineError], theta_max: float | None = None, lx2_max: float | None = None,
+              block: int = 1) -> dict:
+    """Means, medians, p90s, detection rate and ε with explicit normalisers (default: the maxima); each
+    mean's bootstrap interval resamples blocks of ``block`` consecutive images (``bootstrap_interval``)."""
     n = len(errors)
     found = [e for e in errors if e.detected]
     out: dict = {"images": n, "detected": len(found), "detection_rate": (len(found) / n) if n else math.nan}
@@ -88,8 +90,7 @@ def summarise(errors: list[LineError], theta_max: float | None = None, lx2_max: 
              "dlx2_p90_px", "epsilon", "theta_max_deg", "lx2_max_px"], None))
         out.update(dtheta_interval_deg=(None, None), dlx2_interval_px=(None, None))
         return out
-    th = np.array([e.dtheta_deg for e in found])
-    lx = np.array([e.dlx2_px for e in found])
+    th, lx = _error_series(found)
     tmax = theta_max if theta_max is not None else float(th.max())
     lmax = lx2_max if lx2_max is not None else float(lx.max())
     # Eq. (6); an undetected image counts as the maximum error in both terms
@@ -100,37 +101,87 @@ def summarise(errors: list[LineError], theta_max: float | None = None, lx2_max: 
         dtheta_p90_deg=float(np.percentile(th, 90)), dlx2_mean_px=float(lx.mean()),
         dlx2_median_px=float(np.median(lx)), dlx2_p90_px=float(np.percentile(lx, 90)),
         epsilon=float(1 - sum(terms) / (2 * n)), theta_max_deg=tmax, lx2_max_px=lmax,
-        dtheta_interval_deg=bootstrap_interval(th), dlx2_interval_px=bootstrap_interval(lx),
+        dtheta_interval_deg=bootstrap_interval(th, block=block), dlx2_interval_px=bootstrap_interval(lx, block=block),
     )
     return out
+
+
+def _error_series(found: list[LineError]) -> tuple[np.ndarray, np.ndarray]:
+    """|Δθ| and |ΔLx2| of detected images, in the set's order."""
+    return np.array([e.dtheta_deg for e in found]), np.array([e.dlx2_px for e in found])
 
 
 BOOTSTRAP_DRAWS = 2000
 
 
-def bootstrap_interval(values, level: float = 0.95, draws: int = BOOTSTRAP_DRAWS, seed: int = 0) -> tuple:
-    """The percentile bootstrap interval of the mean of ``values`` (images drawn with replacement,
-    ``draws`` times, from a fixed seed, so a report repeats exactly). Why: on the 250 CRDLD test frames
-    the default's mean Δθ of 1.05° has an interval ≈ ±0.1°, and networks 0.05° apart were ranked in
-    opposite orders by a second image set (session 16) — a mean without its interval overstates what
-    a test split can tell apart. The images are taken as independent; consecutive frames of one drive
-    are not (CRDLD test: lag-1 autocorrelation of |Δθ| 0.15, blocks of 10 frames widen the default's
-    interval from 0.93–1.19° to 0.85–1.28°), so the interval is a lower bound on the uncertainty."""
+def bootstrap_interval(values, level: float = 0.95, draws: int = BOOTSTRAP_DRAWS, seed: int = 0,
+                       block: int = 1) -> tuple:
+    """The percentile bootstrap interval of the mean of ``values`` (``draws`` resamples from a fixed seed,
+    so a report repeats exactly). Why: on the 250 CRDLD test frames the default's mean Δθ of 1.05° has
+    an interval ≈ ±0.1°, and networks 0.05° apart were ranked in opposite orders by a second image set
+    (session 16) — a mean without its interval overstates what a test split can tell apart.
+    ``block`` > 1: the circular block bootstrap (Politis & Romano 1992) — runs of ``block`` consecutive
+    values, wrapping at the end — for values in the order they were recorded (the frames of a drive or a
+    bag), which are not independent; ``block`` 1 draws single values, the same draws as before blocks."""
     v = np.asarray(values, dtype=float)
     if v.size == 0:
         return (None, None)
-    idx = np.random.default_rng(seed).integers(0, v.size, size=(draws, v.size))
+    # at most a third of the values a block, as block_length caps it: a category of 40 images in blocks
+    # of the whole set's 16 would be resampled from two or three runs
+    n, b = v.size, max(1, min(int(block), v.size // 3))
+    starts = np.random.default_rng(seed).integers(0, n, size=(draws, -(-n // b)))
+    idx = ((starts[:, :, None] + np.arange(b)) % n).reshape(draws, -1)[:, :n]
     means = v[idx].mean(axis=1)
     tail = (1 - level) / 2 * 100
     return float(np.percentile(means, tail)), float(np.percentile(means, 100 - tail))
 
 
+def autocorrelation(values, lags: int) -> np.ndarray:
+    """The sample autocorrelations of ``values`` at lags 1 … ``lags`` (the biased estimator, over n)."""
+    x = np.asarray(values, dtype=float)
+    x = x - x.mean()
+    var = float(x @ x)
+    if var == 0:
+        return np.zeros(lags)
+    return np.array([float(x[k:] @ x[:x.size - k]) / var if k < x.size else 0.0 for k in range(1, lags + 1)])
+
+
+def block_length(values) -> int:
+    """The circular block bootstrap's block length for ``values`` in their recorded order, chosen from
+    their autocorrelation (Politis & White 2004, corrected by Patton, Politis & White 2009: a flat-top
+    lag window as wide as twice the last significant lag, the block that minimises the variance
+    estimate's mean squared error). 1–3 for values without serial correlation; the default's |Δθ| on the
+    CRDLD test frames, numbered along their drives (autocorrelation 0.15, 0.35, 0.18, 0.22 at lags 1–4),
+    gets 12 (its interval 0.93–1.19° with single frames, 0.86–1.29° with such blocks)."""
+    x = np.asarray(values, dtype=float)
+    n = x.size
+    if n < 8 or np.ptp(x) == 0:
+        return 1
+    k_n = max(5, int(np.ceil(np.sqrt(np.log10(n)))))
+    m_max = int(np.ceil(np.sqrt(n))) + k_n
+    rho = autocorrelation(x, m_max + k_n)
+    significant = np.abs(rho) >= 2 * np.sqrt(np.log10(n) / n)
+    # the first lag m after which k_n autocorrelations in a row are insignificant
+    m_hat = next((m for m in range(m_max + 1) if not significant[m:m + k_n].any()), m_max)
+    window = min(2 * max(m_hat, 1), m_max)
+    k = np.arange(1, window + 1)
+    lam = np.where(k / window <= 0.5, 1.0, 2 * (1 - k / window))
+    acv = rho[:window]  # in units of the variance: the ratio below does not depend on it
+    g = float(np.sum(2 * lam * k * acv))
+    long_run = 1 + float(np.sum(2 * lam * acv))
+    if long_run <= 0:
+        return 1
+    b = (2 * g * g / (4 / 3 * long_run ** 2)) ** (1 / 3) * n ** (1 / 3)
+    return int(max(1, min(round(b), np.ceil(min(3 * np.sqrt(n), n / 3)))))
+
+
 def paired_difference(errors: list[LineError], baseline: dict[str, tuple[float, float]],
-                      level: float = 0.95) -> dict:
+                      level: float = 0.95, block: int = 1) -> dict:
     """``errors`` against a baseline's (|Δθ|, |ΔLx2|) of the same images (by name): the mean difference
-    (negative: ``errors`` smaller) with its paired bootstrap interval, over the images both detected, and
-    on how many of them each was the better in Δθ. The pairing removes what the images share — the hard
-    frames are hard for both — so it separates two models the unpaired intervals cannot."""
+    (negative: ``errors`` smaller) with its paired bootstrap interval (blocks of ``block`` images), over
+    the images both detected, and on how many of them each was the better in Δθ. The pairing removes
+    what the images share — the hard frames are hard for both — so it separates two models the unpaired
+    intervals cannot."""
     pairs = [(e.dtheta_deg, e.dlx2_px, *baseline[e.name]) for e in errors
              if e.detected and baseline.get(e.name) is not None]
     if not pairs:
@@ -138,12 +189,20 @@ def paired_difference(errors: list[LineError], baseline: dict[str, tuple[float, 
     a = np.array(pairs, dtype=float)
     dth, dlx = a[:, 0] - a[:, 2], a[:, 1] - a[:, 3]
     return {"images": len(pairs), "dtheta_diff_deg": float(dth.mean()),
-            "dtheta_diff_interval_deg": bootstrap_interval(dth, level),
-            "dlx2_diff_px": float(dlx.mean()), "dlx2_diff_interval_px": bootstrap_interval(dlx, level),
-            "dtheta_better": int((dth < 0).sum()), "dtheta_worse": int((dth > 0).sum()), "level": level}
+            "dtheta_diff_interval_deg": bootstrap_interval(dth, level, block=block),
+            "dlx2_diff_px": float(dlx.mean()), "dlx2_diff_interval_px": bootstrap_interval(dlx, level, block=block),
+            "dtheta_better": int((dth < 0).sum()), "dtheta_worse": int((dth > 0).sum()), "level": level,
+            "block": block}
 
 
-def by_category(errors: list[LineError]) -> dict[str, dict]:
+def report_block(errors: list[LineError]) -> int:
+    """One block length for a whole report: the larger of what |Δθ| and |ΔLx2| (the detected images,
+    in the set's order) each call for (``block_length``)."""
+    found = [e for e in errors if e.detected]
+    return max((block_length(s) for s in _error_series(found)), default=1) if found else 1
+
+
+def by_category(errors: list[LineError], block: int = 1) -> dict[str, dict]:
     """summarise() per category (an image may carry several), with the whole set's normalisers."""
     overall = summarise(errors)
     groups: dict[str, list[LineError]] = defaultdict(list)
@@ -151,7 +210,7 @@ def by_category(errors: list[LineError]) -> dict[str, dict]:
         for cat in e.categories:
             groups[cat].append(e)
     return {
-        cat: summarise(errs, overall.get("theta_max_deg"), overall.get("lx2_max_px"))
+        cat: summarise(errs, overall.get("theta_max_deg"), overall.get("lx2_max_px"), block)
         for cat, errs in sorted(groups.items())
     }
 
