@@ -170,6 +170,23 @@ def test_eval_of_predictions_that_found_nothing_is_a_report_not_a_crash(fixtures
     assert f"No row detected in any of the {len(names)} images" in (tmp_path / "e" / "eval.md").read_text()
 
 
+def test_robustness_pairs_each_condition_with_the_clean_frames(fixtures, tmp_path):
+    """exposure:1 is the frame itself: it must differ from clean by exactly nothing; a grey frame is a
+    condition like any other, reported whether or not a row is found in it."""
+    res = run("robustness", "--data", fixtures / "field", "--corruption", "exposure:1", "--corruption",
+              "saturation:0", "--out", tmp_path / "r", "--threads", "1")
+    assert res.returncode == 0, res.stderr
+    rep = json.loads((tmp_path / "r" / "robustness.json").read_text())
+    assert list(rep["conditions"]) == ["clean", "exposure:1", "saturation:0"]
+    clean, same = rep["conditions"]["clean"], rep["conditions"]["exposure:1"]
+    assert clean["images"] == same["images"] == len(list((fixtures / "field" / "image").iterdir()))
+    assert same["dtheta_mean_deg"] == clean["dtheta_mean_deg"]
+    d = same["against_clean"]
+    assert d["images"] == clean["detected"] and d["dtheta_diff_deg"] == 0.0 and d["dtheta_diff_interval_deg"] == [0, 0]
+    assert "saturation:0" in (tmp_path / "r" / "robustness.md").read_text()
+    assert all((tmp_path / "r" / f).stat().st_size > 1000 for f in ("robustness.png", "examples.png"))
+
+
 def test_bench_perception_compares_models_interleaved():
     res = run("bench", "perception", "--frames", "3", "--model", "croprow_unet.pt", "--model",
               "croprow_unet_192.pt", "--json")

@@ -80,6 +80,22 @@ def test_without_row_erasure_the_augmentation_draws_what_it_drew_before(fixtures
     assert aug.erased(img, lab) is img and aug.rng.bit_generator.state == state
 
 
+def test_wide_colour_augmentation_reaches_grey_and_strong_casts_that_mild_never_draws(fixtures):
+    img, lab = next(_fixture_pairs(fixtures))
+
+    def chroma(x):  # mean distance from each pixel's grey, relative to the frame's own
+        x = x.astype(np.float32)
+        return float(np.abs(x - x.mean(axis=2, keepdims=True)).mean())
+
+    base = chroma(img)
+    for colour, grey_share in (("mild", (0.0, 0.0)), ("wide", (0.04, 0.25))):
+        aug = Augmenter(np.random.default_rng(7), colour=colour)
+        ratios = np.array([chroma(aug(img, lab)[0]) / base for _ in range(200)])
+        assert grey_share[0] <= np.mean(ratios < 0.3) <= grey_share[1], colour
+    with pytest.raises(ValueError, match="mild or wide"):
+        Augmenter(np.random.default_rng(0), colour="loud")
+
+
 def test_the_teachers_see_each_training_image_before_its_rows_are_painted(fixtures):
     from croprow_perception.train import _batch
 

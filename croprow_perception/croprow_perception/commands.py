@@ -28,7 +28,7 @@ def _model_args(p: argparse.ArgumentParser) -> None:
 
 
 def register(verbs: Verbs) -> None:
-    from .train_config import TrainConfig
+    from .train_config import COLOUR_AUGMENTATIONS, TrainConfig
 
     defaults = {f.name: f.default for f in fields(TrainConfig)}
     p = verbs.verb("train", help="train the crop-row U-Net on a CRDLD-style folder")
@@ -43,6 +43,10 @@ def register(verbs: Verbs) -> None:
                        ("label_thin", int), ("distill", float), ("row_erase", float)):
         p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=defaults[name],
                        help=f"default {defaults[name]}")
+    p.add_argument("--colour", choices=COLOUR_AUGMENTATIONS, default=defaults["colour"],
+                   help="photometric augmentation: mild (white balance ±15 %%, saturation 0.6–1.4, as the shipped "
+                        "models were trained) or wide (white balance ±25 %% in red and blue, saturation 0.25–1.5, a "
+                        "tenth of the images grey, a third re-compressed as JPEG at quality 20–95)")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--export", type=Path, default=None, help="copy the --keep checkpoint here when done")
@@ -84,6 +88,20 @@ def register(verbs: Verbs) -> None:
                         "autocorrelation")
     _model_args(p)
     p.set_defaults(func=cmd_eval)
+
+    p = verbs.verb("robustness", help="the paper's metrics under image corruptions (blur, JPEG, noise, dusk, white "
+                                      "balance …), each paired with the clean frames")
+    p.add_argument("--data", type=Path, default=None,
+                   help="folder with image/ and label/ (or its parent with test/); default $CROPROW_DATA")
+    p.add_argument("--out", type=Path, default=Path("robustness_out"),
+                   help="folder for robustness.md, robustness.json, robustness.png, examples.png")
+    p.add_argument("--corruption", action="append", default=None, metavar="KIND:P[/P2/P3]",
+                   help="a condition, repeat for several (default: a standard set); kinds: motion-blur:PX, "
+                        "defocus:SIGMA_PX, jpeg:QUALITY, noise:SIGMA, exposure:GAIN, fog:AMOUNT, saturation:FACTOR, "
+                        "white-balance:R/G/B, resolution:FACTOR (px of a 512 px wide frame)")
+    p.add_argument("--block", default="auto", help="the bootstrap's runs of consecutive frames (as croprow eval)")
+    _model_args(p)
+    p.set_defaults(func=cmd_robustness)
 
     bench = verbs.group("bench", help="benchmarks that print figures")
     p = bench.add_parser("perception", help="ms/frame of decode+resize+U-Net+TSM on a 1280x720 frame")
@@ -169,7 +187,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
-        row_erase=args.row_erase,
+        row_erase=args.row_erase, colour=args.colour,
     )
     print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}) → {args.out}",
           file=sys.stderr)
@@ -267,6 +285,19 @@ def cmd_eval(args: argparse.Namespace) -> int:
                              block=block)
     print(report["markdown"])
     print(f"written: {args.out}/eval.md, eval.json, eval.png, per_image.jsonl", file=sys.stderr)
+    return 0
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from .corruptions import DEFAULT_SPECS, parse
+    from .robustness import evaluate_robustness
+
+    data = _split(args.data, "test")
+    block = _block(args.block)
+    corruptions = [parse(spec) for spec in (args.corruption or DEFAULT_SPECS)]  # a bad one before the model loads
+    report = evaluate_robustness(data, args.out, _load_detector(args), corruptions, block=block)
+    print(report["markdown"])
+    print(f"written: {args.out}/robustness.md, robustness.json, robustness.png, examples.png", file=sys.stderr)
     return 0
 
 

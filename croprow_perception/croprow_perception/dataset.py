@@ -131,11 +131,16 @@ def erase_rows(img: np.ndarray, lab: np.ndarray, rng: np.random.Generator, patch
 class Augmenter:
     """Photometric and mild geometric augmentation that keeps the central row central; with
     ``row_erase`` > 0 that share of images also has stretches of row painted over (``erase_rows``),
-    which ``erased`` returns beside the image the teachers see."""
+    which ``erased`` returns beside the image the teachers see. ``colour`` "wide" widens the white
+    balance and saturation and re-compresses some images as JPEG (``_wide_colour``); "mild" draws
+    exactly what the shipped models were trained with."""
 
-    def __init__(self, rng: np.random.Generator, row_erase: float = 0.0) -> None:
+    def __init__(self, rng: np.random.Generator, row_erase: float = 0.0, colour: str = "mild") -> None:
+        if colour not in ("mild", "wide"):
+            raise ValueError(f"colour augmentation must be mild or wide, got {colour!r}")
         self.rng = rng
         self.row_erase = row_erase
+        self.colour = colour
 
     def erased(self, img: np.ndarray, lab: np.ndarray) -> np.ndarray:
         """The student's view of an augmented image: ``img`` itself, or (with probability ``row_erase``)
@@ -158,9 +163,12 @@ class Augmenter:
         img = img.astype(np.float32)
         # brightness / contrast / colour balance
         img = img * rng.uniform(0.6, 1.4) + rng.uniform(-30, 30)
-        img = img * rng.uniform(0.85, 1.15, size=3)[None, None, :]
-        grey = img.mean(axis=2, keepdims=True)
-        img = grey + (img - grey) * rng.uniform(0.6, 1.4)
+        if self.colour == "wide":
+            img = _wide_colour(img, rng)
+        else:
+            img = img * rng.uniform(0.85, 1.15, size=3)[None, None, :]
+            grey = img.mean(axis=2, keepdims=True)
+            img = grey + (img - grey) * rng.uniform(0.6, 1.4)
         if rng.random() < 0.4:  # a cast shadow: darken a random half-plane band
             yy, xx = np.mgrid[0:h, 0:w]
             a = rng.uniform(0, np.pi)
@@ -174,4 +182,18 @@ class Augmenter:
         if rng.random() < 0.3:
             img = img + rng.normal(0, rng.uniform(2, 10), img.shape).astype(np.float32)
         img = np.clip(img, 0, 255).astype(np.uint8)
+        if self.colour == "wide" and rng.random() < 0.3:  # a low-bandwidth link's JPEG
+            img = cv2.imdecode(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(20, 96))])[1],
+                               cv2.IMREAD_UNCHANGED)
         return np.ascontiguousarray(img), np.ascontiguousarray(lab)
+
+
+def _wide_colour(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """White balance ±25 % in red and blue, ±15 % in green (a camera's white balance drifts along the
+    amber–blue axis more than towards magenta), saturation 0.25–1.5, a tenth of the images grey. Why:
+    the shipped default on the CRDLD test frames (1.05°) loses 0.18° to a warm cast of 1.15 / 1.0 / 0.85
+    and 0.19° to saturation 0.6 — both inside its training range — and at saturation 0.2 scores 2.50°,
+    in grey 0.4 % detection (session 18, ``croprow robustness``): the row was found by its colour alone."""
+    img = img * rng.uniform((0.75, 0.85, 0.75), (1.25, 1.15, 1.25))[None, None, :]
+    grey = img.mean(axis=2, keepdims=True)
+    return grey + (img - grey) * (0.0 if rng.random() < 0.1 else rng.uniform(0.25, 1.5))

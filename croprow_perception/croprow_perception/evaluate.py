@@ -138,6 +138,20 @@ def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
     plt.close(fig)
 
 
+def labelled_frames(data: Path, progress: bool = True, desc: str = "eval"):
+    """(image path, RGB, the label's central row at the image's size) for each pair of ``data`` in its
+    order; a label without a row is skipped with a warning."""
+    from tqdm import tqdm
+
+    for img_p, lab_p in tqdm(list_pairs(data), desc=desc, unit="img", disable=not progress, file=sys.stderr):
+        rgb = read_rgb(img_p)
+        truth = central_row_from_label(read_label(lab_p))
+        if truth is None:
+            print(f"warning: {lab_p.name}: label has no row, image skipped", file=sys.stderr)
+            continue
+        yield img_p, rgb, truth.scaled(rgb.shape[1], rgb.shape[0])
+
+
 def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None = None,
                     categories_csv: Path | None = None, overlays: bool = False, progress: bool = True,
                     baseline: dict | None = None, baseline_name: str = "the baseline",
@@ -146,8 +160,6 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     ``baseline`` (another run's errors, ``load_baseline``) also the paired difference to it. The
     intervals resample blocks of ``block`` consecutive images (None: the length the errors'
     autocorrelation calls for, ``metrics.report_block``; 1: images taken as independent)."""
-    from tqdm import tqdm
-
     from .overlay import draw_overlay
 
     # the given files first: a bad one fails before anything is written or detected
@@ -157,14 +169,7 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     if overlays:
         (out / "overlays").mkdir(exist_ok=True)
     errors, per_image, missing_pred = [], [], 0
-    for img_p, lab_p in tqdm(list_pairs(data), desc="eval", unit="img", disable=not progress, file=sys.stderr):
-        rgb = read_rgb(img_p)
-        h, w = rgb.shape[:2]
-        truth = central_row_from_label(read_label(lab_p))
-        if truth is None:
-            print(f"warning: {lab_p.name}: label has no row, image skipped", file=sys.stderr)
-            continue
-        truth = truth.scaled(w, h)
+    for img_p, rgb, truth in labelled_frames(data, progress):
         prob = None
         if preds is not None:
             if img_p.stem not in preds:
@@ -175,7 +180,7 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
             pred, prob = det.line, det.prob
         cats = ("all",) + (cat_table.get(img_p.stem, ("uncategorised",)) if cat_table is not None
                            else auto_categories(rgb, truth))
-        pred = pred.scaled(w, h) if pred is not None else None
+        pred = pred.scaled(rgb.shape[1], rgb.shape[0]) if pred is not None else None
         err = line_error(img_p.stem, pred, truth, cats)
         errors.append(err)
         per_image.append({"image": img_p.name, "dtheta_deg": err.dtheta_deg, "dlx2_px": err.dlx2_px,

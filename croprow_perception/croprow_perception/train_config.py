@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+COLOUR_AUGMENTATIONS = ("mild", "wide")  # dataset.Augmenter's photometric ranges
+
 
 @dataclass
 class TrainConfig:
@@ -28,3 +30,4 @@ class TrainConfig:
     teachers: list[str] | None = None  # trained checkpoints whose mean row probability joins the labels as targets
     distill: float = 0.5  # with teachers: target = (1 − distill)·label + distill·their mean probability
     row_erase: float = 0.0  # share of training images with stretches of row painted over (dataset.erase_rows)
+    colour: str = "mild"  # the photometric augmentation's range (dataset.Augmenter): "mild" or "wide"
