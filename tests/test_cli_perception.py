@@ -184,7 +184,7 @@ def test_robustness_pairs_each_condition_with_the_clean_frames(fixtures, tmp_pat
     d = same["against_clean"]
     assert d["images"] == clean["detected"] and d["dtheta_diff_deg"] == 0.0 and d["dtheta_diff_interval_deg"] == [0, 0]
     assert "saturation:0" in (tmp_path / "r" / "robustness.md").read_text()
-    assert all((tmp_path / "r" / f).stat().st_size > 1000 for f in ("robustness.png", "examples.png"))
+    assert all((tmp_path / "r" / f).stat().st_size > 1000 for f in ("robustness.png", "examples.jpg"))
 
 
 def test_bench_perception_compares_models_interleaved():

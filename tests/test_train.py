@@ -77,10 +77,11 @@ def test_without_row_erasure_the_augmentation_draws_what_it_drew_before(fixtures
     img, lab = next(_fixture_pairs(fixtures))
     aug = Augmenter(np.random.default_rng(5))
     state = aug.rng.bit_generator.state
-    assert aug.erased(img, lab) is img and aug.rng.bit_generator.state == state
+    assert aug.student(img, lab) is img and aug.rng.bit_generator.state == state
 
 
 def test_wide_colour_augmentation_reaches_grey_and_strong_casts_that_mild_never_draws(fixtures):
+    """The student's view only: the teachers' stays the mildly augmented image."""
     img, lab = next(_fixture_pairs(fixtures))
 
     def chroma(x):  # mean distance from each pixel's grey, relative to the frame's own
@@ -90,7 +91,7 @@ def test_wide_colour_augmentation_reaches_grey_and_strong_casts_that_mild_never_
     base = chroma(img)
     for colour, grey_share in (("mild", (0.0, 0.0)), ("wide", (0.04, 0.25))):
         aug = Augmenter(np.random.default_rng(7), colour=colour)
-        ratios = np.array([chroma(aug(img, lab)[0]) / base for _ in range(200)])
+        ratios = np.array([chroma(aug.student(*aug(img, lab))) / base for _ in range(200)])
         assert grey_share[0] <= np.mean(ratios < 0.3) <= grey_share[1], colour
     with pytest.raises(ValueError, match="mild or wide"):
         Augmenter(np.random.default_rng(0), colour="loud")
@@ -101,9 +102,10 @@ def test_the_teachers_see_each_training_image_before_its_rows_are_painted(fixtur
 
     samples = [Sample(str(i), img, lab) for i, (img, lab) in enumerate(_fixture_pairs(fixtures))]
     one = np.array([0])  # (the painting draws from the stream: a second image would be augmented otherwise)
-    x, y, seen = _batch(samples, one, Augmenter(np.random.default_rng(2), row_erase=1.0))
     plain = _batch(samples, one, Augmenter(np.random.default_rng(2)))
-    assert torch.equal(seen, plain[0]) and torch.equal(y, plain[1]) and not torch.equal(x, seen)
+    for student_only in ({"row_erase": 1.0}, {"colour": "wide"}):
+        x, y, seen = _batch(samples, one, Augmenter(np.random.default_rng(2), **student_only))
+        assert torch.equal(seen, plain[0]) and torch.equal(y, plain[1]) and not torch.equal(x, seen)
     assert plain[2] is plain[0]
 
 

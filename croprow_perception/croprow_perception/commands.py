@@ -94,7 +94,7 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--data", type=Path, default=None,
                    help="folder with image/ and label/ (or its parent with test/); default $CROPROW_DATA")
     p.add_argument("--out", type=Path, default=Path("robustness_out"),
-                   help="folder for robustness.md, robustness.json, robustness.png, examples.png")
+                   help="folder for robustness.md, robustness.json, robustness.png, examples.jpg")
     p.add_argument("--corruption", action="append", default=None, metavar="KIND:P[/P2/P3]",
                    help="a condition, repeat for several (default: a standard set); kinds: motion-blur:PX, "
                         "defocus:SIGMA_PX, jpeg:QUALITY, noise:SIGMA, exposure:GAIN, fog:AMOUNT, saturation:FACTOR, "
@@ -297,7 +297,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     corruptions = [parse(spec) for spec in (args.corruption or DEFAULT_SPECS)]  # a bad one before the model loads
     report = evaluate_robustness(data, args.out, _load_detector(args), corruptions, block=block)
     print(report["markdown"])
-    print(f"written: {args.out}/robustness.md, robustness.json, robustness.png, examples.png", file=sys.stderr)
+    print(f"written: {args.out}/robustness.md, robustness.json, robustness.png, examples.jpg", file=sys.stderr)
     return 0
 
 

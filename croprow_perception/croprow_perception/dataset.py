@@ -129,11 +129,13 @@ def erase_rows(img: np.ndarray, lab: np.ndarray, rng: np.random.Generator, patch
 
 
 class Augmenter:
-    """Photometric and mild geometric augmentation that keeps the central row central; with
-    ``row_erase`` > 0 that share of images also has stretches of row painted over (``erase_rows``),
-    which ``erased`` returns beside the image the teachers see. ``colour`` "wide" widens the white
-    balance and saturation and re-compresses some images as JPEG (``_wide_colour``); "mild" draws
-    exactly what the shipped models were trained with."""
+    """Photometric and mild geometric augmentation that keeps the central row central. ``student``
+    makes the network's own view of an augmented image, beside the one the teachers see: with
+    ``row_erase`` > 0 that share of images has stretches of row painted over (``erase_rows``); with
+    ``colour`` "wide" each also gets a strong colour cast and some a JPEG re-compression
+    (``wide_colour``), so that a teacher's probabilities on the image as the camera meant it are the
+    target for the image as a drifting camera shows it. "mild" draws exactly what the shipped models
+    were trained with."""
 
     def __init__(self, rng: np.random.Generator, row_erase: float = 0.0, colour: str = "mild") -> None:
         if colour not in ("mild", "wide"):
@@ -142,10 +144,12 @@ class Augmenter:
         self.row_erase = row_erase
         self.colour = colour
 
-    def erased(self, img: np.ndarray, lab: np.ndarray) -> np.ndarray:
-        """The student's view of an augmented image: ``img`` itself, or (with probability ``row_erase``)
-        it with rows painted over."""
-        return erase_rows(img, lab, self.rng) if self.row_erase and self.rng.random() < self.row_erase else img
+    def student(self, img: np.ndarray, lab: np.ndarray) -> np.ndarray:
+        """The student's view of an augmented image: ``img`` itself (nothing drawn from the stream), or
+        it with rows painted over (with probability ``row_erase``) and, with ``colour`` wide, recoloured."""
+        if self.row_erase and self.rng.random() < self.row_erase:
+            img = erase_rows(img, lab, self.rng)
+        return wide_colour(img, self.rng) if self.colour == "wide" else img
 
     def __call__(self, img: np.ndarray, lab: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rng = self.rng
@@ -163,12 +167,9 @@ class Augmenter:
         img = img.astype(np.float32)
         # brightness / contrast / colour balance
         img = img * rng.uniform(0.6, 1.4) + rng.uniform(-30, 30)
-        if self.colour == "wide":
-            img = _wide_colour(img, rng)
-        else:
-            img = img * rng.uniform(0.85, 1.15, size=3)[None, None, :]
-            grey = img.mean(axis=2, keepdims=True)
-            img = grey + (img - grey) * rng.uniform(0.6, 1.4)
+        img = img * rng.uniform(0.85, 1.15, size=3)[None, None, :]
+        grey = img.mean(axis=2, keepdims=True)
+        img = grey + (img - grey) * rng.uniform(0.6, 1.4)
         if rng.random() < 0.4:  # a cast shadow: darken a random half-plane band
             yy, xx = np.mgrid[0:h, 0:w]
             a = rng.uniform(0, np.pi)
@@ -182,18 +183,22 @@ class Augmenter:
         if rng.random() < 0.3:
             img = img + rng.normal(0, rng.uniform(2, 10), img.shape).astype(np.float32)
         img = np.clip(img, 0, 255).astype(np.uint8)
-        if self.colour == "wide" and rng.random() < 0.3:  # a low-bandwidth link's JPEG
-            img = cv2.imdecode(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(20, 96))])[1],
-                               cv2.IMREAD_UNCHANGED)
         return np.ascontiguousarray(img), np.ascontiguousarray(lab)
 
 
-def _wide_colour(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """White balance ±25 % in red and blue, ±15 % in green (a camera's white balance drifts along the
-    amber–blue axis more than towards magenta), saturation 0.25–1.5, a tenth of the images grey. Why:
-    the shipped default on the CRDLD test frames (1.05°) loses 0.18° to a warm cast of 1.15 / 1.0 / 0.85
-    and 0.19° to saturation 0.6 — both inside its training range — and at saturation 0.2 scores 2.50°,
-    in grey 0.4 % detection (session 18, ``croprow robustness``): the row was found by its colour alone."""
-    img = img * rng.uniform((0.75, 0.85, 0.75), (1.25, 1.15, 1.25))[None, None, :]
-    grey = img.mean(axis=2, keepdims=True)
-    return grey + (img - grey) * (0.0 if rng.random() < 0.1 else rng.uniform(0.25, 1.5))
+def wide_colour(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A uint8 RGB image under a colour cast — white balance ±25 % in red and blue, ±15 % in green (a
+    camera's white balance drifts along the amber–blue axis more than towards magenta), saturation
+    0.25–1.5, a tenth of the images grey — and a third of them re-compressed as JPEG at quality 20–95 (a
+    low-bandwidth link). Why: the shipped default on the CRDLD test frames (1.05°) loses 0.17° to a warm
+    cast of 1.15 / 1 / 0.85 and 0.19° to saturation 0.6 — both inside its training range — scores 2.50°
+    at saturation 0.2, 1.67° at JPEG quality 15, and in grey detects 0.4 % (session 18, ``croprow
+    robustness``): it finds the row by its colour."""
+    out = img.astype(np.float32) * rng.uniform((0.75, 0.85, 0.75), (1.25, 1.15, 1.25))[None, None, :]
+    grey = out.mean(axis=2, keepdims=True)
+    out = grey + (out - grey) * (0.0 if rng.random() < 0.1 else rng.uniform(0.25, 1.5))
+    out = np.clip(out, 0, 255).astype(np.uint8)
+    if rng.random() < 0.3:
+        out = cv2.imdecode(cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(20, 96))])[1],
+                           cv2.IMREAD_UNCHANGED)
+    return np.ascontiguousarray(out)

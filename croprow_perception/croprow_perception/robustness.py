@@ -15,7 +15,7 @@ from .corruptions import Corruption
 from .evaluate import labelled_frames
 from .metrics import LineError, line_error, paired_difference, report_block, summarise
 
-EXAMPLE_WIDTH = 256  # each tile of examples.png
+EXAMPLE_WIDTH = 256  # each tile of examples.jpg
 
 
 def _errors(detector, frames: list, corrupt) -> tuple[list[LineError], list]:
@@ -33,7 +33,7 @@ def _errors(detector, frames: list, corrupt) -> tuple[list[LineError], list]:
 def evaluate_robustness(data: Path, out: Path, detector, corruptions: list[Corruption], progress: bool = True,
                         block: int | None = None) -> dict:
     """Detect on ``data``'s frames as they are and under each corruption; write robustness.md / .json /
-    .png and examples.png (one frame under each) to ``out``. Intervals: the bootstrap of
+    .png and examples.jpg (one frame under each) to ``out``. Intervals: the bootstrap of
     ``metrics.summarise``, in blocks of ``block`` frames (None: chosen from the clean errors)."""
     from tqdm import tqdm
 
@@ -56,7 +56,7 @@ def evaluate_robustness(data: Path, out: Path, detector, corruptions: list[Corru
     (out / "robustness.json").write_text(json.dumps({"data": str(data), "block": block, "conditions": rows},
                                                     indent=1))
     _plot(out / "robustness.png", rows)
-    _examples(out / "examples.png", examples)
+    _examples(out / "examples.jpg", examples)
     return {"conditions": rows, "block": block, "markdown": md}
 
 
@@ -122,10 +122,11 @@ def _examples(path: Path, examples: list) -> None:
             if ln is not None:
                 th = tile.shape[0] - 1
                 cv2.line(tile, (int(ln.lx1 * s), 0), (int(ln.lx2 * s), th), colour, 2)
-        cv2.putText(tile, name, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+        for colour, thick in (((0, 0, 0), 3), ((255, 255, 255), 1)):  # outlined: legible on sky and soil
+            cv2.putText(tile, name, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, thick, cv2.LINE_AA)
         tiles.append(tile)
     cols = 4
     blank = np.zeros_like(tiles[0])
     tiles += [blank] * (-len(tiles) % cols)
     grid = np.vstack([np.hstack(tiles[i:i + cols]) for i in range(0, len(tiles), cols)])
-    cv2.imwrite(str(path), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(path), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 85])  # photographs

@@ -32,12 +32,13 @@ def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_we
 
 def _batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None):
     """(input, labels, the teachers' input): the teachers see each augmented image before its rows are
-    painted over (``Augmenter.row_erase``), so their probabilities keep the row the student must find."""
+    painted over (``Augmenter.row_erase``) or it is recoloured (``--colour wide``), so their probabilities
+    keep the row the student must find."""
     imgs, labs, seen = [], [], []
     for i in idx:
         s = samples[i]
         img, lab = aug(s.image, s.label) if aug else (s.image, s.label)
-        student = aug.erased(img, lab) if aug else img
+        student = aug.student(img, lab) if aug else img
         imgs.append(student)
         labs.append(lab)
         seen.append(img)
