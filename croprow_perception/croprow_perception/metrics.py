@@ -118,7 +118,7 @@ def bootstrap_interval(values, level: float = 0.95, draws: int = BOOTSTRAP_DRAWS
                        block: int = 1) -> tuple:
     """The percentile bootstrap interval of the mean of ``values`` (``draws`` resamples from a fixed seed,
     so a report repeats exactly). Why: on the 250 CRDLD test frames the default's mean Δθ of 1.05° has
-    an interval ≈ ±0.1°, and networks 0.05° apart were ranked in opposite orders by a second image set
+    an interval ≈ ±0.2° (in blocks), and networks 0.05° apart were ranked in opposite orders by a second image set
     (session 16) — a mean without its interval overstates what a test split can tell apart.
     ``block`` > 1: the circular block bootstrap (Politis & Romano 1992) — runs of ``block`` consecutive
     values, wrapping at the end — for values in the order they were recorded (the frames of a drive or a
@@ -199,7 +199,7 @@ def report_block(errors: list[LineError]) -> int:
     """One block length for a whole report: the larger of what |Δθ| and |ΔLx2| (the detected images,
     in the set's order) each call for (``block_length``)."""
     found = [e for e in errors if e.detected]
-    return max((block_length(s) for s in _error_series(found)), default=1) if found else 1
+    return max(block_length(s) for s in _error_series(found)) if found else 1
 
 
 def by_category(errors: list[LineError], block: int = 1) -> dict[str, dict]:

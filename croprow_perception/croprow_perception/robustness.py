@@ -18,10 +18,11 @@ from .metrics import LineError, line_error, paired_difference, report_block, sum
 EXAMPLE_WIDTH = 256  # each tile of examples.jpg
 
 
-def _errors(detector, frames: list, corrupt) -> tuple[list[LineError], list]:
-    """Each frame's error under ``corrupt`` (None: as it is), and the first frame's view and line."""
+def _errors(detector, data: Path, corrupt, progress: bool = False) -> tuple[list[LineError], tuple | None]:
+    """Each frame's error under ``corrupt`` (None: as it is), and the first frame's view and lines. The
+    frames are read again for each condition: a folder of thousands of camera frames does not fit in memory."""
     errors, first = [], None
-    for img_p, rgb, truth in frames:
+    for img_p, rgb, truth in labelled_frames(data, progress, desc="clean"):
         view = rgb if corrupt is None else corrupt(rgb)
         line = detector.detect(view).line
         errors.append(line_error(img_p.stem, line, truth))
@@ -37,17 +38,16 @@ def evaluate_robustness(data: Path, out: Path, detector, corruptions: list[Corru
     ``metrics.summarise``, in blocks of ``block`` frames (None: chosen from the clean errors)."""
     from tqdm import tqdm
 
-    frames = list(labelled_frames(data, progress, desc="loading"))
-    if not frames:
+    clean, first = _errors(detector, data, None, progress)
+    if not clean:
         raise DataError(f"{data}: no labelled images to evaluate")
     out.mkdir(parents=True, exist_ok=True)
-    clean, first = _errors(detector, frames, None)
     block = report_block(clean) if block is None else block
     baseline = {e.name: (e.dtheta_deg, e.dlx2_px) if e.detected else None for e in clean}
     rows = {"clean": summarise(clean, block=block)}
     examples = [("clean", *first)]
     for c in tqdm(corruptions, desc="robustness", unit="condition", disable=not progress, file=sys.stderr):
-        errors, view = _errors(detector, frames, c)
+        errors, view = _errors(detector, data, c)
         rows[c.spec] = summarise(errors, block=block) | {"against_clean": paired_difference(errors, baseline,
                                                                                             block=block)}
         examples.append((c.spec, *view))
