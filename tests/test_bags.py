@@ -223,3 +223,24 @@ def test_bag_detect_takes_the_ground_geometry_from_the_bags_camera_info(tmp_path
     assert (cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy) == (640, 360, 500.0, 510.0, 320.0, 180.0)
     rows = [json.loads(x) for x in (tmp_path / "out.jsonl").read_text().splitlines()]
     assert all(r["found"] and r["row_offset_m"] is not None for r in rows)  # the curve columns are filled
+
+
+def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
+    """A mono camera's frames (mono8) are read, flagged in the .jsonl and counted with a warning: the
+    network finds rows by colour and a user should not have to guess why none is found."""
+    bag = tmp_path / "mono"
+    grey = [cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY) for rgb in field_frames(fixtures, 2)]
+    extra = [(names.CAMERA_IMAGE, "sensor_msgs/msg/Image", (1_700_000_001 + i) * 10**9,
+              serialize_message(numpy_to_image(g, "mono8", Time(sec=1_700_000_001 + i), names.CAMERA_OPTICAL_FRAME)))
+             for i, g in enumerate(grey)]
+    write_image_bag(bag, field_frames(fixtures, 1), "mcap", extra=extra)
+    out = tmp_path / "det"
+    res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out)], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    assert (summary["frames"], summary["colourless_frames"]) == (3, 2)
+    assert "2 of 3 frames carry no colour" in res.stderr
+    rows = [json.loads(x) for x in (tmp_path / "det.jsonl").read_text().splitlines()]
+    assert [bool(r.get("colourless")) for r in rows] == [False, True, True]
+    assert len((tmp_path / "det.csv").read_text().splitlines()) == 4  # the CSV keeps its columns

@@ -57,3 +57,17 @@ def test_the_others_keep_the_frame_and_repeat_exactly():
         assert a.shape == img.shape and a.dtype == np.uint8 and (a == b).all(), spec
         assert abs(float(a.mean()) - float(img.mean())) < 3, spec
     assert (parse("resolution:1")(img) == img).all()
+
+
+def test_a_frame_without_colour_is_told_from_a_dull_field(fixtures):
+    """The perception node's and bag detect's check (detector.colourless): grey and mono frames, JPEG
+    compressed too, are colourless; the least colourful field frame at hand and a desaturated one are not."""
+    import cv2
+
+    from croprow_perception.detector import colourless
+
+    frames = [cv2.imread(str(p))[..., ::-1] for p in sorted((fixtures / "field" / "image").glob("*.jpg"))]
+    assert not any(colourless(f) for f in frames)
+    assert not any(colourless(parse("saturation:0.4")(f)) for f in frames)
+    assert all(colourless(parse("saturation:0")(f)) for f in frames)
+    assert all(colourless(parse("jpeg:30")(parse("saturation:0")(f))) for f in frames)

@@ -244,3 +244,33 @@ def test_perception_counts_and_skips_bad_frames_and_answers_the_next_good_one(fi
         per.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_perception_says_when_its_frames_carry_no_colour(fixtures):
+    import cv2
+
+    from croprow_msgs_py import diagnostics
+    from croprow_msgs_py.image_conv import numpy_to_image
+    from croprow_perception.node import COLOURLESS_MESSAGE, PerceptionNode
+
+    rclpy.init()
+    try:
+        per = PerceptionNode()
+        published = []
+        per.diag_pub.publish = published.append
+        grey = cv2.cvtColor(cv2.resize(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), (320, 180)),
+                            cv2.COLOR_BGR2GRAY)
+        for i in range(3):
+            per.slot.put(numpy_to_image(grey, "mono8"))
+            end = time.monotonic() + 20
+            while per._stats["frames"] <= i and time.monotonic() < end:
+                time.sleep(0.02)
+        per._publish_diagnostics()
+        status = published[-1].status[0]
+        values = {kv.key: kv.value for kv in status.values}
+        assert per._stats["colourless"] == 3 and values["colourless_frames"] == "3"
+        assert status.level == diagnostics.WARN and status.message == COLOURLESS_MESSAGE
+        per.close()
+        per.destroy_node()
+    finally:
+        rclpy.shutdown()

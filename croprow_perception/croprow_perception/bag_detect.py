@@ -22,7 +22,7 @@ from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.image_conv import compressed_to_rgb, image_to_rgb, numpy_to_image
 from croprow_msgs_py.line import RECORD_FIELDS
 
-from .detector import CropRowDetector
+from .detector import CropRowDetector, colourless
 from .overlay import draw_detection
 from .tracking import RowTracker
 
@@ -117,6 +117,8 @@ def detect_frame(detector: CropRowDetector, writer: BagWriter, msg, msgtype: str
     row = {"t": stamp / 1e9, **line.record()}
     if verdict is not None:
         row["track"] = verdict.value
+    if colourless(rgb):  # the .jsonl says so; the network finds rows by colour (detector.colourless)
+        row["colourless"] = True
     return row
 
 
@@ -144,7 +146,7 @@ def write_summaries(out: Path, rows: list[dict]) -> None:
         for r in rows:
             fh.write(json.dumps(r) + "\n")
     with open(f"{base}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(CSV_FIELDS))
+        w = csv.DictWriter(fh, fieldnames=list(CSV_FIELDS), extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
     _plot(Path(f"{base}.png"), rows)
@@ -196,4 +198,5 @@ def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = 
     return {"bag": str(bag), "out": str(out), "image_topic": images[0].topic, "frames": len(rows),
             "rows_found": sum(bool(r["found"]) for r in rows), "bad_frames": bad,
             "gated_frames": sum(r.get("track") == "gated" for r in rows),
+            "colourless_frames": sum(bool(r.get("colourless")) for r in rows),
             "frames_per_s": len(rows) / elapsed if elapsed > 0 else 0.0}

@@ -369,6 +369,9 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
     s = bag_detect(args.bag, args.out, args.topic, args.overlays, detector, args.storage,
                    tracker=RowTracker() if args.track else None)
     print(json.dumps(s, indent=1))
+    if s["colourless_frames"]:
+        print(f"warning: {s['colourless_frames']} of {s['frames']} frames carry no colour (a mono stream or grey "
+              "images): the network finds rows by their colour", file=sys.stderr)
     print(f"{s['frames']} frames at {s['frames_per_s']:.1f} frames/s; rows found in {s['rows_found']}; "
           f"written {args.out} (+ .jsonl, .csv, .png)", file=sys.stderr)
     return 0

@@ -42,6 +42,20 @@ def check_image(rgb: np.ndarray) -> None:
         raise BadImageError(f"image {rgb.shape[1]}x{rgb.shape[0]} is too small (min side {MIN_SIDE} px)")
 
 
+# grey levels of mean spread between a frame's channels: CRDLD's field frames 4.5–39 (median 10.8), a
+# grey one 0 (JPEG-compressed too), at saturation 0.1 from 0.5
+COLOURLESS_CHROMA = 1.0
+
+
+def colourless(rgb: np.ndarray) -> bool:
+    """Whether a frame carries (almost) no colour, on every 8th pixel: a mono camera's stream (``mono8``
+    is replicated into RGB) or a grey image. Why: the network finds the rows by their colour — on the
+    CRDLD test frames made grey it detects 0.4 % (``croprow robustness``, session 18) — so such a stream
+    stops the robot, and the perception node says why instead of reporting no row in silence."""
+    s = rgb[::8, ::8].astype(np.int16)
+    return float((s.max(axis=2) - s.min(axis=2)).mean()) < COLOURLESS_CHROMA
+
+
 @dataclass
 class Detection:
     line: RowLine | None  # in pixels of the image as given; None when no row was found

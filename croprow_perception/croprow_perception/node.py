@@ -35,13 +35,16 @@ from croprow_msgs_py.node_main import StartupError, run_node
 from croprow_msgs_py.params import ParameterHandler
 
 from .curve import CurveParams, RowMemory
-from .detector import BadImageError, CropRowDetector
+from .detector import BadImageError, CropRowDetector, colourless
 from .ground import GroundCamera, MountParams
 from .model_io import ModelLoadError
 from .overlay import draw_detection
 from .row_end import RowEndParams
 from .tracking import RowTracker, TrackParams, Verdict
 from .tsm import ScanWindow, TSMParams, WindowParams
+
+COLOURLESS_MESSAGE = ("camera frames carry no colour (a mono stream or a grey image): the network finds rows by "
+                      "their colour and reports none, so the robot stays stopped — publish the colour stream")
 
 
 @dataclass(frozen=True)
@@ -118,7 +121,8 @@ class PerceptionNode(Node):
         self.tracker = RowTracker(self.params["track"])
         self._poses: deque[tuple[float, float, float, float, float]] = deque(maxlen=90)  # stamp, x, y, yaw, odometer
         self._poses_lock = threading.Lock()
-        self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0}
+        self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0, "colourless": 0}
+        self._colourless: deque[bool] = deque(maxlen=30)  # the last decoded frames: grey or not
         self._latency: deque[float] = deque(maxlen=100)
         self._stamps: deque[float] = deque(maxlen=100)
         self._last_error = ""
@@ -263,6 +267,11 @@ class PerceptionNode(Node):
             self.get_logger().warning(f"frame skipped: {exc}", throttle_duration_sec=2.0)
             return
         self._timed("prepare", began)
+        grey = colourless(rgb)
+        self._colourless.append(grey)
+        if grey:
+            self._stats["colourless"] += 1
+            self.get_logger().warning(COLOURLESS_MESSAGE, throttle_duration_sec=10.0)
         self.ready.put(_Prepared(msg.header, rgb, size or (rgb.shape[1], rgb.shape[0]), x, t0))
 
     def _process(self, frame: _Prepared) -> None:
@@ -309,8 +318,11 @@ class PerceptionNode(Node):
         fps = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
         fallback_rate = s["fallback"] / s["found"] if s["found"] else 0.0
         level, message = diagnostics.OK, "detecting"
+        grey = list(self._colourless)
         if not recent:
             level, message = diagnostics.WARN, "no camera frames in the last 2 s"
+        elif grey and sum(grey) > len(grey) / 2:
+            level, message = diagnostics.WARN, COLOURLESS_MESSAGE
         elif fallback_rate > self.params["node"].fallback_warn_rate:
             level, message = diagnostics.WARN, f"preset anchor used in {100 * fallback_rate:.0f} % of frames"
         if now - self._last_error_time < 10.0:
@@ -318,7 +330,7 @@ class PerceptionNode(Node):
         values = {"fps": fps, "latency_ms_median": float(np.median(self._latency)) if self._latency else 0.0,
                   "frames": s["frames"], "rows_found": s["found"], "anchor_fallback_rate": fallback_rate,
                   "frames_dropped": self.slot.dropped + self.ready.dropped, "bad_frames": s["bad"],
-                  "failed_frames": s["errors"],
+                  "failed_frames": s["errors"], "colourless_frames": s["colourless"],
                   "gated_frames": self.tracker.counts[Verdict.GATED],
                   "track_resets": self.tracker.counts[Verdict.RESET],
                   "last_error": self._last_error}
