@@ -150,9 +150,10 @@ def block_length(values) -> int:
     """The circular block bootstrap's block length for ``values`` in their recorded order, chosen from
     their autocorrelation (Politis & White 2004, corrected by Patton, Politis & White 2009: a flat-top
     lag window as wide as twice the last significant lag, the block that minimises the variance
-    estimate's mean squared error). 1–3 for values without serial correlation; the default's |Δθ| on the
-    CRDLD test frames, numbered along their drives (autocorrelation 0.15, 0.35, 0.18, 0.22 at lags 1–4),
-    gets 12 (its interval 0.93–1.19° with single frames, 0.86–1.29° with such blocks)."""
+    estimate's mean squared error). Mostly 1–3 for values without serial correlation (250 normal values,
+    seeds 0–29: 1–7, median 1); the default's |Δθ| on the CRDLD test frames, numbered along their drives
+    (autocorrelation 0.15, 0.35, 0.18, 0.22 at lags 1–4), gets 12 (its interval 0.93–1.19° with single
+    frames, 0.86–1.29° with such blocks)."""
     x = np.asarray(values, dtype=float)
     n = x.size
     if n < 8 or np.ptp(x) == 0:
