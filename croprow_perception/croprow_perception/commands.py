@@ -27,6 +27,12 @@ def _model_args(p: argparse.ArgumentParser) -> None:
     add_flags(p, MountParams, "camera", "camera mount and field of view (image files carry no CameraInfo)")
 
 
+def _labelled_data_arg(p: argparse.ArgumentParser) -> None:
+    """``--data`` of the verbs that score against labels (its test split when given the root)."""
+    p.add_argument("--data", type=Path, default=None,
+                   help="folder with image/ and label/ (or its parent with test/); default $CROPROW_DATA")
+
+
 def register(verbs: Verbs) -> None:
     from .train_config import COLOUR_AUGMENTATIONS, TrainConfig
 
@@ -73,8 +79,7 @@ def register(verbs: Verbs) -> None:
     p.set_defaults(func=cmd_detect)
 
     p = verbs.verb("eval", help="score detections against CRDLD label masks (paper metrics)")
-    p.add_argument("--data", type=Path, default=None,
-                   help="folder with image/ and label/ (or its parent with test/); default $CROPROW_DATA")
+    _labelled_data_arg(p)
     p.add_argument("--pred", type=Path, default=None, help="results.jsonl from 'croprow detect' (default: run it)")
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="folder for eval.md, eval.json, eval.png")
     p.add_argument("--categories", type=Path, default=None, help="CSV name,category… (paper letters a–k allowed)")
@@ -91,8 +96,7 @@ def register(verbs: Verbs) -> None:
 
     p = verbs.verb("robustness", help="the paper's metrics under image corruptions (blur, JPEG, noise, dusk, white "
                                       "balance …), each paired with the clean frames")
-    p.add_argument("--data", type=Path, default=None,
-                   help="folder with image/ and label/ (or its parent with test/); default $CROPROW_DATA")
+    _labelled_data_arg(p)
     p.add_argument("--out", type=Path, default=Path("robustness_out"),
                    help="folder for robustness.md, robustness.json, robustness.png, examples.jpg")
     p.add_argument("--corruption", action="append", default=None, metavar="KIND:P[/P2/P3]",

@@ -12,7 +12,7 @@ import numpy as np
 
 from croprow_msgs_py.errors import ConfigError
 
-REFERENCE_WIDTH = 512
+from .metrics import REFERENCE_WIDTH  # sizes are given in its pixels, as ΔLx2 is
 
 
 @dataclass(frozen=True)

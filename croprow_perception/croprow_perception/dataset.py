@@ -10,6 +10,8 @@ import numpy as np
 
 from croprow_msgs_py.errors import DataError
 
+from .train_config import COLOUR_AUGMENTATIONS
+
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")  # what cv2.imread reads here
 DATA_ENV = "CROPROW_DATA"  # a CRDLD-style data root (with train/ and test/) when --data is not given
 
@@ -138,7 +140,7 @@ class Augmenter:
     were trained with."""
 
     def __init__(self, rng: np.random.Generator, row_erase: float = 0.0, colour: str = "mild") -> None:
-        if colour not in ("mild", "wide"):
+        if colour not in COLOUR_AUGMENTATIONS:
             raise ValueError(f"colour augmentation must be mild or wide, got {colour!r}")
         self.rng = rng
         self.row_erase = row_erase

@@ -216,19 +216,23 @@ def by_category(errors: list[LineError], block: int = 1) -> dict[str, dict]:
     }
 
 
+def fmt(v: float | None, nd: int = 2) -> str:
+    """A number for a report's table; "–" for none."""
+    return "–" if v is None else f"{v:.{nd}f}"
+
+
+def span(interval, nd: int = 2) -> str:
+    """An interval (lo, hi) for a report's table as "lo–hi"; "–" for none."""
+    lo, hi = interval if interval else (None, None)
+    return "–" if lo is None else f"{lo:.{nd}f}–{hi:.{nd}f}"
+
+
 def markdown_table(rows: dict[str, dict]) -> str:
     """A markdown table of summaries keyed by row name."""
     head = (f"| set | images | detected | Δθ mean (°) | 95 % interval | Δθ median | ΔLx2 mean (px@{REFERENCE_WIDTH}) "
             "| 95 % interval | ΔLx2 median | ε |\n")
     head += "|---|---|---|---|---|---|---|---|---|---|\n"
-
-    def f(v, nd=2):
-        return "–" if v is None else f"{v:.{nd}f}"
-
-    def span(interval, nd=2):
-        lo, hi = interval if interval else (None, None)
-        return "–" if lo is None else f"{lo:.{nd}f}–{hi:.{nd}f}"
-
+    f = fmt
     for name, s in rows.items():
         head += (f"| {name} | {s['images']} | {100 * s['detection_rate']:.1f} % | {f(s['dtheta_mean_deg'])} | "
                  f"{span(s.get('dtheta_interval_deg'))} | {f(s['dtheta_median_deg'])} | {f(s['dlx2_mean_px'])} | "

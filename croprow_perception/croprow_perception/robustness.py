@@ -13,7 +13,7 @@ from croprow_msgs_py.errors import DataError
 
 from .corruptions import Corruption
 from .evaluate import labelled_frames
-from .metrics import LineError, line_error, paired_difference, report_block, summarise
+from .metrics import LineError, fmt, line_error, paired_difference, report_block, span, summarise
 
 EXAMPLE_WIDTH = 256  # each tile of examples.jpg
 
@@ -61,12 +61,6 @@ def evaluate_robustness(data: Path, out: Path, detector, corruptions: list[Corru
 
 
 def _markdown(data: Path, rows: dict, block: int) -> str:
-    def span(iv, nd):
-        return "–" if iv is None or iv[0] is None else f"{iv[0]:.{nd}f}–{iv[1]:.{nd}f}"
-
-    def num(v, fmt):
-        return "–" if v is None else format(v, fmt)
-
     md = (f"# croprow robustness — {'/'.join(Path(data).resolve().parts[-3:])}\n\n"
           "| condition | detected | Δθ mean (°) | 95 % interval | ΔLx2 mean (px@512) | Δθ against clean (°), "
           "95 % interval |\n|---|---|---|---|---|---|\n")
@@ -78,8 +72,8 @@ def _markdown(data: Path, rows: dict, block: int) -> str:
             paired = f"{d['dtheta_diff_deg']:+.2f} ({lo:+.2f} … {hi:+.2f})"
         elif d:
             paired = "–"
-        md += (f"| {name} | {100 * r['detection_rate']:.1f} % | {num(r['dtheta_mean_deg'], '.2f')} | "
-               f"{span(r['dtheta_interval_deg'], 2)} | {num(r['dlx2_mean_px'], '.2f')} | {paired} |\n")
+        md += (f"| {name} | {100 * r['detection_rate']:.1f} % | {fmt(r['dtheta_mean_deg'])} | "
+               f"{span(r['dtheta_interval_deg'])} | {fmt(r['dlx2_mean_px'])} | {paired} |\n")
     return md + (f"\nAgainst clean: the same frames paired, over those both detected (a condition that loses "
                  f"frames is scored on fewer); intervals from the bootstrap in runs of {block} consecutive frames. "
                  "Sizes in px of a 512 px wide frame; `croprow robustness --help` lists the conditions.\n")
