@@ -42,18 +42,24 @@ def check_image(rgb: np.ndarray) -> None:
         raise BadImageError(f"image {rgb.shape[1]}x{rgb.shape[0]} is too small (min side {MIN_SIDE} px)")
 
 
-# grey levels of mean spread between a frame's channels: CRDLD's field frames 4.5–39 (median 10.8), a
+# grey levels of mean spread between a frame's channels: CRDLD's field frames 4.7–40 (median 10.8), a
 # grey one 0 (JPEG-compressed too), at saturation 0.1 from 0.5
 COLOURLESS_CHROMA = 1.0
 
 
+COLOURLESS_SAMPLES = 1024  # pixels looked at, on a regular grid, whatever the frame's size
+
+
 def colourless(rgb: np.ndarray) -> bool:
-    """Whether a frame carries (almost) no colour, on every 8th pixel: a mono camera's stream (``mono8``
-    is replicated into RGB) or a grey image. Why: the network finds the rows by their colour — on the
-    CRDLD test frames made grey it detects 0.4 % (``croprow robustness``, session 18) — so such a stream
-    stops the robot, and the perception node says why instead of reporting no row in silence."""
-    s = rgb[::8, ::8].astype(np.int16)
-    return float((s.max(axis=2) - s.min(axis=2)).mean()) < COLOURLESS_CHROMA
+    """Whether a frame carries (almost) no colour: a mono camera's stream (``mono8`` is replicated into
+    RGB) or a grey image. Why: the network finds the rows by their colour — on the CRDLD test frames made
+    grey it detects 0.4 % (``croprow robustness``, session 18) — so such a stream stops the robot, and the
+    perception node says why instead of reporting no row in silence. On a grid of about a thousand
+    pixels, on the node's decoding stage: every 8th pixel of a 1280×720 frame took 2.9 ms (busy machine)."""
+    h, w = rgb.shape[:2]
+    step = max(1, int(np.sqrt(h * w / COLOURLESS_SAMPLES)))
+    s = rgb[::step, ::step].reshape(-1, 3).astype(np.int16)
+    return float((s.max(axis=1) - s.min(axis=1)).mean()) < COLOURLESS_CHROMA
 
 
 @dataclass
