@@ -57,18 +57,19 @@ def row_end_views(detector):
 
 
 def test_the_end_of_a_row_is_found_on_every_field_within_a_plant_and_a_mask_row(row_end_views):
-    """An estimate is off by whole mask rows (up to 0.09 m at 4.5 m with 160 of them) and whole plants
-    (0.16 m apart: a far one missed or one more seen)."""
+    """An estimate is off by whole mask rows (up to 0.14 m at 4.5 m with the default's 112 of them, 0.09 m
+    with 160) and whole plants (0.16 m apart: a far one missed or one more seen)."""
     for (seed, ahead), line in row_end_views.items():
         assert line.has_row_end and line.row_end_confidence == pytest.approx(1.0), (seed, ahead)
-        assert line.row_end_m == pytest.approx(ahead, abs=0.25), (seed, ahead)  # measured: ≤ 0.11 m
+        assert line.row_end_m == pytest.approx(ahead, abs=0.25), (seed, ahead)  # measured: ≤ 0.17 m (224x160: ≤ 0.11 m)
         assert line.row_spacing_m == pytest.approx(0.60, abs=0.03), (seed, ahead)
 
 
 @pytest.mark.parametrize("ahead", AHEAD)
 def test_over_four_fields_the_end_is_placed_within_a_tenth_of_a_metre(row_end_views, ahead):
     errors = [abs(row_end_views[seed, ahead].row_end_m - ahead) for seed in FIELD_SEEDS]
-    assert np.mean(errors) <= 0.10, errors  # measured: 0.066 / 0.084 / 0.048 m at 2.4 / 3.5 / 4.5 m
+    assert np.mean(errors) <= 0.10, errors  # measured: 0.044 / 0.089 / 0.070 m at 2.4 / 3.5 / 4.5 m
+    # (the 224x160 network: 0.066 / 0.084 / 0.048)
 
 
 def test_a_one_metre_gap_in_the_row_is_never_an_end(detector):

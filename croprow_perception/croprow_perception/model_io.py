@@ -12,9 +12,10 @@ from .unet import UNet, UNetConfig
 MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32) * 255
 STD = np.array([0.229, 0.224, 0.225], dtype=np.float32) * 255
 MODELS = Path(__file__).resolve().parent / "models"
-# the 192 px network at a 224x160 input: CRDLD test 1.05° / 7.54 px against 1.13° / 8.14, end to end 0.94x
-# its time (session 13, models/README.md)
-DEFAULT_MODEL = MODELS / "croprow_unet_224x160.pt"
+# four seeds of the 192 px network fine-tuned at a 256x112 input, averaged (session 15; the default since
+# session 19): CRDLD test 1.01° / 7.37 px against the 224x160 network's 1.05° / 7.54, 0.91x its time end to
+# end, and under nine mild camera faults 1.04° against 1.17° (models/README.md)
+DEFAULT_MODEL = MODELS / "croprow_unet_256x112.pt"
 
 
 from croprow_msgs_py.errors import ModelLoadError  # noqa: E402  (re-exported)

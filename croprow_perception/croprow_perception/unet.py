@@ -183,7 +183,7 @@ class InferenceUNet(nn.Module):
     same function in fewer passes over memory — pooling by strided maxima, decoder blocks without their
     concatenation (``_SplitUp``) and the 1×1 head as one matrix product over channels. Outputs within
     2e-5 of the UNet's logits (row probabilities within 3e-6 on the CRDLD test frames, at most one mask pixel
-    in 9 M changed); the 224×160 default's forward pass 0.97–0.98× the folded network's, 2 threads (three
+    in 9 M changed); the 224×160 network's forward pass 0.97–0.98× the folded network's, 2 threads (three
     runs of 1000 calls interleaved, `docs/results/perception_v2/inference_unet_ab.py`), the strided one
     unchanged (0.997–1.015×)."""
 
