@@ -45,8 +45,6 @@ def check_image(rgb: np.ndarray) -> None:
 # grey levels of mean spread between a frame's channels: CRDLD's field frames 4.7–40 (median 10.8), a
 # grey one 0 (JPEG-compressed too), at saturation 0.1 from 0.5
 COLOURLESS_CHROMA = 1.0
-
-
 COLOURLESS_SAMPLES = 1024  # pixels looked at, on a regular grid, whatever the frame's size
 
 

@@ -151,7 +151,7 @@ def block_length(values) -> int:
     their autocorrelation (Politis & White 2004, corrected by Patton, Politis & White 2009: a flat-top
     lag window as wide as twice the last significant lag, the block that minimises the variance
     estimate's mean squared error). Mostly 1–3 for values without serial correlation (250 normal values,
-    seeds 0–29: 1–7, median 1); the default's |Δθ| on the CRDLD test frames, numbered along their drives
+    seeds 0–29: 1–7, median 1); the 224×160 network's |Δθ| on the CRDLD test frames, numbered along their drives
     (autocorrelation 0.15, 0.35, 0.18, 0.22 at lags 1–4), gets 12 (its interval 0.93–1.19° with single
     frames, 0.86–1.29° with such blocks)."""
     x = np.asarray(values, dtype=float)
@@ -232,7 +232,7 @@ def markdown_table(rows: dict[str, dict]) -> str:
     head = (f"| set | images | detected | Δθ mean (°) | 95 % interval | Δθ median | ΔLx2 mean (px@{REFERENCE_WIDTH}) "
             "| 95 % interval | ΔLx2 median | ε |\n")
     head += "|---|---|---|---|---|---|---|---|---|---|\n"
-    f = fmt
+    f = fmt  # short, for the long row below
     for name, s in rows.items():
         head += (f"| {name} | {s['images']} | {100 * s['detection_rate']:.1f} % | {f(s['dtheta_mean_deg'])} | "
                  f"{span(s.get('dtheta_interval_deg'))} | {f(s['dtheta_median_deg'])} | {f(s['dlx2_mean_px'])} | "
