@@ -300,17 +300,42 @@ def _area_table(src: int, dst: int):
 
 
 @njit(cache=True, nogil=True)
+def _dense_area_table(src: int, dst: int) -> tuple:
+    """``_area_table`` for the columns as an (dst, K) table — each output column's source offsets in an
+    interleaved RGB row and their weights, in OpenCV's order, padded to the longest with weight 0 (a sum
+    plus 0·x is the same sum, bit for bit): a loop of fixed length instead of a variable one per column."""
+    xd, xs, xa = _area_table(src, dst)
+    first = np.searchsorted(xd, np.arange(dst + 1))
+    k_max = 0
+    for d in range(dst):
+        k_max = max(k_max, first[d + 1] - first[d])
+    offset = np.empty((dst, k_max), np.int64)
+    weight = np.zeros((dst, k_max), np.float32)
+    for d in range(dst):
+        n = first[d + 1] - first[d]
+        for j in range(k_max):
+            offset[d, j] = 3 * xs[first[d] + min(j, n - 1)]
+            if j < n:
+                weight[d, j] = xa[first[d] + j]
+    return offset, weight
+
+
+@njit(cache=True, nogil=True)
 def area_resize_normalised(rgb: np.ndarray, out_w: int, out_h: int, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
     """``cv2.resize(rgb, (out_w, out_h), interpolation=cv2.INTER_AREA)`` of an (H, W, 3) uint8 image for
     a reduction in both axes by a factor that is not an integer in both (OpenCV's general area
     algorithm: its weight tables, float32 sums in its order, rounded half to even to uint8), then
-    ``(pixel − mean) / std`` in float32: the network's (out_h, out_w, 3) input, bit for bit."""
+    ``(pixel − mean) / std`` in float32: the network's (out_h, out_w, 3) input, bit for bit.
+
+    Each source row is converted to float32 once and the columns' sums run over a padded table of fixed
+    length (session 20, `docs/results/perception_v2/session20/resize_ab.py`: 320×180 → 256×112 0.67 → 0.32 ms,
+    640×360 → 192² 1.49 → 0.67 ms, interleaved, the same numbers)."""
     h, w, _ = rgb.shape
-    xd, xs, xa = _area_table(w, out_w)
+    offset, weight = _dense_area_table(w, out_w)
+    k_max = offset.shape[1]
     yd, ys, ya = _area_table(h, out_h)
-    first = np.searchsorted(xd, np.arange(out_w + 1))  # each output column's terms lie together, in order
-    xs3 = 3 * xs
     flat = rgb.reshape(h, w * 3)
+    src = np.empty(w * 3, np.float32)
     row = np.empty(out_w * 3, np.float32)
     acc = np.zeros(out_w * 3, np.float32)
     out = np.empty((out_h, out_w * 3), np.float32)
@@ -319,14 +344,15 @@ def area_resize_normalised(rgb: np.ndarray, out_w: int, out_h: int, mean: np.nda
         dy, sy, beta = yd[j], ys[j], ya[j]
         if sy != prev_sy:  # a source row shared by two output rows is summed once (the same sums)
             prev_sy = sy
-            src = flat[sy]
+            for i in range(w * 3):
+                src[i] = flat[sy, i]
             for d in range(out_w):
                 r = g = b = np.float32(0)
-                for k in range(first[d], first[d + 1]):
-                    a, s = xa[k], xs3[k]
-                    r += np.float32(src[s]) * a
-                    g += np.float32(src[s + 1]) * a
-                    b += np.float32(src[s + 2]) * a
+                for k in range(k_max):
+                    a, s = weight[d, k], offset[d, k]
+                    r += src[s] * a
+                    g += src[s + 1] * a
+                    b += src[s + 2] * a
                 row[3 * d], row[3 * d + 1], row[3 * d + 2] = r, g, b
         if dy != prev_dy:
             if prev_dy >= 0:
@@ -343,10 +369,14 @@ def area_resize_normalised(rgb: np.ndarray, out_w: int, out_h: int, mean: np.nda
 
 @njit(cache=True, nogil=True)
 def _normalise_row(acc: np.ndarray, out: np.ndarray, mean: np.ndarray, std: np.ndarray) -> None:
-    """One finished row of area sums → uint8 as OpenCV rounds it (half to even, saturated) → normalised."""
-    for i in range(acc.size):
-        v = min(max(np.rint(acc[i]), np.float32(0)), np.float32(255))
-        out[i] = (v - mean[i % 3]) / std[i % 3]
+    """One finished row of area sums → uint8 as OpenCV rounds it (half to even, saturated) → normalised,
+    pixel by pixel (no ``i % 3`` per value)."""
+    m0, m1, m2, s0, s1, s2 = mean[0], mean[1], mean[2], std[0], std[1], std[2]
+    lo, hi = np.float32(0), np.float32(255)
+    for i in range(0, acc.size, 3):
+        out[i] = (min(max(np.rint(acc[i]), lo), hi) - m0) / s0
+        out[i + 1] = (min(max(np.rint(acc[i + 1]), lo), hi) - m1) / s1
+        out[i + 2] = (min(max(np.rint(acc[i + 2]), lo), hi) - m2) / s2
 
 
 def warm_up() -> None:
