@@ -1,5 +1,7 @@
 """The wrapper-free numpy paths after the U-Net give what numpy's own functions give (they were made to
 cut the per-frame cost, not to change an answer)."""
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -210,6 +212,34 @@ def test_band_centroids_and_cover_match_numpy():
     cover = np.minimum(_numpy_band_sums(csum, centres, half) / (2 * half[None, :] + 1), 1.0)
     want = (cover * inside).sum(axis=1) / np.maximum(inside.sum(axis=1), 1)
     assert np.allclose(band_cover(csum, cx, y, s, shifts, half, 100), want, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("rot", [0.0, 0.07, -0.4])
+def test_a_round_of_the_curve_fit_is_the_numpy_code_it_replaced_to_the_bit(rot):
+    """``band_points`` and ``curve_residuals`` against the array code of ``fit_ground_row`` before
+    session 20: which rows count, their points, turned, their weights, the residuals — the same bits."""
+    from croprow_perception.curve import _rotate
+    from croprow_perception.kernels import band_centroids, band_points, cumulative_row_sums, curve_residuals
+
+    rng = np.random.default_rng(5)
+    mask = rng.random((80, 120)) > 0.7
+    csum, csum_u = cumulative_row_sums(mask)
+    gx, s = np.linspace(7.0, 1.2, 80), np.linspace(0.03, 0.004, 80)
+    centre, keep, cx, band = rng.uniform(-5, 125, 80), rng.random(80) > 0.2, 60.0, 0.06
+    half = band / s
+    mass, cu = band_centroids(csum, csum_u, centre, half)
+    ok = (mass > 0.5) & keep & (gx <= 5.0)
+    x_want, y_want = gx[ok], (cx - cu[ok]) * s[ok]
+    xt_want, yt_want = _rotate(x_want, y_want, rot)
+    w_want = np.minimum(mass[ok], 2 * half[ok]) * (s[0] / s[ok])
+    idx, x, y, xt, yt, w = band_points(csum, csum_u, centre, s, gx, keep, cx, band, 5.0, 0.5, math.cos(rot),
+                                       math.sin(rot))
+    assert ok.sum() > 20 and np.array_equal(idx, np.nonzero(ok)[0])
+    for got, want in ((x, x_want), (y, y_want), (xt, xt_want), (yt, yt_want), (w, w_want)):
+        assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+    a, b, c = 0.03, -0.11, 0.021
+    want = np.abs(yt - (a + b * xt + 0.5 * c * xt ** 2))
+    assert np.array_equal(curve_residuals(xt, yt, a, b, c).view(np.uint64), want.view(np.uint64))
 
 
 @pytest.mark.parametrize("rot", [0.05, -0.3, 0.8])

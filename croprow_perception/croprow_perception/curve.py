@@ -24,7 +24,9 @@ from .ground import GroundCamera
 from .kernels import (
     band_centroids,
     band_cover,
+    band_points,
     band_range_sums,
+    curve_residuals,
     fit_moments,
     ground_points,
     rotated_curve_y,
@@ -358,16 +360,16 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
     # farther, each time re-centring the band on the curve's prediction
     reach = linspace(min(NEAR_START, params.max_range), params.max_range, params.iterations)
     for it in range(params.iterations):
-        mass, cu, half = img.band(centre_u, params.band)
-        ok = (mass > params.min_mass) & keep & (gx <= reach[it])
-        if ok.sum() < 6:
-            return None
         # fit in a frame turned by the heading so far: a row seen at an angle is no quadratic in
         # base_link (a 20 m radius at 8° is 1 cm off at the robot over 7 m of view)
         rot = math.atan(fit[1]) + rot if fit is not None and it > 0 else 0.0
-        x_pts, y_pts = _rotate(gx[ok], (cam.cx - cu[ok]) * img.s[ok], rot)
-        # metres per pixel grow with distance: weigh far rows down, and cap rows where rows merge
-        weight = np.minimum(mass[ok], 2 * half[ok]) * (img.s[0] / img.s[ok])
+        # the band's rows that count, their ground points, turned, and weights (metres per pixel grow
+        # with distance: far rows weigh less; rows where rows merge are capped) in one compiled pass
+        counted, x_now, y_now, x_pts, y_pts, weight = band_points(
+            img.csum, img.csum_u, centre_u, img.s, gx, keep, cam.cx, params.band, reach[it], params.min_mass,
+            math.cos(rot), math.sin(rot))
+        if counted.size < 6:
+            return None
         n_now = len(x_pts)
         if len(mem) and it > 0:  # remembered points join once the band is on the row
             x_pts, y_pts, weight = _with_memory(x_pts, y_pts, weight, mem[mem_keep], rot, params.memory_weight)
@@ -375,7 +377,7 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
         fit = _fit(x_pts, y_pts, weight, prior, params.max_curvature)
         if not math.isfinite(fit[0]):
             return None
-        resid = np.abs(y_pts - (fit[0] + fit[1] * x_pts + 0.5 * fit[2] * x_pts ** 2))
+        resid = curve_residuals(x_pts, y_pts, *fit)
         y_curve = _curve_y(fit, rot, gx)
         if it == 0 and params.nearest_row and seeded is None:
             shift = nearest_parallel_row(img.csum, gx, img.s, cam.cx, fit, params.band, gx <= reach[0])
@@ -391,11 +393,11 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
             mem_keep &= np.abs(ym - (fit[0] + fit[1] * xm + 0.5 * fit[2] * xm ** 2)) <= 2 * params.band
         if it < params.iterations - 1:
             limit = max(0.5 * params.band, 3 * _median(resid))
-            keep[np.nonzero(ok)[0][resid[:n_now] > limit]] = False
+            keep[counted[resid[:n_now] > limit]] = False
             mem_keep[np.nonzero(mem_keep)[0][resid[n_now:] > limit]] = False
             centre_u = img.centre_of(y_curve)
-    return _result(fit, rot, gx[ok], (cam.cx - cu[ok]) * img.s[ok], resid, weight, ok.sum() /
-                   max(1, int((gx <= reach[-1]).sum())), params.band, mem[mem_keep])
+    return _result(fit, rot, x_now, y_now, resid, weight, counted.size / max(1, int((gx <= reach[-1]).sum())),
+                   params.band, mem[mem_keep])
 
 
 def _with_memory(x: np.ndarray, y: np.ndarray, w: np.ndarray, mem: np.ndarray, rot: float, share: float):

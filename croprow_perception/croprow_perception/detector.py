@@ -201,7 +201,8 @@ class CropRowDetector:
         if ground is not None:  # then so are rows and cam
             xs = linspace(ground.near, ground.far, CURVE_SAMPLES)
             u, v = cam.ground_to_pixel(xs, ground.y_at(xs))
-            curve_px = tuple((float(a), float(b)) for a, b in zip(u, v) if np.isfinite(a) and np.isfinite(b))
+            seen = np.isfinite(u) & np.isfinite(v)  # NaN behind the camera
+            curve_px = tuple(zip(u[seen].tolist(), v[seen].tolist()))
             end = find_row_end(mask, cam, ground, self.row_end, rows) if self.row_end.enabled else None
             spacing = row_spacing(mask, cam, ground, SPACING_REACH, rows=rows)
             end_px = _end_in_pixels(cam, end)

@@ -271,6 +271,51 @@ def band_centroids(csum: np.ndarray, csum_u: np.ndarray, centre_u: np.ndarray, h
 
 
 @njit(cache=True, nogil=True)
+def band_points(csum: np.ndarray, csum_u: np.ndarray, centre_u: np.ndarray, s: np.ndarray, gx: np.ndarray,
+                keep: np.ndarray, cx: float, band: float, reach: float, min_mass: float, cos_r: float,
+                sin_r: float) -> tuple:
+    """One round of the ground curve's fit in one pass (each was ≈ 25 numpy calls): per image row the
+    row pixels in the band of ``band`` m around column ``centre_u`` (``band_centroids``), the rows that
+    count (more than ``min_mass`` pixels, kept, ground x ≤ ``reach``), and for those: their index, the
+    ground point (x, y), the point in the fit's frame turned by rot (``cos_r``, ``sin_r``: x·c + y·s,
+    −x·s + y·c) and its weight min(pixels, band width in pixels) · s[0] / s (far rows, coarser, weigh less)."""
+    n = centre_u.size
+    w1 = csum.shape[1]
+    idx = np.empty(n, np.int64)
+    mass = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        lo, hi = _band_bounds(centre_u[i], band / s[i], w1)
+        mass[i] = csum[i, hi] - csum[i, lo]
+        if mass[i] > min_mass and keep[i] and gx[i] <= reach:
+            idx[m] = i
+            m += 1
+    idx = idx[:m]
+    x, y = np.empty(m), np.empty(m)
+    xt, yt, w = np.empty(m), np.empty(m), np.empty(m)
+    for j in range(m):
+        i = idx[j]
+        half = band / s[i]
+        lo, hi = _band_bounds(centre_u[i], half, w1)
+        x[j] = gx[i]
+        y[j] = (cx - (csum_u[i, hi] - csum_u[i, lo]) / mass[i]) * s[i]
+        xt[j] = x[j] * cos_r + y[j] * sin_r
+        yt[j] = -x[j] * sin_r + y[j] * cos_r
+        w[j] = min(np.float64(mass[i]), 2 * half) * (s[0] / s[i])
+    return idx, x, y, xt, yt, w
+
+
+@njit(cache=True, nogil=True)
+def curve_residuals(x: np.ndarray, y: np.ndarray, a: float, b: float, c: float) -> np.ndarray:
+    """|y − (a + b·x + c·x²/2)| in numpy's order of operations (the same bits)."""
+    half_c = 0.5 * c
+    out = np.empty(x.size)
+    for k in range(x.size):
+        out[k] = abs(y[k] - ((a + b * x[k]) + half_c * (x[k] * x[k])))
+    return out
+
+
+@njit(cache=True, nogil=True)
 def _area_table(src: int, dst: int):
     """OpenCV's ``computeResizeAreaTab`` for one axis (a reduction, ``src`` ≥ ``dst``): for each
     contribution the destination and source index and its weight (float32, as OpenCV stores it)."""
@@ -394,4 +439,6 @@ def warm_up() -> None:
     fit_moments(f64, f64, f64)
     rotated_curve_y(0.0, 0.0, 0.0, 0.1, f64, np.arange(4.0))
     band_centroids(i32, i32, f64, f64)
+    band_points(i32, i32, f64, f64 + 1.0, f64, np.ones(4, np.bool_), 1.0, 0.1, 1.0, 0.5, 1.0, 0.0)
+    curve_residuals(f64, f64, 0.0, 0.0, 0.0)
     area_resize_normalised(np.zeros((6, 5, 3), np.uint8), 4, 4, np.zeros(3, np.float32), np.ones(3, np.float32))
