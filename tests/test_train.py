@@ -181,6 +181,26 @@ def test_the_inference_network_computes_the_trained_networks_function(config):
     assert any(isinstance(m, nn.BatchNorm2d) for m in model.modules())  # the trained network is left as it was
 
 
+@pytest.mark.parametrize("new_parameters", [False, True], ids=["data-swapped", "parameters-replaced"])
+def test_the_inference_network_follows_a_conversion_of_its_parameters(new_parameters):
+    """Its layers run as plain calls on the parameters themselves: after .double() they must be the
+    converted ones, also where the conversion makes new Parameter objects (torch's future default)."""
+    config = UNetConfig(3, 4, 2, 32)
+    fast = InferenceUNet(_trained_looking(config, 2))
+    x = torch.randn(1, 3, 32, 32)
+    was = torch.__future__.get_overwrite_module_params_on_conversion()
+    try:
+        torch.__future__.set_overwrite_module_params_on_conversion(new_parameters)
+        with torch.inference_mode():
+            before = fast(x.to(memory_format=torch.channels_last))
+            fast.double()
+            after = fast(x.double().to(memory_format=torch.channels_last))
+    finally:
+        torch.__future__.set_overwrite_module_params_on_conversion(was)
+    assert after.dtype == torch.float64
+    torch.testing.assert_close(after.float(), before, rtol=0, atol=1e-5)
+
+
 def test_the_folded_and_inference_networks_stay_on_the_trained_networks_device():
     """No GPU here: the meta device stands for one (a layer made on the CPU would show)."""
     model = UNet(UNetConfig(3, 4, 2, 32)).to("meta").eval()

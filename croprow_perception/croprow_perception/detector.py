@@ -113,7 +113,8 @@ class CropRowDetector:
             torch.set_num_threads(threads)
         model, self.info = load_checkpoint(model_path, device)
         # folded BatchNorm + channels-last memory: ≈1.6x faster on these CPUs than the plain model; and
-        # three rewrites of the same function (unet.InferenceUNet): 0.97–0.98x the default's forward pass
+        # three rewrites of the same function run as plain calls (unet.InferenceUNet): 0.97–0.98x the
+        # folded network's forward pass, then 0.91–0.96x that (session 20)
         self.model = InferenceUNet(model)
         self.device = torch.device(device)
         self.size = model.config.input_shape[::-1]  # (width, height) of the network's input

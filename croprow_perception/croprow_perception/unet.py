@@ -172,10 +172,38 @@ class _SplitUp(nn.Module):
             self.skip.weight.copy_(conv.weight[:, up_channels:])
         self.rest = nn.Sequential(*[layer for layer in list(block)[1:] if not isinstance(layer, nn.Identity)])
 
+    def plain_ops(self) -> tuple:
+        """The block for ``_split_up``: its two first convolutions' weights and the rest's ``_conv_ops``."""
+        return self.up.weight, self.up.bias, self.skip.weight, _conv_ops(self.rest)
+
     def forward(self, up: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
-        y = self.up(up)
-        y += self.skip(skip)
-        return self.rest(y)
+        return _split_up(self.plain_ops(), up, skip)
+
+
+def _split_up(ops: tuple, up: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+    up_weight, up_bias, skip_weight, rest = ops
+    y = torch.conv2d(up, up_weight, up_bias, 1, 1)
+    y += torch.conv2d(skip, skip_weight, None, 1, 1)
+    return _run_plain(rest, y)
+
+
+def _conv_ops(layers: nn.Sequential) -> tuple:
+    """A folded block for ``_run_plain``: (weight, bias, stride, padding) of each convolution, None for
+    each (in-place) ReLU; the Identity left by each folded BatchNorm dropped."""
+    return tuple(None if isinstance(layer, nn.ReLU) else (layer.weight, layer.bias, layer.stride, layer.padding)
+                 for layer in layers if not isinstance(layer, nn.Identity))
+
+
+def _run_plain(ops: tuple, y: torch.Tensor) -> torch.Tensor:
+    """``_conv_ops`` applied by ``torch.conv2d`` and ``torch.relu_`` themselves: nn.Module's call machinery
+    (hooks, a call per Identity and ReLU, parameters looked up through ``__getattr__``) was ≈ 0.05–0.1 of
+    the 256×112 network's forward pass on these CPUs (session 20, ``session20/plain_calls_ab.py``)."""
+    for op in ops:
+        if op is None:
+            torch.relu_(y)
+        else:
+            y = torch.conv2d(y, *op)
+    return y
 
 
 class InferenceUNet(nn.Module):
@@ -185,7 +213,8 @@ class InferenceUNet(nn.Module):
     2e-5 of the UNet's logits (row probabilities within 3e-6 on the CRDLD test frames, at most one mask pixel
     in 9 M changed); the 224×160 network's forward pass 0.97–0.98× the folded network's, 2 threads (three
     runs of 1000 calls interleaved, `docs/results/perception_v2/inference_unet_ab.py`), the strided one
-    unchanged (0.997–1.015×)."""
+    unchanged (0.997–1.015×). Its layers run as plain calls (``_run_plain``, session 20): 0.91–0.96× again,
+    the same logits to the bit (`docs/results/perception_v2/session20/plain_calls_ab.py`)."""
 
     def __init__(self, model: UNet) -> None:
         super().__init__()
@@ -200,16 +229,29 @@ class InferenceUNet(nn.Module):
         self.head_bias = nn.Parameter(folded.head.bias.detach().clone(), requires_grad=False)
         self.to(memory_format=torch.channels_last).eval()
 
+    def _apply(self, *args, **kwargs):
+        # the plain calls hold the parameters themselves: made again after anything (.to(), .half())
+        # that may have replaced them
+        self._plain = None
+        return super()._apply(*args, **kwargs)
+
+    def _plain_ops(self) -> tuple:
+        if self._plain is None:
+            self._plain = (_conv_ops(self.inc), tuple(_conv_ops(down) for down in self.downs),
+                           tuple(up.plain_ops() for up in self.ups), self.head_bias, self.head_weight)
+        return self._plain
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        skips = [self.inc(x)]
-        for down in self.downs:
-            skips.append(down(_max_pool2(skips[-1])))
+        inc, downs, ups, head_bias, head_weight = self._plain_ops()
+        skips = [_run_plain(inc, x)]
+        for ops in downs:
+            skips.append(_run_plain(ops, _max_pool2(skips[-1])))
         y = skips.pop()
-        for up in self.ups:
+        for ops in ups:
             skip = skips.pop()
-            y = up(F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False), skip)
+            y = _split_up(ops, F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False), skip)
         n, c, h, w = y.shape
-        y = torch.addmm(self.head_bias, y.permute(0, 2, 3, 1).reshape(-1, c), self.head_weight)
+        y = torch.addmm(head_bias, y.permute(0, 2, 3, 1).reshape(-1, c), head_weight)
         y = y.reshape(n, h, w, 1).permute(0, 3, 1, 2)
         if y.shape[-2:] != x.shape[-2:]:
             y = F.interpolate(y, size=x.shape[-2:], mode="bilinear", align_corners=False)
