@@ -20,6 +20,12 @@ from .tsm import triangle_scan
 JPEG_QUALITY = 80  # as the stand-in driver (and realsense2_camera's compressed default) sends
 
 
+def bench_jpeg() -> bytes:
+    """The frame every perception benchmark times: the synthetic field, 1280×720, JPEG q80."""
+    bgr = cv2.cvtColor(field_image(), cv2.COLOR_RGB2BGR)
+    return cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1].tobytes()
+
+
 def _times(fns: list, frames: int) -> list[np.ndarray]:
     """ms per call of each function, called in turn frame by frame (the order alternating), so that
     a machine whose speed drifts slows them all alike and their ratio stays fair."""
@@ -36,7 +42,7 @@ def _times(fns: list, frames: int) -> list[np.ndarray]:
     return out
 
 
-def _stages(model: str | None, data: bytes) -> tuple[dict, dict]:
+def path_stages(model: str | None, data: bytes) -> tuple[dict, dict]:
     """The model's description, and the node's path for it and each of its stages alone, as callables."""
     detector = CropRowDetector(model)
     rgb, size = decode_compressed(data, "jpeg", detector.size)
@@ -66,10 +72,8 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60) -
     ``ratio`` is each model's end-to-end time over the first's (median of per-frame ratios);
     ``stage_ms`` the slower of the node's two stages (decode + resize + normalise; U-Net + after)."""
     models = list(models or [None])
-    frame = field_image()
-    jpeg = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1]
-    data = jpeg.tobytes()
-    built = [_stages(m, data) for m in models]
+    data = bench_jpeg()
+    built = [path_stages(m, data) for m in models]
     results = [about for about, _ in built]
     meter = CpuMeter({"bench": os.getpid()})
     table = ("| model | threads | end-to-end median (ms) | p90 | ratio | decode | resize + normalise | U-Net "

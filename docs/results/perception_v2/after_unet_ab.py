@@ -12,28 +12,14 @@ torch thread. Prints the largest relative difference of any output and the media
 from __future__ import annotations
 
 import argparse
-import importlib
-import importlib.util
 import math
-import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
-
-
-def _load_base(root: Path):
-    """The base checkout's perception package under another name (its modules import relatively)."""
-    pkg = root / "croprow_perception" / "croprow_perception"
-    spec = importlib.util.spec_from_file_location("base_perception", pkg / "__init__.py",
-                                                  submodule_search_locations=[str(pkg)])
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["base_perception"] = mod
-    spec.loader.exec_module(mod)
-    return importlib.import_module("base_perception.detector"), importlib.import_module("base_perception.curve"), \
-        importlib.import_module("base_perception.tsm")
+from ab import base_package  # this folder's shared A/B helpers
 
 
 def _summary(d) -> list:
@@ -65,7 +51,7 @@ def main() -> None:
     ap.add_argument("--base", type=Path, required=True, help="checkout of the older version")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    base_det, base_curve, base_tsm = _load_base(args.base)
+    base_det, base_curve, base_tsm = base_package(args.base, "detector", "curve", "tsm")
     from croprow_perception import curve, detector, tsm
 
     new = detector.CropRowDetector(None)

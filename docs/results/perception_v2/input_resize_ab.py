@@ -9,28 +9,16 @@ scale → input → U-Net → line, 200 frames each). Prints the medians.
 from __future__ import annotations
 
 import argparse
-import time
 
 import cv2
 import numpy as np
 import torch
+from ab import interleaved_ms  # this folder's shared A/B helpers
 
 from croprow_msgs_py.codec import decode_compressed
 from croprow_perception.detector import CropRowDetector
 from croprow_perception.model_io import to_input
 from croprow_perception.synthetic import field_image
-
-
-def interleaved(fa, fb, n: int) -> tuple[float, float]:
-    ta, tb = [], []
-    for _ in range(10):
-        fa(), fb()
-    for i in range(n):
-        for f, t in ((fa, ta), (fb, tb)) if i % 2 else ((fb, tb), (fa, ta)):
-            t0 = time.perf_counter()
-            f()
-            t.append(time.perf_counter() - t0)
-    return float(np.median(ta)) * 1e3, float(np.median(tb)) * 1e3
 
 
 def main() -> None:
@@ -53,10 +41,10 @@ def main() -> None:
         det.locate(det.infer(prepare(img)), size)
 
     assert torch.equal(det.prepare(half), with_cv2(half))
-    a, b = interleaved(lambda: det.prepare(half), lambda: with_cv2(half), 1000)
+    a, b = (float(np.median(t)) for t in interleaved_ms(lambda: det.prepare(half), lambda: with_cv2(half), 1000))
     print(f"threads {args.threads}: input 640x360 -> {det.size[0]}x{det.size[1]}: compiled {a:.3f} ms, "
           f"cv2 + to_input {b:.3f} ms")
-    a, b = interleaved(lambda: path(det.prepare), lambda: path(with_cv2), 200)
+    a, b = (float(np.median(t)) for t in interleaved_ms(lambda: path(det.prepare), lambda: path(with_cv2), 200))
     print(f"threads {args.threads}: end to end: compiled input {a:.2f} ms, cv2 input {b:.2f} ms")
 
 

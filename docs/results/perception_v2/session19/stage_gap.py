@@ -14,16 +14,14 @@ import numpy as np
 import torch
 
 from croprow_msgs_py.codec import decode_compressed
-from croprow_perception.bench import JPEG_QUALITY
+from croprow_perception.bench import bench_jpeg
 from croprow_perception.detector import CropRowDetector
-from croprow_perception.synthetic import field_image
 
 
 def main(threads: int) -> None:
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
-    frame = cv2.cvtColor(field_image(), cv2.COLOR_RGB2BGR)
-    data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1].tobytes()
+    data = bench_jpeg()
     det = CropRowDetector(None)
     rgb, size = decode_compressed(data, "jpeg", det.size)
     x = det.prepare(rgb)

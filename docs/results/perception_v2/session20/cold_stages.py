@@ -14,10 +14,7 @@ import cv2
 import numpy as np
 import torch
 
-from croprow_msgs_py.codec import decode_compressed
-from croprow_perception.bench import JPEG_QUALITY
-from croprow_perception.detector import CropRowDetector
-from croprow_perception.synthetic import field_image
+from croprow_perception.bench import bench_jpeg, path_stages
 
 
 def _spin(ms: float) -> None:
@@ -29,29 +26,22 @@ def _spin(ms: float) -> None:
 def main(threads: int) -> None:
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
-    frame = cv2.cvtColor(field_image(), cv2.COLOR_RGB2BGR)
-    data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1].tobytes()
-    det = CropRowDetector(None)
-    rgb, size = decode_compressed(data, "jpeg", det.size)
-    x = det.prepare(rgb)
-    prob = det.infer(x)
+    _, stage = path_stages(None, bench_jpeg())  # the bench's own callables, the default model
     junk = np.ones(8_000_000, np.uint8)
-    before = {"warm": lambda: None, "after a decode": lambda: decode_compressed(data, "jpeg", det.size),
+    before = {"warm": lambda: None, "after a decode": stage["decode"],
               "after a 4 ms sleep": lambda: time.sleep(0.004), "after a 4 ms spin": lambda: _spin(4),
-              "after an 8 MB sweep": junk.sum, "after the U-Net": lambda: det.infer(x),
-              "after the rest": lambda: det.locate(prob, size)}
-    stages = {"U-Net": lambda: det.infer(x), "after the U-Net": lambda: det.locate(prob, size)}
+              "after an 8 MB sweep": junk.sum, "after the U-Net": stage["unet"], "after the rest": stage["after_unet"]}
+    stages = {"U-Net": stage["unet"], "after the U-Net": stage["after_unet"]}
     print(f"threads {threads}\n| stage | " + " | ".join(before) + " |\n" + "|---" * (len(before) + 1) + "|")
-    for name, stage in stages.items():
+    for name, run in stages.items():
         times = {k: [] for k in before}
         for _ in range(200):
             for k, f in before.items():
                 f()
                 t0 = time.perf_counter()
-                stage()
+                run()
                 times[k].append((time.perf_counter() - t0) * 1000)
         print(f"| {name} | " + " | ".join(f"{np.median(v[20:]):.2f}" for v in times.values()) + " |")
-
 
 if __name__ == "__main__":
     main(int(sys.argv[1]) if len(sys.argv) > 1 else 2)

@@ -12,10 +12,7 @@ whether the two found the same line, curve, row end and spacing.
 from __future__ import annotations
 
 import argparse
-import importlib
-import importlib.util
 import sys
-import time
 from pathlib import Path
 
 import cv2
@@ -23,19 +20,11 @@ import numpy as np
 import torch
 
 from croprow_msgs_py.codec import decode_compressed
-from croprow_perception.bench import JPEG_QUALITY
+from croprow_perception.bench import bench_jpeg
 from croprow_perception.detector import CropRowDetector
-from croprow_perception.synthetic import field_image
 
-
-def _base_detector(root: Path):
-    pkg = root / "croprow_perception" / "croprow_perception"
-    spec = importlib.util.spec_from_file_location("base_perception", pkg / "__init__.py",
-                                                  submodule_search_locations=[str(pkg)])
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["base_perception"] = mod
-    spec.loader.exec_module(mod)
-    return importlib.import_module("base_perception.detector")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from ab import base_package, interleaved_ms  # noqa: E402
 
 
 def _answer(d) -> tuple:
@@ -50,10 +39,8 @@ def main() -> None:
     ap.add_argument("--model", default=None, help="a shipped model's file name (default: the default)")
     ap.add_argument("--frames", type=int, default=300)
     args = ap.parse_args()
-    base = _base_detector(args.base)
-    frame = field_image()
-    data = cv2.imencode(".jpg", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1]
-    data = data.tobytes()
+    (base,) = base_package(args.base, "detector")
+    data = bench_jpeg()
     dets = {"base": base.CropRowDetector(args.model), "this checkout": CropRowDetector(args.model)}
 
     def path(det):
@@ -66,16 +53,7 @@ def main() -> None:
     for threads in (2, 1):
         torch.set_num_threads(threads)
         cv2.setNumThreads(threads)
-        times = {k: [] for k in dets}
-        for _ in range(10):
-            for det in dets.values():
-                path(det)
-        for i in range(args.frames):
-            for k in (list(dets) if i % 2 == 0 else list(dets)[::-1]):
-                t0 = time.perf_counter()
-                path(dets[k])
-                times[k].append((time.perf_counter() - t0) * 1000)
-        a, b = (np.array(times[k]) for k in dets)
+        a, b = interleaved_ms(lambda: path(dets["base"]), lambda: path(dets["this checkout"]), args.frames)
         print(f"| {threads} | {np.median(a):.2f} | {np.median(b):.2f} | {np.median(b / a):.3f} |")
 
 

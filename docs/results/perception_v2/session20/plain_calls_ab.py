@@ -10,9 +10,7 @@ Random input of each shipped model's shape, channels-last, 1 and 2 threads. Prin
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -21,28 +19,10 @@ import torch
 from croprow_perception.model_io import load_checkpoint
 from croprow_perception.unet import InferenceUNet
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from ab import base_package, interleaved_ms  # noqa: E402
+
 MODELS = ("croprow_unet_256x112.pt", "croprow_unet_224x160.pt", "croprow_unet_192_strided.pt")
-
-
-def _base_unet(root: Path):
-    path = root / "croprow_perception" / "croprow_perception" / "unet.py"
-    spec = importlib.util.spec_from_file_location("base_unet", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def _median_ms(fa, fb, n: int) -> tuple[float, float]:
-    ta, tb = [], []
-    for _ in range(20):
-        fa(), fb()
-    for i in range(n):
-        for f, t in ((fa, ta), (fb, tb)) if i % 2 else ((fb, tb), (fa, ta)):
-            t0 = time.perf_counter()
-            f()
-            t.append(time.perf_counter() - t0)
-    return float(np.median(ta)) * 1e3, float(np.median(tb)) * 1e3
 
 
 def main() -> None:
@@ -50,7 +30,7 @@ def main() -> None:
     ap.add_argument("--base", type=Path, required=True, help="an older checkout (git worktree)")
     ap.add_argument("--calls", type=int, default=400)
     args = ap.parse_args()
-    base = _base_unet(args.base)
+    (base,) = base_package(args.base, "unet")
     print("| model | threads | base (ms) | this checkout (ms) | ratio | logits equal to the bit |")
     print("|---|---|---|---|---|---|")
     for name in MODELS:
@@ -65,7 +45,8 @@ def main() -> None:
             torch.set_num_threads(threads)
             with torch.inference_mode():
                 same = torch.equal(old(x), new(x))
-                a, b = _median_ms(lambda: old(x), lambda: new(x), args.calls)  # noqa: B023
+                a, b = (float(np.median(t)) for t in interleaved_ms(lambda: old(x), lambda: new(x),  # noqa: B023
+                                                                  args.calls, warm=20))
             print(f"| {name} | {threads} | {a:.2f} | {b:.2f} | {b / a:.3f} | {same} |")
 
 

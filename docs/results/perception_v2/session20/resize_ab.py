@@ -10,9 +10,7 @@ sized square, each to the three shipped non-square inputs and 192². Prints the 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
-import time
 from pathlib import Path
 
 import cv2
@@ -22,26 +20,8 @@ from croprow_perception import kernels
 from croprow_perception.detector import MEAN, STD
 from croprow_perception.synthetic import field_image
 
-
-def _base_kernels(root: Path):
-    path = root / "croprow_perception" / "croprow_perception" / "kernels.py"
-    spec = importlib.util.spec_from_file_location("base_kernels", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # numba's cache finds the module again by its name
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def _median_ms(fa, fb, n: int) -> tuple[float, float]:
-    ta, tb = [], []
-    for _ in range(10):
-        fa(), fb()
-    for i in range(n):
-        for f, t in ((fa, ta), (fb, tb)) if i % 2 else ((fb, tb), (fa, ta)):
-            t0 = time.perf_counter()
-            f()
-            t.append(time.perf_counter() - t0)
-    return float(np.median(ta)) * 1e3, float(np.median(tb)) * 1e3
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from ab import base_package, interleaved_ms  # noqa: E402
 
 
 def main() -> None:
@@ -50,7 +30,7 @@ def main() -> None:
     ap.add_argument("--calls", type=int, default=1000)
     args = ap.parse_args()
     cv2.setNumThreads(1)
-    base = _base_kernels(args.base)
+    (base,) = base_package(args.base, "kernels")
     frame = cv2.resize(field_image(), (1280, 720))
     frames = {"320x180": cv2.resize(frame, (320, 180), interpolation=cv2.INTER_AREA),
               "640x360": cv2.resize(frame, (640, 360), interpolation=cv2.INTER_AREA),
@@ -61,7 +41,7 @@ def main() -> None:
             old = lambda rgb=rgb, size=size: base.area_resize_normalised(rgb, *size, MEAN, STD)  # noqa: E731
             new = lambda rgb=rgb, size=size: kernels.area_resize_normalised(rgb, *size, MEAN, STD)  # noqa: E731
             same = np.array_equal(old().view(np.uint32), new().view(np.uint32))
-            a, b = _median_ms(old, new, args.calls)
+            a, b = (float(np.median(t)) for t in interleaved_ms(old, new, args.calls))
             print(f"| {name} | {size[0]}x{size[1]} | {a:.3f} | {b:.3f} | {b / a:.2f} | {same} |")
 
 
