@@ -365,9 +365,10 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
         rot = math.atan(fit[1]) + rot if fit is not None and it > 0 else 0.0
         # the band's rows that count, their ground points, turned, and weights (metres per pixel grow
         # with distance: far rows weigh less; rows where rows merge are capped) in one compiled pass
+        # (floats, whatever type a parameter was given as: another type would compile on a frame)
         counted, x_now, y_now, x_pts, y_pts, weight = band_points(
-            img.csum, img.csum_u, centre_u, img.s, gx, keep, cam.cx, params.band, reach[it], params.min_mass,
-            math.cos(rot), math.sin(rot))
+            img.csum, img.csum_u, centre_u, img.s, gx, keep, float(cam.cx), float(params.band), float(reach[it]),
+            float(params.min_mass), math.cos(rot), math.sin(rot))
         if counted.size < 6:
             return None
         n_now = len(x_pts)
