@@ -283,10 +283,12 @@ def band_points(csum: np.ndarray, csum_u: np.ndarray, centre_u: np.ndarray, s: n
     w1 = csum.shape[1]
     idx = np.empty(n, np.int64)
     mass = np.empty(n, np.int64)
+    column_sum = np.empty(n, np.int64)
     m = 0
     for i in range(n):
         lo, hi = _band_bounds(centre_u[i], band / s[i], w1)
         mass[i] = csum[i, hi] - csum[i, lo]
+        column_sum[i] = csum_u[i, hi] - csum_u[i, lo]
         if mass[i] > min_mass and keep[i] and gx[i] <= reach:
             idx[m] = i
             m += 1
@@ -295,13 +297,11 @@ def band_points(csum: np.ndarray, csum_u: np.ndarray, centre_u: np.ndarray, s: n
     xt, yt, w = np.empty(m), np.empty(m), np.empty(m)
     for j in range(m):
         i = idx[j]
-        half = band / s[i]
-        lo, hi = _band_bounds(centre_u[i], half, w1)
         x[j] = gx[i]
-        y[j] = (cx - (csum_u[i, hi] - csum_u[i, lo]) / mass[i]) * s[i]
+        y[j] = (cx - column_sum[i] / mass[i]) * s[i]
         xt[j] = x[j] * cos_r + y[j] * sin_r
         yt[j] = -x[j] * sin_r + y[j] * cos_r
-        w[j] = min(np.float64(mass[i]), 2 * half) * (s[0] / s[i])
+        w[j] = min(np.float64(mass[i]), 2 * (band / s[i])) * (s[0] / s[i])
     return idx, x, y, xt, yt, w
 
 
@@ -373,8 +373,8 @@ def area_resize_normalised(rgb: np.ndarray, out_w: int, out_h: int, mean: np.nda
     ``(pixel − mean) / std`` in float32: the network's (out_h, out_w, 3) input, bit for bit.
 
     Each source row is converted to float32 once and the columns' sums run over a padded table of fixed
-    length (session 20, `docs/results/perception_v2/session20/resize_ab.py`: 320×180 → 256×112 0.67 → 0.32 ms,
-    640×360 → 192² 1.49 → 0.67 ms, interleaved, the same numbers)."""
+    length (session 20, `docs/results/perception_v2/session20/resize_ab.py`: 320×180 → 256×112 0.67–0.75 → 0.32
+    ms, 640×360 → 192² 1.49 → 0.67 ms, interleaved, the same numbers)."""
     h, w, _ = rgb.shape
     offset, weight = _dense_area_table(w, out_w)
     k_max = offset.shape[1]

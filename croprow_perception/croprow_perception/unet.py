@@ -173,21 +173,21 @@ class _SplitUp(nn.Module):
         self.rest = nn.Sequential(*[layer for layer in list(block)[1:] if not isinstance(layer, nn.Identity)])
 
     def plain_ops(self) -> tuple:
-        """The block for ``_split_up``: its two first convolutions' weights and the rest's ``_conv_ops``."""
-        return self.up.weight, self.up.bias, self.skip.weight, _conv_ops(self.rest)
+        """The block for ``_split_up``: its two first convolutions and the rest, as ``_conv_ops``."""
+        return _conv_ops([self.up])[0], _conv_ops([self.skip])[0], _conv_ops(self.rest)
 
     def forward(self, up: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
         return _split_up(self.plain_ops(), up, skip)
 
 
 def _split_up(ops: tuple, up: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
-    up_weight, up_bias, skip_weight, rest = ops
-    y = torch.conv2d(up, up_weight, up_bias, 1, 1)
-    y += torch.conv2d(skip, skip_weight, None, 1, 1)
+    up_conv, skip_conv, rest = ops
+    y = torch.conv2d(up, *up_conv)
+    y += torch.conv2d(skip, *skip_conv)
     return _run_plain(rest, y)
 
 
-def _conv_ops(layers: nn.Sequential) -> tuple:
+def _conv_ops(layers) -> tuple:
     """A folded block for ``_run_plain``: (weight, bias, stride, padding) of each convolution, None for
     each (in-place) ReLU; the Identity left by each folded BatchNorm dropped."""
     return tuple(None if isinstance(layer, nn.ReLU) else (layer.weight, layer.bias, layer.stride, layer.padding)
@@ -218,6 +218,7 @@ class InferenceUNet(nn.Module):
 
     def __init__(self, model: UNet) -> None:
         super().__init__()
+        self._plain = None  # the layers as plain calls, made on the first forward pass (``_plain_ops``)
         folded = fuse_batchnorm(copy.deepcopy(model)).eval()
         self.config = model.config
         widths = level_widths(model.config)
