@@ -11,17 +11,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from croprow_perception.dataset import (
-    CENTRAL_BIT,
-    ROW_BIT,
-    Augmenter,
-    Sample,
-    erase_rows,
-    mark_central_band,
-    read_label,
-    read_rgb,
-    thin_label,
-)
+from croprow_perception.dataset import Augmenter, Sample, erase_rows, read_label, read_rgb, thin_label
 from croprow_perception.groundtruth import central_row_from_label
 from croprow_perception.unet import (
     InferenceUNet,
@@ -114,42 +104,9 @@ def test_the_teachers_see_each_training_image_before_its_rows_are_painted(fixtur
     one = np.array([0])  # (the painting draws from the stream: a second image would be augmented otherwise)
     plain = _batch(samples, one, Augmenter(np.random.default_rng(2)))
     for student_only in ({"row_erase": 1.0}, {"colour": "wide"}):
-        x, y, seen, weight = _batch(samples, one, Augmenter(np.random.default_rng(2), **student_only))
-        assert weight is None
+        x, y, seen = _batch(samples, one, Augmenter(np.random.default_rng(2), **student_only))
         assert torch.equal(seen, plain[0]) and torch.equal(y, plain[1]) and not torch.equal(x, seen)
     assert plain[2] is plain[0]
-
-
-def test_the_central_band_is_marked_around_the_central_row_only_and_travels_with_the_augmentation():
-    from croprow_perception.train import _batch
-
-    h, w = 112, 256
-    lab = np.zeros((h, w), np.uint8)
-    for x_bottom in (40, 130, 220):  # three rows meeting at (128, 0); the middle one is central
-        for y in range(h):
-            x = round(128 + (x_bottom - 128) * y / (h - 1))
-            lab[y, max(0, x - 2):x + 3] = ROW_BIT
-    marked = mark_central_band(lab, 9.0)
-    assert np.array_equal(marked & ROW_BIT, lab)
-    band = (marked & CENTRAL_BIT) > 0
-    centres = 128 + 2 * np.arange(h) / (h - 1)  # the drawn row's centre line (the label's own fit: within 0.1 px)
-    ideal = np.abs(np.arange(w)[None, :] - centres[:, None]) <= 9.0
-    assert (band != ideal).sum() <= 0.01 * ideal.sum() and set(band.sum(axis=1)) <= {18, 19}
-    # a row leaning 45° in the square frame (CRDLD's rotated crops) has no band
-    tilted = np.zeros((h, w), np.uint8)
-    for y in range(h):
-        x = round(30 + y * (w / h) * 0.9)
-        tilted[y, max(0, x - 2):min(w, x + 3)] = ROW_BIT
-    assert np.array_equal(mark_central_band(tilted, 9.0), tilted)
-    # the network's targets are the rows alone; the band weighs central_weight, every other pixel 1
-    img = np.full((h, w, 3), 90, np.uint8)
-    _, y_t, _, weight = _batch([Sample("a", img, marked)], np.array([0]), Augmenter(np.random.default_rng(0)), 3.0)
-    assert set(np.unique(y_t.numpy())) == {0.0, 1.0} and set(np.unique(weight.numpy())) == {1.0, 3.0}
-    assert weight.shape == y_t.shape
-    # flipped or warped, the band stays on the row (nearest-neighbour warps carry both bits)
-    rows = y_t.numpy()[0, 0] > 0
-    near = weight.numpy()[0, 0] > 1
-    assert (rows & near).sum() > 0.2 * rows.sum()
 
 
 def _train_tiny(field, out, *flags, epochs: int = 1) -> subprocess.CompletedProcess:
@@ -162,7 +119,7 @@ def _train_tiny(field, out, *flags, epochs: int = 1) -> subprocess.CompletedProc
 
 def test_train_one_epoch_exports_a_model_that_detect_loads(fixtures, tmp_path):
     field = fixtures / "field"
-    res = _train_tiny(field, tmp_path / "run", "--label-thin", 1, "--central-weight", 3, "--export", tmp_path / "m.pt")
+    res = _train_tiny(field, tmp_path / "run", "--label-thin", 1, "--export", tmp_path / "m.pt")
     assert res.returncode == 0, res.stderr
     best = json.loads(res.stdout.strip().splitlines()[-1])
     assert set(best) == {"iou", "dtheta_mean_deg", "dlx2_mean_px", "detection_rate"}
@@ -174,7 +131,6 @@ def test_train_one_epoch_exports_a_model_that_detect_loads(fixtures, tmp_path):
 
     model, extra = load_checkpoint(tmp_path / "m.pt")
     assert model.config.input_size == 64 and extra["train_config"]["label_thin"] == 1
-    assert extra["train_config"]["central_weight"] == 3
 
 
 def test_keep_final_exports_the_last_epoch_not_the_one_chosen_on_validation(fixtures, tmp_path):

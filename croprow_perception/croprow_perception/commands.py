@@ -46,7 +46,7 @@ def register(verbs: Verbs) -> None:
     for name, kind in (("epochs", int), ("batch_size", int), ("lr", float), ("base_channels", int),
                        ("depth", int), ("input_size", int), ("input_height", int), ("stem_stride", int),
                        ("seed", int), ("threads", int),
-                       ("label_thin", int), ("distill", float), ("row_erase", float), ("central_weight", float)):
+                       ("label_thin", int), ("distill", float), ("row_erase", float)):
         p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=defaults[name],
                        help=f"default {defaults[name]}")
     p.add_argument("--colour", choices=COLOUR_AUGMENTATIONS, default=defaults["colour"],
@@ -191,7 +191,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
-        row_erase=args.row_erase, central_weight=args.central_weight, colour=args.colour,
+        row_erase=args.row_erase, colour=args.colour,
     )
     print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}) → {args.out}",
           file=sys.stderr)

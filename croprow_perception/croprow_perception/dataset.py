@@ -10,8 +10,6 @@ import numpy as np
 
 from croprow_msgs_py.errors import DataError
 
-from .groundtruth import central_row_from_label
-from .metrics import REFERENCE_WIDTH
 from .train_config import COLOUR_AUGMENTATIONS
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")  # what cv2.imread reads here
@@ -22,11 +20,7 @@ DATA_ENV = "CROPROW_DATA"  # a CRDLD-style data root (with train/ and test/) whe
 class Sample:
     name: str
     image: np.ndarray  # HxWx3 uint8 RGB at the network size
-    label: np.ndarray  # HxW uint8 at the network size: ROW_BIT on rows, CENTRAL_BIT (training) near the central one
-
-
-ROW_BIT = 1  # a labelled row pixel
-CENTRAL_BIT = 2  # within the refinement band of the labelled central row (``mark_central_band``, training only)
+    label: np.ndarray  # HxW uint8 {0,1} at the network size
 
 
 def data_root(given: Path | None) -> Path:
@@ -98,21 +92,6 @@ def thin_label(label: np.ndarray, px: int) -> np.ndarray:
     for r, a, b in zip(rows, lo, hi):
         out[r, a:b] = 1
     return out
-
-
-def mark_central_band(label: np.ndarray, half_width: float, max_tilt_deg: float = 20.0) -> np.ndarray:
-    """The label with ``CENTRAL_BIT`` set on every pixel within ``half_width`` px (across) of its central
-    row's line — the band whose mask the refinement reads the line from — when that row leans less than
-    ``max_tilt_deg`` in the square frame the metrics use (the ±45° rotated crops of CRDLD's train split have
-    no row a forward camera would follow); otherwise the label as it is. The bit travels through the
-    augmentation's flips and nearest-neighbour warps with the row bit."""
-    line = central_row_from_label(label & ROW_BIT)
-    h, w = label.shape
-    if line is None or abs(line.scaled(REFERENCE_WIDTH, REFERENCE_WIDTH).theta_deg) >= max_tilt_deg:
-        return label
-    centres = line.lx1 + (line.lx2 - line.lx1) * np.arange(h)[:, None] / (h - 1)
-    near = np.abs(np.arange(w)[None, :] - centres) <= half_width
-    return label | (near.astype(np.uint8) * CENTRAL_BIT)
 
 
 def load_folder(folder: Path, size: tuple[int, int], progress: bool = True) -> list[Sample]:

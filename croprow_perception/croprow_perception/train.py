@@ -13,7 +13,7 @@ import torch.nn.functional as F
 
 from croprow_msgs_py.errors import ConfigError
 
-from .dataset import CENTRAL_BIT, ROW_BIT, Augmenter, Sample, load_folder, mark_central_band, thin_label
+from .dataset import Augmenter, Sample, load_folder, thin_label
 from .groundtruth import central_row_from_label
 from .metrics import REFERENCE_WIDTH, line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
@@ -22,38 +22,30 @@ from .tsm import TSMParams, triangle_scan
 from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 
-def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float,
-          weight: torch.Tensor | None = None) -> torch.Tensor:
-    """BCE (row pixels ×``pos_weight``, each pixel ×``weight`` when given) + ``dice_weight``·soft Dice."""
-    bce = F.binary_cross_entropy_with_logits(logits, target, weight=weight,
-                                             pos_weight=torch.tensor(pos_weight, device=logits.device))
+def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:
+    bce = F.binary_cross_entropy_with_logits(logits, target, pos_weight=torch.tensor(pos_weight, device=logits.device))
     p = torch.sigmoid(logits)
     inter = (p * target).sum(dim=(1, 2, 3))
     dice = 1 - (2 * inter + 1) / (p.sum(dim=(1, 2, 3)) + target.sum(dim=(1, 2, 3)) + 1)
     return bce + dice_weight * dice.mean()
 
 
-def _batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None, central_weight: float = 1.0):
-    """(input, labels, the teachers' input, the loss's pixel weights or None): the teachers see each
-    augmented image before its rows are painted over (``Augmenter.row_erase``) or it is recoloured
-    (``--colour wide``), so their probabilities keep the row the student must find; with
-    ``central_weight`` ≠ 1 the pixels the labels mark ``CENTRAL_BIT`` weigh that much."""
+def _batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None):
+    """(input, labels, the teachers' input): the teachers see each augmented image before its rows are
+    painted over (``Augmenter.row_erase``) or it is recoloured (``--colour wide``), so their probabilities
+    keep the row the student must find."""
     imgs, labs, seen = [], [], []
     for i in idx:
         s = samples[i]
         img, lab = aug(s.image, s.label) if aug else (s.image, s.label)
-        student = aug.student(img, lab & ROW_BIT) if aug else img
+        student = aug.student(img, lab) if aug else img
         imgs.append(student)
         labs.append(lab)
         seen.append(img)
     x = to_input(np.stack(imgs))
-    lab = np.stack(labs)[:, None]
-    y = torch.from_numpy((lab & ROW_BIT).astype(np.float32))
-    weight = None
-    if central_weight != 1.0:
-        weight = torch.from_numpy(np.where(lab & CENTRAL_BIT, np.float32(central_weight), np.float32(1.0)))
+    y = torch.from_numpy(np.stack(labs).astype(np.float32))[:, None]
     same = all(a is b for a, b in zip(imgs, seen))
-    return x, y, (x if same else to_input(np.stack(seen))), weight
+    return x, y, (x if same else to_input(np.stack(seen)))
 
 
 _SQUARE = (REFERENCE_WIDTH, REFERENCE_WIDTH)
@@ -67,7 +59,7 @@ def validate(model: UNet, samples: list[Sample], device: torch.device, tsm: TSMP
     errors = []
     for start in range(0, len(samples), 16):
         chunk = samples[start : start + 16]
-        x, y, _, _ = _batch(chunk, np.arange(len(chunk)), None)
+        x, y, _ = _batch(chunk, np.arange(len(chunk)), None)
         prob = torch.sigmoid(model(x.to(device))).cpu().numpy()[:, 0]
         pred = prob > 0.5
         lab = y.numpy()[:, 0] > 0.5
@@ -162,8 +154,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--input-height must be >= 0 (0: a square input), got {cfg.input_height}")
     if cfg.stem_stride not in (1, 2):
         raise ConfigError(f"--stem-stride must be 1 or 2, got {cfg.stem_stride}")
-    if not cfg.central_weight > 0:
-        raise ConfigError(f"--central-weight must be > 0 (1: every pixel alike), got {cfg.central_weight}")
     if not 0.0 <= cfg.row_erase <= 1.0:
         raise ConfigError(f"--row-erase must be in [0, 1], got {cfg.row_erase}")
     if cfg.colour not in COLOUR_AUGMENTATIONS:
@@ -189,9 +179,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     train_set = [s for d in dirs for s in load_folder(Path(d), size, progress)]
     if cfg.label_thin:  # thinner targets for training only: validation scores lines, not masks
         train_set = [replace(s, label=thin_label(s.label, cfg.label_thin)) for s in train_set]
-    if cfg.central_weight != 1.0:  # the band the refinement reads the line from, at the network's width
-        half = TSMParams().refine_band * size[0]
-        train_set = [replace(s, label=mark_central_band(s.label, half)) for s in train_set]
     val_set = load_folder(Path(cfg.val_dir), size, progress) if cfg.val_dir else []
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
@@ -214,11 +201,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         t0, total = time.time(), 0.0
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not progress)
         for step in bar:
-            x, y, xt, weight = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug,
-                                      cfg.central_weight)
+            x, y, xt = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
             x, y, xt = x.to(device), y.to(device), xt.to(device)
-            loss = _loss(model(x), _targets(teachers, xt, y, cfg.distill), cfg.pos_weight, cfg.dice_weight,
-                         None if weight is None else weight.to(device))
+            loss = _loss(model(x), _targets(teachers, xt, y, cfg.distill), cfg.pos_weight, cfg.dice_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

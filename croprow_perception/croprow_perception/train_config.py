@@ -30,5 +30,4 @@ class TrainConfig:
     teachers: list[str] | None = None  # trained checkpoints whose mean row probability joins the labels as targets
     distill: float = 0.5  # with teachers: target = (1 − distill)·label + distill·their mean probability
     row_erase: float = 0.0  # share of training images with stretches of row painted over (dataset.erase_rows)
-    central_weight: float = 1.0  # loss weight of the pixels near the labelled central row (1 = every pixel alike)
     colour: str = "mild"  # the photometric augmentation's range (dataset.Augmenter): "mild" or "wide"
