@@ -20,7 +20,10 @@ from .tsm import TSMParams
 def _model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default=None, help="checkpoint (default: the shipped default model, models/README.md)")
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads (default: torch's); one instead whenever one runs the network faster "
+                        "(a busy machine), unless --fixed-threads")
+    p.add_argument("--fixed-threads", action="store_true", help="keep --threads whatever the frames' times")
     add_flags(p, TSMParams, "tsm", "Triangle Scan Method (positions are fractions of the image width)")
     add_flags(p, CurveParams, "curve", "the row as a curve on the ground")
     add_flags(p, RowEndParams, "row_end", "the end of the row (where its plants end)")
@@ -156,7 +159,8 @@ def register(verbs: Verbs) -> None:
     q.add_argument("--overlays", action="store_true", help="also write the debug overlay topic")
     q.add_argument("--storage", choices=["mcap", "sqlite3"], default=None, help="default: as the input")
     q.add_argument("--model", default=None)
-    q.add_argument("--threads", type=int, default=None)
+    q.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads (default: torch's); one instead whenever one runs the network faster")
     q.add_argument("--track", action="store_true",
                    help="gate each frame's row against the last frames' row, as the live node does (track.* "
                         "defaults; column 'track' says what was done); default: every frame on its own")
@@ -233,7 +237,7 @@ def _load_detector(args: argparse.Namespace):
         raise ConfigError("--threads must be >= 1")
     return CropRowDetector(args.model, args.device, from_flags(args, TSMParams, "tsm"), args.threads,
                            from_flags(args, CurveParams, "curve"), from_flags(args, MountParams, "camera"),
-                           from_flags(args, RowEndParams, "row_end"))
+                           from_flags(args, RowEndParams, "row_end"), adaptive_threads=not args.fixed_threads)
 
 
 def detect_files(detector, files, overlays: Path | None = None, progress: bool = True):
@@ -369,7 +373,7 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
     from .detector import CropRowDetector
     from .tracking import RowTracker
 
-    detector = CropRowDetector(args.model, threads=args.threads)
+    detector = CropRowDetector(args.model, threads=args.threads, adaptive_threads=True)
     s = bag_detect(args.bag, args.out, args.topic, args.overlays, detector, args.storage,
                    tracker=RowTracker() if args.track else None)
     print(json.dumps(s, indent=1))

@@ -18,6 +18,7 @@ from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace,
 from .ground import GroundCamera, MountParams
 from .model_io import MEAN, STD, load_checkpoint, to_input
 from .row_end import RowEnd, RowEndParams, find_row_end
+from .thread_choice import ThreadChooser
 from .tsm import RowLine, TSMParams, row_sums, triangle_scan
 from .unet import InferenceUNet
 
@@ -108,7 +109,8 @@ class CropRowDetector:
 
     def __init__(self, model_path: str | Path | None = None, device: str = "cpu",
                  tsm: TSMParams = TSMParams(), threads: int | None = None, curve: CurveParams = CurveParams(),
-                 mount: MountParams = MountParams(), row_end: RowEndParams = RowEndParams()) -> None:
+                 mount: MountParams = MountParams(), row_end: RowEndParams = RowEndParams(),
+                 adaptive_threads: bool = False) -> None:
         if threads:
             torch.set_num_threads(threads)
         model, self.info = load_checkpoint(model_path, device)
@@ -128,6 +130,9 @@ class CropRowDetector:
         # and the compiled loops are compiled or loaded from their cache on first use — ≈ 12 s in a
         # fresh checkout, 0.4 s later (measured here, session 12)
         kernels.warm_up()
+        # ``adaptive_threads``: the network's passes timed, and one thread instead of ``threads`` whenever
+        # one runs it faster (thread_choice: a busy machine); chosen from here on, warm passes only
+        self.thread_chooser = ThreadChooser(threads or torch.get_num_threads()) if adaptive_threads else None
 
     def prepare(self, rgb: np.ndarray) -> torch.Tensor:
         """The network's input for one RGB frame of any size (checked, resized, normalised): the part
@@ -150,7 +155,17 @@ class CropRowDetector:
     @torch.inference_mode()
     def infer(self, x: torch.Tensor) -> np.ndarray:
         """Row probability (the input's height × width, float32) for an input made by ``prepare``."""
-        return torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
+        chooser = getattr(self, "thread_chooser", None)  # (the constructor's warm-up runs before it is made)
+        if chooser is None:
+            return torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
+        n = chooser.threads()
+        # torch's count is each OS thread's own (OpenMP's): set on the thread that runs the network
+        if torch.get_num_threads() != n:
+            torch.set_num_threads(n)
+        t0 = time.perf_counter()
+        prob = torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
+        chooser.record((time.perf_counter() - t0) * 1000)
+        return prob
 
     def segment(self, rgb: np.ndarray) -> np.ndarray:
         """Row probability (the input's height × width, float32) for one RGB frame of any size."""

@@ -54,6 +54,8 @@ class PerceptionSettings:
     model_path: str = setting("", "U-Net checkpoint file; empty = the model shipped with croprow", live=False)
     device: str = setting("cpu", "torch device (cpu, cuda, cuda:1, …)", live=False)
     threads: int = setting(2, "torch CPU threads", 1, 256, live=False)
+    adaptive_threads: bool = setting(True, "run the network on one thread instead of <threads> while one is faster "
+                                           "(a busy machine), trying the other count now and then", live=False)
     image_topic: str = setting(names.CAMERA_IMAGE, "colour camera topic (realsense2_camera default)", live=False)
     camera_info_topic: str = setting(names.CAMERA_INFO, "intrinsics for the ground geometry (else camera.*fov)",
                                      live=False)
@@ -104,7 +106,8 @@ class PerceptionNode(Node):
         s: PerceptionSettings = self.params["node"]
         try:
             self.detector = CropRowDetector(s.model_path or None, s.device, self.params["tsm"], s.threads,
-                                            self.params["curve"], self.params["camera"], self.params["row_end"])
+                                            self.params["curve"], self.params["camera"], self.params["row_end"],
+                                            s.adaptive_threads)
         except ModelLoadError as exc:
             raise StartupError(str(exc)) from None
         self.slot: LatestSlot = LatestSlot()
@@ -333,9 +336,15 @@ class PerceptionNode(Node):
                   "failed_frames": s["errors"], "colourless_frames": s["colourless"],
                   "gated_frames": self.tracker.counts[Verdict.GATED],
                   "track_resets": self.tracker.counts[Verdict.RESET],
+                  "network_threads": self._network_threads(),
                   "last_error": self._last_error}
         self.diag_pub.publish(diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: perception",
                                                        names.PERCEPTION_NODE, level, message, values))
+
+    def _network_threads(self) -> int:
+        """The CPU threads the network runs on now (``adaptive_threads``: one, or ``threads``)."""
+        chooser = self.detector.thread_chooser
+        return chooser.threads() if chooser is not None else self.params["node"].threads
 
     def close(self) -> None:
         self.slot.close()
