@@ -269,6 +269,8 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
         status = published[-1].status[0]
         values = {kv.key: kv.value for kv in status.values}
         assert per._stats["colourless"] == 3 and values["colourless_frames"] == "3"
+        # the network's thread count: the configured two, chosen by the node (no trial of one after 3 passes)
+        assert per.detector.thread_chooser.most == 2 and values["network_threads"] == "2"
         assert status.level == diagnostics.WARN and status.message == COLOURLESS_MESSAGE
         per.close()
         per.destroy_node()

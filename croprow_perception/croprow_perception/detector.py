@@ -125,14 +125,16 @@ class CropRowDetector:
         self.mount = mount
         self.row_end = row_end
         self.camera: GroundCamera | None = None  # from CameraInfo; else the mount's field of view
+        self.thread_chooser: ThreadChooser | None = None  # (made after the warm-up: warm passes only)
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
             self.segment(np.zeros((self.size[1], self.size[0], 3), np.uint8))
         # and the compiled loops are compiled or loaded from their cache on first use — ≈ 12 s in a
         # fresh checkout, 0.4 s later (measured here, session 12)
         kernels.warm_up()
         # ``adaptive_threads``: the network's passes timed, and one thread instead of ``threads`` whenever
-        # one runs it faster (thread_choice: a busy machine); chosen from here on, warm passes only
-        self.thread_chooser = ThreadChooser(threads or torch.get_num_threads()) if adaptive_threads else None
+        # one runs it faster (thread_choice: a busy machine); CPU only — a GPU's pass does not use them
+        if adaptive_threads and self.device.type == "cpu":
+            self.thread_chooser = ThreadChooser(threads or torch.get_num_threads())
 
     def prepare(self, rgb: np.ndarray) -> torch.Tensor:
         """The network's input for one RGB frame of any size (checked, resized, normalised): the part
@@ -155,7 +157,7 @@ class CropRowDetector:
     @torch.inference_mode()
     def infer(self, x: torch.Tensor) -> np.ndarray:
         """Row probability (the input's height × width, float32) for an input made by ``prepare``."""
-        chooser = getattr(self, "thread_chooser", None)  # (the constructor's warm-up runs before it is made)
+        chooser = self.thread_chooser
         if chooser is None:
             return torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
         n = chooser.threads()
