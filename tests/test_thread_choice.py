@@ -42,6 +42,14 @@ def test_a_busy_machine_goes_to_one_thread_at_the_first_trial_and_back_when_the_
     assert back - 3000 < 32000 / 18.4 and (used[back:back + 150] == 2).all()
 
 
+def test_a_trial_that_stalls_ends_at_its_first_counted_pass():
+    busy = {1: 30.0, 2: 500.0}
+    used = _run(ThreadChooser(2), lambda n, i: busy[n], 20000)
+    starts = _trial_starts(used[20:], 2)  # on one thread from the first trial on: the trials of two after it
+    lengths = [int(np.argmax(used[20 + a:] == 1)) for a in starts]
+    assert len(starts) > 5 and set(lengths) == {2}  # the set-up pass and one counted pass, not eight
+
+
 def test_stalls_count_the_time_they_take():
     # one busy process: two threads 12 ms a pass but ≈ 140 ms in one pass of six, one thread 17 ms
     stalls = lambda n, i: 17.0 if n == 1 else (140.0 if i % 6 == 0 else 12.0)  # noqa: E731
@@ -68,7 +76,8 @@ def test_one_configured_thread_is_never_changed():
 
 
 @pytest.mark.parametrize("kw", [dict(most=0), dict(most=2, trial=1), dict(most=2, every_ms=0),
-                                dict(most=2, margin=0), dict(most=2, margin=1.5), dict(most=2, longest_ms=10)])
+                                dict(most=2, margin=0), dict(most=2, margin=1.5), dict(most=2, longest_ms=10),
+                                dict(most=2, abort=1.0)])
 def test_bad_settings_are_refused(kw):
     with pytest.raises(ValueError, match="ThreadChooser needs"):
         ThreadChooser(**kw)

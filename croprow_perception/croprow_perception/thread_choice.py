@@ -27,17 +27,21 @@ class ThreadChooser:
     ``margin`` × the mean of the current count's last 2·``trial`` passes. A trial that does not switch
     doubles the wait before the next (up to ``longest_ms``) and leaves its mean: once the current count
     runs slower than the other did by the margin — the machine's load changed — the next trial starts at
-    once, however long the wait.
+    once, however long the wait. A trial ends early, as one that failed, at a counted pass over ``abort`` ×
+    the current mean: on one thread beside two busy processes (30 ms a pass) a trial of two took 500 ms a
+    pass, 4 s for eight — a stalled line each time — where two passes tell.
     """
 
     def __init__(self, most: int, every_ms: float = 2000.0, trial: int = 8, margin: float = 0.85,
-                 longest_ms: float = 32000.0) -> None:
-        if most < 1 or trial < 2 or not every_ms > 0 or not 0 < margin <= 1 or not longest_ms >= every_ms:
-            raise ValueError(f"ThreadChooser needs most >= 1, trial >= 2, every_ms > 0, 0 < margin <= 1 and "
-                             f"longest_ms >= every_ms, got most={most}, every_ms={every_ms}, trial={trial}, "
-                             f"margin={margin}, longest_ms={longest_ms}")
+                 longest_ms: float = 32000.0, abort: float = 2.0) -> None:
+        if (most < 1 or trial < 2 or not every_ms > 0 or not 0 < margin <= 1 or not longest_ms >= every_ms
+                or not abort > 1):
+            raise ValueError(f"ThreadChooser needs most >= 1, trial >= 2, every_ms > 0, 0 < margin <= 1, "
+                             f"longest_ms >= every_ms and abort > 1, got most={most}, every_ms={every_ms}, "
+                             f"trial={trial}, margin={margin}, longest_ms={longest_ms}, abort={abort}")
         self.most = most
         self.every_ms, self.trial, self.margin, self.longest_ms = every_ms, trial, margin, longest_ms
+        self.abort = abort
         self.current = most
         self._wait_ms = every_ms
         self._since_ms = 0.0
@@ -63,10 +67,12 @@ class ThreadChooser:
                 self._trial_ms = []
             return
         self._trial_ms.append(ms)
-        if len(self._trial_ms) < self.trial:
+        now = fmean(self._recent)
+        stalled = len(self._trial_ms) > 1 and ms > self.abort * now
+        if len(self._trial_ms) < self.trial and not stalled:
             return
-        tried, now = fmean(self._trial_ms[1:]), fmean(self._recent)
-        if tried < self.margin * now:
+        tried = fmean(self._trial_ms[1:])
+        if not stalled and tried < self.margin * now:
             self.current, self._other_ms = self._trying, now
             self._recent = deque(self._trial_ms[1:], maxlen=2 * self.trial)
             self._wait_ms = self.every_ms
