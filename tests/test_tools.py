@@ -36,6 +36,14 @@ def test_corrupt_model_file_is_reported(tmp_path):
     assert code == 2 and "not a readable torch checkpoint" in out.text()
 
 
+@pytest.mark.parametrize("arg, says", [("threads:=0", "out of range"), ("adaptive_threads:=maybe", "expecting type")])
+def test_a_refused_start_up_parameter_is_one_fatal_line(arg, says):
+    out = LogSink()
+    code = Graph([node("perception", ["-p", arg])], out=out).run(duration=60)
+    text = out.text()
+    assert code == 2 and "[FATAL] parameter refused" in text and says in text and "Traceback" not in text
+
+
 def test_respawn_is_bounded(tmp_path):
     """A node that keeps dying is restarted --respawn times, then the graph stops with its exit code."""
     out = LogSink()

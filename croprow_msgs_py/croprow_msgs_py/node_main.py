@@ -5,6 +5,7 @@ import sys
 from typing import Callable
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from .errors import StartupError  # noqa: E402  (re-exported for the nodes)
@@ -27,6 +28,9 @@ def run_node(factory: Callable[[], object], argv: list[str] | None = None) -> in
         return 0
     except StartupError as exc:
         print(f"[FATAL] {exc}", file=sys.stderr, flush=True)
+        return 2
+    except ParameterException as exc:  # a --ros-args value of the wrong type or out of range, refused by rclpy
+        print(f"[FATAL] parameter refused: {exc}", file=sys.stderr, flush=True)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
