@@ -17,13 +17,23 @@ from .row_end import RowEndParams
 from .tsm import TSMParams
 
 
-def _model_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", default=None, help="checkpoint (default: the shipped default model, models/README.md)")
-    p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+def _thread_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=None,
                    help="torch CPU threads (default: torch's); one instead whenever one runs the network faster "
                         "(a busy machine), unless --fixed-threads")
     p.add_argument("--fixed-threads", action="store_true", help="keep --threads whatever the frames' times")
+
+
+def _checked_threads(args: argparse.Namespace) -> int | None:
+    if args.threads is not None and args.threads < 1:
+        raise ConfigError("--threads must be >= 1")
+    return args.threads
+
+
+def _model_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", default=None, help="checkpoint (default: the shipped default model, models/README.md)")
+    p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    _thread_args(p)
     add_flags(p, TSMParams, "tsm", "Triangle Scan Method (positions are fractions of the image width)")
     add_flags(p, CurveParams, "curve", "the row as a curve on the ground")
     add_flags(p, RowEndParams, "row_end", "the end of the row (where its plants end)")
@@ -159,8 +169,7 @@ def register(verbs: Verbs) -> None:
     q.add_argument("--overlays", action="store_true", help="also write the debug overlay topic")
     q.add_argument("--storage", choices=["mcap", "sqlite3"], default=None, help="default: as the input")
     q.add_argument("--model", default=None)
-    q.add_argument("--threads", type=int, default=None,
-                   help="torch CPU threads (default: torch's); one instead whenever one runs the network faster")
+    _thread_args(q)
     q.add_argument("--track", action="store_true",
                    help="gate each frame's row against the last frames' row, as the live node does (track.* "
                         "defaults; column 'track' says what was done); default: every frame on its own")
@@ -233,9 +242,7 @@ def iter_images(paths: list[Path]):
 def _load_detector(args: argparse.Namespace):
     from .detector import CropRowDetector
 
-    if args.threads is not None and args.threads < 1:
-        raise ConfigError("--threads must be >= 1")
-    return CropRowDetector(args.model, args.device, from_flags(args, TSMParams, "tsm"), args.threads,
+    return CropRowDetector(args.model, args.device, from_flags(args, TSMParams, "tsm"), _checked_threads(args),
                            from_flags(args, CurveParams, "curve"), from_flags(args, MountParams, "camera"),
                            from_flags(args, RowEndParams, "row_end"), adaptive_threads=not args.fixed_threads)
 
@@ -373,7 +380,7 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
     from .detector import CropRowDetector
     from .tracking import RowTracker
 
-    detector = CropRowDetector(args.model, threads=args.threads, adaptive_threads=True)
+    detector = CropRowDetector(args.model, threads=_checked_threads(args), adaptive_threads=not args.fixed_threads)
     s = bag_detect(args.bag, args.out, args.topic, args.overlays, detector, args.storage,
                    tracker=RowTracker() if args.track else None)
     print(json.dumps(s, indent=1))

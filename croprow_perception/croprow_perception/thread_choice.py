@@ -49,7 +49,6 @@ class ThreadChooser:
         self._trying: int | None = None
         self._trial_ms: list[float] = []
         self._other_ms: float | None = None  # the other count's mean at its last trial (or before a switch)
-        self.switches = 0
 
     def threads(self) -> int:
         """The count for the next pass."""
@@ -76,7 +75,6 @@ class ThreadChooser:
             self.current, self._other_ms = self._trying, now
             self._recent = deque(self._trial_ms[1:], maxlen=2 * self.trial)
             self._wait_ms = self.every_ms
-            self.switches += 1
         else:
             self._other_ms = tried
             self._wait_ms = min(2 * self._wait_ms, self.longest_ms)
