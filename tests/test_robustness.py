@@ -153,7 +153,7 @@ def test_croprow_param_sets_gets_and_reports_a_refusal(controller, python):
     assert missing.returncode == 2 and "not available" in missing.stderr
 
 
-def test_live_parameters_reach_the_law_and_the_triangle_scan():
+def test_live_parameters_reach_the_law_the_triangle_scan_and_the_colour_lift():
     from rclpy.parameter import Parameter
 
     from croprow_control.node import ControllerNode
@@ -172,6 +172,10 @@ def test_live_parameters_reach_the_law_and_the_triangle_scan():
         assert per.detector.tsm.refine is False
         bad = per.set_parameters([Parameter("tsm.begin", value=0.9)])[0]  # B must stay left of C
         assert not bad.successful and "begin" in bad.reason and per.detector.tsm.begin == pytest.approx(190 / 512)
+        assert per.set_parameters([Parameter("colour.floor", value=0.0)])[0].successful
+        assert per.detector.colour.floor == 0.0
+        bad = per.set_parameters([Parameter("colour.floor", value=-0.1)])[0]
+        assert not bad.successful and per.detector.colour.floor == 0.0
         per.close()
         per.destroy_node()
     finally:

@@ -11,6 +11,7 @@ from croprow_msgs_py.config import add_flags, from_flags
 from croprow_msgs_py.errors import ConfigError
 from croprow_msgs_py.plugins import Verbs
 
+from .colour import ColourParams
 from .curve import CurveParams
 from .ground import MountParams
 from .row_end import RowEndParams
@@ -38,6 +39,7 @@ def _model_args(p: argparse.ArgumentParser) -> None:
     add_flags(p, CurveParams, "curve", "the row as a curve on the ground")
     add_flags(p, RowEndParams, "row_end", "the end of the row (where its plants end)")
     add_flags(p, MountParams, "camera", "camera mount and field of view (image files carry no CameraInfo)")
+    add_flags(p, ColourParams, "colour", "frames paler than the network's training frames")
 
 
 def _labelled_data_arg(p: argparse.ArgumentParser) -> None:
@@ -244,7 +246,8 @@ def _load_detector(args: argparse.Namespace):
 
     return CropRowDetector(args.model, args.device, from_flags(args, TSMParams, "tsm"), _checked_threads(args),
                            from_flags(args, CurveParams, "curve"), from_flags(args, MountParams, "camera"),
-                           from_flags(args, RowEndParams, "row_end"), adaptive_threads=not args.fixed_threads)
+                           from_flags(args, RowEndParams, "row_end"), adaptive_threads=not args.fixed_threads,
+                           colour=from_flags(args, ColourParams, "colour"))
 
 
 def detect_files(detector, files, overlays: Path | None = None, progress: bool = True):

@@ -14,6 +14,7 @@ from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
 from . import kernels
+from .colour import ColourParams, lift_colour
 from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace, row_spacing
 from .ground import GroundCamera, MountParams
 from .model_io import MEAN, STD, load_checkpoint, to_input
@@ -110,7 +111,7 @@ class CropRowDetector:
     def __init__(self, model_path: str | Path | None = None, device: str = "cpu",
                  tsm: TSMParams = TSMParams(), threads: int | None = None, curve: CurveParams = CurveParams(),
                  mount: MountParams = MountParams(), row_end: RowEndParams = RowEndParams(),
-                 adaptive_threads: bool = False) -> None:
+                 adaptive_threads: bool = False, colour: ColourParams = ColourParams()) -> None:
         if threads:
             torch.set_num_threads(threads)
         model, self.info = load_checkpoint(model_path, device)
@@ -124,6 +125,7 @@ class CropRowDetector:
         self.curve = curve
         self.mount = mount
         self.row_end = row_end
+        self.colour = colour
         self.camera: GroundCamera | None = None  # from CameraInfo; else the mount's field of view
         self.thread_chooser: ThreadChooser | None = None  # (made after the warm-up: warm passes only)
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
@@ -138,7 +140,8 @@ class CropRowDetector:
 
     def prepare(self, rgb: np.ndarray) -> torch.Tensor:
         """The network's input for one RGB frame of any size (checked, resized, normalised): the part
-        of segmenting that a node can do on another thread while the network runs on the last frame."""
+        of segmenting that a node can do on another thread while the network runs on the last frame; a
+        frame paler than the network's training frames has its colour lifted to theirs (``colour``)."""
         check_image(rgb)
         h, w = rgb.shape[:2]
         nw, nh = self.size
@@ -152,7 +155,7 @@ class CropRowDetector:
             x = torch.from_numpy(x)[None].permute(0, 3, 1, 2)  # channels-last, as to_input leaves it
         else:  # an enlargement, or a reduction by integers (cv2's fast path)
             x = to_input(cv2.resize(rgb, self.size, interpolation=cv2.INTER_AREA), channels_last=True)
-        return x.to(self.device, memory_format=torch.channels_last)
+        return lift_colour(x, self.colour.floor).to(self.device, memory_format=torch.channels_last)
 
     @torch.inference_mode()
     def infer(self, x: torch.Tensor) -> np.ndarray:

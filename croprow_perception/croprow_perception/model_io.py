@@ -21,8 +21,8 @@ DEFAULT_MODEL = MODELS / "croprow_unet_256x112.pt"
 
 from croprow_msgs_py.errors import ModelLoadError  # noqa: E402  (re-exported)
 
-_MEAN_T = torch.from_numpy(MEAN).view(1, 3, 1, 1)
-_STD_T = torch.from_numpy(STD).view(1, 3, 1, 1)
+MEAN_T = torch.from_numpy(MEAN).view(1, 3, 1, 1)
+STD_T = torch.from_numpy(STD).view(1, 3, 1, 1)
 
 
 def to_input(images: np.ndarray, channels_last: bool = False) -> torch.Tensor:
@@ -31,7 +31,7 @@ def to_input(images: np.ndarray, channels_last: bool = False) -> torch.Tensor:
     (1.7 → 0.9 ms at 192² here, the detector's path); else contiguous, as training batches it."""
     if images.ndim == 3:
         images = images[None]
-    x = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().sub_(_MEAN_T).div_(_STD_T)
+    x = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().sub_(MEAN_T).div_(STD_T)
     return x if channels_last else x.contiguous()
 
 

@@ -34,6 +34,7 @@ from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.node_main import StartupError, run_node
 from croprow_msgs_py.params import ParameterHandler
 
+from .colour import ColourParams
 from .curve import CurveParams, RowMemory
 from .detector import BadImageError, CropRowDetector, colourless
 from .ground import GroundCamera, MountParams
@@ -101,13 +102,14 @@ class PerceptionNode(Node):
                                               "curve": (CurveParams, "curve."), "camera": (MountParams, "camera."),
                                               "window": (WindowParams, "window."),
                                               "row_end": (RowEndParams, "row_end."),
-                                              "track": (TrackParams, "track.")},
+                                              "track": (TrackParams, "track."),
+                                              "colour": (ColourParams, "colour.")},
                                        self._on_params)
         s: PerceptionSettings = self.params["node"]
         try:
             self.detector = CropRowDetector(s.model_path or None, s.device, self.params["tsm"], s.threads,
                                             self.params["curve"], self.params["camera"], self.params["row_end"],
-                                            s.adaptive_threads)
+                                            s.adaptive_threads, self.params["colour"])
         except ModelLoadError as exc:
             raise StartupError(str(exc)) from None
         self.slot: LatestSlot = LatestSlot()
@@ -160,6 +162,8 @@ class PerceptionNode(Node):
             self.window.reset()
         elif group == "row_end":
             self.detector.row_end = value
+        elif group == "colour":
+            self.detector.colour = value
         elif group == "track":
             self.tracker.p = value
             self.tracker.reset()

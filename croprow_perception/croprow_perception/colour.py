@@ -1,0 +1,87 @@
+"""A frame with less colour than any the network was trained on, lifted to the least colourful of them
+before the network sees it; no ROS.
+
+Why: the network finds the rows by their colour. On the CRDLD test frames at saturation 0.2 (dusk, a
+washed-out or badly set camera) the default scored 2.31° / 19.5 px where it scores 0.98° / 7.23 px on the
+frames themselves (``croprow robustness``, session 22), and most such frames have less colour than any
+frame it learned from. Scaled up to the palest training frame's colour they are frames of a kind it
+knows: 1.36° / 10.8 px, 99.6 % detected (98.8 % before; session 23). A frame with that much colour or
+more is passed on untouched (the same tensor), so every frame like the training frames is detected
+exactly as before.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from croprow_msgs_py.config import setting
+
+from .model_io import MEAN_T, STD_T
+
+# the first percentile of ``relative_chroma`` over the training frames (CRDLD v1 train, 750, and the sim
+# frames of models/README's step 2, 600) as the detector prepares them for the default network: the
+# colour of the palest frames the shipped networks learned from (session 23, ``docs/results/
+# perception_v2/session23/colour_floor.py``; CRDLD train alone 0.0163, the test split's palest 0.0155)
+COLOUR_FLOOR = 0.0156
+# a frame's colour is scaled by at most this (the one value tried); a grey frame has none to scale and
+# stays grey (the node reports it: ``detector.colourless``)
+MAX_LIFT = 4.0
+# relative_chroma looks at every 4th pixel each way (1 792 of a 256×112 input): with all 86 016 the check
+# took 0.66 ms a frame on the decoding stage, on the grid 0.13 ms (1 or 2 threads; lifting a pale frame
+# 0.6–0.9 ms more; session 23, ``docs/results/perception_v2/session23/time_lift.py``)
+CHROMA_STEP = 4
+
+
+@dataclass(frozen=True)
+class ColourParams:
+    """How perception treats frames with less colour than the network's training frames (``colour.*``)."""
+
+    floor: float = setting(COLOUR_FLOOR, "relative chroma below which a frame's colour is scaled up to it before "
+                                         "the network (the palest training frames' colour); 0 = off", 0.0, 1.0)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.floor <= 1.0:
+            raise ValueError(f"invalid colour parameter: floor={self.floor!r} (0 … 1, 0 = off)")
+
+
+def _own_colour(pixels: torch.Tensor, centre: torch.Tensor) -> torch.Tensor:
+    """Each pixel's colour about the colour ``centre`` (N, 3, 1, 1), its grey taken out: (N, 3, H, W)."""
+    dev = pixels - centre
+    return dev - dev.mean(1, keepdim=True)
+
+
+def _chroma_of_grid(grid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``relative_chroma`` of pixels already on the grid, and the grid's mean colour (N, 3, 1, 1)."""
+    centre = grid.mean((2, 3), keepdim=True)
+    chroma = _own_colour(grid, centre).abs().mean((1, 2, 3)) / grid.mean((1, 2, 3)).clamp_min(1.0)
+    return chroma, centre
+
+
+def relative_chroma(pixels: torch.Tensor) -> torch.Tensor:
+    """How colourful each image of an (N, 3, H, W) batch of pixel values (0–255) is, whatever its mean
+    colour and exposure: on a grid of its pixels (every ``CHROMA_STEP``-th each way), their mean absolute
+    colour about the grid's mean colour, their grey taken out, over the grid's mean grey level — (N,)
+    values, 0 for a grey image (CRDLD's frames 0.014–0.14 at the 256×112 input, median 0.04; the sim's
+    0.010–0.21)."""
+    return _chroma_of_grid(pixels[:, :, ::CHROMA_STEP, ::CHROMA_STEP])[0]
+
+
+def lift_colour(x: torch.Tensor, floor: float = COLOUR_FLOOR) -> torch.Tensor:
+    """The network's normalised input ``x`` (N, 3, H, W) with each image whose ``relative_chroma`` is
+    under ``floor`` lifted to it — every pixel's colour about the grid's mean colour scaled up, each
+    pixel's grey and the image's cast kept (by at most ``MAX_LIFT``, clipped to 0–255); ``x`` itself
+    when no image is under it or ``floor`` is 0."""
+    if floor <= 0:
+        return x
+    chroma, centre = _chroma_of_grid(x[:, :, ::CHROMA_STEP, ::CHROMA_STEP] * STD_T + MEAN_T)
+    gain = (floor / chroma.clamp_min(1e-9)).clamp(1.0, MAX_LIFT)
+    if bool((gain <= 1.0).all()):
+        return x
+    # what relative_chroma measures, scaled (so that it reaches the floor exactly, clipping aside): a
+    # cast scaled too would be one the network never saw — the sim's frames are bluish-yellow, blue /
+    # green 0.45–1.15 against CRDLD's 0.8–1.2
+    pixels = x * STD_T + MEAN_T
+    lifted = (pixels + _own_colour(pixels, centre) * (gain.view(-1, 1, 1, 1) - 1.0)).clamp_(0.0, 255.0)
+    layout = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
+    return ((lifted - MEAN_T) / STD_T).contiguous(memory_format=layout)

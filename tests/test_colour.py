@@ -1,0 +1,98 @@
+"""The colour lift (croprow_perception/colour.py): exact on constructed frames, then in the detector."""
+import numpy as np
+import pytest
+import torch
+
+from croprow_perception.colour import CHROMA_STEP, COLOUR_FLOOR, MAX_LIFT, ColourParams, lift_colour, relative_chroma
+from croprow_perception.model_io import MEAN_T, STD_T
+
+
+def _frame(chroma: float, seed: int = 0, h: int = 112, w: int = 256) -> np.ndarray:
+    """A frame of mid greys (no clipping when lifted) whose colour is scaled to ``chroma``."""
+    rng = np.random.default_rng(seed)
+    grey = rng.uniform(90, 160, (h, w, 1))
+    colour = rng.normal(0, 20, (h, w, 3))
+    colour -= colour.mean(axis=2, keepdims=True)  # a pure colour: it leaves each pixel's grey as it is
+    rgb = grey + colour
+    return grey + colour * chroma / _chroma_of_pixels(rgb)
+
+
+def _x(rgb: np.ndarray) -> torch.Tensor:
+    """The network's normalised input of float pixels, channels-last as the detector makes it."""
+    x = torch.from_numpy(rgb.astype(np.float32))[None].permute(0, 3, 1, 2)
+    return ((x - MEAN_T) / STD_T).contiguous(memory_format=torch.channels_last)
+
+
+def _chroma(x: torch.Tensor) -> np.ndarray:
+    return relative_chroma(x * STD_T + MEAN_T).numpy()
+
+
+def _chroma_of_pixels(rgb: np.ndarray) -> float:
+    return float(relative_chroma(torch.from_numpy(rgb).permute(2, 0, 1)[None].float())[0])
+
+
+def test_a_frame_as_colourful_as_the_training_frames_is_passed_on_untouched():
+    x = _x(_frame(1.5 * COLOUR_FLOOR))
+    assert lift_colour(x) is x
+    assert lift_colour(x, 0.0) is x  # and the lift off passes everything
+    pale = _x(_frame(0.5 * COLOUR_FLOOR))
+    assert lift_colour(pale, 0.0) is pale
+
+
+def test_a_pale_frame_is_lifted_to_the_floor_its_grey_and_cast_kept():
+    rgb = _frame(0.5 * COLOUR_FLOOR) + np.array([8.0, 0.0, -8.0])  # and a warm cast
+    x = _x(rgb)
+    out = lift_colour(x)
+    assert out.is_contiguous(memory_format=torch.channels_last) and out.shape == x.shape
+    assert _chroma(out)[0] == pytest.approx(COLOUR_FLOOR, rel=1e-4)
+    px_in, px_out = x * STD_T + MEAN_T, out * STD_T + MEAN_T
+    assert torch.allclose(px_out.mean(1), px_in.mean(1), atol=1e-3)  # each pixel's grey kept
+    # the frame's mean colour kept (the colour is scaled about the mean of relative_chroma's grid)
+    assert torch.allclose(px_out.mean((2, 3)), px_in.mean((2, 3)), atol=0.05)
+    centre = px_in[:, :, ::CHROMA_STEP, ::CHROMA_STEP].mean((2, 3), keepdim=True)
+
+    def own(px):  # each pixel's colour about that centre, its grey taken out
+        dev = px - centre
+        return dev - dev.mean(1, keepdim=True)
+
+    assert torch.allclose(own(px_out), 2 * own(px_in), atol=1e-3)  # doubled: 0.5 × the floor lifted to it
+
+
+def test_the_lift_is_capped_and_a_grey_frame_stays_grey():
+    x = _x(_frame(0.1 * COLOUR_FLOOR))
+    assert _chroma(lift_colour(x))[0] == pytest.approx(MAX_LIFT * 0.1 * COLOUR_FLOOR, rel=1e-4)
+    grey = _x(np.repeat(np.random.default_rng(1).uniform(0, 255, (112, 256, 1)), 3, axis=2))
+    out = lift_colour(grey)
+    assert torch.isfinite(out).all() and torch.allclose(out * STD_T + MEAN_T, grey * STD_T + MEAN_T, atol=1e-3)
+    black = _x(np.zeros((112, 256, 3)))
+    assert torch.allclose(lift_colour(black), black, atol=1e-5)
+
+
+def test_each_image_of_a_batch_is_lifted_by_its_own_colour():
+    pale, rich = _x(_frame(0.5 * COLOUR_FLOOR, seed=2)), _x(_frame(2 * COLOUR_FLOOR, seed=3))
+    out = lift_colour(torch.cat([pale, rich]))
+    assert _chroma(out) == pytest.approx([COLOUR_FLOOR, 2 * COLOUR_FLOOR], rel=1e-4)
+    assert torch.allclose(out[1], rich[0], atol=1e-5)
+
+
+def test_the_chroma_does_not_see_exposure_or_an_added_cast():
+    rgb = _frame(0.03)
+    assert _chroma_of_pixels(rgb * 0.5) == pytest.approx(_chroma_of_pixels(rgb))
+    # a pure colour offset leaves the grey levels, and so the chroma, as they were
+    assert _chroma_of_pixels(rgb + np.array([12.0, -6.0, -6.0])) == pytest.approx(_chroma_of_pixels(rgb), rel=1e-6)
+
+
+def test_the_detector_lifts_pale_frames_only(fixtures):
+    import cv2
+
+    from croprow_perception.corruptions import parse
+    from croprow_perception.detector import CropRowDetector
+
+    rgb = cv2.cvtColor(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), cv2.COLOR_BGR2RGB)
+    on, off = CropRowDetector(threads=1), CropRowDetector(threads=1, colour=ColourParams(floor=0.0))
+    assert torch.equal(on.prepare(rgb), off.prepare(rgb))  # a frame with its colour: bit for bit the same input
+    pale = parse("saturation:0.1")(rgb)
+    assert _chroma(off.prepare(pale))[0] < COLOUR_FLOOR
+    assert _chroma(on.prepare(pale))[0] == pytest.approx(COLOUR_FLOOR, rel=0.02)  # uint8 clipping aside
+    with pytest.raises(ValueError, match="floor"):
+        ColourParams(floor=-1.0)
