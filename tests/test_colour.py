@@ -33,16 +33,17 @@ def _chroma_of_pixels(rgb: np.ndarray) -> float:
 
 def test_a_frame_as_colourful_as_the_training_frames_is_passed_on_untouched():
     x = _x(_frame(1.5 * COLOUR_FLOOR))
-    assert lift_colour(x) is x
-    assert lift_colour(x, 0.0) is x  # and the lift off passes everything
+    assert lift_colour(x)[0] is x
+    assert lift_colour(x, 0.0)[0] is x  # and the lift off passes everything
     pale = _x(_frame(0.5 * COLOUR_FLOOR))
-    assert lift_colour(pale, 0.0) is pale
+    assert lift_colour(pale, 0.0)[0] is pale
 
 
 def test_a_pale_frame_is_lifted_to_the_floor_its_grey_and_cast_kept():
     rgb = _frame(0.5 * COLOUR_FLOOR) + np.array([8.0, 0.0, -8.0])  # and a warm cast
     x = _x(rgb)
-    out = lift_colour(x)
+    out, gain = lift_colour(x)
+    assert gain.tolist() == pytest.approx([2.0], rel=1e-4)
     assert out.is_contiguous(memory_format=torch.channels_last) and out.shape == x.shape
     assert _chroma(out)[0] == pytest.approx(COLOUR_FLOOR, rel=1e-4)
     px_in, px_out = x * STD_T + MEAN_T, out * STD_T + MEAN_T
@@ -60,17 +61,18 @@ def test_a_pale_frame_is_lifted_to_the_floor_its_grey_and_cast_kept():
 
 def test_the_lift_is_capped_and_a_grey_frame_stays_grey():
     x = _x(_frame(0.1 * COLOUR_FLOOR))
-    assert _chroma(lift_colour(x))[0] == pytest.approx(MAX_LIFT * 0.1 * COLOUR_FLOOR, rel=1e-4)
+    assert _chroma(lift_colour(x)[0])[0] == pytest.approx(MAX_LIFT * 0.1 * COLOUR_FLOOR, rel=1e-4)
     grey = _x(np.repeat(np.random.default_rng(1).uniform(0, 255, (112, 256, 1)), 3, axis=2))
-    out = lift_colour(grey)
+    out = lift_colour(grey)[0]
     assert torch.isfinite(out).all() and torch.allclose(out * STD_T + MEAN_T, grey * STD_T + MEAN_T, atol=1e-3)
     black = _x(np.zeros((112, 256, 3)))
-    assert torch.allclose(lift_colour(black), black, atol=1e-5)
+    assert torch.allclose(lift_colour(black)[0], black, atol=1e-5)
 
 
 def test_each_image_of_a_batch_is_lifted_by_its_own_colour():
     pale, rich = _x(_frame(0.5 * COLOUR_FLOOR, seed=2)), _x(_frame(2 * COLOUR_FLOOR, seed=3))
-    out = lift_colour(torch.cat([pale, rich]))
+    out, gain = lift_colour(torch.cat([pale, rich]))
+    assert gain.tolist() == pytest.approx([2.0, 1.0], rel=1e-4)
     assert _chroma(out) == pytest.approx([COLOUR_FLOOR, 2 * COLOUR_FLOOR], rel=1e-4)
     assert torch.allclose(out[1], rich[0], atol=1e-5)
 
@@ -91,8 +93,10 @@ def test_the_detector_lifts_pale_frames_only(fixtures):
     rgb = cv2.cvtColor(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), cv2.COLOR_BGR2RGB)
     on, off = CropRowDetector(threads=1), CropRowDetector(threads=1, colour=ColourParams(floor=0.0))
     assert torch.equal(on.prepare(rgb), off.prepare(rgb))  # a frame with its colour: bit for bit the same input
+    assert on.colour_gain == 1.0
     pale = parse("saturation:0.1")(rgb)
     assert _chroma(off.prepare(pale))[0] < COLOUR_FLOOR
     assert _chroma(on.prepare(pale))[0] == pytest.approx(COLOUR_FLOOR, rel=0.02)  # uint8 clipping aside
+    assert 1.0 < on.colour_gain <= MAX_LIFT and off.colour_gain == 1.0
     with pytest.raises(ValueError, match="floor"):
         ColourParams(floor=-1.0)

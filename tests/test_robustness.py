@@ -255,6 +255,7 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
 
     from croprow_msgs_py import diagnostics
     from croprow_msgs_py.image_conv import numpy_to_image
+    from croprow_perception.corruptions import parse
     from croprow_perception.node import COLOURLESS_MESSAGE, PerceptionNode
 
     rclpy.init()
@@ -273,9 +274,21 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
         status = published[-1].status[0]
         values = {kv.key: kv.value for kv in status.values}
         assert per._stats["colourless"] == 3 and values["colourless_frames"] == "3"
+        assert values["pale_frames"] == "0"  # a grey frame is counted once, as colourless
         # the network's thread count: the configured two, chosen by the node (no trial of one after 3 passes)
         assert per.detector.thread_chooser.most == 2 and values["network_threads"] == "2"
         assert status.level == diagnostics.WARN and status.message == COLOURLESS_MESSAGE
+        # a colour frame paler than the training frames: its colour scaled up (colour.py), and counted
+        pale = cv2.cvtColor(cv2.resize(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), (320, 180)),
+                            cv2.COLOR_BGR2RGB)
+        pale = parse("saturation:0.3")(pale)  # (at 0.1 it counts as colourless)
+        per.slot.put(numpy_to_image(pale, "rgb8"))
+        end = time.monotonic() + 20
+        while per._stats["frames"] <= 3 and time.monotonic() < end:
+            time.sleep(0.02)
+        per._publish_diagnostics()
+        values = {kv.key: kv.value for kv in published[-1].status[0].values}
+        assert values["pale_frames"] == "1" and values["colourless_frames"] == "3"
         per.close()
         per.destroy_node()
     finally:

@@ -67,21 +67,22 @@ def relative_chroma(pixels: torch.Tensor) -> torch.Tensor:
     return _chroma_of_grid(pixels[:, :, ::CHROMA_STEP, ::CHROMA_STEP])[0]
 
 
-def lift_colour(x: torch.Tensor, floor: float = COLOUR_FLOOR) -> torch.Tensor:
+def lift_colour(x: torch.Tensor, floor: float = COLOUR_FLOOR) -> tuple[torch.Tensor, torch.Tensor]:
     """The network's normalised input ``x`` (N, 3, H, W) with each image whose ``relative_chroma`` is
     under ``floor`` lifted to it — every pixel's colour about the grid's mean colour scaled up, each
-    pixel's grey and the image's cast kept (by at most ``MAX_LIFT``, clipped to 0–255); ``x`` itself
-    when no image is under it or ``floor`` is 0."""
+    pixel's grey and the image's cast kept (by at most ``MAX_LIFT``, clipped to 0–255) — and each image's
+    factor (N,); ``x`` itself when no image is under it or ``floor`` is 0 (factors 1)."""
+    ones = torch.ones(x.shape[0])
     if floor <= 0:
-        return x
+        return x, ones
     chroma, centre = _chroma_of_grid(x[:, :, ::CHROMA_STEP, ::CHROMA_STEP] * STD_T + MEAN_T)
     gain = (floor / chroma.clamp_min(1e-9)).clamp(1.0, MAX_LIFT)
     if bool((gain <= 1.0).all()):
-        return x
+        return x, ones
     # what relative_chroma measures, scaled (so that it reaches the floor exactly, clipping aside): a
     # cast scaled too would be one the network never saw — the sim's frames are bluish-yellow, blue /
     # green 0.45–1.15 against CRDLD's 0.8–1.2
     pixels = x * STD_T + MEAN_T
     lifted = (pixels + _own_colour(pixels, centre) * (gain.view(-1, 1, 1, 1) - 1.0)).clamp_(0.0, 255.0)
     layout = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
-    return ((lifted - MEAN_T) / STD_T).contiguous(memory_format=layout)
+    return ((lifted - MEAN_T) / STD_T).contiguous(memory_format=layout), gain

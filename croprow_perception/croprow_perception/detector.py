@@ -126,6 +126,7 @@ class CropRowDetector:
         self.mount = mount
         self.row_end = row_end
         self.colour = colour
+        self.colour_gain = 1.0  # the factor the last prepared frame's colour was scaled by (colour.py)
         self.camera: GroundCamera | None = None  # from CameraInfo; else the mount's field of view
         self.thread_chooser: ThreadChooser | None = None  # (made after the warm-up: warm passes only)
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
@@ -155,7 +156,9 @@ class CropRowDetector:
             x = torch.from_numpy(x)[None].permute(0, 3, 1, 2)  # channels-last, as to_input leaves it
         else:  # an enlargement, or a reduction by integers (cv2's fast path)
             x = to_input(cv2.resize(rgb, self.size, interpolation=cv2.INTER_AREA), channels_last=True)
-        return lift_colour(x, self.colour.floor).to(self.device, memory_format=torch.channels_last)
+        x, gain = lift_colour(x, self.colour.floor)
+        self.colour_gain = float(gain[0])  # 1: the frame as it came (the node counts the others)
+        return x.to(self.device, memory_format=torch.channels_last)
 
     @torch.inference_mode()
     def infer(self, x: torch.Tensor) -> np.ndarray:

@@ -126,7 +126,7 @@ class PerceptionNode(Node):
         self.tracker = RowTracker(self.params["track"])
         self._poses: deque[tuple[float, float, float, float, float]] = deque(maxlen=90)  # stamp, x, y, yaw, odometer
         self._poses_lock = threading.Lock()
-        self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0, "colourless": 0}
+        self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0, "colourless": 0, "pale": 0}
         self._colourless: deque[bool] = deque(maxlen=30)  # the last decoded frames: grey or not
         self._latency: deque[float] = deque(maxlen=100)
         self._stamps: deque[float] = deque(maxlen=100)
@@ -279,6 +279,8 @@ class PerceptionNode(Node):
         if grey:
             self._stats["colourless"] += 1
             self.get_logger().warning(COLOURLESS_MESSAGE, throttle_duration_sec=10.0)
+        elif self.detector.colour_gain > 1.0:  # paler than the network's training frames: colour scaled up
+            self._stats["pale"] += 1
         self.ready.put(_Prepared(msg.header, rgb, size or (rgb.shape[1], rgb.shape[0]), x, t0))
 
     def _process(self, frame: _Prepared) -> None:
@@ -337,7 +339,7 @@ class PerceptionNode(Node):
         values = {"fps": fps, "latency_ms_median": float(np.median(self._latency)) if self._latency else 0.0,
                   "frames": s["frames"], "rows_found": s["found"], "anchor_fallback_rate": fallback_rate,
                   "frames_dropped": self.slot.dropped + self.ready.dropped, "bad_frames": s["bad"],
-                  "failed_frames": s["errors"], "colourless_frames": s["colourless"],
+                  "failed_frames": s["errors"], "colourless_frames": s["colourless"], "pale_frames": s["pale"],
                   "gated_frames": self.tracker.counts[Verdict.GATED],
                   "track_resets": self.tracker.counts[Verdict.RESET],
                   "network_threads": self._network_threads(),
