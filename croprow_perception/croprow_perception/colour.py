@@ -29,7 +29,8 @@ COLOUR_FLOOR = 0.0156
 MAX_LIFT = 4.0
 # relative_chroma looks at every 4th pixel each way (1 792 of a 256×112 input): with all 86 016 the check
 # took 0.66 ms a frame on the decoding stage, on the grid 0.13 ms (1 or 2 threads; lifting a pale frame
-# 0.6–0.9 ms more; session 23, ``docs/results/perception_v2/session23/time_lift.py``)
+# 0.6–0.9 ms more; session 23, ``docs/results/perception_v2/session23/time_lift.py``) — in ``croprow bench
+# perception`` resize + normalise 0.30 → 0.48 ms, end to end 13.78 / 12.88 → 13.77 / 12.56 ms
 CHROMA_STEP = 4
 
 

@@ -10,7 +10,7 @@ Measured (``line_floor.txt``): the labels' masks 0.178° / 1.27 px (test, median
 (train): the fit is not what is left. No variant of the refinement moves both sets: bottom 6 rows left
 out 0.978° / 7.26 px (test), 1.357° / 10.27 (train); near rows ×3 0.988° / 7.20, 1.386° / 10.32; 5 rounds
 0.985° / 7.24, 1.362° / 10.26 (the default 0.983° / 7.23, 1.357° / 10.26). The 10 worst test frames
-carry 17 % of the summed ΔLx2 (without them 6.28 px), the 25 worst 32 % (5.47 px).
+carry 17 % of the summed ΔLx2 (without them 6.28 px), the 25 worst 32 % (5.46 px).
 """
 from __future__ import annotations
 
