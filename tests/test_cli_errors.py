@@ -15,6 +15,7 @@ CASES = [
     (["detect", IMAGES, "--tsm-near-strip-start", "0.9", "--out", "unused.jsonl"], "near_strip_start=0.9"),
     (["detect", IMAGES, "--tsm-begin", "abc"], "begin: could not convert"),
     (["detect", IMAGES, "--tsm-refine", "maybe"], "refine: expected true/false"),
+    (["detect", IMAGES, "--colour-floor", "-1", "--out", "unused.jsonl"], "floor=-1.0"),
     (["detect", IMAGES, "--threads", "0"], "--threads must be >= 1"),
     (["detect", IMAGES, "--model", "missing.pt"], "model file not found"),
     (["eval"], "no data folder: give --data DIR or set CROPROW_DATA"),
