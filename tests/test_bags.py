@@ -227,20 +227,28 @@ def test_bag_detect_takes_the_ground_geometry_from_the_bags_camera_info(tmp_path
 
 def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
     """A mono camera's frames (mono8) are read, flagged in the .jsonl and counted with a warning: the
-    network finds rows by colour and a user should not have to guess why none is found."""
+    network finds rows by colour and a user should not have to guess why none is found. A pale colour
+    frame is counted too, with the factor its colour was scaled by (colour.py)."""
+    from croprow_perception.corruptions import parse
+
     bag = tmp_path / "mono"
     grey = [cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY) for rgb in field_frames(fixtures, 2)]
     extra = [(names.CAMERA_IMAGE, "sensor_msgs/msg/Image", (1_700_000_001 + i) * 10**9,
               serialize_message(numpy_to_image(g, "mono8", Time(sec=1_700_000_001 + i), names.CAMERA_OPTICAL_FRAME)))
              for i, g in enumerate(grey)]
+    pale = parse("saturation:0.15")(field_frames(fixtures, 1)[0])
+    extra.append((names.CAMERA_IMAGE, "sensor_msgs/msg/Image", 1_700_000_003 * 10**9, serialize_message(
+        numpy_to_image(pale, "rgb8", Time(sec=1_700_000_003), names.CAMERA_OPTICAL_FRAME))))
     write_image_bag(bag, field_frames(fixtures, 1), "mcap", extra=extra)
     out = tmp_path / "det"
     res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out)], capture_output=True, text=True,
                          timeout=300)
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
-    assert (summary["frames"], summary["colourless_frames"]) == (3, 2)
-    assert "2 of 3 frames carry no colour" in res.stderr
+    assert (summary["frames"], summary["colourless_frames"], summary["pale_frames"]) == (4, 2, 1)
+    assert "2 of 4 frames carry no colour" in res.stderr
+    assert "1 of 4 frames had less colour than the network's training frames" in res.stderr
     rows = [json.loads(x) for x in (tmp_path / "det.jsonl").read_text().splitlines()]
-    assert [bool(r.get("colourless")) for r in rows] == [False, True, True]
-    assert len((tmp_path / "det.csv").read_text().splitlines()) == 4  # the CSV keeps its columns
+    assert [bool(r.get("colourless")) for r in rows] == [False, True, True, False]
+    assert [r.get("colour_gain", 1.0) > 1.0 for r in rows] == [False, False, False, True]
+    assert len((tmp_path / "det.csv").read_text().splitlines()) == 5  # the CSV keeps its columns

@@ -119,6 +119,8 @@ def detect_frame(detector: CropRowDetector, writer: BagWriter, msg, msgtype: str
         row["track"] = verdict.value
     if colourless(rgb):  # the .jsonl says so; the network finds rows by colour (detector.colourless)
         row["colourless"] = True
+    elif detector.colour_gain > 1.0:  # paler than the network's training frames: its colour scaled up
+        row["colour_gain"] = round(detector.colour_gain, 3)
     return row
 
 
@@ -199,4 +201,5 @@ def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = 
             "rows_found": sum(bool(r["found"]) for r in rows), "bad_frames": bad,
             "gated_frames": sum(r.get("track") == "gated" for r in rows),
             "colourless_frames": sum(bool(r.get("colourless")) for r in rows),
+            "pale_frames": sum("colour_gain" in r for r in rows),
             "frames_per_s": len(rows) / elapsed if elapsed > 0 else 0.0}

@@ -390,6 +390,10 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
     if s["colourless_frames"]:
         print(f"warning: {s['colourless_frames']} of {s['frames']} frames carry no colour (a mono stream or grey "
               "images): the network finds rows by their colour", file=sys.stderr)
+    if s["pale_frames"]:
+        print(f"note: {s['pale_frames']} of {s['frames']} frames had less colour than the network's training frames "
+              "and had it scaled up (colour.floor; the .jsonl's colour_gain): check the camera's saturation and "
+              "exposure", file=sys.stderr)
     print(f"{s['frames']} frames at {s['frames_per_s']:.1f} frames/s; rows found in {s['rows_found']}; "
           f"written {args.out} (+ .jsonl, .csv, .png)", file=sys.stderr)
     return 0
