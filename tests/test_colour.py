@@ -100,3 +100,21 @@ def test_the_detector_lifts_pale_frames_only(fixtures):
     assert 1.0 < on.colour_gain <= MAX_LIFT and off.colour_gain == 1.0
     with pytest.raises(ValueError, match="floor"):
         ColourParams(floor=-1.0)
+
+
+def test_detect_records_say_what_the_colour_of_a_frame_was(tmp_path, fixtures):
+    import cv2
+
+    from croprow_perception.commands import detect_files
+    from croprow_perception.corruptions import parse
+    from croprow_perception.detector import CropRowDetector
+
+    bgr = cv2.resize(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), (640, 360))
+    paths = [tmp_path / f"{name}.png" for name in ("as_is", "pale", "grey")]
+    cv2.imwrite(str(paths[0]), bgr)
+    cv2.imwrite(str(paths[1]), parse("saturation:0.1")(bgr))
+    cv2.imwrite(str(paths[2]), parse("saturation:0")(bgr))
+    as_is, pale, grey = detect_files(CropRowDetector(threads=1), paths, progress=False)
+    assert "colour_gain" not in as_is and "colourless" not in as_is
+    assert 1.0 < pale["colour_gain"] <= MAX_LIFT and "colourless" not in pale
+    assert grey["colourless"] is True and "colour_gain" not in grey

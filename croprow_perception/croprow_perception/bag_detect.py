@@ -22,7 +22,7 @@ from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.image_conv import compressed_to_rgb, image_to_rgb, numpy_to_image
 from croprow_msgs_py.line import RECORD_FIELDS
 
-from .detector import CropRowDetector, colourless
+from .detector import CropRowDetector, colour_notes
 from .overlay import draw_detection
 from .tracking import RowTracker
 
@@ -117,10 +117,7 @@ def detect_frame(detector: CropRowDetector, writer: BagWriter, msg, msgtype: str
     row = {"t": stamp / 1e9, **line.record()}
     if verdict is not None:
         row["track"] = verdict.value
-    if colourless(rgb):  # the .jsonl says so; the network finds rows by colour (detector.colourless)
-        row["colourless"] = True
-    elif detector.colour_gain > 1.0:  # paler than the network's training frames: its colour scaled up
-        row["colour_gain"] = round(detector.colour_gain, 3)
+    row.update(colour_notes(detector, rgb))  # the .jsonl says so: the network finds rows by their colour
     return row
 
 

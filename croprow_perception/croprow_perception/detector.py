@@ -62,6 +62,17 @@ def colourless(rgb: np.ndarray) -> bool:
     return float((s.max(axis=1) - s.min(axis=1)).mean()) < COLOURLESS_CHROMA
 
 
+def colour_notes(detector: "CropRowDetector", rgb: np.ndarray) -> dict:
+    """What a record says about the colour of a frame ``detector`` has just prepared: ``colourless`` for a
+    grey one (no row can be found), else ``colour_gain`` when its colour was scaled up (``colour.py``), else
+    nothing — for the node's counts, ``croprow detect`` and ``croprow bag detect``."""
+    if colourless(rgb):
+        return {"colourless": True}
+    if detector.colour_gain > 1.0:
+        return {"colour_gain": round(detector.colour_gain, 3)}
+    return {}
+
+
 @dataclass
 class Detection:
     line: RowLine | None  # in pixels of the image as given; None when no row was found

@@ -36,7 +36,7 @@ from croprow_msgs_py.params import ParameterHandler
 
 from .colour import ColourParams
 from .curve import CurveParams, RowMemory
-from .detector import BadImageError, CropRowDetector, colourless
+from .detector import BadImageError, CropRowDetector, colour_notes
 from .ground import GroundCamera, MountParams
 from .model_io import ModelLoadError
 from .overlay import draw_detection
@@ -274,12 +274,12 @@ class PerceptionNode(Node):
             self.get_logger().warning(f"frame skipped: {exc}", throttle_duration_sec=2.0)
             return
         self._timed("prepare", began)
-        grey = colourless(rgb)
-        self._colourless.append(grey)
-        if grey:
+        notes = colour_notes(self.detector, rgb)
+        self._colourless.append("colourless" in notes)
+        if "colourless" in notes:
             self._stats["colourless"] += 1
             self.get_logger().warning(COLOURLESS_MESSAGE, throttle_duration_sec=10.0)
-        elif self.detector.colour_gain > 1.0:  # paler than the network's training frames: colour scaled up
+        elif "colour_gain" in notes:  # paler than the network's training frames: its colour scaled up
             self._stats["pale"] += 1
         self.ready.put(_Prepared(msg.header, rgb, size or (rgb.shape[1], rgb.shape[0]), x, t0))
 
