@@ -66,7 +66,8 @@ def path_stages(model: str | None, data: bytes) -> tuple[dict, dict]:
 
 def bench_perception(models: list[str | None] | None = None, frames: int = 60) -> dict:
     """Median/p90 ms for the node's path from a 1280x720 JPEG to the line (decode at the reduced scale,
-    resize and normalise, U-Net, Triangle Scan, ground curve, row end, spacing), and each stage alone
+    resize and normalise with the colour check (``colour.lift_colour``), U-Net, Triangle Scan, ground
+    curve, row end, spacing), and each stage alone
     (with ``line_curve``: the Triangle Scan with its refinement and the ground curve, what steers),
     with 1 and 2 threads, for each of ``models`` (None: the shipped default), measured interleaved;
     ``ratio`` is each model's end-to-end time over the first's (median of per-frame ratios);
