@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from croprow_perception.synthetic import converging_rows, row_mask
-from croprow_perception.tsm import RowLine, TSMParams, triangle_scan
+from croprow_perception.tsm import RowLine, TSMParams, line_support, triangle_scan
 
 PLAIN = TSMParams(refine=False, anchor_candidates=1, wide_scan_below=0.0, near_strip_start=0.0)  # the paper's TSM
 
@@ -183,3 +183,27 @@ def test_refinement_from_row_sums_equals_gathering_the_band():
         assert got is not None and got == pytest.approx(want, abs=1e-6)
     line = triangle_scan(mask, p)
     assert line == triangle_scan(mask, p, row_sums(mask > p.mask_threshold))
+
+
+def test_line_support_is_the_mean_probability_along_the_line_from_the_anchor_down():
+    w, h = 64, 40
+    prob = np.zeros((h, w), np.float32)
+    prob[:, 30] = 0.8
+    assert line_support(prob, 30.0, 30.0, 0) == pytest.approx(0.8)
+    prob[30:, 30] = 0.0  # the last quarter of the rows sees no row
+    assert line_support(prob, 30.0, 30.0, 0) == pytest.approx(0.6)
+    assert line_support(prob, 30.0, 30.0, 10) == pytest.approx(0.8 * 20 / 30)  # rows above the anchor left out
+    # a line leaving the image counts nothing where it is outside: half its rows lie left of x = 0
+    prob[:] = 1.0
+    assert line_support(prob, -40.0, 39.0, 0) == pytest.approx(20 / 40)
+    assert line_support(prob, 30.0, 30.0, h) == 0.0  # no rows
+
+
+def test_the_reported_confidence_is_the_networks_probability_along_the_line_not_the_masks_share():
+    w = h = 256
+    mask = row_mask(w, h, [(0.54 * (w - 1), 0.54 * (w - 1))])
+    sure, unsure = triangle_scan(mask), triangle_scan(mask * 0.6)  # the same mask at threshold 0.5
+    assert sure.lx2 == unsure.lx2 and sure.lx1 == unsure.lx1
+    assert sure.confidence == pytest.approx(1.0) and unsure.confidence == pytest.approx(0.6)
+    # a 0/255 mask (a label read as it is) counts as the mask, not as probabilities over 1
+    assert triangle_scan((mask * 255).astype(np.uint8)).confidence == pytest.approx(1.0)

@@ -81,7 +81,7 @@ class RowLine:
     lx2: float
     width: int
     height: int
-    confidence: float
+    confidence: float  # 0..1, ``line_support``: the mean row probability along the line
     anchor_fallback: bool
     refined: bool = False
     anchor_y: float = 0.0  # row of the anchor point actually used
@@ -194,6 +194,26 @@ def refine_line(mask: np.ndarray, lx_top: float, lx_bottom: float, p: TSMParams,
     return (top, bottom) if found else None
 
 
+def line_support(prob: np.ndarray, lx_top: float, lx_bottom: float, ay: float) -> float:
+    """The line's confidence: the mean row probability along the line from (``lx_top``, 0) to
+    (``lx_bottom``, H − 1), one sample (the nearest column) in each image row from the anchor's row ``ay``
+    down — the rows the scan's score counts; a sample outside the image counts 0. Why not the score
+    itself: the score is the thresholded mask's share along the scanned line, before the refinement
+    moves it; the network's own probability along the line it reports ranks the error better on the
+    three sets measured (Spearman ρ with |Δθ|: CRDLD test −0.313 → −0.334, its upright train frames
+    −0.208 → −0.268 (paired −0.060, −0.102 … −0.019), session 15's rendered held-out set −0.417 → −0.480;
+    the least confident tenth 1.49° → 1.87°, 2.34° → 3.19°, 10.4° → 13.3°; session 24,
+    ``docs/results/perception_v2/session24/confidence_probe.py``). From the anchor down, as the score:
+    a row ending inside the image has no plants above it."""
+    h_img, w_img = prob.shape
+    ys = np.arange(int(ay), h_img)
+    if ys.size == 0:
+        return 0.0
+    xs = np.rint(lx_top + (lx_bottom - lx_top) * ys / max(1, h_img - 1)).astype(np.intp)
+    inside = (xs >= 0) & (xs < w_img)
+    return min(1.0, max(0.0, float(prob[ys[inside], xs[inside]].sum(dtype=np.float64)) / ys.size))
+
+
 def row_sums(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-row cumulative sums of a 0/1 mask and of its column index ((H, W+1) int32, exact): the row
     pixels in columns [lo, hi) of row y number ``s[y, hi] − s[y, lo]``. Made once per frame for the
@@ -248,7 +268,9 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams(),
         if fit is not None:
             top, lx2 = fit
             refined = True
-    return RowLine(top, lx2, w_img, h_img, min(1.0, score), fallback, refined, ay)
+    # a map of probabilities is read as it is; any other (a label, a 0/255 mask) as the mask
+    support = prob if prob.dtype.kind == "f" else mask
+    return RowLine(top, lx2, w_img, h_img, line_support(support, top, lx2, ay), fallback, refined, ay)
 
 
 @dataclass(frozen=True)
