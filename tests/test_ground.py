@@ -7,7 +7,7 @@ import pytest
 
 from croprow_perception.curve import CurveParams, errors_at_robot, fit_ground_row
 from croprow_perception.ground import GroundCamera, MountParams
-from croprow_perception.tsm import TSMParams, triangle_scan
+from croprow_perception.tsm import triangle_scan
 from croprow_sim.camera import CameraParams, camera_pose, project
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation
@@ -89,27 +89,13 @@ def test_the_row_under_the_robot_wins_over_the_one_nearest_the_image_centre(x, l
     sim = Simulation(load_scenario("default", ["field.curvature=0.02"]), render=False)
     sim.reset(x, lateral, heading)
     mask = cv2.resize(sim.label().astype(np.float32) / 255, (256, 256), interpolation=cv2.INTER_AREA)
-    # the scan's choice by score alone: at 15° the default's choice by confidence finds the robot's row
-    # itself (below), and this test is about the curve's
-    line = triangle_scan(mask, TSMParams(near_strip_confidence=False))
+    line = triangle_scan(mask)
     cam = _camera(sim.cam)
     chosen = fit_ground_row(mask, line.lx1, line.lx2, cam)
     tsm_row = fit_ground_row(mask, line.lx1, line.lx2, cam, CurveParams(nearest_row=False))
     assert chosen.offset == pytest.approx(-lateral, abs=0.02)
     assert abs(math.degrees(chosen.heading) + heading) < 1.0
     assert abs(tsm_row.offset) > 0.4, "the straight line's own row is the neighbour (else this test proves nothing)"
-
-
-def test_the_near_line_with_the_higher_confidence_is_the_robots_row_at_a_large_heading():
-    """At +15° the paper's anchor strip and the score pick the neighbour row meeting the bottom edge
-    nearest the image centre; the near strip's line lies on the robot's own row, all of it on the row."""
-    sim = Simulation(load_scenario("default", ["field.curvature=0.02"]), render=False)
-    sim.reset(3.0, 0.05, 15.0)
-    mask = cv2.resize(sim.label().astype(np.float32) / 255, (256, 256), interpolation=cv2.INTER_AREA)
-    by_score, default = triangle_scan(mask, TSMParams(near_strip_confidence=False)), triangle_scan(mask)
-    assert default.confidence > by_score.confidence + 0.1 and default.anchor_y > by_score.anchor_y
-    own = fit_ground_row(mask, default.lx1, default.lx2, _camera(sim.cam), CurveParams(nearest_row=False))
-    assert own.offset == pytest.approx(-0.05, abs=0.02)
 
 
 def test_a_row_too_short_to_fit_gives_no_curve():

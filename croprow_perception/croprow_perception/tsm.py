@@ -37,9 +37,6 @@ class TSMParams:
         0.25, "beyond the paper: also anchor in a strip starting here (fraction of H, 0 = off) and keep "
               "that line when it scores near_strip_margin better (curved rows bend away far ahead)")
     near_strip_margin: float = setting(0.1, "score advantage the near-strip line needs over the paper's line")
-    near_strip_confidence: bool = setting(
-        True, "beyond the paper: also keep the near-strip line when its confidence (the probability along it) "
-              "is higher than the paper's line's")
     anchor_shift_steps: int = setting(0, "authors' code: move the strip down by h this often before the preset")
     mask_threshold: float = setting(0.5, 'probability above which a pixel belongs to a row')
     min_confidence: float = setting(0.05, 'below this line score nothing is reported')
@@ -246,14 +243,24 @@ def _near_strip(params: TSMParams) -> TSMParams:
     return replace(params, anchor_strip_start=params.near_strip_start, anchor_shift_steps=0)
 
 
-def _finished_line(mask: np.ndarray, support: np.ndarray, scanned: tuple, params: TSMParams,
-                   sums: tuple[np.ndarray, np.ndarray] | None) -> RowLine | None:
-    """A scanned line (``_best_line``'s tuple) extended to the top edge, refined, and given its confidence
-    (``line_support`` on ``support``); None when it scores under ``min_confidence``."""
-    ax, lx2, score, ay, fallback = scanned
+def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams(),
+                  sums: tuple[np.ndarray, np.ndarray] | None = None) -> RowLine | None:
+    """Run TSM on a row-probability (or binary) mask of shape (H, W); None when no row is found.
+    ``sums``: ``row_sums`` of the thresholded mask, when the caller has made them."""
+    if prob.ndim != 2 or prob.shape[0] < 8 or prob.shape[1] < 8:
+        raise ValueError(f"mask must be a 2-D array of at least 8x8, got shape {prob.shape}")
+    mask = (prob > params.mask_threshold).astype(np.float32)
+    h_img, w_img = mask.shape
+    if not mask.any():
+        return None
+    best = _best_line(mask, anchor_scan(mask, params)[0], params)
+    if params.near_strip_start > 0:
+        near = _best_line(mask, [a for a in anchor_scan(mask, _near_strip(params))[0] if not a[2]], params)
+        if near is not None and near[2] > best[2] + params.near_strip_margin:
+            best = near
+    ax, lx2, score, ay, fallback = best
     if score < params.min_confidence:
         return None
-    h_img, w_img = mask.shape
     # extrapolate the anchor → Lx2 segment to the top edge so that Lx1 is always at y = 0
     top = ax - (lx2 - ax) * ay / max(1.0, h_img - 1 - ay)
     refined = False
@@ -262,39 +269,9 @@ def _finished_line(mask: np.ndarray, support: np.ndarray, scanned: tuple, params
         if fit is not None:
             top, lx2 = fit
             refined = True
-    return RowLine(top, lx2, w_img, h_img, line_support(support, top, lx2, ay), fallback, refined, ay)
-
-
-def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams(),
-                  sums: tuple[np.ndarray, np.ndarray] | None = None) -> RowLine | None:
-    """Run TSM on a row-probability (or binary) mask of shape (H, W); None when no row is found.
-    ``sums``: ``row_sums`` of the thresholded mask, when the caller has made them."""
-    if prob.ndim != 2 or prob.shape[0] < 8 or prob.shape[1] < 8:
-        raise ValueError(f"mask must be a 2-D array of at least 8x8, got shape {prob.shape}")
-    mask = (prob > params.mask_threshold).astype(np.float32)
-    if not mask.any():
-        return None
     # a map of probabilities is read as it is; any other (a label, a 0/255 mask) as the mask
     support = prob if prob.dtype.kind == "f" else mask
-    scanned = _best_line(mask, anchor_scan(mask, params)[0], params)
-    line = _finished_line(mask, support, scanned, params, sums)
-    if params.near_strip_start > 0:
-        near = _best_line(mask, [a for a in anchor_scan(mask, _near_strip(params))[0] if not a[2]], params)
-        if near is None:
-            return line
-        by_score = near[2] > scanned[2] + params.near_strip_margin
-        near_line = _finished_line(mask, support, near, params, sums)
-        # also when the near line's confidence — the network's probability along it — is the higher
-        # (session 24): CRDLD's upright train frames 1.357° / 10.26 px → 1.284° / 9.42, the rendered
-        # held-out set 6.00° / 40.0 px → 5.53° / 36.8, CRDLD test 0.983° / 7.23 px → 0.983° / 7.24
-        # (docs/results/perception_v2/session24/row_choice.py). Not by the confidence alone: on a curved
-        # row the paper's line can run from a neighbour row far ahead to the central row near the robot on
-        # mask all the way (tests/test_curved_rows.py), where only its score shows the near line better
-        by_confidence = params.near_strip_confidence and near_line is not None and (
-            line is None or near_line.confidence > line.confidence)
-        if near_line is not None and (line is None or by_score or by_confidence):
-            line = near_line
-    return line
+    return RowLine(top, lx2, w_img, h_img, line_support(support, top, lx2, ay), fallback, refined, ay)
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,10 @@
 ``default``: the parameters as given (``--no-confidence`` for the choice by score alone, the rule before
 session 24: the near line when its scan scores ``near_strip_margin`` 0.1 higher); ``paper`` / ``near``: one
 strip only; ``by_confidence``: the finished line with the higher confidence, whatever the scores; ``either``:
-the near line by score or by confidence — the shipped rule. Output of session 24: ``row_choice.txt``.
+the near line by score or by confidence. Output of session 24: ``row_choice.txt``, ``row_choice_eval_*.md``
+(``croprow eval --baseline`` of the rule against ``--tsm-near-strip-confidence false``). Runs at commit 25daf7e,
+which had the parameter ``tsm.near_strip_confidence``; reverted in the next commit: the means it moves are
+carried by a few frames (upright: one frame −31.4°; rendered: swings of ±20–38° both ways).
 """
 from __future__ import annotations
 
@@ -30,7 +33,7 @@ def main() -> None:
     args = ap.parse_args()
     det = CropRowDetector(None, threads=2)
     by_score = replace(det.tsm, near_strip_confidence=False)
-    variants = {"by score (before)": by_score, "either (shipped)": replace(det.tsm, near_strip_confidence=True),
+    variants = {"by score (before)": by_score, "either": replace(det.tsm, near_strip_confidence=True),
                 "paper": replace(det.tsm, near_strip_start=0.0),
                 "near": replace(det.tsm, anchor_strip_start=det.tsm.near_strip_start, near_strip_start=0.0)}
     for folder in args.data:
@@ -41,7 +44,7 @@ def main() -> None:
             lines = {k: triangle_scan(prob, p) for k, p in variants.items()}
             found = [ln for ln in (lines["paper"], lines["near"]) if ln is not None]
             lines["by confidence"] = max(found, key=lambda ln: ln.confidence) if found else None
-            a, b = lines["by score (before)"], lines["either (shipped)"]
+            a, b = lines["by score (before)"], lines["either"]
             differ += (a is None) != (b is None) or (a is not None and abs(a.lx2 - b.lx2) > 1e-9)
             for k, ln in lines.items():
                 e = line_error(img_p.stem, None if ln is None else ln.scaled(rgb.shape[1], rgb.shape[0]), truth)
