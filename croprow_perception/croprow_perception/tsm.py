@@ -39,7 +39,8 @@ class TSMParams:
     near_strip_margin: float = setting(0.1, "score advantage the near-strip line needs over the paper's line")
     anchor_shift_steps: int = setting(0, "authors' code: move the strip down by h this often before the preset")
     mask_threshold: float = setting(0.5, 'probability above which a pixel belongs to a row')
-    min_confidence: float = setting(0.05, 'below this line score nothing is reported')
+    min_confidence: float = setting(0.05, "below this line-scan score nothing is reported (the line's reported "
+                                          "confidence is another number: line_support)")
     wide_scan_below: float = setting(
         0.1, "beyond the paper: B..C winner weaker than this → scan the whole bottom edge (0 = off, "
              "paper); 0.1 = lines as weak as those the controller's min_confidence 0.1 discards (CRDLD test "
