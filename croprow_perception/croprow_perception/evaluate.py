@@ -121,7 +121,8 @@ def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
     import matplotlib.pyplot as plt
 
     found = [e for e in errors if e.detected]
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    rated = [e for e in found if e.confidence is not None]
+    fig, axes = plt.subplots(1, 4 if rated else 3, figsize=(20 if rated else 15, 4.2))
     axes[0].hist([e.dtheta_deg for e in found], bins=40, color="tab:green")
     axes[0].set(xlabel="|Δθ| (deg)", ylabel="images", title="angle error")
     axes[1].hist([e.dlx2_px for e in found], bins=40, color="tab:blue")
@@ -133,6 +134,10 @@ def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
     axes[2].set_yticks(y, names, fontsize=8)
     axes[2].legend(fontsize=8)
     axes[2].set_title("per category")
+    if rated:  # what a min_confidence would stop on: the frames left of it
+        axes[3].scatter([e.confidence for e in rated], [e.dtheta_deg for e in rated], s=8, alpha=0.6)
+        axes[3].set(xlabel="confidence", ylabel="|Δθ| (deg)", title="does the confidence predict the error?",
+                    xlim=(0, 1.02))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
