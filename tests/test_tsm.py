@@ -197,6 +197,10 @@ def test_line_support_is_the_mean_probability_along_the_line_from_the_anchor_dow
     prob[:] = 1.0
     assert line_support(prob, -40.0, 39.0, 0) == pytest.approx(20 / 40)
     assert line_support(prob, 30.0, 30.0, h) == 0.0  # no rows
+    # a broken map: over 1 is capped, a NaN on the line gives 0 (a bad frame for the controller), never NaN
+    assert line_support(prob * 5, 30.0, 30.0, 0) == 1.0
+    prob[20, 30] = np.nan
+    assert line_support(prob, 30.0, 30.0, 0) == 0.0
 
 
 def test_the_reported_confidence_is_the_networks_probability_along_the_line_not_the_masks_share():
