@@ -151,8 +151,6 @@ class Augmenter:
         it with rows painted over (with probability ``row_erase``) and, with ``colour`` wide, recoloured."""
         if self.row_erase and self.rng.random() < self.row_erase:
             img = erase_rows(img, lab, self.rng)
-        if self.colour == "cast":
-            return strong_cast(img, self.rng)
         return wide_colour(img, self.rng) if self.colour == "wide" else img
 
     def __call__(self, img: np.ndarray, lab: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -188,16 +186,6 @@ class Augmenter:
             img = img + rng.normal(0, rng.uniform(2, 10), img.shape).astype(np.float32)
         img = np.clip(img, 0, 255).astype(np.uint8)
         return np.ascontiguousarray(img), np.ascontiguousarray(lab)
-
-
-def strong_cast(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Half the images under a strong cast: red and blue each ×0.6–1.4, green ×0.9–1.1 — a white balance
-    set for other light (the sunset cast 1.4 / 1 / 0.6 of ``croprow robustness`` at the range's corner),
-    nothing else changed (session 24's experiment)."""
-    if rng.random() < 0.5:
-        return img
-    out = img.astype(np.float32) * rng.uniform((0.6, 0.9, 0.6), (1.4, 1.1, 1.4))[None, None, :]
-    return np.ascontiguousarray(np.clip(out, 0, 255).astype(np.uint8))
 
 
 def wide_colour(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-COLOUR_AUGMENTATIONS = ("mild", "wide", "cast")  # dataset.Augmenter's photometric ranges
+COLOUR_AUGMENTATIONS = ("mild", "wide")  # dataset.Augmenter's photometric ranges
 
 
 @dataclass
