@@ -199,4 +199,5 @@ def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = 
             "gated_frames": sum(r.get("track") == "gated" for r in rows),
             "colourless_frames": sum(bool(r.get("colourless")) for r in rows),
             "pale_frames": sum("colour_gain" in r for r in rows),
+            "blue_frames": sum("blue_gain" in r for r in rows),
             "frames_per_s": len(rows) / elapsed if elapsed > 0 else 0.0}

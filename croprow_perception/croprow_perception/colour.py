@@ -34,6 +34,15 @@ MAX_LIFT = 4.0
 CHROMA_STEP = 4
 
 
+# blue over green of a frame's mean colour (on relative_chroma's grid): the first percentile over CRDLD train's 750
+# frames as the detector prepares them, ln(B/G) −0.122 (session 24, ``docs/results/perception_v2/session24/
+# cast_correction.py``, ``cast_ratios.txt``). Under a yellow cast — little blue — the CRDLD test frames scored 1.23°
+# (blue ×0.6) and 1.41° (a sunset's 1.4 / 1 / 0.6) where they score 0.98°; with their blue raised to this, 1.02°.
+# CRDLD's frames only: the sim's own frames carry less blue (median ln(B/G) −0.37), and raised too they score as
+# before (session 15's rendered held-out set 6.00° → 5.91°, 372 of 400 frames raised)
+BLUE_FLOOR = 0.885
+
+
 @dataclass(frozen=True)
 class ColourParams:
     """How perception treats frames with less colour than the network's training frames (``colour.*``)."""
@@ -41,9 +50,13 @@ class ColourParams:
     floor: float = setting(COLOUR_FLOOR, "relative chroma below which a frame's colour is scaled up to it before "
                                          "the network (the palest training frames' colour); 0 = off", 0.0, 1.0)
 
+    blue_floor: float = setting(BLUE_FLOOR, "blue / green of a frame's mean colour below which its blue is raised to "
+                                           "it before the network (CRDLD's least blue frames); 0 = off", 0.0, 1.0)
+
     def __post_init__(self) -> None:
-        if not 0.0 <= self.floor <= 1.0:
-            raise ValueError(f"invalid colour parameter: floor={self.floor!r} (0 … 1, 0 = off)")
+        bad = [f"{k}={v!r}" for k, v in (("floor", self.floor), ("blue_floor", self.blue_floor)) if not 0.0 <= v <= 1.0]
+        if bad:
+            raise ValueError(f"invalid colour parameter: {', '.join(bad)} (0 … 1, 0 = off)")
 
 
 def _own_colour(pixels: torch.Tensor, centre: torch.Tensor) -> torch.Tensor:
@@ -85,5 +98,25 @@ def lift_colour(x: torch.Tensor, floor: float = COLOUR_FLOOR) -> tuple[torch.Ten
     # green 0.45–1.15 against CRDLD's 0.8–1.2
     pixels = x * STD_T + MEAN_T
     lifted = (pixels + _own_colour(pixels, centre) * (gain.view(-1, 1, 1, 1) - 1.0)).clamp_(0.0, 255.0)
+    layout = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
+    return ((lifted - MEAN_T) / STD_T).contiguous(memory_format=layout), gain
+
+
+def lift_blue(x: torch.Tensor, floor: float = BLUE_FLOOR) -> tuple[torch.Tensor, torch.Tensor]:
+    """The network's normalised input ``x`` (N, 3, H, W) with each image whose mean colour on the grid has a
+    blue / green under ``floor`` given more blue — its channels scaled so that blue / green reaches the floor
+    while red / green and the mean of the three gains (1) stay, at most ×``MAX_LIFT`` in blue, clipped to 0–255
+    — and each image's blue factor before that normalisation (N,); ``x`` itself when no image is under it or
+    ``floor`` is 0 (factors 1)."""
+    ones = torch.ones(x.shape[0])
+    if floor <= 0:
+        return x, ones
+    mean = (x[:, :, ::CHROMA_STEP, ::CHROMA_STEP] * STD_T + MEAN_T).mean((2, 3))
+    gain = (floor * mean[:, 1] / mean[:, 2].clamp_min(1e-6)).clamp(1.0, MAX_LIFT)
+    if bool((gain <= 1.0).all()):
+        return x, ones
+    gains = torch.stack([torch.ones_like(gain), torch.ones_like(gain), gain], 1)
+    gains = (gains / gains.mean(1, keepdim=True)).view(-1, 3, 1, 1).to(x.dtype)
+    lifted = ((x * STD_T + MEAN_T) * gains).clamp_(0.0, 255.0)
     layout = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
     return ((lifted - MEAN_T) / STD_T).contiguous(memory_format=layout), gain

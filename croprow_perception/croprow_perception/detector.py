@@ -14,7 +14,7 @@ from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
 from . import kernels
-from .colour import ColourParams, lift_colour
+from .colour import ColourParams, lift_blue, lift_colour
 from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace, row_spacing
 from .ground import GroundCamera, MountParams
 from .model_io import MEAN, STD, load_checkpoint, to_input
@@ -64,13 +64,17 @@ def colourless(rgb: np.ndarray) -> bool:
 
 def colour_notes(detector: "CropRowDetector", rgb: np.ndarray) -> dict:
     """What a record says about the colour of a frame ``detector`` has just prepared: ``colourless`` for a
-    grey one (no row can be found), else ``colour_gain`` when its colour was scaled up (``colour.py``), else
-    nothing — for the node's counts, ``croprow detect`` and ``croprow bag detect``."""
+    grey one (no row can be found), else ``colour_gain`` when its colour was scaled up and ``blue_gain`` when
+    its blue was (``colour.py``), else nothing — for the node's counts, ``croprow detect`` and ``croprow bag
+    detect``."""
     if colourless(rgb):
         return {"colourless": True}
+    notes = {}
     if detector.colour_gain > 1.0:
-        return {"colour_gain": round(detector.colour_gain, 3)}
-    return {}
+        notes["colour_gain"] = round(detector.colour_gain, 3)
+    if detector.blue_gain > 1.0:
+        notes["blue_gain"] = round(detector.blue_gain, 3)
+    return notes
 
 
 @dataclass
@@ -138,6 +142,7 @@ class CropRowDetector:
         self.row_end = row_end
         self.colour = colour
         self.colour_gain = 1.0  # the factor the last prepared frame's colour was scaled by (colour.py)
+        self.blue_gain = 1.0  # and its blue
         self.camera: GroundCamera | None = None  # from CameraInfo; else the mount's field of view
         self.thread_chooser: ThreadChooser | None = None  # (made after the warm-up: warm passes only)
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
@@ -153,7 +158,8 @@ class CropRowDetector:
     def prepare(self, rgb: np.ndarray) -> torch.Tensor:
         """The network's input for one RGB frame of any size (checked, resized, normalised): the part
         of segmenting that a node can do on another thread while the network runs on the last frame; a
-        frame paler than the network's training frames has its colour lifted to theirs (``colour``)."""
+        frame paler than the network's training frames has its colour lifted to theirs, one with less blue than
+        CRDLD's frames its blue (``colour``)."""
         check_image(rgb)
         h, w = rgb.shape[:2]
         nw, nh = self.size
@@ -169,6 +175,8 @@ class CropRowDetector:
             x = to_input(cv2.resize(rgb, self.size, interpolation=cv2.INTER_AREA), channels_last=True)
         x, gain = lift_colour(x, self.colour.floor)
         self.colour_gain = float(gain[0])  # 1: the frame as it came (the node counts the others)
+        x, gain = lift_blue(x, self.colour.blue_floor)
+        self.blue_gain = float(gain[0])
         return x.to(self.device, memory_format=torch.channels_last)
 
     @torch.inference_mode()

@@ -126,7 +126,8 @@ class PerceptionNode(Node):
         self.tracker = RowTracker(self.params["track"])
         self._poses: deque[tuple[float, float, float, float, float]] = deque(maxlen=90)  # stamp, x, y, yaw, odometer
         self._poses_lock = threading.Lock()
-        self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0, "colourless": 0, "pale": 0}
+        self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0, "colourless": 0, "pale": 0,
+                       "blue": 0}
         self._colourless: deque[bool] = deque(maxlen=30)  # the last decoded frames: grey or not
         self._latency: deque[float] = deque(maxlen=100)
         self._stamps: deque[float] = deque(maxlen=100)
@@ -281,6 +282,7 @@ class PerceptionNode(Node):
             self.get_logger().warning(COLOURLESS_MESSAGE, throttle_duration_sec=10.0)
         elif "colour_gain" in notes:  # paler than the network's training frames: its colour scaled up
             self._stats["pale"] += 1
+        self._stats["blue"] += "blue_gain" in notes  # less blue than CRDLD's frames (the sim's: most frames)
         self.ready.put(_Prepared(msg.header, rgb, size or (rgb.shape[1], rgb.shape[0]), x, t0))
 
     def _process(self, frame: _Prepared) -> None:
@@ -340,6 +342,7 @@ class PerceptionNode(Node):
                   "frames": s["frames"], "rows_found": s["found"], "anchor_fallback_rate": fallback_rate,
                   "frames_dropped": self.slot.dropped + self.ready.dropped, "bad_frames": s["bad"],
                   "failed_frames": s["errors"], "colourless_frames": s["colourless"], "pale_frames": s["pale"],
+                  "blue_frames": s["blue"],
                   "gated_frames": self.tracker.counts[Verdict.GATED],
                   "track_resets": self.tracker.counts[Verdict.RESET],
                   "network_threads": self._network_threads(),

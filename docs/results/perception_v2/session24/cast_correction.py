@@ -5,8 +5,11 @@ train's median cast (``greyworld``), its channels scaled by gains whose mean is 
 
     python docs/results/perception_v2/session24/cast_correction.py --variant nn        # or greyworld
     python docs/results/perception_v2/session24/cast_correction.py --ratios-only       # cast_ratios.txt
+    python docs/results/perception_v2/session24/cast_correction.py --variant blue      # cast_correction_blue.txt
+    python docs/results/perception_v2/session24/cast_correction.py --variant blue --eval runs/simheld7
 
-Outputs of session 24: ``cast_ratios.txt``, ``cast_correction.txt``.
+Outputs of session 24: ``cast_ratios.txt``, ``cast_correction.txt`` (nn, greyworld), ``cast_correction_blue.txt``,
+``eval_simheld7_blue.md`` (against ``eval_simheld7.md``, the default as it is).
 """
 from __future__ import annotations
 
@@ -55,7 +58,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--crdld", type=Path, default=Path("../shared/data/crdld_v1"))
     ap.add_argument("--sim", type=Path, default=Path("runs/simtrain"))
-    ap.add_argument("--variant", choices=["nn", "greyworld"], default="nn")
+    ap.add_argument("--variant", choices=["nn", "greyworld", "blue"], default="nn")
+    ap.add_argument("--eval", type=Path, default=None, help="instead of the casts: croprow eval of this folder")
     ap.add_argument("--ratios-only", action="store_true")
     ap.add_argument("--out", type=Path, default=Path("/tmp/cast_correction"))
     args = ap.parse_args()
@@ -79,6 +83,11 @@ def main() -> None:
         c = cast(x)
         if args.variant == "greyworld":
             target = median
+        elif args.variant == "blue":  # only a frame bluer-poor than CRDLD train's first percentile, only its blue
+            floor = np.percentile(crdld[:, 1], 1)
+            if c[1] >= floor:
+                return x
+            target = np.array([c[0], floor])
         else:
             d = np.sqrt(((training - c) ** 2).sum(1))
             i = int(d.argmin())
@@ -90,6 +99,12 @@ def main() -> None:
 
     detector_module.lift_colour = lambda x, floor: (lambda y, g: (fix(y), g))(*lift_colour(x, floor))
     det = detector_module.CropRowDetector(None, threads=2)
+    if args.eval is not None:
+        from croprow_perception.evaluate import evaluate_folder
+        res = evaluate_folder(args.eval, args.out, det, progress=False)
+        print(f"{args.variant} on {args.eval}: {len(moved)} frames moved")
+        print(res["markdown"] if "markdown" in res else (args.out / "eval.md").read_text())
+        return
     res = evaluate_robustness(args.crdld / "test", args.out, det, [parse(c) for c in CONDITIONS + ["saturation:0.2"]],
                               progress=False)
     print(f"{args.variant}: {len(moved)} frames moved over the clean frames and the four conditions")
