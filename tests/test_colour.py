@@ -3,7 +3,16 @@ import numpy as np
 import pytest
 import torch
 
-from croprow_perception.colour import CHROMA_STEP, COLOUR_FLOOR, MAX_LIFT, ColourParams, lift_colour, relative_chroma
+from croprow_perception.colour import (
+    BLUE_FLOOR,
+    CHROMA_STEP,
+    COLOUR_FLOOR,
+    MAX_LIFT,
+    ColourParams,
+    lift_blue,
+    lift_colour,
+    relative_chroma,
+)
 from croprow_perception.model_io import MEAN_T, STD_T
 
 
@@ -118,3 +127,54 @@ def test_detect_records_say_what_the_colour_of_a_frame_was(tmp_path, fixtures):
     assert "colour_gain" not in as_is and "colourless" not in as_is
     assert 1.0 < pale["colour_gain"] <= MAX_LIFT and "colourless" not in pale
     assert grey["colourless"] is True and "colour_gain" not in grey
+
+
+def _grid_ratio(x: torch.Tensor, a: int, b: int) -> float:
+    m = (x[:, :, ::CHROMA_STEP, ::CHROMA_STEP] * STD_T + MEAN_T).mean((2, 3))[0]
+    return float(m[a] / m[b])
+
+
+def _yellow(blue: float) -> torch.Tensor:
+    """A frame with colour whose blue channel is scaled by ``blue`` (a yellow cast when < 1)."""
+    rgb = _frame(3 * COLOUR_FLOOR)
+    rgb[..., 2] *= blue
+    return _x(rgb)
+
+
+def test_a_frame_with_blue_as_crdlds_is_passed_on_untouched_and_a_yellow_one_gets_its_blue_back():
+    x = _yellow(1.0)
+    assert _grid_ratio(x, 2, 1) > BLUE_FLOOR and lift_blue(x)[0] is x
+    yellow = _yellow(0.6)
+    assert lift_blue(yellow, 0.0)[0] is yellow  # off
+    out, gain = lift_blue(yellow)
+    assert 1.0 < float(gain[0]) <= MAX_LIFT
+    assert _grid_ratio(out, 2, 1) == pytest.approx(BLUE_FLOOR, rel=1e-4)  # blue / green reaches the floor
+    assert _grid_ratio(out, 0, 1) == pytest.approx(_grid_ratio(yellow, 0, 1), rel=1e-4)  # red / green kept
+    # the three gains' mean is 1: green (and red) × 3 / (2 + gain), blue × 3·gain / (2 + gain)
+    green = lambda t: float((t * STD_T + MEAN_T)[0, 1].mean())  # noqa: E731
+    assert green(out) / green(yellow) == pytest.approx(3 / (2 + float(gain[0])), rel=1e-4)
+    assert out.is_contiguous(memory_format=torch.channels_last)
+
+
+def test_a_frame_without_blue_is_capped_and_stays_finite():
+    out, gain = lift_blue(_yellow(0.0))
+    assert float(gain[0]) == MAX_LIFT and torch.isfinite(out).all()
+    with pytest.raises(ValueError, match="blue_floor"):
+        ColourParams(blue_floor=-0.1)
+    with pytest.raises(ValueError, match="blue_floor"):
+        ColourParams(blue_floor=1.5)
+
+
+def test_the_detector_notes_a_frame_whose_blue_it_raised(fixtures):
+    import cv2
+
+    from croprow_perception.corruptions import parse
+    from croprow_perception.detector import CropRowDetector, colour_notes
+
+    rgb = cv2.cvtColor(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), cv2.COLOR_BGR2RGB)
+    det, off = CropRowDetector(threads=1), CropRowDetector(threads=1, colour=ColourParams(blue_floor=0.0))
+    sunset = parse("white-balance:1.4/1/0.6")(rgb)
+    assert not torch.equal(det.prepare(sunset), off.prepare(sunset))
+    det.prepare(sunset)
+    notes = colour_notes(det, sunset)
+    assert 1.0 < notes["blue_gain"] <= MAX_LIFT and "colour_gain" not in notes

@@ -289,6 +289,18 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
         per._publish_diagnostics()
         values = {kv.key: kv.value for kv in published[-1].status[0].values}
         assert values["pale_frames"] == "1" and values["colourless_frames"] == "3"
+        blue_before = per._stats["blue"]
+        # a frame under a yellow cast: its blue raised (colour.blue_floor), and counted
+        sunset = parse("white-balance:1.4/1/0.6")(cv2.cvtColor(cv2.resize(cv2.imread(str(fixtures / "field" / "image"
+                                                                                      / "60.jpg")), (320, 180)),
+                                                                cv2.COLOR_BGR2RGB))
+        per.slot.put(numpy_to_image(sunset, "rgb8"))
+        end = time.monotonic() + 20
+        while per._stats["frames"] <= 4 and time.monotonic() < end:
+            time.sleep(0.02)
+        per._publish_diagnostics()
+        values = {kv.key: kv.value for kv in published[-1].status[0].values}
+        assert values["blue_frames"] == str(blue_before + 1) and values["pale_frames"] == "1"
         per.close()
         per.destroy_node()
     finally:
