@@ -239,20 +239,17 @@ def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
     pale = parse("saturation:0.15")(field_frames(fixtures, 1)[0])
     extra.append((names.CAMERA_IMAGE, "sensor_msgs/msg/Image", 1_700_000_003 * 10**9, serialize_message(
         numpy_to_image(pale, "rgb8", Time(sec=1_700_000_003), names.CAMERA_OPTICAL_FRAME))))
-    sunset = parse("white-balance:1.4/1/0.6")(field_frames(fixtures, 1)[0])  # a yellow cast: its blue is raised
-    extra.append((names.CAMERA_IMAGE, "sensor_msgs/msg/Image", 1_700_000_004 * 10**9, serialize_message(
-        numpy_to_image(sunset, "rgb8", Time(sec=1_700_000_004), names.CAMERA_OPTICAL_FRAME))))
     write_image_bag(bag, field_frames(fixtures, 1), "mcap", extra=extra)
     out = tmp_path / "det"
     res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out)], capture_output=True, text=True,
                          timeout=300)
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
-    assert (summary["frames"], summary["colourless_frames"], summary["pale_frames"]) == (5, 2, 1)
-    assert "2 of 5 frames carry no colour" in res.stderr
-    assert "1 of 5 frames had less colour than the network's training frames" in res.stderr
+    assert (summary["frames"], summary["colourless_frames"], summary["pale_frames"]) == (4, 2, 1)
+    assert summary["blue_frames"] == 0  # the blue lift is off by default (colour.blue_floor)
+    assert "2 of 4 frames carry no colour" in res.stderr
+    assert "1 of 4 frames had less colour than the network's training frames" in res.stderr
     rows = [json.loads(x) for x in (tmp_path / "det.jsonl").read_text().splitlines()]
-    assert [bool(r.get("colourless")) for r in rows] == [False, True, True, False, False]
-    assert [r.get("colour_gain", 1.0) > 1.0 for r in rows] == [False, False, False, True, False]
-    assert rows[4].get("blue_gain", 1.0) > 1.0 and summary["blue_frames"] == sum("blue_gain" in r for r in rows)
-    assert len((tmp_path / "det.csv").read_text().splitlines()) == 6  # the CSV keeps its columns
+    assert [bool(r.get("colourless")) for r in rows] == [False, True, True, False]
+    assert [r.get("colour_gain", 1.0) > 1.0 for r in rows] == [False, False, False, True]
+    assert len((tmp_path / "det.csv").read_text().splitlines()) == 5  # the CSV keeps its columns

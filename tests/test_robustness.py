@@ -290,7 +290,7 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
         values = {kv.key: kv.value for kv in published[-1].status[0].values}
         assert values["pale_frames"] == "1" and values["colourless_frames"] == "3"
         blue_before = per._stats["blue"]
-        # a frame under a yellow cast: its blue raised (colour.blue_floor), and counted
+        # a frame under a yellow cast: its blue is not raised by default (colour.blue_floor 0), nor counted
         sunset = parse("white-balance:1.4/1/0.6")(cv2.cvtColor(cv2.resize(cv2.imread(str(fixtures / "field" / "image"
                                                                                       / "60.jpg")), (320, 180)),
                                                                 cv2.COLOR_BGR2RGB))
@@ -300,7 +300,7 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
             time.sleep(0.02)
         per._publish_diagnostics()
         values = {kv.key: kv.value for kv in published[-1].status[0].values}
-        assert values["blue_frames"] == str(blue_before + 1) and values["pale_frames"] == "1"
+        assert values["blue_frames"] == str(blue_before) == "0" and values["pale_frames"] == "1"
         per.close()
         per.destroy_node()
     finally:

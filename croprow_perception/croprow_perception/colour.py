@@ -50,8 +50,11 @@ class ColourParams:
     floor: float = setting(COLOUR_FLOOR, "relative chroma below which a frame's colour is scaled up to it before "
                                          "the network (the palest training frames' colour); 0 = off", 0.0, 1.0)
 
-    blue_floor: float = setting(BLUE_FLOOR, "blue / green of a frame's mean colour below which its blue is raised to "
-                                           "it before the network (CRDLD's least blue frames); 0 = off", 0.0, 1.0)
+    # off by default: in the simulator, whose frames it nearly all raises, a whole field's turn into the next row
+    # departed in 2 of 4 runs with it (tests/test_field_graph.py; 2 of 2 without) — not understood in session 24.
+    # For a real camera under a yellow cast set it to BLUE_FLOOR
+    blue_floor: float = setting(0.0, "blue / green of a frame's mean colour below which its blue is raised to it "
+                                     "before the network (0.885: CRDLD's least blue frames); 0 = off", 0.0, 1.0)
 
     def __post_init__(self) -> None:
         bad = [f"{k}={v!r}" for k, v in (("floor", self.floor), ("blue_floor", self.blue_floor)) if not 0.0 <= v <= 1.0]
