@@ -7,7 +7,8 @@ frames themselves (``croprow robustness``, session 22), and most such frames hav
 frame it learned from. Scaled up to the palest training frame's colour they are frames of a kind it
 knows: 1.36° / 10.8 px, 99.6 % detected (98.8 % before; session 23). A frame with that much colour or
 more is passed on untouched (the same tensor), so every frame like the training frames is detected
-exactly as before.
+exactly as before. An option (``blue_floor``, off by default) does the same for a frame's blue under a yellow
+cast (``lift_blue``).
 """
 from __future__ import annotations
 
