@@ -263,44 +263,34 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
         per = PerceptionNode()
         published = []
         per.diag_pub.publish = published.append
-        grey = cv2.cvtColor(cv2.resize(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), (320, 180)),
-                            cv2.COLOR_BGR2GRAY)
-        for i in range(3):
-            per.slot.put(numpy_to_image(grey, "mono8"))
+        bgr = cv2.resize(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), (320, 180))
+
+        def feed(image, encoding: str) -> dict:
+            """One frame through the node, then its diagnostics' values."""
+            seen = per._stats["frames"]
+            per.slot.put(numpy_to_image(image, encoding))
             end = time.monotonic() + 20
-            while per._stats["frames"] <= i and time.monotonic() < end:
+            while per._stats["frames"] <= seen and time.monotonic() < end:
                 time.sleep(0.02)
-        per._publish_diagnostics()
+            per._publish_diagnostics()
+            return {kv.key: kv.value for kv in published[-1].status[0].values}
+
+        grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+        for _ in range(3):
+            values = feed(grey, "mono8")
         status = published[-1].status[0]
-        values = {kv.key: kv.value for kv in status.values}
         assert per._stats["colourless"] == 3 and values["colourless_frames"] == "3"
         assert values["pale_frames"] == "0"  # a grey frame is counted once, as colourless
         # the network's thread count: the configured two, chosen by the node (no trial of one after 3 passes)
         assert per.detector.thread_chooser.most == 2 and values["network_threads"] == "2"
         assert status.level == diagnostics.WARN and status.message == COLOURLESS_MESSAGE
         # a colour frame paler than the training frames: its colour scaled up (colour.py), and counted
-        pale = cv2.cvtColor(cv2.resize(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), (320, 180)),
-                            cv2.COLOR_BGR2RGB)
-        pale = parse("saturation:0.3")(pale)  # (at 0.1 it counts as colourless)
-        per.slot.put(numpy_to_image(pale, "rgb8"))
-        end = time.monotonic() + 20
-        while per._stats["frames"] <= 3 and time.monotonic() < end:
-            time.sleep(0.02)
-        per._publish_diagnostics()
-        values = {kv.key: kv.value for kv in published[-1].status[0].values}
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        values = feed(parse("saturation:0.3")(rgb), "rgb8")  # (at 0.1 it counts as colourless)
         assert values["pale_frames"] == "1" and values["colourless_frames"] == "3"
-        blue_before = per._stats["blue"]
         # a frame under a yellow cast: its blue is not raised by default (colour.blue_floor 0), nor counted
-        sunset = parse("white-balance:1.4/1/0.6")(cv2.cvtColor(cv2.resize(cv2.imread(str(fixtures / "field" / "image"
-                                                                                      / "60.jpg")), (320, 180)),
-                                                                cv2.COLOR_BGR2RGB))
-        per.slot.put(numpy_to_image(sunset, "rgb8"))
-        end = time.monotonic() + 20
-        while per._stats["frames"] <= 4 and time.monotonic() < end:
-            time.sleep(0.02)
-        per._publish_diagnostics()
-        values = {kv.key: kv.value for kv in published[-1].status[0].values}
-        assert values["blue_frames"] == str(blue_before) == "0" and values["pale_frames"] == "1"
+        values = feed(parse("white-balance:1.4/1/0.6")(rgb), "rgb8")
+        assert values["blue_frames"] == "0" and values["pale_frames"] == "1"
         per.close()
         per.destroy_node()
     finally:
