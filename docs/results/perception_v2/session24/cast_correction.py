@@ -61,7 +61,7 @@ def main() -> None:
     ap.add_argument("--variant", choices=["nn", "greyworld", "blue"], default="nn")
     ap.add_argument("--eval", type=Path, default=None, help="instead of the casts: croprow eval of this folder")
     ap.add_argument("--ratios-only", action="store_true")
-    ap.add_argument("--out", type=Path, default=Path("/tmp/cast_correction"))
+    ap.add_argument("--out", type=Path, default=Path("runs/cast_correction"))
     args = ap.parse_args()
     plain = detector_module.CropRowDetector(None, threads=2, colour=ColourParams(floor=0.0))
     crdld, sim = casts(plain, args.crdld / "train"), casts(plain, args.sim)

@@ -3,10 +3,11 @@ probabilities and the reported line, against the line score the detector reporte
 
 Run on the tree before the change (2cb8181, where ``line.confidence`` was the scan's score):
 
-    git worktree add /tmp/base 2cb8181 && cd /tmp/base && python <this file> \
+    git worktree add ../croprow-2cb8181 2cb8181 && cd ../croprow-2cb8181 && python <this file> \
         --data ../shared/data/crdld_v1/test --data runs/upright --data runs/simheld7
 
-(``runs/upright``: links to the 509 upright frames of CRDLD train, ``runs/simheld7``: ``croprow sim
+(``runs/…`` are this checkout's, so from the worktree give them as ``../main/runs/…`` or wherever the checkout
+lies; ``runs/upright``: links to the 509 upright frames of CRDLD train, ``runs/simheld7``: ``croprow sim
 dataset --n 400 --vary --seed 7 --set field.row_extension=0``.) On the tree after it ``score`` prints the
 new confidence, which is ``below_on``. Output of session 24: ``confidence_probe.txt``. Kept:
 ``below_on``, the mean probability along the line from the anchor's row down (``tsm.line_support``),
