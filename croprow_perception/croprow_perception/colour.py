@@ -76,6 +76,13 @@ def _chroma_of_grid(grid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return chroma, centre
 
 
+def _as_input(pixels: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """Changed pixel values (0–255, clipped here) back into the network's normalised input, in the memory
+    layout of the input ``like`` they came from."""
+    layout = torch.channels_last if like.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
+    return ((pixels.clamp_(0.0, 255.0) - MEAN_T) / STD_T).contiguous(memory_format=layout)
+
+
 def relative_chroma(pixels: torch.Tensor) -> torch.Tensor:
     """How colourful each image of an (N, 3, H, W) batch of pixel values (0–255) is, whatever its mean
     colour and exposure: on a grid of its pixels (every ``CHROMA_STEP``-th each way), their mean absolute
@@ -101,9 +108,7 @@ def lift_colour(x: torch.Tensor, floor: float = COLOUR_FLOOR) -> tuple[torch.Ten
     # cast scaled too would be one the network never saw — the sim's frames are bluish-yellow, blue /
     # green 0.45–1.15 against CRDLD's 0.8–1.2
     pixels = x * STD_T + MEAN_T
-    lifted = (pixels + _own_colour(pixels, centre) * (gain.view(-1, 1, 1, 1) - 1.0)).clamp_(0.0, 255.0)
-    layout = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
-    return ((lifted - MEAN_T) / STD_T).contiguous(memory_format=layout), gain
+    return _as_input(pixels + _own_colour(pixels, centre) * (gain.view(-1, 1, 1, 1) - 1.0), x), gain
 
 
 def lift_blue(x: torch.Tensor, floor: float = BLUE_FLOOR) -> tuple[torch.Tensor, torch.Tensor]:
@@ -121,6 +126,4 @@ def lift_blue(x: torch.Tensor, floor: float = BLUE_FLOOR) -> tuple[torch.Tensor,
         return x, ones
     gains = torch.stack([torch.ones_like(gain), torch.ones_like(gain), gain], 1)
     gains = (gains / gains.mean(1, keepdim=True)).view(-1, 3, 1, 1).to(x.dtype)
-    lifted = ((x * STD_T + MEAN_T) * gains).clamp_(0.0, 255.0)
-    layout = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
-    return ((lifted - MEAN_T) / STD_T).contiguous(memory_format=layout), gain
+    return _as_input((x * STD_T + MEAN_T) * gains, x), gain
