@@ -247,6 +247,14 @@ def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
     summary = json.loads(res.stdout)
     assert (summary["frames"], summary["colourless_frames"], summary["pale_frames"]) == (4, 2, 1)
     assert summary["blue_frames"] == 0  # the blue lift is off by default (colour.blue_floor)
+    # the lift on (--colour-*, as detect's): a frame under a yellow cast gets its blue raised, and is counted
+    yellow = tmp_path / "yellow"
+    write_image_bag(yellow, [parse("white-balance:1.4/1/0.6")(field_frames(fixtures, 1)[0])], "mcap")
+    on = subprocess.run(CROPROW + ["bag", "detect", str(yellow), "--out", str(tmp_path / "det_yellow"),
+                                   "--colour-blue-floor", "0.885"], capture_output=True, text=True, timeout=300)
+    assert on.returncode == 0, on.stderr
+    raised = [json.loads(x) for x in (tmp_path / "det_yellow.jsonl").read_text().splitlines()]
+    assert json.loads(on.stdout)["blue_frames"] == 1 and raised[0]["blue_gain"] > 1.0
     assert "2 of 4 frames carry no colour" in res.stderr
     assert "1 of 4 frames had less colour than the network's training frames" in res.stderr
     rows = [json.loads(x) for x in (tmp_path / "det.jsonl").read_text().splitlines()]

@@ -56,6 +56,7 @@ CASES = [
     (["bag", "replay", "bags/crdld_field", "--rate", "0"], "--rate must be > 0"),
     (["bag", "replay", "bags/crdld_field", "--topics", "/nope"], "/nope not in the bag"),
     (["bag", "detect", "missing", "--out", "unused"], "bag not found"),
+    (["bag", "detect", "bags/sim_run", "--out", "unused", "--colour-blue-floor", "7"], "blue_floor=7.0"),
     (["topic", "echo", "/no/such/topic", "--wait", "1"], "topic /no/such/topic not found"),
     (["topic", "echo", "/rosout", "not/a/type", "--wait", "1"], "not installed"),
     (["launch", "sim", "--compressed"], "--compressed is for 'croprow launch robot'"),

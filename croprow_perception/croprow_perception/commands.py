@@ -175,6 +175,7 @@ def register(verbs: Verbs) -> None:
     q.add_argument("--track", action="store_true",
                    help="gate each frame's row against the last frames' row, as the live node does (track.* "
                         "defaults; column 'track' says what was done); default: every frame on its own")
+    add_flags(q, ColourParams, "colour", "frames paler than the network's training frames, or with less blue")
     q.set_defaults(func=cmd_bag_detect)
 
 
@@ -251,8 +252,8 @@ def _load_detector(args: argparse.Namespace):
 
 
 def detect_files(detector, files, overlays: Path | None = None, progress: bool = True):
-    """Yield one record per file (``CropRowLine.record()`` + ``image``, + ``colourless`` or ``colour_gain``
-    as ``detector.colour_notes`` says; ``error`` for a bad file)."""
+    """Yield one record per file (``CropRowLine.record()`` + ``image``, + ``colourless``, ``colour_gain`` or
+    ``blue_gain`` as ``detector.colour_notes`` says; ``error`` for a bad file)."""
     import cv2
     from tqdm import tqdm
 
@@ -385,7 +386,8 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
     from .detector import CropRowDetector
     from .tracking import RowTracker
 
-    detector = CropRowDetector(args.model, threads=_checked_threads(args), adaptive_threads=not args.fixed_threads)
+    detector = CropRowDetector(args.model, threads=_checked_threads(args), adaptive_threads=not args.fixed_threads,
+                               colour=from_flags(args, ColourParams, "colour"))
     s = bag_detect(args.bag, args.out, args.topic, args.overlays, detector, args.storage,
                    tracker=RowTracker() if args.track else None)
     print(json.dumps(s, indent=1))

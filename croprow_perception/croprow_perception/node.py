@@ -282,7 +282,7 @@ class PerceptionNode(Node):
             self.get_logger().warning(COLOURLESS_MESSAGE, throttle_duration_sec=10.0)
         elif "colour_gain" in notes:  # paler than the network's training frames: its colour scaled up
             self._stats["pale"] += 1
-        self._stats["blue"] += "blue_gain" in notes  # less blue than CRDLD's frames (the sim's: most frames)
+        self._stats["blue"] += "blue_gain" in notes  # less blue than CRDLD's frames, colour.blue_floor set
         self.ready.put(_Prepared(msg.header, rgb, size or (rgb.shape[1], rgb.shape[0]), x, t0))
 
     def _process(self, frame: _Prepared) -> None:
