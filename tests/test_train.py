@@ -1,5 +1,6 @@
 """``croprow train`` as a user runs it (a tiny network, one epoch on the fixture frames), its label thinning,
 the strided-stem network it can train and the inference form of a trained one."""
+import copy
 import json
 import subprocess
 import sys
@@ -292,6 +293,25 @@ def test_distillation_targets_blend_the_labels_with_the_teachers_mean_probabilit
     assert torch.allclose(_targets([t64, t96], x, y, 0.5), 0.5 * y + 0.25 * (p64 + p96), atol=1e-6)
 
 
+def test_a_flipped_teacher_is_the_mean_with_its_mirror_image():
+    """``--teacher-flip``: the teacher's map of the mirrored batch, mirrored back, joins the mean — the
+    same as a second teacher whose every kernel is mirrored (a network computes flip(f(flip(x))) that way)."""
+    from croprow_perception.train import _targets
+
+    t = fuse_batchnorm(_trained_looking(UNetConfig(3, 4, 2, 64), 3)).eval()
+    mirror = copy.deepcopy(t)
+    with torch.no_grad():
+        for conv in (m for m in mirror.modules() if isinstance(m, torch.nn.Conv2d)):
+            conv.weight.copy_(conv.weight.flip(-1))
+    x = torch.rand(2, 3, 64, 64)
+    y = (torch.rand(2, 1, 64, 64) > 0.9).float()
+    with torch.no_grad():
+        p, pm = torch.sigmoid(t(x)), torch.sigmoid(mirror(x))
+    assert not torch.allclose(p, pm, atol=1e-3)  # the teacher is not symmetric: the flip changes the target
+    assert torch.allclose(_targets([t], x, y, 0.5, flip=True), 0.5 * y + 0.25 * (p + pm), atol=1e-6)
+    assert torch.allclose(_targets([t], x, y, 0.5, flip=True), _targets([t, mirror], x, y, 0.5), atol=1e-6)
+
+
 def test_a_bad_init_or_teacher_fails_before_the_data_is_read(fixtures, tmp_path):
     for flag in ("--init", "--teacher"):
         res = _train_tiny(fixtures / "field", tmp_path / "run", flag, tmp_path / "none.pt", "--distill", 0.5)
@@ -316,6 +336,8 @@ def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
                                (("--row-erase", 1.5), "--row-erase must be in [0, 1]")):
         bad = _train_tiny(field, tmp_path / "bad", *flags, *bad_flags)
         assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr
+    bad = _train_tiny(field, tmp_path / "bad", "--teacher-flip")
+    assert bad.returncode == 2 and "--teacher-flip needs a --teacher" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_a_soup_is_the_mean_of_its_networks_weights_and_batchnorm_statistics():

@@ -78,6 +78,9 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--teacher", type=Path, action="append", default=None,
                    help="distil: a trained checkpoint whose row probabilities are blended into the targets by "
                         "--distill; repeat for several (their mean)")
+    p.add_argument("--teacher-flip", action="store_true",
+                   help="each teacher also sees the batch mirrored left-right, its probabilities mirrored back into "
+                        "the mean: the targets of a flip-averaged teacher")
     p.set_defaults(func=cmd_train)
 
     p = verbs.verb("soup", help="average the weights of networks fine-tuned from one checkpoint (e.g. several "
@@ -207,7 +210,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
-        row_erase=args.row_erase, colour=args.colour,
+        teacher_flip=args.teacher_flip, row_erase=args.row_erase, colour=args.colour,
     )
     print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}) → {args.out}",
           file=sys.stderr)

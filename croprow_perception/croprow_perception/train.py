@@ -122,12 +122,15 @@ def _teachers(cfg: TrainConfig, device: torch.device) -> list:
     return [fuse_batchnorm(load_checkpoint(path, str(device))[0]).eval() for path in cfg.teachers]
 
 
-def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float) -> torch.Tensor:
+def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float, flip: bool = False) -> torch.Tensor:
     """The labels, blended with the teachers' mean probability on the same augmented images: a student
     learns where its teachers are unsure too, not only the labels' hard 0/1. A teacher of another input
     size sees the batch resized to its size (bilinear), and its probabilities are resized back. Why
     several: the 192 and 256 px models together score 1.08° / 7.67 px on the CRDLD test split, each
-    alone 1.14° / 8.1 (session 10)."""
+    alone 1.14° / 8.1 (session 10). ``flip``: each teacher also sees the batch mirrored left-right, its
+    map mirrored back into the mean — a flip-averaged teacher. Why: the default network is not symmetric
+    (its mirror image scores 0.970° / 7.04 px on the CRDLD test split, itself 0.983° / 7.23) and the mean of
+    the two 0.942° / 6.87 px, but a second pass at run time costs ≈ 1.7× the network's time (session 25)."""
     if not teachers:
         return y
     size = x.shape[-2:]
@@ -136,9 +139,11 @@ def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float) -
         for t in teachers:
             n = t.config.input_shape
             xt = x if n == tuple(size) else F.interpolate(x, size=n, mode="bilinear", align_corners=False)
-            p = torch.sigmoid(t(xt))
-            probs.append(p if p.shape[-2:] == size else F.interpolate(p, size=size, mode="bilinear",
-                                                                      align_corners=False))
+            for view in ((xt, xt.flip(-1)) if flip else (xt,)):
+                p = torch.sigmoid(t(view))
+                p = p.flip(-1) if view is not xt else p
+                probs.append(p if p.shape[-2:] == size else F.interpolate(p, size=size, mode="bilinear",
+                                                                          align_corners=False))
         soft = torch.stack(probs).mean(dim=0)
     return (1.0 - distill) * y + distill * soft
 
@@ -160,6 +165,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--colour must be one of {', '.join(COLOUR_AUGMENTATIONS)}, got {cfg.colour!r}")
     if cfg.teachers and not 0.0 < cfg.distill <= 1.0:
         raise ConfigError(f"--distill must be in (0, 1], got {cfg.distill}")
+    if cfg.teacher_flip and not cfg.teachers:
+        raise ConfigError("--teacher-flip needs a --teacher")
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
@@ -203,7 +210,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         for step in bar:
             x, y, xt = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
             x, y, xt = x.to(device), y.to(device), xt.to(device)
-            loss = _loss(model(x), _targets(teachers, xt, y, cfg.distill), cfg.pos_weight, cfg.dice_weight)
+            target = _targets(teachers, xt, y, cfg.distill, cfg.teacher_flip)
+            loss = _loss(model(x), target, cfg.pos_weight, cfg.dice_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

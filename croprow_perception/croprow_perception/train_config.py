@@ -29,5 +29,6 @@ class TrainConfig:
     label_thin: int = 0  # px taken off each side of the training labels' rows at the network size (0 = as given)
     teachers: list[str] | None = None  # trained checkpoints whose mean row probability joins the labels as targets
     distill: float = 0.5  # with teachers: target = (1 − distill)·label + distill·their mean probability
+    teacher_flip: bool = False  # each teacher also sees the batch mirrored left-right (its map mirrored back)
     row_erase: float = 0.0  # share of training images with stretches of row painted over (dataset.erase_rows)
     colour: str = "mild"  # the photometric augmentation's range (dataset.Augmenter): "mild" or "wide"
