@@ -20,9 +20,11 @@ DT = 1 / 30
 
 
 def row_line(offset: float, heading: float, end: float = math.nan, conf: float = 0.9, spacing=SPACING,
-             curvature: float = 0.0) -> CropRowLine:
+             curvature: float = 0.0, far: float | None = None) -> CropRowLine:
+    """A row seen from 1.2 m to ``far`` (default: 6 m, or 0.15 m past a row end in sight, as the sim's)."""
+    far = far if far is not None else (min(6.0, end + 0.15) if math.isfinite(end) else 6.0)
     return CropRowLine(0, 0, "cam", 640, 360, True, 320.0, 320.0, 0.9, row_offset_m=offset, row_heading_rad=heading,
-                       row_curvature=curvature, curve_confidence=conf, curve_near_m=1.2, curve_far_m=6.0,
+                       row_curvature=curvature, curve_confidence=conf, curve_near_m=1.2, curve_far_m=far,
                        row_end_m=end, row_end_confidence=0.9 if math.isfinite(end) else 0.0,
                        row_spacing_m=spacing)
 
@@ -180,6 +182,35 @@ def test_false_ends_seen_from_the_blind_zone_do_not_move_the_end_it_drives_to():
     states, cmd = drive(m, world, camera=camera)
     assert states == [State.FOLLOW, State.END_APPROACH, State.AT_END, State.DONE]
     assert world.x - END == pytest.approx(m.p.end_offset, abs=0.03)
+
+
+def _approach_camera(offset: float, heading_deg: float, far_past_end: float):
+    """The fake camera, but 0.3–1.9 m before the end (the row leaving the view) a line of this offset and
+    heading whose curve reaches ``far_past_end`` m past the row's end."""
+    def camera(world):
+        to_end = END - world.x
+        if 0.3 < to_end < 1.9:
+            return row_line(offset, math.radians(heading_deg), far=to_end + far_past_end)
+        return world.camera()
+    return camera
+
+
+def test_lines_fitted_past_the_row_end_do_not_steer_the_approach():
+    """Near the end the row is out of view but frames still find lines — headland weeds, a neighbouring row
+    seen at an angle: in the sim, curves 1.5–1.9 m past the end at 7–27°, which turned the base 10° towards
+    the next row and into the row beyond it (session 25). They are driven like lost frames."""
+    m, world = mission(), World()
+    states, cmd = drive(m, world, camera=_approach_camera(-0.04, 15.0, far_past_end=1.5))
+    assert states == [State.FOLLOW, State.END_APPROACH, State.AT_END, State.DONE]
+    assert world.x - END == pytest.approx(m.p.end_offset, abs=0.03)
+    assert abs(world.y) < 0.01 and abs(world.yaw) < math.radians(1)
+
+
+def test_the_rows_own_lines_still_steer_the_approach():
+    """A curve that ends by the row's end is the row: the base follows what it says (here 5 cm to the left)."""
+    m, world = mission(), World()
+    drive(m, world, camera=_approach_camera(0.05, 0.0, far_past_end=0.15))
+    assert world.y > 0.02
 
 
 @pytest.mark.parametrize("state_frames", [60, 200, 420, 760])  # FOLLOW, END_APPROACH, TURN, ENTER

@@ -13,7 +13,8 @@ States (``State``) and what drives them::
   reports (``CropRowLine.row_end_m``) as a point in the odometry frame, the median of the last few.
 * END_APPROACH: the last ≈ 2 m of row leave the camera's view (it starts ≈ 1.2 m ahead of the base),
   so the robot drives them on odometry along the row it saw last, slowing to stop ``end_offset`` m
-  past the last plant; estimates of the end still refine it, but only within ``END_GATE`` of it.
+  past the last plant; estimates of the end still refine it, but only within ``END_GATE`` of it, and
+  a line whose curve reaches ``PAST_END`` beyond the end (the headland's, a neighbour's) is not steered by.
 * TURN: out of the row by ``turn_out`` m, pivot 90°, cross one row spacing (the parameter, or the
   spacing perception measured), pivot 90° again: a footprint that keeps the body out of the crop and
   inside the headland.
@@ -49,6 +50,13 @@ END_SAMPLES = 5  # row-end estimates whose median is the end (the nearest ones a
 # outvote the median and the robot stop 1.35 m past the last plant (straight field, seed 1). Gated
 # against the moving median instead, estimates just inside the gate dragged it along (a unit test)
 END_GATE = 0.3
+# m: in END_APPROACH a curve fitted to ground this far past the row's end is not the row. Once the end
+# nears the camera's blind zone the row is out of view, but the frames still find lines — headland
+# weeds, a neighbouring row seen at an angle — with curves reaching 1.5–1.9 m past the end and headings of
+# 7–27°; steering by them turned the base 10° towards the next row 1 m before the end, and it then
+# entered the row beyond it (session 25: the short-field turn test, field seed 4; seed 1 with the blue
+# lift). The row's own curves end 0.15 m past it (its last plant and the row end's own scatter)
+PAST_END = 0.5
 
 
 class State(Enum):
@@ -286,6 +294,8 @@ class Mission:
             return Command(0.0, 0.0, Stop(StopReason.ODOM_LOST, f"needed in {self.state.value}"))
         if self._row_start is None and pose is not None:
             self._row_start = pose
+        if usable and self.state is State.END_APPROACH and self._past_end(line, pose):
+            usable = False  # driven like a lost frame: by the row seen last
         if usable:
             self._remember(line, pose)
         handler = {State.FOLLOW: self._follow, State.END_APPROACH: self._approach, State.AT_END: self._at_end,
@@ -313,6 +323,12 @@ class Mission:
                     and math.hypot(end[0] - seen[0], end[1] - seen[1]) > END_GATE:
                 return
             self._ends.append(end)
+
+    def _past_end(self, line: CropRowLine, pose: Pose | None) -> bool:
+        """The line's curve reaches more than ``PAST_END`` beyond the row's end: it is fitted to something
+        else than the row (whose plants stop there)."""
+        left = self.to_end(pose)
+        return left is not None and line.has_curve and line.curve_far_m > left - self.p.end_offset + PAST_END
 
     def _blind_ref(self) -> RowRef | None:
         """The row for the blind zone, from the robot's own recent path along it (``path_ref``)."""
