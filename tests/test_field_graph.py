@@ -23,9 +23,12 @@ def test_experiment_field_needs_rows_that_end(tmp_path):
         run_field(1, 1, tmp_path, "default", progress=False)
 
 
-def test_one_row_end_one_turn_and_the_next_row(tmp_path):
+# field seed 4: headland lines in the last metre of the row had turned the base into the row beyond the next
+# (session 25, mended in mission.PAST_END)
+@pytest.mark.parametrize("seed", [1, 4])
+def test_one_row_end_one_turn_and_the_next_row(tmp_path, seed):
     summary = run_field(2, 1, tmp_path, "field", ["field.row_length=3.0", "field.row_count=5"], at_row_end="turn_left",
-                        start_x=0.2, gif_trial=None, progress=False)
+                        start_x=0.2, seed=seed, gif_trial=None, progress=False)
     trial = json.loads((tmp_path / "trials.json").read_text())[0]
     assert summary["rows_completed"] == 2, trial
     stops = trial["row_end_stop_errors_m"]
