@@ -246,15 +246,18 @@ def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
     assert (summary["frames"], summary["colourless_frames"], summary["pale_frames"]) == (4, 2, 1)
-    assert summary["blue_frames"] == 0  # the blue lift is off by default (colour.blue_floor)
-    # the lift on (--colour-*, as detect's): a frame under a yellow cast gets its blue raised, and is counted
+    assert summary["blue_frames"] == 0  # none has less blue than CRDLD's frames (colour.blue_floor)
+    # a frame under a yellow cast gets its blue raised by default, and is counted; --colour-blue-floor 0 (as
+    # detect's flags): not
     yellow = tmp_path / "yellow"
     write_image_bag(yellow, [parse("white-balance:1.4/1/0.6")(field_frames(fixtures, 1)[0])], "mcap")
-    on = subprocess.run(CROPROW + ["bag", "detect", str(yellow), "--out", str(tmp_path / "det_yellow"),
-                                   "--colour-blue-floor", "0.885"], capture_output=True, text=True, timeout=300)
-    assert on.returncode == 0, on.stderr
-    raised = [json.loads(x) for x in (tmp_path / "det_yellow.jsonl").read_text().splitlines()]
-    assert json.loads(on.stdout)["blue_frames"] == 1 and raised[0]["blue_gain"] > 1.0
+    for flags, count in (([], 1), (["--colour-blue-floor", "0"], 0)):
+        det = tmp_path / f"det_yellow{count}"
+        run = subprocess.run(CROPROW + ["bag", "detect", str(yellow), "--out", str(det), *flags],
+                             capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+        raised = [json.loads(x) for x in det.with_suffix(".jsonl").read_text().splitlines()]
+        assert json.loads(run.stdout)["blue_frames"] == count and (raised[0].get("blue_gain", 1.0) > 1.0) == bool(count)
     assert "2 of 4 frames carry no colour" in res.stderr
     assert "1 of 4 frames had less colour than the network's training frames" in res.stderr
     rows = [json.loads(x) for x in (tmp_path / "det.jsonl").read_text().splitlines()]

@@ -172,10 +172,11 @@ def test_the_detector_notes_a_frame_whose_blue_it_raised(fixtures):
     from croprow_perception.detector import CropRowDetector, colour_notes
 
     rgb = cv2.cvtColor(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), cv2.COLOR_BGR2RGB)
-    det, off = CropRowDetector(threads=1, colour=ColourParams(blue_floor=BLUE_FLOOR)), CropRowDetector(threads=1)
+    det, off = CropRowDetector(threads=1), CropRowDetector(threads=1, colour=ColourParams(blue_floor=0.0))
+    assert det.colour.blue_floor == BLUE_FLOOR  # on by default (session 25)
     sunset = parse("white-balance:1.4/1/0.6")(rgb)
     assert not torch.equal(det.prepare(sunset), off.prepare(sunset))
-    assert off.blue_gain == 1.0 and "blue_gain" not in colour_notes(off, sunset)  # off by default
+    assert off.blue_gain == 1.0 and "blue_gain" not in colour_notes(off, sunset)  # 0: off
     det.prepare(sunset)
     notes = colour_notes(det, sunset)
     assert 1.0 < notes["blue_gain"] <= MAX_LIFT and "colour_gain" not in notes

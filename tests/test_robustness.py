@@ -288,9 +288,9 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         values = feed(parse("saturation:0.3")(rgb), "rgb8")  # (at 0.1 it counts as colourless)
         assert values["pale_frames"] == "1" and values["colourless_frames"] == "3"
-        # a frame under a yellow cast: its blue is not raised by default (colour.blue_floor 0), nor counted
+        # a frame under a yellow cast: its blue raised to CRDLD's (colour.blue_floor, on by default), and counted
         values = feed(parse("white-balance:1.4/1/0.6")(rgb), "rgb8")
-        assert values["blue_frames"] == "0" and values["pale_frames"] == "1"
+        assert values["blue_frames"] == "1" and values["pale_frames"] == "1"
         per.close()
         per.destroy_node()
     finally:

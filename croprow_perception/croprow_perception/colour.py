@@ -7,8 +7,8 @@ frames themselves (``croprow robustness``, session 22), and most such frames hav
 frame it learned from. Scaled up to the palest training frame's colour they are frames of a kind it
 knows: 1.36° / 10.8 px, 99.6 % detected (98.8 % before; session 23). A frame with that much colour or
 more is passed on untouched (the same tensor), so every frame like the training frames is detected
-exactly as before. An option (``blue_floor``, off by default) does the same for a frame's blue under a yellow
-cast (``lift_blue``).
+exactly as before. The same for a frame's blue under a yellow cast (``lift_blue``, ``blue_floor``; on by
+default since session 25).
 """
 from __future__ import annotations
 
@@ -51,11 +51,13 @@ class ColourParams:
     floor: float = setting(COLOUR_FLOOR, "relative chroma below which a frame's colour is scaled up to it before "
                                          "the network (the palest training frames' colour); 0 = off", 0.0, 1.0)
 
-    # off by default: in the simulator, whose frames it nearly all raises, a whole field's turn into the next row
-    # departed in 2 of 4 runs with it (tests/test_field_graph.py; 2 of 2 without) — not understood in session 24.
-    # For a real camera under a yellow cast set it to BLUE_FLOOR
-    blue_floor: float = setting(0.0, "blue / green of a frame's mean colour below which its blue is raised to it "
-                                     "before the network (0.885: CRDLD's least blue frames); 0 = off", 0.0, 1.0)
+    # on by default since session 25. Session 24 had left it off: in the simulator, whose frames it nearly all
+    # raises, the short-field turn (tests/test_field_graph.py) departed with it on field seed 1. The cause was
+    # the mission's, not the lift's: lines found past the row's end steered the last metre (field seed 4
+    # departed without the lift too; mission.PAST_END); mended, both seeds pass either way
+    blue_floor: float = setting(BLUE_FLOOR, "blue / green of a frame's mean colour below which its blue is raised "
+                                            "to it before the network (0.885: CRDLD's least blue frames); 0 = off",
+                                0.0, 1.0)
 
     def __post_init__(self) -> None:
         bad = [f"{k}={v!r}" for k, v in (("floor", self.floor), ("blue_floor", self.blue_floor)) if not 0.0 <= v <= 1.0]
