@@ -23,11 +23,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from croprow_perception.dataset import list_pairs, read_label, read_rgb
 from croprow_perception.detector import CropRowDetector
-from croprow_perception.groundtruth import central_row_from_label
+from croprow_perception.evaluate import labelled_frames
 from croprow_perception.metrics import line_error
 from croprow_perception.model_io import to_input
 from croprow_perception.tsm import triangle_scan
@@ -43,12 +41,8 @@ def at_shape(det: CropRowDetector, rgb: np.ndarray, shape: tuple[int, int]) -> n
 
 
 def frames(folder: Path, upright_only: bool):
-    for img_p, lab_p in tqdm(list_pairs(folder), desc=folder.name, unit="img"):
-        rgb = read_rgb(img_p)
-        truth = central_row_from_label(read_label(lab_p))
-        if truth is None:
-            continue
-        truth = truth.scaled(rgb.shape[1], rgb.shape[0])
+    """(RGB, labelled central line) of each frame, as ``croprow eval`` reads them; upright: within 20°."""
+    for _, rgb, truth in labelled_frames(folder, desc=folder.name):
         if not upright_only or abs(truth.theta_deg) <= 20:
             yield rgb, truth
 
