@@ -14,7 +14,7 @@ Measured on the shipped default (``flip_probe.txt``): test 0.983° / 7.23 px alo
 7.04**, the mean of the two **0.942° / 6.87 px**; 272×112 0.98° / 7.14, 288×112 0.98° / 7.14 (but 7.22
 after fine-tuning at 272×112: two seeds, 4 epochs, their soup); upright train 1.357° / 10.26, with its
 mirror 1.345° / 9.95 (lower 95 % 6.91 → 6.92 px: no gain on the frames it learnt). ``flip_probe.txt`` was run
-on 53c03fc, before the blue lift was on by default (no test frame is under its floor; about 1 % of CRDLD
+on 93cec45, before the blue lift was on by default (no test frame is under its floor; about 1 % of CRDLD
 train's are, by its definition).
 """
 from __future__ import annotations
