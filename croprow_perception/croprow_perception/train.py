@@ -139,9 +139,9 @@ def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float, f
         for t in teachers:
             n = t.config.input_shape
             xt = x if n == tuple(size) else F.interpolate(x, size=n, mode="bilinear", align_corners=False)
-            for view in ((xt, xt.flip(-1)) if flip else (xt,)):
-                p = torch.sigmoid(t(view))
-                p = p.flip(-1) if view is not xt else p
+            for mirrored in ((False, True) if flip else (False,)):
+                p = torch.sigmoid(t(xt.flip(-1) if mirrored else xt))
+                p = p.flip(-1) if mirrored else p
                 probs.append(p if p.shape[-2:] == size else F.interpolate(p, size=size, mode="bilinear",
                                                                           align_corners=False))
         soft = torch.stack(probs).mean(dim=0)
