@@ -17,6 +17,7 @@ CASES = [
     (["detect", IMAGES, "--tsm-refine", "maybe"], "refine: expected true/false"),
     (["detect", IMAGES, "--colour-floor", "-1", "--out", "unused.jsonl"], "floor=-1.0"),
     (["detect", IMAGES, "--colour-blue-floor", "1.5", "--out", "unused.jsonl"], "blue_floor=1.5"),
+    (["detect", IMAGES, "--network-flip-average", "twice", "--out", "unused.jsonl"], "flip_average: expected true/false"),
     (["detect", IMAGES, "--threads", "0"], "--threads must be >= 1"),
     (["detect", IMAGES, "--model", "missing.pt"], "model file not found"),
     (["eval"], "no data folder: give --data DIR or set CROPROW_DATA"),

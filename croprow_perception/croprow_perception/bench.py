@@ -12,7 +12,7 @@ import torch
 from croprow_msgs_py.codec import decode_compressed
 from croprow_msgs_py.cpu import CpuMeter, describe
 
-from .detector import CropRowDetector
+from .detector import CropRowDetector, NetworkParams
 from .model_io import DEFAULT_MODEL
 from .synthetic import field_image
 from .tsm import triangle_scan
@@ -42,11 +42,12 @@ def _times(fns: list, frames: int) -> list[np.ndarray]:
     return out
 
 
-def path_stages(model: str | None, data: bytes) -> tuple[dict, dict]:
+def path_stages(model: str | None, data: bytes, flip_average: bool = False) -> tuple[dict, dict]:
     """The model's description, and the node's path for it and each of its stages alone, as callables."""
-    detector = CropRowDetector(model)
+    detector = CropRowDetector(model, network=NetworkParams(flip_average=flip_average))
     rgb, size = decode_compressed(data, "jpeg", detector.size)
-    about = {"model": Path(model).name if model else DEFAULT_MODEL.name, "input_size": "{}x{}".format(*detector.size),
+    name = (Path(model).name if model else DEFAULT_MODEL.name) + (" + flip average" if flip_average else "")
+    about = {"model": name, "input_size": "{}x{}".format(*detector.size), "flip_average": flip_average,
              "decoded": f"{rgb.shape[1]}x{rgb.shape[0]}"}
     x = detector.prepare(rgb)
     prob = detector.infer(x)
@@ -64,17 +65,18 @@ def path_stages(model: str | None, data: bytes) -> tuple[dict, dict]:
                    "line_curve": lambda: detector.row_curve(prob, size)}
 
 
-def bench_perception(models: list[str | None] | None = None, frames: int = 60) -> dict:
+def bench_perception(models: list[str | None] | None = None, frames: int = 60, flip_average: bool = False) -> dict:
     """Median/p90 ms for the node's path from a 1280x720 JPEG to the line (decode at the reduced scale,
     resize and normalise with the colour check (``colour.lift_colour``), U-Net, Triangle Scan, ground
     curve, row end, spacing), and each stage alone
     (with ``line_curve``: the Triangle Scan with its refinement and the ground curve, what steers),
     with 1 and 2 threads, for each of ``models`` (None: the shipped default), measured interleaved;
     ``ratio`` is each model's end-to-end time over the first's (median of per-frame ratios);
-    ``stage_ms`` the slower of the node's two stages (decode + resize + normalise; U-Net + after)."""
+    ``stage_ms`` the slower of the node's two stages (decode + resize + normalise; U-Net + after);
+    ``flip_average``: each model also with ``network.flip_average`` on, after them."""
     models = list(models or [None])
     data = bench_jpeg()
-    built = [path_stages(m, data) for m in models]
+    built = [path_stages(m, data, flip) for flip in ((False, True) if flip_average else (False,)) for m in models]
     results = [about for about, _ in built]
     meter = CpuMeter({"bench": os.getpid()})
     table = ("| model | threads | end-to-end median (ms) | p90 | ratio | decode | resize + normalise | U-Net "

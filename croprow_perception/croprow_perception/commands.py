@@ -13,6 +13,7 @@ from croprow_msgs_py.plugins import Verbs
 
 from .colour import ColourParams
 from .curve import CurveParams
+from .detector import NetworkParams
 from .ground import MountParams
 from .row_end import RowEndParams
 from .tsm import TSMParams
@@ -40,6 +41,7 @@ def _model_args(p: argparse.ArgumentParser) -> None:
     add_flags(p, RowEndParams, "row_end", "the end of the row (where its plants end)")
     add_flags(p, MountParams, "camera", "camera mount and field of view (image files carry no CameraInfo)")
     add_flags(p, ColourParams, "colour", "frames paler than the network's training frames")
+    add_flags(p, NetworkParams, "network", "how the network is run on a frame")
 
 
 def _labelled_data_arg(p: argparse.ArgumentParser) -> None:
@@ -131,6 +133,8 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--model", action="append", default=None,
                    help="checkpoint (default: the shipped one); repeat to compare models, timed interleaved")
+    p.add_argument("--flip-average", action="store_true",
+                   help="also time each model with network.flip_average on (the mirrored frame too), interleaved")
     p.set_defaults(func=cmd_bench_perception)
 
     b = bench.add_parser("graph", help="camera stamp → cmd_vel latency and rate at 30 Hz over DDS",
@@ -179,6 +183,7 @@ def register(verbs: Verbs) -> None:
                    help="gate each frame's row against the last frames' row, as the live node does (track.* "
                         "defaults; column 'track' says what was done); default: every frame on its own")
     add_flags(q, ColourParams, "colour", "frames paler than the network's training frames, or with less blue")
+    add_flags(q, NetworkParams, "network", "how the network is run on a frame")
     q.set_defaults(func=cmd_bag_detect)
 
 
@@ -251,7 +256,8 @@ def _load_detector(args: argparse.Namespace):
     return CropRowDetector(args.model, args.device, from_flags(args, TSMParams, "tsm"), _checked_threads(args),
                            from_flags(args, CurveParams, "curve"), from_flags(args, MountParams, "camera"),
                            from_flags(args, RowEndParams, "row_end"), adaptive_threads=not args.fixed_threads,
-                           colour=from_flags(args, ColourParams, "colour"))
+                           colour=from_flags(args, ColourParams, "colour"),
+                           network=from_flags(args, NetworkParams, "network"))
 
 
 def detect_files(detector, files, overlays: Path | None = None, progress: bool = True):
@@ -339,7 +345,7 @@ def cmd_bench_perception(args: argparse.Namespace) -> int:
 
     if args.frames < 1:
         raise ConfigError("--frames must be at least 1")
-    return _print_result(bench_perception(args.model, frames=args.frames), args.json)
+    return _print_result(bench_perception(args.model, frames=args.frames, flip_average=args.flip_average), args.json)
 
 
 def _check_stream(args: argparse.Namespace, verb: str) -> None:
@@ -390,7 +396,8 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
     from .tracking import RowTracker
 
     detector = CropRowDetector(args.model, threads=_checked_threads(args), adaptive_threads=not args.fixed_threads,
-                               colour=from_flags(args, ColourParams, "colour"))
+                               colour=from_flags(args, ColourParams, "colour"),
+                           network=from_flags(args, NetworkParams, "network"))
     s = bag_detect(args.bag, args.out, args.topic, args.overlays, detector, args.storage,
                    tracker=RowTracker() if args.track else None)
     print(json.dumps(s, indent=1))

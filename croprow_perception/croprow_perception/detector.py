@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import torch
 
+from croprow_msgs_py.config import setting
 from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
@@ -120,13 +121,27 @@ class RowCurve(NamedTuple):
     camera: GroundCamera | None = None
 
 
+@dataclass(frozen=True)
+class NetworkParams:
+    """How the network is run on a frame (``network.*``)."""
+
+    # the default network is not symmetric: fed the mirrored frame (its map mirrored back) it scores 0.970° /
+    # 7.04 px on CRDLD test where it scores 0.983° / 7.23, and the mean of the two maps 0.942° / 6.87 px — better on
+    # the train split's upright frames too (10.26 → 9.95 px; session 25, docs/results/perception_v2/session25/
+    # flip_probe.py). Both go through the network as one batch of two: ≈ 1.7× its time on these 2 cores, which
+    # the ≤ 15 ms path cannot afford, hence off by default; on a faster robot computer or a GPU, the better line
+    flip_average: bool = setting(False, "also run the network on the mirrored frame and average the two row maps "
+                                        "(a more accurate line for ≈ 1.7x the network's time)")
+
+
 class CropRowDetector:
     """Loads the U-Net once and detects the central row in RGB frames."""
 
     def __init__(self, model_path: str | Path | None = None, device: str = "cpu",
                  tsm: TSMParams = TSMParams(), threads: int | None = None, curve: CurveParams = CurveParams(),
                  mount: MountParams = MountParams(), row_end: RowEndParams = RowEndParams(),
-                 adaptive_threads: bool = False, colour: ColourParams = ColourParams()) -> None:
+                 adaptive_threads: bool = False, colour: ColourParams = ColourParams(),
+                 network: NetworkParams = NetworkParams()) -> None:
         if threads:
             torch.set_num_threads(threads)
         model, self.info = load_checkpoint(model_path, device)
@@ -141,6 +156,7 @@ class CropRowDetector:
         self.mount = mount
         self.row_end = row_end
         self.colour = colour
+        self.network = network
         self.colour_gain = 1.0  # the factor the last prepared frame's colour was scaled by (colour.py)
         self.blue_gain = 1.0  # and its blue
         self.camera: GroundCamera | None = None  # from CameraInfo; else the mount's field of view
@@ -184,15 +200,24 @@ class CropRowDetector:
         """Row probability (the input's height × width, float32) for an input made by ``prepare``."""
         chooser = self.thread_chooser
         if chooser is None:
-            return torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
+            return self._row_map(x)
         n = chooser.threads()
         # torch's count is each OS thread's own (OpenMP's): set on the thread that runs the network
         if torch.get_num_threads() != n:
             torch.set_num_threads(n)
         t0 = time.perf_counter()
-        prob = torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
+        prob = self._row_map(x)
         chooser.record((time.perf_counter() - t0) * 1000)
         return prob
+
+    def _row_map(self, x: torch.Tensor) -> np.ndarray:
+        """The network's row probability for ``x`` — with ``network.flip_average`` the mean of its map and
+        of the mirrored frame's map mirrored back (one batch of two)."""
+        if not self.network.flip_average:
+            return torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
+        both = torch.cat([x, x.flip(3)]).contiguous(memory_format=torch.channels_last)
+        prob = torch.sigmoid(self.model(both))[:, 0]
+        return ((prob[0] + prob[1].flip(1)) * 0.5).float().cpu().numpy()
 
     def segment(self, rgb: np.ndarray) -> np.ndarray:
         """Row probability (the input's height × width, float32) for one RGB frame of any size."""

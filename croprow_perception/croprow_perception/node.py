@@ -36,7 +36,7 @@ from croprow_msgs_py.params import ParameterHandler
 
 from .colour import ColourParams
 from .curve import CurveParams, RowMemory
-from .detector import BadImageError, CropRowDetector, colour_notes
+from .detector import BadImageError, CropRowDetector, NetworkParams, colour_notes
 from .ground import GroundCamera, MountParams
 from .model_io import ModelLoadError
 from .overlay import draw_detection
@@ -103,13 +103,14 @@ class PerceptionNode(Node):
                                               "window": (WindowParams, "window."),
                                               "row_end": (RowEndParams, "row_end."),
                                               "track": (TrackParams, "track."),
-                                              "colour": (ColourParams, "colour.")},
+                                              "colour": (ColourParams, "colour."),
+                                              "network": (NetworkParams, "network.")},
                                        self._on_params)
         s: PerceptionSettings = self.params["node"]
         try:
             self.detector = CropRowDetector(s.model_path or None, s.device, self.params["tsm"], s.threads,
                                             self.params["curve"], self.params["camera"], self.params["row_end"],
-                                            s.adaptive_threads, self.params["colour"])
+                                            s.adaptive_threads, self.params["colour"], self.params["network"])
         except ModelLoadError as exc:
             raise StartupError(str(exc)) from None
         self.slot: LatestSlot = LatestSlot()
@@ -165,6 +166,8 @@ class PerceptionNode(Node):
             self.detector.row_end = value
         elif group == "colour":
             self.detector.colour = value
+        elif group == "network":
+            self.detector.network = value
         elif group == "track":
             self.tracker.p = value
             self.tracker.reset()
