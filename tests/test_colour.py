@@ -9,11 +9,10 @@ from croprow_perception.colour import (
     COLOUR_FLOOR,
     MAX_LIFT,
     ColourParams,
-    lift_blue,
+    blue_gains,
     lift_colour,
     relative_chroma,
 )
-from croprow_perception.model_io import MEAN_T, STD_T
 
 
 def _frame(chroma: float, seed: int = 0, h: int = 112, w: int = 256) -> np.ndarray:
@@ -27,13 +26,20 @@ def _frame(chroma: float, seed: int = 0, h: int = 112, w: int = 256) -> np.ndarr
 
 
 def _x(rgb: np.ndarray) -> torch.Tensor:
-    """The network's normalised input of float pixels, channels-last as the detector makes it."""
-    x = torch.from_numpy(rgb.astype(np.float32))[None].permute(0, 3, 1, 2)
-    return ((x - MEAN_T) / STD_T).contiguous(memory_format=torch.channels_last)
+    """Float pixel values as the detector holds them before the network's normalisation: (1, 3, H, W) over an
+    (H, W, 3) array's memory (channels-last)."""
+    return torch.from_numpy(rgb.astype(np.float32))[None].permute(0, 3, 1, 2)
 
 
 def _chroma(x: torch.Tensor) -> np.ndarray:
-    return relative_chroma(x * STD_T + MEAN_T).numpy()
+    return relative_chroma(x).numpy()
+
+
+def _pixels(x: torch.Tensor) -> torch.Tensor:
+    """The pixel values (0–255) of the network's normalised input ``x``."""
+    from croprow_perception.model_io import MEAN_T, STD_T
+
+    return x * STD_T + MEAN_T
 
 
 def _chroma_of_pixels(rgb: np.ndarray) -> float:
@@ -53,9 +59,9 @@ def test_a_pale_frame_is_lifted_to_the_floor_its_grey_and_cast_kept():
     x = _x(rgb)
     out, gain = lift_colour(x)
     assert gain.tolist() == pytest.approx([2.0], rel=1e-4)
-    assert out.is_contiguous(memory_format=torch.channels_last) and out.shape == x.shape
+    assert out.shape == x.shape
     assert _chroma(out)[0] == pytest.approx(COLOUR_FLOOR, rel=1e-4)
-    px_in, px_out = x * STD_T + MEAN_T, out * STD_T + MEAN_T
+    px_in, px_out = x, out
     assert torch.allclose(px_out.mean(1), px_in.mean(1), atol=1e-3)  # each pixel's grey kept
     # the frame's mean colour kept (the colour is scaled about the mean of relative_chroma's grid)
     assert torch.allclose(px_out.mean((2, 3)), px_in.mean((2, 3)), atol=0.05)
@@ -73,7 +79,7 @@ def test_the_lift_is_capped_and_a_grey_frame_stays_grey():
     assert _chroma(lift_colour(x)[0])[0] == pytest.approx(MAX_LIFT * 0.1 * COLOUR_FLOOR, rel=1e-4)
     grey = _x(np.repeat(np.random.default_rng(1).uniform(0, 255, (112, 256, 1)), 3, axis=2))
     out = lift_colour(grey)[0]
-    assert torch.isfinite(out).all() and torch.allclose(out * STD_T + MEAN_T, grey * STD_T + MEAN_T, atol=1e-3)
+    assert torch.isfinite(out).all() and torch.allclose(out, grey, atol=1e-3)
     black = _x(np.zeros((112, 256, 3)))
     assert torch.allclose(lift_colour(black)[0], black, atol=1e-5)
 
@@ -104,8 +110,8 @@ def test_the_detector_lifts_pale_frames_only(fixtures):
     assert torch.equal(on.prepare(rgb), off.prepare(rgb))  # a frame with its colour: bit for bit the same input
     assert on.colour_gain == 1.0
     pale = parse("saturation:0.1")(rgb)
-    assert _chroma(off.prepare(pale))[0] < COLOUR_FLOOR
-    assert _chroma(on.prepare(pale))[0] == pytest.approx(COLOUR_FLOOR, rel=0.02)  # uint8 clipping aside
+    assert _chroma(_pixels(off.prepare(pale)))[0] < COLOUR_FLOOR
+    assert _chroma(_pixels(on.prepare(pale)))[0] == pytest.approx(COLOUR_FLOOR, rel=0.02)  # uint8 clipping aside
     assert 1.0 < on.colour_gain <= MAX_LIFT and off.colour_gain == 1.0
     with pytest.raises(ValueError, match="floor"):
         ColourParams(floor=-1.0)
@@ -130,8 +136,14 @@ def test_detect_records_say_what_the_colour_of_a_frame_was(tmp_path, fixtures):
 
 
 def _grid_ratio(x: torch.Tensor, a: int, b: int) -> float:
-    m = (x[:, :, ::CHROMA_STEP, ::CHROMA_STEP] * STD_T + MEAN_T).mean((2, 3))[0]
+    m = x[:, :, ::CHROMA_STEP, ::CHROMA_STEP].mean((2, 3))[0]
     return float(m[a] / m[b])
+
+
+def lift_blue(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The lifted pixels as ``kernels.normalise`` makes them of ``blue_gains`` (before its normalisation)."""
+    gains, gain = blue_gains(x)
+    return (x * gains.view(-1, 3, 1, 1)).clamp(0.0, 255.0), gain
 
 
 def _yellow(blue: float) -> torch.Tensor:
@@ -143,17 +155,17 @@ def _yellow(blue: float) -> torch.Tensor:
 
 def test_a_frame_with_blue_as_crdlds_is_passed_on_untouched_and_a_yellow_one_gets_its_blue_back():
     x = _yellow(1.0)
-    assert _grid_ratio(x, 2, 1) > BLUE_FLOOR and lift_blue(x)[0] is x
+    assert _grid_ratio(x, 2, 1) > BLUE_FLOOR and blue_gains(x)[0].tolist() == [[1.0, 1.0, 1.0]]
     yellow = _yellow(0.6)
-    assert lift_blue(yellow, 0.0)[0] is yellow  # off
+    assert blue_gains(yellow, 0.0)[0].tolist() == [[1.0, 1.0, 1.0]]  # off
+    assert blue_gains(torch.cat([x, yellow]))[0][0].tolist() == [1.0, 1.0, 1.0]  # each image by its own colour
     out, gain = lift_blue(yellow)
     assert 1.0 < float(gain[0]) <= MAX_LIFT
     assert _grid_ratio(out, 2, 1) == pytest.approx(BLUE_FLOOR, rel=1e-4)  # blue / green reaches the floor
     assert _grid_ratio(out, 0, 1) == pytest.approx(_grid_ratio(yellow, 0, 1), rel=1e-4)  # red / green kept
     # the three gains' mean is 1: green (and red) × 3 / (2 + gain), blue × 3·gain / (2 + gain)
-    green = lambda t: float((t * STD_T + MEAN_T)[0, 1].mean())  # noqa: E731
+    green = lambda t: float(t[0, 1].mean())  # noqa: E731
     assert green(out) / green(yellow) == pytest.approx(3 / (2 + float(gain[0])), rel=1e-4)
-    assert out.is_contiguous(memory_format=torch.channels_last)
 
 
 def test_a_frame_without_blue_is_capped_and_stays_finite():

@@ -92,14 +92,32 @@ def test_the_compiled_area_resize_is_cv2s_inter_area_then_to_input_bit_for_bit(h
     """Its weights, float32 sums in OpenCV's order and rounding half to even: the network sees the same
     numbers (camera frames, CRDLD's squares, one axis not reduced, an odd factor, a tiny frame, a
     non-square input from a 1/4- and a 1/2-scale camera frame and from a square)."""
-    from croprow_perception.kernels import area_resize_normalised
+    from croprow_perception.kernels import area_resize, normalise
 
     rng = np.random.default_rng(h * w)
     noise = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
     smooth = cv2.GaussianBlur(noise, (0, 0), 3)  # sums landing near .5 are where a rounding would differ
+    ones = np.ones(3, np.float32)
     for rgb in (noise, smooth, np.full((h, w, 3), 255, np.uint8), np.zeros((h, w, 3), np.uint8)):
-        got = torch.from_numpy(area_resize_normalised(rgb, *size, MEAN, STD))[None].permute(0, 3, 1, 2)
+        pixels = area_resize(rgb, *size)
+        assert np.array_equal(pixels, cv2.resize(rgb, size, interpolation=cv2.INTER_AREA).astype(np.float32))
+        got = torch.from_numpy(normalise(pixels, ones, MEAN, STD))[None].permute(0, 3, 1, 2)
         assert torch.equal(got, _cv2_input(rgb, size))
+
+
+def test_the_compiled_normalisation_applies_each_channels_gain_and_clips():
+    """What the blue lift's three broadcast ops did (session 24), in one pass: gains, clipping to 0–255,
+    normalisation — within a rounding of float32 (the product is rounded once, not twice)."""
+    from croprow_perception.kernels import normalise
+    from croprow_perception.model_io import MEAN_T, STD_T
+
+    pixels = np.random.default_rng(3).integers(0, 256, (112, 256, 3)).astype(np.float32)
+    gains = np.array([0.85, 0.85, 1.3], np.float32)  # blue × 1.53 over red and green, their mean 1: some clip
+    got = torch.from_numpy(normalise(pixels, gains, MEAN, STD)).permute(2, 0, 1)[None]
+    px = torch.from_numpy(pixels).permute(2, 0, 1)[None]
+    expected = ((px * torch.from_numpy(gains).view(1, 3, 1, 1)).clamp(0, 255) - MEAN_T) / STD_T
+    assert torch.allclose(got, expected, atol=1e-6, rtol=0)
+    assert float(got[0, 2].max()) == pytest.approx((255 - MEAN[2]) / STD[2])  # clipped at 255
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ frames themselves (``croprow robustness``, session 22), and most such frames hav
 frame it learned from. Scaled up to the palest training frame's colour they are frames of a kind it
 knows: 1.36° / 10.8 px, 99.6 % detected (98.8 % before; session 23). A frame with that much colour or
 more is passed on untouched (the same tensor), so every frame like the training frames is detected
-exactly as before. The same for a frame's blue under a yellow cast (``lift_blue``, ``blue_floor``; on by
-default since session 25).
+exactly as before. The same for a frame's blue under a yellow cast (``blue_gains``, ``blue_floor``; on by
+default since session 25). Both work on pixel values (0–255), before the network's normalisation.
 """
 from __future__ import annotations
 
@@ -17,8 +17,6 @@ from dataclasses import dataclass
 import torch
 
 from croprow_msgs_py.config import setting
-
-from .model_io import MEAN_T, STD_T
 
 # the first percentile of ``relative_chroma`` over the training frames (CRDLD v1 train, 750, and the sim
 # frames of models/README's step 2, 600) as the detector prepares them for the default network: the
@@ -78,13 +76,6 @@ def _chroma_of_grid(grid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return chroma, centre
 
 
-def _as_input(pixels: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
-    """Changed pixel values (0–255, clipped here) back into the network's normalised input, in the memory
-    layout of the input ``like`` they came from."""
-    layout = torch.channels_last if like.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
-    return ((pixels.clamp_(0.0, 255.0) - MEAN_T) / STD_T).contiguous(memory_format=layout)
-
-
 def relative_chroma(pixels: torch.Tensor) -> torch.Tensor:
     """How colourful each image of an (N, 3, H, W) batch of pixel values (0–255) is, whatever its mean
     colour and exposure: on a grid of its pixels (every ``CHROMA_STEP``-th each way), their mean absolute
@@ -94,38 +85,38 @@ def relative_chroma(pixels: torch.Tensor) -> torch.Tensor:
     return _chroma_of_grid(pixels[:, :, ::CHROMA_STEP, ::CHROMA_STEP])[0]
 
 
-def lift_colour(x: torch.Tensor, floor: float = COLOUR_FLOOR) -> tuple[torch.Tensor, torch.Tensor]:
-    """The network's normalised input ``x`` (N, 3, H, W) with each image whose ``relative_chroma`` is
-    under ``floor`` lifted to it — every pixel's colour about the grid's mean colour scaled up, each
-    pixel's grey and the image's cast kept (by at most ``MAX_LIFT``, clipped to 0–255) — and each image's
-    factor (N,); ``x`` itself when no image is under it or ``floor`` is 0 (factors 1)."""
-    ones = torch.ones(x.shape[0])
+def lift_colour(pixels: torch.Tensor, floor: float = COLOUR_FLOOR) -> tuple[torch.Tensor, torch.Tensor]:
+    """The pixel values (0–255) ``pixels`` (N, 3, H, W) with each image whose ``relative_chroma`` is under
+    ``floor`` lifted to it — every pixel's colour about the grid's mean colour scaled up, each pixel's grey
+    and the image's cast kept (by at most ``MAX_LIFT``, clipped to 0–255) — and each image's factor (N,);
+    ``pixels`` itself when no image is under it or ``floor`` is 0 (factors 1)."""
+    ones = torch.ones(pixels.shape[0])
     if floor <= 0:
-        return x, ones
-    chroma, centre = _chroma_of_grid(x[:, :, ::CHROMA_STEP, ::CHROMA_STEP] * STD_T + MEAN_T)
+        return pixels, ones
+    chroma, centre = _chroma_of_grid(pixels[:, :, ::CHROMA_STEP, ::CHROMA_STEP])
     gain = (floor / chroma.clamp_min(1e-9)).clamp(1.0, MAX_LIFT)
     if bool((gain <= 1.0).all()):
-        return x, ones
+        return pixels, ones
     # what relative_chroma measures, scaled (so that it reaches the floor exactly, clipping aside): a
     # cast scaled too would be one the network never saw — the sim's frames are bluish-yellow, blue /
     # green 0.45–1.15 against CRDLD's 0.8–1.2
-    pixels = x * STD_T + MEAN_T
-    return _as_input(pixels + _own_colour(pixels, centre) * (gain.view(-1, 1, 1, 1) - 1.0), x), gain
+    return (pixels + _own_colour(pixels, centre) * (gain.view(-1, 1, 1, 1) - 1.0)).clamp_(0.0, 255.0), gain
 
 
-def lift_blue(x: torch.Tensor, floor: float = BLUE_FLOOR) -> tuple[torch.Tensor, torch.Tensor]:
-    """The network's normalised input ``x`` (N, 3, H, W) with each image whose mean colour on the grid has a
-    blue / green under ``floor`` given more blue — its channels scaled so that blue / green reaches the floor
-    while red / green and the mean of the three gains (1) stay, at most ×``MAX_LIFT`` in blue, clipped to 0–255
-    — and each image's blue factor before that normalisation (N,); ``x`` itself when no image is under it or
-    ``floor`` is 0 (factors 1)."""
-    ones = torch.ones(x.shape[0])
+def blue_gains(pixels: torch.Tensor, floor: float = BLUE_FLOOR) -> tuple[torch.Tensor, torch.Tensor]:
+    """For the pixel values (0–255) ``pixels`` (N, 3, H, W): each image's three channel gains (N, 3) that
+    give an image whose mean colour on the grid has a blue / green under ``floor`` more blue — blue / green
+    raised to the floor while red / green and the mean of the three gains (1) stay, at most ×``MAX_LIFT`` in
+    blue; the pixels times them, clipped to 0–255, are the lifted image (``kernels.normalise`` does both on
+    its way to the network's input) — and each image's blue factor before that normalisation (N,). All ones
+    for an image with blue enough, and when ``floor`` is 0."""
+    n = pixels.shape[0]
+    ones = torch.ones(n)
     if floor <= 0:
-        return x, ones
-    mean = (x[:, :, ::CHROMA_STEP, ::CHROMA_STEP] * STD_T + MEAN_T).mean((2, 3))
+        return torch.ones(n, 3), ones
+    mean = pixels[:, :, ::CHROMA_STEP, ::CHROMA_STEP].mean((2, 3))
     gain = (floor * mean[:, 1] / mean[:, 2].clamp_min(1e-6)).clamp(1.0, MAX_LIFT)
     if bool((gain <= 1.0).all()):
-        return x, ones
+        return torch.ones(n, 3), ones
     gains = torch.stack([torch.ones_like(gain), torch.ones_like(gain), gain], 1)
-    gains = (gains / gains.mean(1, keepdim=True)).view(-1, 3, 1, 1).to(x.dtype)
-    return _as_input((x * STD_T + MEAN_T) * gains, x), gain
+    return gains / gains.mean(1, keepdim=True), gain

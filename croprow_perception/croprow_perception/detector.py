@@ -15,10 +15,10 @@ from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
 from . import kernels
-from .colour import ColourParams, lift_blue, lift_colour
+from .colour import ColourParams, blue_gains, lift_colour
 from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace, row_spacing
 from .ground import GroundCamera, MountParams
-from .model_io import MEAN, STD, load_checkpoint, to_input
+from .model_io import MEAN, STD, load_checkpoint
 from .row_end import RowEnd, RowEndParams, find_row_end
 from .thread_choice import ThreadChooser
 from .tsm import RowLine, TSMParams, row_sums, triangle_scan
@@ -180,19 +180,23 @@ class CropRowDetector:
         h, w = rgb.shape[:2]
         nw, nh = self.size
         if h >= nh and w >= nw and (h % nh or w % nw):
-            # cv2's INTER_AREA + to_input in one compiled pass, the same numbers: 1.5 → 0.9 ms at
-            # 640×360 → 192×192 (a reduction by a factor that is not an integer is cv2's slow path). The
-            # frame made contiguous and writeable, the one array type compiled at start-up: a message's
-            # read-only buffer would be another type, compiled (≈ 3 s) on a frame
-            rgb = np.require(rgb, requirements=("C", "W"))
-            x = kernels.area_resize_normalised(rgb, nw, nh, MEAN, STD)
-            x = torch.from_numpy(x)[None].permute(0, 3, 1, 2)  # channels-last, as to_input leaves it
+            # cv2's INTER_AREA in one compiled pass, the same numbers: 1.5 → 0.9 ms at 640×360 → 192×192
+            # (a reduction by a factor that is not an integer is cv2's slow path). The frame made contiguous
+            # and writeable, the one array type compiled at start-up: a message's read-only buffer would be
+            # another type, compiled (≈ 3 s) on a frame
+            pixels = kernels.area_resize(np.require(rgb, requirements=("C", "W")), nw, nh)
         else:  # an enlargement, or a reduction by integers (cv2's fast path)
-            x = to_input(cv2.resize(rgb, self.size, interpolation=cv2.INTER_AREA), channels_last=True)
-        x, gain = lift_colour(x, self.colour.floor)
+            pixels = cv2.resize(rgb, self.size, interpolation=cv2.INTER_AREA).astype(np.float32)
+        view = torch.from_numpy(pixels)[None].permute(0, 3, 1, 2)  # (1, 3, H, W) over the same memory
+        lifted, gain = lift_colour(view, self.colour.floor)
         self.colour_gain = float(gain[0])  # 1: the frame as it came (the node counts the others)
-        x, gain = lift_blue(x, self.colour.blue_floor)
+        if lifted is not view:
+            pixels = np.ascontiguousarray(lifted[0].permute(1, 2, 0).numpy())
+        gains, gain = blue_gains(lifted, self.colour.blue_floor)
         self.blue_gain = float(gain[0])
+        # the gains, their clipping and the normalisation in one compiled pass (kernels.normalise)
+        x = kernels.normalise(pixels, gains[0].numpy(), MEAN, STD)
+        x = torch.from_numpy(x)[None].permute(0, 3, 1, 2)  # channels-last, as the network runs it
         return x.to(self.device, memory_format=torch.channels_last)
 
     @torch.inference_mode()

@@ -366,11 +366,11 @@ def _dense_area_table(src: int, dst: int) -> tuple:
 
 
 @njit(cache=True, nogil=True)
-def area_resize_normalised(rgb: np.ndarray, out_w: int, out_h: int, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
+def area_resize(rgb: np.ndarray, out_w: int, out_h: int) -> np.ndarray:
     """``cv2.resize(rgb, (out_w, out_h), interpolation=cv2.INTER_AREA)`` of an (H, W, 3) uint8 image for
     a reduction in both axes by a factor that is not an integer in both (OpenCV's general area
-    algorithm: its weight tables, float32 sums in its order, rounded half to even to uint8), then
-    ``(pixel − mean) / std`` in float32: the network's (out_h, out_w, 3) input, bit for bit.
+    algorithm: its weight tables, float32 sums in its order, rounded half to even to uint8), as float32
+    pixel values (out_h, out_w, 3), bit for bit — what ``normalise`` makes the network's input of.
 
     Each source row is converted to float32 once and the columns' sums run over a padded table of fixed
     length (session 20, `docs/results/perception_v2/session20/resize_ab.py`: 320×180 → 256×112 0.67–0.75 → 0.32
@@ -401,27 +401,42 @@ def area_resize_normalised(rgb: np.ndarray, out_w: int, out_h: int, mean: np.nda
                 row[3 * d], row[3 * d + 1], row[3 * d + 2] = r, g, b
         if dy != prev_dy:
             if prev_dy >= 0:
-                _normalise_row(acc, out[prev_dy], mean, std)
+                _round_row(acc, out[prev_dy])
             prev_dy = dy
             for i in range(acc.size):
                 acc[i] = beta * row[i]
         else:
             for i in range(acc.size):
                 acc[i] += beta * row[i]
-    _normalise_row(acc, out[prev_dy], mean, std)
+    _round_row(acc, out[prev_dy])
     return out.reshape(out_h, out_w, 3)
 
 
 @njit(cache=True, nogil=True)
-def _normalise_row(acc: np.ndarray, out: np.ndarray, mean: np.ndarray, std: np.ndarray) -> None:
-    """One finished row of area sums → uint8 as OpenCV rounds it (half to even, saturated) → normalised,
-    pixel by pixel (no ``i % 3`` per value)."""
+def _round_row(acc: np.ndarray, out: np.ndarray) -> None:
+    """One finished row of area sums → uint8 as OpenCV rounds it (half to even, saturated), kept as float32."""
+    lo, hi = np.float32(0), np.float32(255)
+    for i in range(acc.size):
+        out[i] = min(max(np.rint(acc[i]), lo), hi)
+
+
+@njit(cache=True, nogil=True)
+def normalise(pixels: np.ndarray, gains: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
+    """The network's (H, W, 3) float32 input of (H, W, 3) float32 pixel values: each channel times its gain
+    (``colour.blue_gains``; all 1: the pixels as they are, the same bits as without), clipped to 0–255, then
+    ``(pixel − mean) / std``. Why one compiled pass: the blue lift as three broadcast torch ops over the
+    channels-last input cost 0.66 ms a raised frame (each ≈ 5× its contiguous cost; session 25)."""
+    h, w, _ = pixels.shape
+    flat = pixels.reshape(h * w * 3)
+    out = np.empty(h * w * 3, np.float32)
+    g0, g1, g2 = np.float32(gains[0]), np.float32(gains[1]), np.float32(gains[2])
     m0, m1, m2, s0, s1, s2 = mean[0], mean[1], mean[2], std[0], std[1], std[2]
     lo, hi = np.float32(0), np.float32(255)
-    for i in range(0, acc.size, 3):
-        out[i] = (min(max(np.rint(acc[i]), lo), hi) - m0) / s0
-        out[i + 1] = (min(max(np.rint(acc[i + 1]), lo), hi) - m1) / s1
-        out[i + 2] = (min(max(np.rint(acc[i + 2]), lo), hi) - m2) / s2
+    for i in range(0, flat.size, 3):
+        out[i] = (min(max(flat[i] * g0, lo), hi) - m0) / s0
+        out[i + 1] = (min(max(flat[i + 1] * g1, lo), hi) - m1) / s1
+        out[i + 2] = (min(max(flat[i + 2] * g2, lo), hi) - m2) / s2
+    return out.reshape(h, w, 3)
 
 
 def warm_up() -> None:
@@ -441,4 +456,5 @@ def warm_up() -> None:
     band_centroids(i32, i32, f64, f64)
     band_points(i32, i32, f64, f64 + 1.0, f64, np.ones(4, np.bool_), 1.0, 0.1, 1.0, 0.5, 1.0, 0.0)
     curve_residuals(f64, f64, 0.0, 0.0, 0.0)
-    area_resize_normalised(np.zeros((6, 5, 3), np.uint8), 4, 4, np.zeros(3, np.float32), np.ones(3, np.float32))
+    normalise(area_resize(np.zeros((6, 5, 3), np.uint8), 4, 4), np.ones(3, np.float32), np.zeros(3, np.float32),
+              np.ones(3, np.float32))
