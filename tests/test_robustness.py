@@ -153,7 +153,7 @@ def test_croprow_param_sets_gets_and_reports_a_refusal(controller, python):
     assert missing.returncode == 2 and "not available" in missing.stderr
 
 
-def test_live_parameters_reach_the_law_the_triangle_scan_and_the_colour_lift():
+def test_live_parameters_reach_the_law_the_triangle_scan_the_colour_lift_and_the_network():
     from rclpy.parameter import Parameter
 
     from croprow_control.node import ControllerNode
@@ -176,6 +176,9 @@ def test_live_parameters_reach_the_law_the_triangle_scan_and_the_colour_lift():
         assert per.detector.colour.floor == 0.0
         bad = per.set_parameters([Parameter("colour.floor", value=-0.1)])[0]
         assert not bad.successful and per.detector.colour.floor == 0.0
+        assert per.detector.network.flip_average is False  # off by default
+        assert per.set_parameters([Parameter("network.flip_average", value=True)])[0].successful
+        assert per.detector.network.flip_average is True
         per.close()
         per.destroy_node()
     finally:
