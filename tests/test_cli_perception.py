@@ -84,7 +84,11 @@ def test_eval_runs_detection_and_writes_reports(fixtures, tmp_path):
     report = json.loads((tmp_path / "ev" / "eval.json").read_text())
     assert report["overall"]["images"] == 5 and report["overall"]["detection_rate"] == 1.0
     assert "all" in report["categories"] and any(k.startswith("auto:") for k in report["categories"])
-    assert "| all | 5 |" in (tmp_path / "ev" / "eval.md").read_text()
+    # the report names what made it: the shipped default, run as the node runs it by default
+    assert report["detector"] == {"model": "croprow_unet_256x112.pt", "input_size": "256x112", "flip_average": False,
+                                  "colour_floor": 0.0156, "blue_floor": 0.885}
+    md = (tmp_path / "ev" / "eval.md").read_text()
+    assert "| all | 5 |" in md and "Detector: croprow_unet_256x112.pt (256x112 input), network.flip_average off" in md
     assert (tmp_path / "ev" / "eval.png").stat().st_size > 5000
     assert len(list((tmp_path / "ev" / "overlays").glob("*.png"))) == 5
 
@@ -106,6 +110,7 @@ def test_eval_of_given_predictions_with_categories(fixtures, tmp_path):
     res = run("eval", "--data", fixtures / "field", "--pred", preds, "--categories", cats, "--out", tmp_path / "e")
     assert res.returncode == 0, res.stderr
     rep = json.loads((tmp_path / "e" / "eval.json").read_text())
+    assert rep["detector"] is None and "Detector:" not in (tmp_path / "e" / "eval.md").read_text()  # none ran
     assert rep["overall"]["detection_rate"] == pytest.approx(0.8)
     assert rep["overall"]["dlx2_mean_px"] == pytest.approx(8.0 / 4, abs=0.01)
     assert rep["categories"]["small crops"]["images"] == 2 and rep["categories"]["sunny"]["images"] == 1
@@ -174,9 +179,10 @@ def test_robustness_pairs_each_condition_with_the_clean_frames(fixtures, tmp_pat
     """exposure:1 is the frame itself: it must differ from clean by exactly nothing; a grey frame is a
     condition like any other, reported whether or not a row is found in it."""
     res = run("robustness", "--data", fixtures / "field", "--corruption", "exposure:1", "--corruption",
-              "saturation:0", "--out", tmp_path / "r", "--threads", "1")
+              "saturation:0", "--out", tmp_path / "r", "--threads", "1", "--network-flip-average", "true")
     assert res.returncode == 0, res.stderr
     rep = json.loads((tmp_path / "r" / "robustness.json").read_text())
+    assert rep["detector"]["flip_average"] is True  # the flag reached the detector, and the report says so
     assert list(rep["conditions"]) == ["clean", "exposure:1", "saturation:0"]
     clean, same = rep["conditions"]["clean"], rep["conditions"]["exposure:1"]
     assert clean["images"] == same["images"] == len(list((fixtures / "field" / "image").iterdir()))

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -13,7 +12,6 @@ from croprow_msgs_py.codec import decode_compressed
 from croprow_msgs_py.cpu import CpuMeter, describe
 
 from .detector import CropRowDetector, NetworkParams
-from .model_io import DEFAULT_MODEL
 from .synthetic import field_image
 from .tsm import triangle_scan
 
@@ -46,9 +44,8 @@ def path_stages(model: str | None, data: bytes, flip_average: bool = False) -> t
     """The model's description, and the node's path for it and each of its stages alone, as callables."""
     detector = CropRowDetector(model, network=NetworkParams(flip_average=flip_average))
     rgb, size = decode_compressed(data, "jpeg", detector.size)
-    name = (Path(model).name if model else DEFAULT_MODEL.name) + (" + flip average" if flip_average else "")
-    about = {"model": name, "input_size": "{}x{}".format(*detector.size), "flip_average": flip_average,
-             "decoded": f"{rgb.shape[1]}x{rgb.shape[0]}"}
+    about = detector.describe() | {"decoded": f"{rgb.shape[1]}x{rgb.shape[0]}"}
+    about["model"] += " + flip average" if flip_average else ""
     x = detector.prepare(rgb)
     prob = detector.infer(x)
 

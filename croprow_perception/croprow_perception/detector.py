@@ -18,7 +18,7 @@ from . import kernels
 from .colour import ColourParams, blue_gains, lift_colour
 from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace, row_spacing
 from .ground import GroundCamera, MountParams
-from .model_io import MEAN, STD, load_checkpoint
+from .model_io import DEFAULT_MODEL, MEAN, STD, load_checkpoint
 from .row_end import RowEnd, RowEndParams, find_row_end
 from .thread_choice import ThreadChooser
 from .tsm import RowLine, TSMParams, row_sums, triangle_scan
@@ -145,6 +145,7 @@ class CropRowDetector:
         if threads:
             torch.set_num_threads(threads)
         model, self.info = load_checkpoint(model_path, device)
+        self.model_name = Path(model_path).name if model_path else DEFAULT_MODEL.name
         # folded BatchNorm + channels-last memory: ≈1.6x faster on these CPUs than the plain model; and
         # three rewrites of the same function run as plain calls (unet.InferenceUNet): 0.97–0.98x the
         # folded network's forward pass, then 0.91–0.96x that (session 20)
@@ -170,6 +171,12 @@ class CropRowDetector:
         # one runs it faster (thread_choice: a busy machine); CPU only — a GPU's pass does not use them
         if adaptive_threads and self.device.type == "cpu":
             self.thread_chooser = ThreadChooser(threads or torch.get_num_threads())
+
+    def describe(self) -> dict:
+        """Which detector made a report: its model file and input, and how frames reach the network."""
+        return {"model": self.model_name, "input_size": "{}x{}".format(*self.size),
+                "flip_average": self.network.flip_average, "colour_floor": self.colour.floor,
+                "blue_floor": self.colour.blue_floor}
 
     def prepare(self, rgb: np.ndarray) -> torch.Tensor:
         """The network's input for one RGB frame of any size (checked, resized, normalised): the part

@@ -157,6 +157,13 @@ def labelled_frames(data: Path, progress: bool = True, desc: str = "eval"):
         yield img_p, rgb, truth.scaled(rgb.shape[1], rgb.shape[0])
 
 
+def detector_line(about: dict) -> str:
+    """``CropRowDetector.describe`` as one line of a report."""
+    return (f"Detector: {about['model']} ({about['input_size']} input), network.flip_average "
+            f"{'on' if about['flip_average'] else 'off'}, colour.floor {about['colour_floor']:g}, "
+            f"colour.blue_floor {about['blue_floor']:g}.\n")
+
+
 def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None = None,
                     categories_csv: Path | None = None, overlays: bool = False, progress: bool = True,
                     baseline: dict | None = None, baseline_name: str = "the baseline",
@@ -204,8 +211,11 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     overall = summarise(errors, block=boot["block"])
     cats = by_category(errors, boot["block"])
     conf = confidence_report(errors)
+    about = detector.describe() if detector is not None else None
     md = (f"# croprow eval — {'/'.join(Path(data).resolve().parts[-3:])}\n\n" + markdown_table(cats)
           + _normaliser_line(overall) + (_bootstrap_line(boot) if overall["detected"] else ""))
+    if about is not None:
+        md += "\n" + detector_line(about)
     if conf:
         md += (f"\nConfidence vs error: Spearman ρ {conf['spearman_confidence_dtheta']:+.2f} with |Δθ|, "
                f"{conf['spearman_confidence_dlx2']:+.2f} with |ΔLx2|; the {conf['least_confident_images']} least "
@@ -218,7 +228,8 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
         diff["baseline"] = baseline_name
         md += _baseline_line(diff, baseline_name)
     (out / "eval.md").write_text(md)
-    (out / "eval.json").write_text(json.dumps({"data": str(data), "overall": overall, "confidence": conf,
+    (out / "eval.json").write_text(json.dumps({"data": str(data), "detector": about, "overall": overall,
+                                               "confidence": conf,
                                                    "categories": cats, "baseline": diff, "bootstrap": boot}, indent=1))
     with open(out / "per_image.jsonl", "w") as fh:
         for rec in per_image:

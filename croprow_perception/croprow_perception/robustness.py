@@ -12,7 +12,7 @@ import numpy as np
 from croprow_msgs_py.errors import DataError
 
 from .corruptions import Corruption
-from .evaluate import labelled_frames
+from .evaluate import detector_line, labelled_frames
 from .metrics import LineError, fmt, line_error, paired_difference, report_block, span, summarise
 
 EXAMPLE_WIDTH = 256  # each tile of examples.jpg
@@ -51,10 +51,11 @@ def evaluate_robustness(data: Path, out: Path, detector, corruptions: list[Corru
         rows[c.spec] = summarise(errors, block=block) | {"against_clean": paired_difference(errors, baseline,
                                                                                             block=block)}
         examples.append((c.spec, *view))
-    md = _markdown(data, rows, block)
+    about = detector.describe()
+    md = _markdown(data, rows, block) + "\n" + detector_line(about)
     (out / "robustness.md").write_text(md)
-    (out / "robustness.json").write_text(json.dumps({"data": str(data), "block": block, "conditions": rows},
-                                                    indent=1))
+    (out / "robustness.json").write_text(json.dumps({"data": str(data), "detector": about, "block": block,
+                                                     "conditions": rows}, indent=1))
     _plot(out / "robustness.png", rows)
     _examples(out / "examples.jpg", examples)
     return {"conditions": rows, "block": block, "markdown": md}
