@@ -257,7 +257,9 @@ def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
                              capture_output=True, text=True, timeout=300)
         assert run.returncode == 0, run.stderr
         raised = [json.loads(x) for x in det.with_suffix(".jsonl").read_text().splitlines()]
-        assert json.loads(run.stdout)["blue_frames"] == count and (raised[0].get("blue_gain", 1.0) > 1.0) == bool(count)
+        summary = json.loads(run.stdout)
+        assert summary["blue_frames"] == count and (raised[0].get("blue_gain", 1.0) > 1.0) == bool(count)
+        assert summary["detector"]["blue_floor"] == (0.885 if count else 0.0)  # the summary says how it ran
     assert "2 of 4 frames carry no colour" in res.stderr
     assert "1 of 4 frames had less colour than the network's training frames" in res.stderr
     rows = [json.loads(x) for x in (tmp_path / "det.jsonl").read_text().splitlines()]

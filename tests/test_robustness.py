@@ -286,6 +286,7 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
         assert values["pale_frames"] == "0"  # a grey frame is counted once, as colourless
         # the network's thread count: the configured two, chosen by the node (no trial of one after 3 passes)
         assert per.detector.thread_chooser.most == 2 and values["network_threads"] == "2"
+        assert values["flip_average"] == "False"  # how the network runs, as `croprow topic echo` shows it
         assert status.level == diagnostics.WARN and status.message == COLOURLESS_MESSAGE
         # a colour frame paler than the training frames: its colour scaled up (colour.py), and counted
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)

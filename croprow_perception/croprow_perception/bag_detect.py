@@ -194,7 +194,8 @@ def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = 
         reader.close()
     write_summaries(out, rows)
     bad = sum("error" in r for r in rows)
-    return {"bag": str(bag), "out": str(out), "image_topic": images[0].topic, "frames": len(rows),
+    return {"bag": str(bag), "out": str(out), "image_topic": images[0].topic, "detector": detector.describe(),
+            "frames": len(rows),
             "rows_found": sum(bool(r["found"]) for r in rows), "bad_frames": bad,
             "gated_frames": sum(r.get("track") == "gated" for r in rows),
             "colourless_frames": sum(bool(r.get("colourless")) for r in rows),

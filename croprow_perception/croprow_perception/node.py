@@ -349,6 +349,7 @@ class PerceptionNode(Node):
                   "gated_frames": self.tracker.counts[Verdict.GATED],
                   "track_resets": self.tracker.counts[Verdict.RESET],
                   "network_threads": self._network_threads(),
+                  "flip_average": self.detector.network.flip_average,
                   "last_error": self._last_error}
         self.diag_pub.publish(diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: perception",
                                                        names.PERCEPTION_NODE, level, message, values))
