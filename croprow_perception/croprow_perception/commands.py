@@ -397,7 +397,7 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
 
     detector = CropRowDetector(args.model, threads=_checked_threads(args), adaptive_threads=not args.fixed_threads,
                                colour=from_flags(args, ColourParams, "colour"),
-                           network=from_flags(args, NetworkParams, "network"))
+                               network=from_flags(args, NetworkParams, "network"))
     s = bag_detect(args.bag, args.out, args.topic, args.overlays, detector, args.storage,
                    tracker=RowTracker() if args.track else None)
     print(json.dumps(s, indent=1))

@@ -126,12 +126,14 @@ class NetworkParams:
     """How the network is run on a frame (``network.*``)."""
 
     # the default network is not symmetric: fed the mirrored frame (its map mirrored back) it scores 0.970° /
-    # 7.04 px on CRDLD test where it scores 0.983° / 7.23, and the mean of the two maps 0.942° / 6.87 px — better on
-    # the train split's upright frames too (10.26 → 9.95 px; session 25, docs/results/perception_v2/session25/
-    # flip_probe.py). Both go through the network as one batch of two: ≈ 1.7× its time on these 2 cores, which
-    # the ≤ 15 ms path cannot afford, hence off by default; on a faster robot computer or a GPU, the better line
+    # 7.04 px on CRDLD test where it scores 0.983° / 7.23 (session 25, docs/results/perception_v2/session25/
+    # flip_probe.py), and with the two maps averaged 0.942° / 6.87 px (paired −0.041°, −0.36 px, both intervals
+    # excluding zero), the train split's upright frames 10.26 → 9.95 px, closed loop 0.624° / 0.488 cm (session
+    # 26). Both go through the network as one batch of two: the network 1.6–1.7×, the frame 1.4× (20.2 against
+    # 14.4–14.6 ms here, ``croprow bench perception --flip-average``) — over the 15 ms these 2 cores allow, hence
+    # off by default; on a robot computer with more cores or a GPU, the better line
     flip_average: bool = setting(False, "also run the network on the mirrored frame and average the two row maps "
-                                        "(a more accurate line for ≈ 1.7x the network's time)")
+                                        "(a more accurate line for 1.6-1.7x the network's time)")
 
 
 class CropRowDetector:
