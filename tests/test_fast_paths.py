@@ -338,3 +338,19 @@ def test_after_the_detector_starts_no_frame_waits_for_a_compile():
             memory = det.ground.inliers[::2] if det.ground is not None else None
         assert det.line is not None and memory is not None
     assert {n: len(getattr(kernels, n).signatures) for n in compiled} == compiled
+
+
+@pytest.mark.parametrize("h, w", [(112, 256), (160, 224), (37, 41)])
+def test_the_compiled_colour_checks_are_the_grid_statistics_they_replaced(h, w):
+    """Session 23's torch code on the grid (every 4th pixel each way): its mean colour and relative chroma."""
+    from croprow_perception.colour import CHROMA_STEP
+    from croprow_perception.kernels import grid_colour
+
+    rng = np.random.default_rng(h + w)
+    for pixels in (rng.uniform(0, 255, (h, w, 3)).astype(np.float32), np.full((h, w, 3), 0.5, np.float32)):
+        grid = torch.from_numpy(pixels).permute(2, 0, 1)[None, :, ::CHROMA_STEP, ::CHROMA_STEP].double()
+        centre = grid.mean((2, 3), keepdim=True)
+        dev = grid - centre
+        chroma = (dev - dev.mean(1, keepdim=True)).abs().mean() / grid.mean().clamp_min(1.0)
+        got = grid_colour(pixels, CHROMA_STEP)
+        np.testing.assert_allclose(got, [*centre.flatten().tolist(), float(chroma)], rtol=1e-9, atol=1e-12)

@@ -14,9 +14,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from croprow_msgs_py.config import setting
+
+from . import kernels
 
 # the first percentile of ``relative_chroma`` over the training frames (CRDLD v1 train, 750, and the sim
 # frames of models/README's step 2, 600) as the detector prepares them for the default network: the
@@ -29,7 +32,8 @@ MAX_LIFT = 4.0
 # relative_chroma looks at every 4th pixel each way (1 792 of a 256×112 input): with all 86 016 the check
 # took 0.66 ms a frame on the decoding stage, on the grid 0.13 ms (1 or 2 threads; lifting a pale frame
 # 0.6–0.9 ms more; session 23, ``docs/results/perception_v2/session23/time_lift.py``) — in ``croprow bench
-# perception`` resize + normalise 0.30 → 0.48 ms, end to end 13.78 / 12.88 → 13.77 / 12.56 ms
+# perception`` resize + normalise 0.30 → 0.48 ms, end to end 13.78 / 12.88 → 13.77 / 12.56 ms; compiled
+# (``kernels.grid_colour``, both checks in one pass) a few µs (session 26)
 CHROMA_STEP = 4
 
 
@@ -69,11 +73,12 @@ def _own_colour(pixels: torch.Tensor, centre: torch.Tensor) -> torch.Tensor:
     return dev - dev.mean(1, keepdim=True)
 
 
-def _chroma_of_grid(grid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """``relative_chroma`` of pixels already on the grid, and the grid's mean colour (N, 3, 1, 1)."""
-    centre = grid.mean((2, 3), keepdim=True)
-    chroma = _own_colour(grid, centre).abs().mean((1, 2, 3)) / grid.mean((1, 2, 3)).clamp_min(1.0)
-    return chroma, centre
+def colour_stats(pixels: torch.Tensor) -> torch.Tensor:
+    """For each image of an (N, 3, H, W) batch of pixel values (0–255): its mean colour (R, G, B) on the grid of
+    every ``CHROMA_STEP``-th pixel each way and its ``relative_chroma`` — (N, 4) float64, one compiled pass an image
+    (``kernels.grid_colour``; the detector's channels-last input is read where it lies)."""
+    return torch.from_numpy(np.stack([kernels.grid_colour(np.ascontiguousarray(p.permute(1, 2, 0).numpy()),
+                                                          CHROMA_STEP) for p in pixels]))
 
 
 def relative_chroma(pixels: torch.Tensor) -> torch.Tensor:
@@ -82,40 +87,44 @@ def relative_chroma(pixels: torch.Tensor) -> torch.Tensor:
     colour about the grid's mean colour, their grey taken out, over the grid's mean grey level — (N,)
     values, 0 for a grey image (CRDLD's frames 0.014–0.14 at the 256×112 input, median 0.04; the sim's
     0.010–0.21)."""
-    return _chroma_of_grid(pixels[:, :, ::CHROMA_STEP, ::CHROMA_STEP])[0]
+    return colour_stats(pixels)[:, 3]
 
 
-def lift_colour(pixels: torch.Tensor, floor: float = COLOUR_FLOOR) -> tuple[torch.Tensor, torch.Tensor]:
+def lift_colour(pixels: torch.Tensor, floor: float = COLOUR_FLOOR,
+                stats: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """The pixel values (0–255) ``pixels`` (N, 3, H, W) with each image whose ``relative_chroma`` is under
     ``floor`` lifted to it — every pixel's colour about the grid's mean colour scaled up, each pixel's grey
     and the image's cast kept (by at most ``MAX_LIFT``, clipped to 0–255) — and each image's factor (N,);
-    ``pixels`` itself when no image is under it or ``floor`` is 0 (factors 1)."""
+    ``pixels`` itself when no image is under it or ``floor`` is 0 (factors 1). ``stats``: their
+    ``colour_stats``, when already known."""
     ones = torch.ones(pixels.shape[0])
     if floor <= 0:
         return pixels, ones
-    chroma, centre = _chroma_of_grid(pixels[:, :, ::CHROMA_STEP, ::CHROMA_STEP])
-    gain = (floor / chroma.clamp_min(1e-9)).clamp(1.0, MAX_LIFT)
+    stats = colour_stats(pixels) if stats is None else stats
+    gain = (floor / stats[:, 3].clamp_min(1e-9)).clamp(1.0, MAX_LIFT).to(ones.dtype)
     if bool((gain <= 1.0).all()):
         return pixels, ones
     # what relative_chroma measures, scaled (so that it reaches the floor exactly, clipping aside): a
     # cast scaled too would be one the network never saw — the sim's frames are bluish-yellow, blue /
     # green 0.45–1.15 against CRDLD's 0.8–1.2
+    centre = stats[:, :3].view(-1, 3, 1, 1).to(pixels.dtype)
     return (pixels + _own_colour(pixels, centre) * (gain.view(-1, 1, 1, 1) - 1.0)).clamp_(0.0, 255.0), gain
 
 
-def blue_gains(pixels: torch.Tensor, floor: float = BLUE_FLOOR) -> tuple[torch.Tensor, torch.Tensor]:
+def blue_gains(pixels: torch.Tensor, floor: float = BLUE_FLOOR,
+               stats: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """For the pixel values (0–255) ``pixels`` (N, 3, H, W): each image's three channel gains (N, 3) that
     give an image whose mean colour on the grid has a blue / green under ``floor`` more blue — blue / green
     raised to the floor while red / green and the mean of the three gains (1) stay, at most ×``MAX_LIFT`` in
     blue; the pixels times them, clipped to 0–255, are the lifted image (``kernels.normalise`` does both on
     its way to the network's input) — and each image's blue factor before that normalisation (N,). All ones
-    for an image with blue enough, and when ``floor`` is 0."""
+    for an image with blue enough, and when ``floor`` is 0. ``stats``: their ``colour_stats``, when known."""
     n = pixels.shape[0]
     ones = torch.ones(n)
     if floor <= 0:
         return torch.ones(n, 3), ones
-    mean = pixels[:, :, ::CHROMA_STEP, ::CHROMA_STEP].mean((2, 3))
-    gain = (floor * mean[:, 1] / mean[:, 2].clamp_min(1e-6)).clamp(1.0, MAX_LIFT)
+    mean = (colour_stats(pixels) if stats is None else stats)[:, :3]
+    gain = (floor * mean[:, 1] / mean[:, 2].clamp_min(1e-6)).clamp(1.0, MAX_LIFT).to(ones.dtype)
     if bool((gain <= 1.0).all()):
         return torch.ones(n, 3), ones
     gains = torch.stack([torch.ones_like(gain), torch.ones_like(gain), gain], 1)

@@ -15,7 +15,7 @@ from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
 from . import kernels
-from .colour import ColourParams, blue_gains, lift_colour
+from .colour import ColourParams, blue_gains, colour_stats, lift_colour
 from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace, row_spacing
 from .ground import GroundCamera, MountParams
 from .model_io import DEFAULT_MODEL, MEAN, STD, load_checkpoint
@@ -197,11 +197,13 @@ class CropRowDetector:
         else:  # an enlargement, or a reduction by integers (cv2's fast path)
             pixels = cv2.resize(rgb, self.size, interpolation=cv2.INTER_AREA).astype(np.float32)
         view = torch.from_numpy(pixels)[None].permute(0, 3, 1, 2)  # (1, 3, H, W) over the same memory
-        lifted, gain = lift_colour(view, self.colour.floor)
+        stats = colour_stats(view)  # both checks' grid statistics in one compiled pass
+        lifted, gain = lift_colour(view, self.colour.floor, stats)
         self.colour_gain = float(gain[0])  # 1: the frame as it came (the node counts the others)
         if lifted is not view:
             pixels = np.ascontiguousarray(lifted[0].permute(1, 2, 0).numpy())
-        gains, gain = blue_gains(lifted, self.colour.blue_floor)
+            stats = colour_stats(lifted)
+        gains, gain = blue_gains(lifted, self.colour.blue_floor, stats)
         self.blue_gain = float(gain[0])
         # the gains, their clipping and the normalisation in one compiled pass (kernels.normalise)
         x = kernels.normalise(pixels, gains[0].numpy(), MEAN, STD)

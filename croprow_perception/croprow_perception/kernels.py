@@ -439,6 +439,34 @@ def normalise(pixels: np.ndarray, gains: np.ndarray, mean: np.ndarray, std: np.n
     return out.reshape(h, w, 3)
 
 
+@njit(cache=True, nogil=True)
+def grid_colour(pixels: np.ndarray, step: int) -> np.ndarray:
+    """On the grid of every ``step``-th pixel each way of an (H, W, 3) float32 image of pixel values: its mean
+    colour (R, G, B) and ``colour.relative_chroma`` — each grid pixel's colour about that mean, its grey taken
+    out, the absolute values' mean over the grid's mean grey level (at least 1) — as four float64 values. The
+    colour checks of every frame in one pass: as torch ops on the 28×64 grid they took 0.14 + 0.08 ms (session 26)."""
+    h, w, _ = pixels.shape
+    r = g = b = 0.0
+    n = 0
+    for i in range(0, h, step):
+        for j in range(0, w, step):
+            r += pixels[i, j, 0]
+            g += pixels[i, j, 1]
+            b += pixels[i, j, 2]
+            n += 1
+    r, g, b = r / n, g / n, b / n
+    spread = 0.0
+    for i in range(0, h, step):
+        for j in range(0, w, step):
+            dr, dg, db = pixels[i, j, 0] - r, pixels[i, j, 1] - g, pixels[i, j, 2] - b
+            grey = (dr + dg + db) / 3.0
+            spread += abs(dr - grey) + abs(dg - grey) + abs(db - grey)
+    out = np.empty(4)
+    out[0], out[1], out[2] = r, g, b
+    out[3] = spread / (3 * n) / max((r + g + b) / 3.0, 1.0)
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel for the array types the detector hands them, so
     that no frame waits for it — some run only on rare frames (the parallel-row search when the
@@ -456,5 +484,6 @@ def warm_up() -> None:
     band_centroids(i32, i32, f64, f64)
     band_points(i32, i32, f64, f64 + 1.0, f64, np.ones(4, np.bool_), 1.0, 0.1, 1.0, 0.5, 1.0, 0.0)
     curve_residuals(f64, f64, 0.0, 0.0, 0.0)
-    normalise(area_resize(np.zeros((6, 5, 3), np.uint8), 4, 4), np.ones(3, np.float32), np.zeros(3, np.float32),
-              np.ones(3, np.float32))
+    pixels = area_resize(np.zeros((6, 5, 3), np.uint8), 4, 4)
+    normalise(pixels, np.ones(3, np.float32), np.zeros(3, np.float32), np.ones(3, np.float32))
+    grid_colour(pixels, 4)
