@@ -266,3 +266,21 @@ def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
     assert [bool(r.get("colourless")) for r in rows] == [False, True, True, False]
     assert [r.get("colour_gain", 1.0) > 1.0 for r in rows] == [False, False, False, True]
     assert len((tmp_path / "det.csv").read_text().splitlines()) == 5  # the CSV keeps its columns
+
+
+def test_bag_detect_says_which_frames_took_the_mirror_pass(tmp_path, fixtures):
+    """network.flip_below (0.8 by default): a frame whose line is unsure is found again with its mirror image;
+    the .jsonl marks it and the summary counts it — of the five fixture frames the default network is unsure
+    of two (line confidence 0.68 and 0.56) — and ``--network-flip-below 0`` runs none twice."""
+    bag = tmp_path / "cam"
+    write_image_bag(bag, field_frames(fixtures, 5), "mcap")
+    for flags, expected in (([], 2), (["--network-flip-below", "0"], 0)):
+        out = tmp_path / f"det{expected}"
+        res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out), "--threads", "1", *flags],
+                             capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr
+        summary = json.loads(res.stdout)
+        rows = [json.loads(x) for x in out.with_suffix(".jsonl").read_text().splitlines()]
+        assert summary["mirrored_frames"] == sum(bool(r.get("mirrored")) for r in rows) == expected
+        assert summary["detector"]["flip_below"] == (0.8 if expected else 0.0)
+        assert summary["rows_found"] == 5

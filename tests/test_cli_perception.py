@@ -43,9 +43,11 @@ def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tm
     assert "3 unreadable" in res.stderr
 
 
-# median |ΔLx2| (px @512) on the five fixture frames: the default (192 px) model 16.8, the 256 px model 12.1,
-# the strided 192 px model 16.9 (session 11's; on the 250-image CRDLD test split 8.1, 8.0 and 7.8 px)
-@pytest.mark.parametrize("model,bound", [([], 20), (["--model", "croprow_unet.pt"], 15),
+# median |ΔLx2| (px @512) on the five fixture frames, with the mirror pass on the frames whose line is unsure
+# (network.flip_below 0.8, session 28): the default 256×112 network 4.1 (the network alone 6.7), the older 256 px
+# network 16.9 (alone 10.3: its median frame, 120, gets worse while two others gain; on the 250-image CRDLD test
+# split 7.95 → 7.75 px), the strided 192 px network 15.8 (alone 16.2)
+@pytest.mark.parametrize("model,bound", [([], 10), (["--model", "croprow_unet.pt"], 20),
                                          (["--model", "croprow_unet_192_strided.pt"], 18)],
                          ids=["default-192", "shipped-256", "shipped-192-strided"])
 def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path, model, bound):
@@ -85,10 +87,14 @@ def test_eval_runs_detection_and_writes_reports(fixtures, tmp_path):
     assert report["overall"]["images"] == 5 and report["overall"]["detection_rate"] == 1.0
     assert "all" in report["categories"] and any(k.startswith("auto:") for k in report["categories"])
     # the report names what made it: the shipped default, run as the node runs it by default
+    mirrored = report["detector"].pop("mirrored_frames")
     assert report["detector"] == {"model": "croprow_unet_256x112.pt", "input_size": "256x112", "flip_average": False,
-                                  "colour_floor": 0.0156, "blue_floor": 0.885}
+                                  "flip_below": 0.8, "colour_floor": 0.0156, "blue_floor": 0.885}
+    records = [json.loads(line) for line in (tmp_path / "ev" / "per_image.jsonl").read_text().splitlines()]
+    assert mirrored == sum(r["mirrored"] for r in records)  # each image says whether the mirror pass ran
     md = (tmp_path / "ev" / "eval.md").read_text()
-    assert "| all | 5 |" in md and "Detector: croprow_unet_256x112.pt (256x112 input), network.flip_average off" in md
+    assert "| all | 5 |" in md and ("Detector: croprow_unet_256x112.pt (256x112 input), network.flip_average off, "
+                                    "network.flip_below 0.8") in md
     assert (tmp_path / "ev" / "eval.png").stat().st_size > 5000
     assert len(list((tmp_path / "ev" / "overlays").glob("*.png"))) == 5
 

@@ -22,7 +22,7 @@ from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.image_conv import compressed_to_rgb, image_to_rgb, numpy_to_image
 from croprow_msgs_py.line import RECORD_FIELDS
 
-from .detector import CropRowDetector, colour_notes
+from .detector import CropRowDetector, frame_notes
 from .overlay import draw_detection
 from .tracking import RowTracker
 
@@ -117,7 +117,7 @@ def detect_frame(detector: CropRowDetector, writer: BagWriter, msg, msgtype: str
     row = {"t": stamp / 1e9, **line.record()}
     if verdict is not None:
         row["track"] = verdict.value
-    row.update(colour_notes(detector, rgb))  # the .jsonl says so: the network finds rows by their colour
+    row.update(frame_notes(detector, det, rgb))  # the .jsonl says so: the network finds rows by their colour
     return row
 
 
@@ -201,4 +201,5 @@ def bag_detect(bag: Path, out: Path, topic: str | None = None, overlays: bool = 
             "colourless_frames": sum(bool(r.get("colourless")) for r in rows),
             "pale_frames": sum("colour_gain" in r for r in rows),
             "blue_frames": sum("blue_gain" in r for r in rows),
+            "mirrored_frames": sum(bool(r.get("mirrored")) for r in rows),
             "frames_per_s": len(rows) / elapsed if elapsed > 0 else 0.0}

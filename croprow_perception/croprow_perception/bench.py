@@ -53,7 +53,11 @@ def path_stages(model: str | None, data: bytes, flip_average: bool = False) -> t
         img, sz = decode_compressed(data, "jpeg", detector.size)
         detector.detect(img, size=sz)
 
-    return about, {"end_to_end": end_to_end,
+    def unsure_frame():  # a frame whose line is under network.flip_below: the mirror pass too
+        img, sz = decode_compressed(data, "jpeg", detector.size)
+        detector.find(detector.prepare(img), sz, mirror=True)
+
+    return about, {"end_to_end": end_to_end, "unsure_frame": unsure_frame,
                    "decode": lambda: decode_compressed(data, "jpeg", detector.size),
                    "prepare": lambda: detector.prepare(rgb),
                    "unet": lambda: detector.infer(x),
@@ -69,6 +73,8 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60, f
     (with ``line_curve``: the Triangle Scan with its refinement and the ground curve, what steers),
     with 1 and 2 threads, for each of ``models`` (None: the shipped default), measured interleaved;
     ``ratio`` is each model's end-to-end time over the first's (median of per-frame ratios);
+    ``unsure_frame`` the same path for a frame whose line is under ``network.flip_below`` — the bench's
+    frame is not (line confidence 0.96), a fifth of CRDLD's test frames are (session 28) — the mirror pass too;
     ``stage_ms`` the slower of the node's two stages (decode + resize + normalise; U-Net + after);
     ``flip_average``: each model also with ``network.flip_average`` on, after them."""
     models = list(models or [None])
@@ -76,14 +82,14 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60, f
     built = [path_stages(m, data, flip) for flip in ((False, True) if flip_average else (False,)) for m in models]
     results = [about for about, _ in built]
     meter = CpuMeter({"bench": os.getpid()})
-    table = ("| model | threads | end-to-end median (ms) | p90 | ratio | decode | resize + normalise | U-Net "
-             "| after the U-Net | of which TSM | TSM + curve | node's slower stage |\n" + "|---" * 12 + "|\n")
+    table = ("| model | threads | end-to-end median (ms) | p90 | ratio | an unsure frame | decode | resize + normalise "
+             "| U-Net | after the U-Net | of which TSM | TSM + curve | node's slower stage |\n" + "|---" * 13 + "|\n")
     for threads in (1, 2):
         torch.set_num_threads(threads)
         cv2.setNumThreads(threads)
         suffix = "" if threads == 2 else "_1thread"
         for name in built[0][1]:
-            calls = frames if name in ("end_to_end", "unet") else frames * 3  # the short stages: more calls
+            calls = frames if name in ("end_to_end", "unsure_frame", "unet") else frames * 3  # short stages: more
             times = _times([stages[name] for _, stages in built], calls)
             for res, t in zip(results, times):
                 res[f"{name}_ms_median{suffix}"] = float(np.median(t))
@@ -97,6 +103,7 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60, f
                                            res[f"unet_ms_median{suffix}"] + res[f"after_unet_ms_median{suffix}"])
             table += (f"| {res['model']} | {threads} | {res[f'end_to_end_ms_median{suffix}']:.2f} | "
                       f"{res[f'end_to_end_ms_p90{suffix}']:.2f} | {res[f'ratio{suffix}']:.2f} | "
+                      f"{res[f'unsure_frame_ms_median{suffix}']:.2f} | "
                       f"{res[f'decode_ms_median{suffix}']:.2f} | {res[f'prepare_ms_median{suffix}']:.2f} | "
                       f"{res[f'unet_ms_median{suffix}']:.2f} | {res[f'after_unet_ms_median{suffix}']:.2f} | "
                       f"{res[f'tsm_ms_median{suffix}']:.3f} | {res[f'line_curve_ms_median{suffix}']:.3f} | "

@@ -261,15 +261,15 @@ def _load_detector(args: argparse.Namespace):
 
 
 def detect_files(detector, files, overlays: Path | None = None, progress: bool = True):
-    """Yield one record per file (``CropRowLine.record()`` + ``image``, + ``colourless``, ``colour_gain`` or
-    ``blue_gain`` as ``detector.colour_notes`` says; ``error`` for a bad file)."""
+    """Yield one record per file (``CropRowLine.record()`` + ``image``, + ``colourless``, ``colour_gain``,
+    ``blue_gain`` or ``mirrored`` as ``detector.frame_notes`` says; ``error`` for a bad file)."""
     import cv2
     from tqdm import tqdm
 
     from croprow_msgs_py.errors import DataError
 
     from .dataset import read_rgb
-    from .detector import colour_notes
+    from .detector import frame_notes
     from .overlay import draw_detection
 
     if overlays:
@@ -281,7 +281,7 @@ def detect_files(detector, files, overlays: Path | None = None, progress: bool =
         except DataError as exc:
             yield {"image": str(path), "found": False, "lx1": None, "lx2": None, "error": str(exc)}
             continue
-        yield {"image": str(path), **det.to_line().record(), **colour_notes(detector, rgb)}
+        yield {"image": str(path), **det.to_line().record(), **frame_notes(detector, det, rgb)}
         if overlays:
             img = draw_detection(rgb, det, detector.tsm)
             cv2.imwrite(str(overlays / f"{path.stem}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))

@@ -78,6 +78,15 @@ def colour_notes(detector: "CropRowDetector", rgb: np.ndarray) -> dict:
     return notes
 
 
+def frame_notes(detector: "CropRowDetector", det: "Detection", rgb: np.ndarray) -> dict:
+    """A record's notes on how a frame was handled (``croprow detect``, ``croprow bag detect``): its colour
+    (``colour_notes``) and ``mirrored`` when its line was found with the mirror pass (``network.flip_*``)."""
+    notes = colour_notes(detector, rgb)
+    if det.mirrored:
+        notes["mirrored"] = True
+    return notes
+
+
 @dataclass
 class Detection:
     line: RowLine | None  # in pixels of the image as given; None when no row was found
@@ -90,6 +99,7 @@ class Detection:
     row_end: RowEnd | None = None  # where the row's plants end (None: not seen, or it runs on out of sight)
     row_spacing: float | None = None  # m to the neighbouring rows, measured in the mask
     row_end_px: tuple | None = None  # (u, v, half-width px) of the row end in the image's pixels (overlays)
+    mirrored: bool = False  # found on the mean of the frame's map and its mirror image's (network.flip_*)
 
     def to_line(self, stamp_sec: int = 0, stamp_nanosec: int = 0, frame_id: str = "") -> CropRowLine:
         """The one conversion from a detection to the graph's line model (message, records)."""
@@ -134,6 +144,21 @@ class NetworkParams:
     # off by default; on a robot computer with more cores or a GPU, the better line
     flip_average: bool = setting(False, "also run the network on the mirrored frame and average the two row maps "
                                         "(a more accurate line for 1.6-1.7x the network's time)")
+    # the mirror's gain sits in the frames whose own line is unsure: on the train split's upright frames,
+    # their least confident three tenths (line confidence < 0.80) gain −4.1, −0.26 and −0.20 px (trimmed
+    # means), the tenths above +0.11 … −0.35 px, none consistently; the mirror pass on those alone scores
+    # 9.03 px there, on every frame 9.95, the network alone 10.26 (session 28, docs/results/perception_v2/
+    # session28/flip_when_unsure.py). So a frame whose line is under this confidence goes through the network
+    # a second time, mirrored, and its line is found on the mean of the two maps; the others — the median
+    # frame — keep one pass. A frame with no line keeps none: the mirror sharpens a line, it is not a search
+    # (and a headland's frames, rowless, would all pay it)
+    flip_below: float = setting(0.8, "when flip_average is off: a frame whose line's confidence is below this "
+                                     "also goes through the network mirrored, and its line is found on the mean "
+                                     "of the two row maps (0 = never)")
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.flip_below <= 1.0:
+            raise ValueError(f"invalid network parameter(s): flip_below={self.flip_below!r} (0 … 1)")
 
 
 class CropRowDetector:
@@ -177,7 +202,8 @@ class CropRowDetector:
     def describe(self) -> dict:
         """Which detector made a report: its model file and input, and how frames reach the network."""
         return {"model": self.model_name, "input_size": "{}x{}".format(*self.size),
-                "flip_average": self.network.flip_average, "colour_floor": self.colour.floor,
+                "flip_average": self.network.flip_average, "flip_below": self.network.flip_below,
+                "colour_floor": self.colour.floor,
                 "blue_floor": self.colour.blue_floor}
 
     def prepare(self, rgb: np.ndarray) -> torch.Tensor:
@@ -211,28 +237,53 @@ class CropRowDetector:
         return x.to(self.device, memory_format=torch.channels_last)
 
     @torch.inference_mode()
-    def infer(self, x: torch.Tensor) -> np.ndarray:
-        """Row probability (the input's height × width, float32) for an input made by ``prepare``."""
+    def infer(self, x: torch.Tensor, mirrored: bool = False) -> np.ndarray:
+        """Row probability (the input's height × width, float32) for an input made by ``prepare``; with
+        ``mirrored``, the mirrored input's map mirrored back (the network alone, one pass)."""
         chooser = self.thread_chooser
         if chooser is None:
-            return self._row_map(x)
+            return self._row_map(x, mirrored)
         n = chooser.threads()
         # torch's count is each OS thread's own (OpenMP's): set on the thread that runs the network
         if torch.get_num_threads() != n:
             torch.set_num_threads(n)
         t0 = time.perf_counter()
-        prob = self._row_map(x)
+        prob = self._row_map(x, mirrored)
         chooser.record((time.perf_counter() - t0) * 1000)
         return prob
 
-    def _row_map(self, x: torch.Tensor) -> np.ndarray:
+    def _row_map(self, x: torch.Tensor, mirrored: bool = False) -> np.ndarray:
         """The network's row probability for ``x`` — with ``network.flip_average`` the mean of its map and
-        of the mirrored frame's map mirrored back (one batch of two)."""
+        of the mirrored frame's map mirrored back (one batch of two); ``mirrored``: the latter alone."""
+        if mirrored:
+            flipped = x.flip(3).contiguous(memory_format=torch.channels_last)
+            return torch.sigmoid(self.model(flipped))[0, 0].flip(1).float().cpu().numpy()
         if not self.network.flip_average:
             return torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
         both = torch.cat([x, x.flip(3)]).contiguous(memory_format=torch.channels_last)
         prob = torch.sigmoid(self.model(both))[:, 0]
         return ((prob[0] + prob[1].flip(1)) * 0.5).float().cpu().numpy()
+
+    def unsure(self, det: Detection) -> bool:
+        """Whether ``det``, found on the network's map alone, is unsure enough for the mirror pass
+        (``network.flip_below``)."""
+        if self.network.flip_average or self.network.flip_below <= 0.0:
+            return False
+        return det.line is not None and det.line.confidence < self.network.flip_below
+
+    def find(self, x: torch.Tensor, size: tuple[int, int], remembered: np.ndarray | None = None,
+             tsm: TSMParams | None = None, mirror: bool | None = None) -> Detection:
+        """The row in an input made by ``prepare`` (network, then ``locate``) — a second, mirrored pass
+        where the first line is unsure (``network.flip_below``; ``mirror`` True: whatever the line, as
+        ``croprow bench perception`` times an unsure frame), the line then found on the two maps' mean."""
+        prob = self.infer(x)
+        det = self.locate(prob, size, remembered, tsm)
+        det.mirrored = self.network.flip_average
+        if not (self.unsure(det) if mirror is None else mirror and not det.mirrored):
+            return det
+        det = self.locate((prob + self.infer(x, mirrored=True)) * 0.5, size, remembered, tsm)
+        det.mirrored = True
+        return det
 
     def segment(self, rgb: np.ndarray) -> np.ndarray:
         """Row probability (the input's height × width, float32) for one RGB frame of any size."""
@@ -252,7 +303,7 @@ class CropRowDetector:
         and return the line in the pixels of the camera frame: ``size`` (width, height) when ``rgb`` was
         decoded at a reduced scale, else ``rgb``'s own."""
         t0 = time.perf_counter()
-        det = self.locate(self.segment(rgb), size or (rgb.shape[1], rgb.shape[0]), remembered, tsm)
+        det = self.find(self.prepare(rgb), size or (rgb.shape[1], rgb.shape[0]), remembered, tsm)
         det.latency_ms = (time.perf_counter() - t0) * 1000
         return det
 

@@ -160,8 +160,8 @@ def labelled_frames(data: Path, progress: bool = True, desc: str = "eval"):
 def detector_line(about: dict) -> str:
     """``CropRowDetector.describe`` as one line of a report."""
     return (f"Detector: {about['model']} ({about['input_size']} input), network.flip_average "
-            f"{'on' if about['flip_average'] else 'off'}, colour.floor {about['colour_floor']:g}, "
-            f"colour.blue_floor {about['blue_floor']:g}.\n")
+            f"{'on' if about['flip_average'] else 'off'}, network.flip_below {about['flip_below']:g}, "
+            f"colour.floor {about['colour_floor']:g}, colour.blue_floor {about['blue_floor']:g}.\n")
 
 
 def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None = None,
@@ -180,23 +180,25 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     out.mkdir(parents=True, exist_ok=True)
     if overlays:
         (out / "overlays").mkdir(exist_ok=True)
-    errors, per_image, missing_pred = [], [], 0
+    errors, per_image, missing_pred, mirrored = [], [], 0, 0
     for img_p, rgb, truth in labelled_frames(data, progress):
-        prob = None
+        prob, twice = None, None
         if preds is not None:
             if img_p.stem not in preds:
                 missing_pred += 1
             pred = preds.get(img_p.stem)
         else:
             det = detector.detect(rgb)
-            pred, prob = det.line, det.prob
+            pred, prob, twice = det.line, det.prob, det.mirrored
+            mirrored += twice
         cats = ("all",) + (cat_table.get(img_p.stem, ("uncategorised",)) if cat_table is not None
                            else auto_categories(rgb, truth))
         pred = pred.scaled(rgb.shape[1], rgb.shape[0]) if pred is not None else None
         err = line_error(img_p.stem, pred, truth, cats)
         errors.append(err)
         per_image.append({"image": img_p.name, "dtheta_deg": err.dtheta_deg, "dlx2_px": err.dlx2_px,
-                          "confidence": err.confidence, "categories": list(cats), "truth": [truth.lx1, truth.lx2],
+                          "confidence": err.confidence, "mirrored": twice, "categories": list(cats),
+                          "truth": [truth.lx1, truth.lx2],
                           "pred": None if pred is None else [pred.lx1, pred.lx2]})
         if overlays:
             img = draw_overlay(rgb, prob, pred, truth=truth,
@@ -211,11 +213,12 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     overall = summarise(errors, block=boot["block"])
     cats = by_category(errors, boot["block"])
     conf = confidence_report(errors)
-    about = detector.describe() if detector is not None else None
+    about = detector.describe() | {"mirrored_frames": mirrored} if detector is not None else None
     md = (f"# croprow eval — {'/'.join(Path(data).resolve().parts[-3:])}\n\n" + markdown_table(cats)
           + _normaliser_line(overall) + (_bootstrap_line(boot) if overall["detected"] else ""))
     if about is not None:
-        md += "\n" + detector_line(about)
+        md += "\n" + detector_line(about) + (f"The mirror pass ran on {mirrored} of {len(errors)} images.\n"
+                                             if mirrored else "")
     if conf:
         md += (f"\nConfidence vs error: Spearman ρ {conf['spearman_confidence_dtheta']:+.2f} with |Δθ|, "
                f"{conf['spearman_confidence_dlx2']:+.2f} with |ΔLx2|; the {conf['least_confident_images']} least "

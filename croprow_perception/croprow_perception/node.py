@@ -128,7 +128,7 @@ class PerceptionNode(Node):
         self._poses: deque[tuple[float, float, float, float, float]] = deque(maxlen=90)  # stamp, x, y, yaw, odometer
         self._poses_lock = threading.Lock()
         self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0, "colourless": 0, "pale": 0,
-                       "blue": 0}
+                       "blue": 0, "mirrored": 0}
         self._colourless: deque[bool] = deque(maxlen=30)  # the last decoded frames: grey or not
         self._latency: deque[float] = deque(maxlen=100)
         self._stamps: deque[float] = deque(maxlen=100)
@@ -302,9 +302,8 @@ class PerceptionNode(Node):
         pose = self._pose_at(header.stamp.sec + header.stamp.nanosec * 1e-9)
         if pose is None:
             self.memory.reset()  # without odometry remembered points cannot be moved
-        det = self.detector.locate(self.detector.infer(frame.x), frame.size,
-                                   self.memory.points_in(pose) if pose is not None else None,
-                                   self.window.params_for(self.detector.tsm))
+        det = self.detector.find(frame.x, frame.size, self.memory.points_in(pose) if pose is not None else None,
+                                 self.window.params_for(self.detector.tsm))
         det.latency_ms = (time.perf_counter() - frame.t0) * 1000  # decoding and the wait between stages included
         stamp = header.stamp
         line, verdict = self.tracker.update(det.to_line(stamp.sec, stamp.nanosec,
@@ -317,6 +316,7 @@ class PerceptionNode(Node):
         self._stats["frames"] += 1
         self._stats["found"] += det.line is not None
         self._stats["fallback"] += bool(det.line and det.line.anchor_fallback)
+        self._stats["mirrored"] += det.mirrored  # network.flip_*: the frame went through the network twice
         self._latency.append(det.latency_ms)
         self._stamps.append(time.monotonic())
         if self.overlay_pub is not None:
@@ -350,6 +350,7 @@ class PerceptionNode(Node):
                   "track_resets": self.tracker.counts[Verdict.RESET],
                   "network_threads": self._network_threads(),
                   "flip_average": self.detector.network.flip_average,
+                  "flip_below": self.detector.network.flip_below, "mirrored_frames": s["mirrored"],
                   "last_error": self._last_error}
         self.diag_pub.publish(diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: perception",
                                                        names.PERCEPTION_NODE, level, message, values))
