@@ -19,6 +19,8 @@ CASES = [
     (["detect", IMAGES, "--colour-blue-floor", "1.5", "--out", "unused.jsonl"], "blue_floor=1.5"),
     (["detect", IMAGES, "--network-flip-average", "twice", "--out", "unused.jsonl"],
      "flip_average: expected true/false"),
+    (["detect", IMAGES, "--network-flip-below", "1.5", "--out", "unused.jsonl"], "flip_below=1.5"),
+    (["bench", "perception", "--stream", "tests/fixtures"], "no .jpg or .png images to stream"),
     (["detect", IMAGES, "--threads", "0"], "--threads must be >= 1"),
     (["detect", IMAGES, "--model", "missing.pt"], "model file not found"),
     (["eval"], "no data folder: give --data DIR or set CROPROW_DATA"),

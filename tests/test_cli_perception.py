@@ -216,3 +216,17 @@ def test_bench_perception_compares_models_interleaved():
     assert rep["decoded"] == "640x360"  # the JPEG is decoded at half scale for both inputs
     assert 0 < rep["cpu"]["bench_cores"] <= rep["cpu"]["cores"]  # and it says what the machine gave it
     assert rep["cpu"]["busy"] + rep["cpu"]["idle"] + rep["cpu"]["steal"] == pytest.approx(1.0)
+
+
+def test_bench_perception_times_a_stream_of_real_frames(fixtures):
+    """``--stream``: the path over real frames as the camera sends them (1280x720 JPEG), unsure ones among
+    them — the median, p90 and mean a robot sees, and how many frames took the mirror pass (two of the five
+    fixture frames, as ``bag detect`` finds at 640x360)."""
+    res = run("bench", "perception", "--frames", "2", "--stream", fixtures / "field", "--json")
+    assert res.returncode == 0, res.stderr
+    (m,) = json.loads(res.stdout)["models"]
+    assert m["stream_frames"] == 5 and m["stream_mirrored"] == 2 and m["stream_mirrored_share"] == 0.4
+    for suffix in ("", "_1thread"):
+        assert 0 < m[f"stream_ms_median{suffix}"] <= m[f"stream_ms_p90{suffix}"] < 10_000
+        assert 0 < m[f"stream_ms_mean{suffix}"] < 10_000
+        assert 0 < m[f"unsure_frame_ms_median{suffix}"] <= m[f"unsure_frame_ms_p90{suffix}"] < 10_000

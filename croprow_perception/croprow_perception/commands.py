@@ -135,6 +135,9 @@ def register(verbs: Verbs) -> None:
                    help="checkpoint (default: the shipped one); repeat to compare models, timed interleaved")
     p.add_argument("--flip-average", action="store_true",
                    help="also time each model with network.flip_average on (the mirrored frame too), interleaved")
+    p.add_argument("--stream", type=Path, default=None,
+                   help="also time the path over these frames (a CRDLD folder's test split, or a folder of images), "
+                        "each sent as a 1280x720 JPEG: median, p90, mean and the frames that took the mirror pass")
     p.set_defaults(func=cmd_bench_perception)
 
     b = bench.add_parser("graph", help="camera stamp → cmd_vel latency and rate at 30 Hz over DDS",
@@ -345,7 +348,11 @@ def cmd_bench_perception(args: argparse.Namespace) -> int:
 
     if args.frames < 1:
         raise ConfigError("--frames must be at least 1")
-    return _print_result(bench_perception(args.model, frames=args.frames, flip_average=args.flip_average), args.json)
+    from .bench import stream_jpegs
+
+    stream = stream_jpegs(_split(args.stream, "test")) if args.stream else None
+    return _print_result(bench_perception(args.model, frames=args.frames, flip_average=args.flip_average,
+                                          stream=stream), args.json)
 
 
 def _check_stream(args: argparse.Namespace, verb: str) -> None:
