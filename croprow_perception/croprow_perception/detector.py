@@ -141,7 +141,8 @@ class NetworkParams:
     # excluding zero), the train split's upright frames 10.26 → 9.95 px, closed loop 0.624° / 0.488 cm (session
     # 26). Both go through the network as one batch of two: the network 1.6–1.7×, the frame 1.4× (20.2 against
     # 14.4–14.6 ms here, ``croprow bench perception --flip-average``) — over the 15 ms these 2 cores allow, hence
-    # off by default; on a robot computer with more cores or a GPU, the better line
+    # off by default (``flip_below`` runs the mirror on the unsure frames alone); on a robot computer with more
+    # cores or a GPU, the better line
     flip_average: bool = setting(False, "also run the network on the mirrored frame and average the two row maps "
                                         "(a more accurate line for 1.6-1.7x the network's time)")
     # the mirror's gain sits in the frames whose own line is unsure: on the train split's upright frames,
