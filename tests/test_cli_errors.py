@@ -21,6 +21,7 @@ CASES = [
      "flip_average: expected true/false"),
     (["detect", IMAGES, "--network-flip-below", "1.5", "--out", "unused.jsonl"], "flip_below=1.5"),
     (["bench", "perception", "--stream", "tests/fixtures"], "no .jpg or .png images to stream"),
+    (["bench", "perception", "--stream", "no/such/folder"], "no such folder of images to stream"),
     (["detect", IMAGES, "--threads", "0"], "--threads must be >= 1"),
     (["detect", IMAGES, "--model", "missing.pt"], "model file not found"),
     (["eval"], "no data folder: give --data DIR or set CROPROW_DATA"),

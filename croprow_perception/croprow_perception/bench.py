@@ -33,6 +33,8 @@ def stream_jpegs(folder: Path) -> list[bytes]:
     would send them — 1280×720 JPEG q80 — to time the path over real frames, unsure ones among them."""
     from .dataset import read_rgb
 
+    if not folder.is_dir():
+        raise DataError(f"{folder}: no such folder of images to stream")
     image_dir = folder / "image" if (folder / "image").is_dir() else folder
     files = sorted(p for p in image_dir.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
     if not files:
@@ -68,24 +70,17 @@ def path_stages(model: str | None, data: bytes, flip_average: bool = False,
     x = detector.prepare(rgb)
     prob = detector.infer(x)
 
-    def end_to_end():
-        img, sz = decode_compressed(data, "jpeg", detector.size)
-        detector.detect(img, size=sz)
-
-    def unsure_frame():  # a frame whose line is under network.flip_below: the mirror pass too
-        img, sz = decode_compressed(data, "jpeg", detector.size)
-        detector.find(detector.prepare(img), sz, mirror=True)
+    def detect(jpeg: bytes, mirror: bool | None = None):
+        """The node's path for one JPEG; ``mirror`` True: as for an unsure frame (the mirror pass too)."""
+        img, sz = decode_compressed(jpeg, "jpeg", detector.size)
+        return detector.find(detector.prepare(img), sz, mirror=mirror)
 
     stages = {}
     if stream:
-        def detect(jpeg: bytes):
-            img, sz = decode_compressed(jpeg, "jpeg", detector.size)
-            return detector.detect(img, size=sz)
-
         about["stream_mirrored"] = sum(detect(jpeg).mirrored for jpeg in stream)
         frames = itertools.cycle(stream)
         stages["stream"] = lambda: detect(next(frames))
-    return about, stages | {"end_to_end": end_to_end, "unsure_frame": unsure_frame,
+    return about, stages | {"end_to_end": lambda: detect(data), "unsure_frame": lambda: detect(data, mirror=True),
                    "decode": lambda: decode_compressed(data, "jpeg", detector.size),
                    "prepare": lambda: detector.prepare(rgb),
                    "unet": lambda: detector.infer(x),

@@ -279,8 +279,8 @@ class CropRowDetector:
         ``croprow bench perception`` times an unsure frame), the line then found on the two maps' mean."""
         prob = self.infer(x)
         det = self.locate(prob, size, remembered, tsm)
-        det.mirrored = self.network.flip_average
-        if not (self.unsure(det) if mirror is None else mirror and not det.mirrored):
+        det.mirrored = self.network.flip_average  # (then the map is the mean already)
+        if det.mirrored or not (self.unsure(det) if mirror is None else mirror):
             return det
         det = self.locate((prob + self.infer(x, mirrored=True)) * 0.5, size, remembered, tsm)
         det.mirrored = True
