@@ -45,9 +45,32 @@ def _model_args(p: argparse.ArgumentParser) -> None:
 
 
 def _labelled_data_arg(p: argparse.ArgumentParser) -> None:
-    """``--data`` of the verbs that score against labels (its test split when given the root)."""
+    """``--data`` and ``--split`` of the verbs that score against labels."""
     p.add_argument("--data", type=Path, default=None,
-                   help="folder with image/ and label/ (or its parent with test/); default $CROPROW_DATA")
+                   help="folder with image/ and label/, or a data root with train/ and test/ and a split manifest; "
+                        "default $CROPROW_DATA")
+    p.add_argument("--split", choices=("val", "test"), default="val",
+                   help="with a data root: val (default) scores the manifest's validation views of train/ (upright "
+                        "ones, as a forward camera sees them), where every choice is made; test scores test/, for a "
+                        "model's final report only")
+
+
+def _scored_data(args: argparse.Namespace) -> tuple[Path, set[str] | None, bool]:
+    """(folder, stems to keep or None, upright views only) for ``--data``/``--split``."""
+    from .dataset import data_root
+    from .splits import split_stems
+
+    data = data_root(args.data)
+    if not (data / "train" / "image").is_dir() and not (data / "test" / "image").is_dir():
+        return data, None, False  # a plain labelled folder: all of it
+    if args.split == "test":
+        print(f"scoring the test split of {data}: a report, not a choice", file=sys.stderr)
+        return data / "test", None, False
+    keep = split_stems(data / "train", "val")
+    if keep is None:
+        raise ConfigError(f"{data} has no split manifest: make one with 'croprow split --data {data}', or give "
+                          "--split test for a final report")
+    return data / "train", keep, True
 
 
 def register(verbs: Verbs) -> None:
@@ -58,7 +81,9 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--data", type=Path, action="append", default=None,
                    help="folder with image/ and label/ (or with train/ and test/); repeat to mix data sets "
                         "(e.g. real + sim); default $CROPROW_DATA")
-    p.add_argument("--val", type=Path, default=None, help="validation folder (default: DATA/../test or DATA/test)")
+    p.add_argument("--val", type=Path, default=None,
+                   help="validation folder (default: the validation part of DATA's split manifest, 'croprow split'); "
+                        "images of a test split are refused")
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (checkpoints, history)")
     for name, kind in (("epochs", int), ("batch_size", int), ("lr", float), ("base_channels", int),
                        ("depth", int), ("input_size", int), ("input_height", int), ("stem_stride", int),
@@ -84,6 +109,16 @@ def register(verbs: Verbs) -> None:
                    help="each teacher also sees the batch mirrored left-right, its probabilities mirrored back into "
                         "the mean: the targets of a flip-averaged teacher")
     p.set_defaults(func=cmd_train)
+
+    p = verbs.verb("split", help="group a labelled data root's images into base frames by their content and write "
+                                 "its split manifest (train / val / test / excluded)")
+    p.add_argument("--data", type=Path, default=None, help="data root with train/image (and test/image); default "
+                                                           "$CROPROW_DATA")
+    p.add_argument("--out", type=Path, default=None, help="manifest file (default: DATA/split.csv)")
+    p.add_argument("--val-fraction", type=float, default=0.25,
+                   help="share of the training images (whole groups) held out for validation (default 0.25)")
+    p.add_argument("--seed", type=int, default=0, help="which groups go to validation (default 0)")
+    p.set_defaults(func=cmd_split)
 
     p = verbs.verb("soup", help="average the weights of networks fine-tuned from one checkpoint (e.g. several "
                                 "--seed runs) into one model")
@@ -201,16 +236,17 @@ def _split(data: Path | None, split: str) -> Path:
 def cmd_train(args: argparse.Namespace) -> int:
     import shutil
 
+    from .splits import split_stems
     from .train import train
     from .train_config import TrainConfig
 
     train_dirs = [_split(d, "train") for d in (args.data or [None])]
-    val_dir = args.val
+    val_dir, val_split = args.val, None
+    if val_dir is None and split_stems(train_dirs[0], "val") is not None:
+        val_dir, val_split = train_dirs[0], "val"  # the manifest's validation part of the first folder
     if val_dir is None:
-        for cand in (train_dirs[0].parent / "test", train_dirs[0] / "test"):
-            if (cand / "image").is_dir() and cand != train_dirs[0]:
-                val_dir = cand
-                break
+        print("warning: no validation images (no split manifest beside the data: make one with 'croprow split', "
+              "or give --val); the last epoch is kept", file=sys.stderr)
     cfg = TrainConfig(
         train_dir=[str(d) for d in train_dirs], val_dir=str(val_dir) if val_dir else None, out_dir=str(args.out),
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, base_channels=args.base_channels,
@@ -218,16 +254,34 @@ def cmd_train(args: argparse.Namespace) -> int:
         stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
-        teacher_flip=args.teacher_flip, row_erase=args.row_erase, colour=args.colour,
+        teacher_flip=args.teacher_flip, row_erase=args.row_erase, colour=args.colour, val_split=val_split,
     )
-    print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}) → {args.out}",
-          file=sys.stderr)
+    print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}"
+          f"{f', its {val_split} part' if val_split else ''}) → {args.out}", file=sys.stderr)
     best = train(cfg, resume=args.resume)
     print(json.dumps({k: best.get(k) for k in ("iou", "dtheta_mean_deg", "dlx2_mean_px", "detection_rate")}))
     if args.export:
         args.export.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(args.out / f"{args.keep}.pt", args.export)
         print(f"{args.keep} checkpoint copied to {args.export}", file=sys.stderr)
+    return 0
+
+
+def cmd_split(args: argparse.Namespace) -> int:
+    from .dataset import data_root
+    from .splits import build_manifest, counts, write_manifest
+
+    if not 0.0 < args.val_fraction < 1.0:
+        raise ConfigError(f"--val-fraction must be within (0, 1), got {args.val_fraction}")
+    data = data_root(args.data)
+    if not (data / "train" / "image").is_dir():
+        raise ConfigError(f"{data}: a data root needs train/image (and test/image for the test split)")
+    entries = build_manifest(data, args.val_fraction, args.seed)
+    out = args.out or data / "split.csv"
+    write_manifest(entries, out)
+    for split, c in counts(entries).items():
+        print(f"{split:9s} {c['images']:5d} images in {c['groups']:4d} groups")
+    print(f"written: {out}", file=sys.stderr)
     return 0
 
 
@@ -309,13 +363,13 @@ def cmd_detect(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     from .evaluate import evaluate_folder, load_baseline
 
-    data = _split(args.data, "test")
+    data, keep, upright = _scored_data(args)
     block = _block(args.block)
     baseline = load_baseline(args.baseline) if args.baseline else None  # a bad one fails before the model loads
     detector = None if args.pred else _load_detector(args)
     report = evaluate_folder(data, args.out, detector=detector, pred_path=args.pred, categories_csv=args.categories,
                              overlays=args.overlays, baseline=baseline, baseline_name=str(args.baseline),
-                             block=block)
+                             block=block, keep=keep, upright_only=upright)
     print(report["markdown"])
     print(f"written: {args.out}/eval.md, eval.json, eval.png, per_image.jsonl", file=sys.stderr)
     return 0
@@ -325,10 +379,11 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     from .corruptions import DEFAULT_SPECS, parse
     from .robustness import evaluate_robustness
 
-    data = _split(args.data, "test")
+    data, keep, upright = _scored_data(args)
     block = _block(args.block)
     corruptions = [parse(spec) for spec in (args.corruption or DEFAULT_SPECS)]  # a bad one before the model loads
-    report = evaluate_robustness(data, args.out, _load_detector(args), corruptions, block=block)
+    report = evaluate_robustness(data, args.out, _load_detector(args), corruptions, block=block, keep=keep,
+                                 upright_only=upright)
     print(report["markdown"])
     print(f"written: {args.out}/robustness.md, robustness.json, robustness.png, examples.jpg", file=sys.stderr)
     return 0

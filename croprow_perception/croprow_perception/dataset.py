@@ -37,15 +37,16 @@ def _numeric_key(path: Path) -> tuple:
     return (0, int(path.stem), "") if path.stem.isdigit() else (1, 0, path.stem)
 
 
-def list_pairs(folder: Path) -> list[tuple[Path, Path]]:
-    """(image, label) pairs of a CRDLD-style folder, matched by file stem."""
+def list_pairs(folder: Path, keep: set[str] | None = None) -> list[tuple[Path, Path]]:
+    """(image, label) pairs of a CRDLD-style folder, matched by file stem; ``keep``: only these stems (a
+    split of the folder, ``splits.split_stems``)."""
     folder = Path(folder)
     img_dir, lab_dir = folder / "image", folder / "label"
     if not img_dir.is_dir() or not lab_dir.is_dir():
         raise DataError(f"{folder} is not a CRDLD-style folder: it needs image/ and label/ subfolders")
     labels = {p.stem: p for p in lab_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES}
     images = sorted((p for p in img_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES), key=_numeric_key)
-    pairs = [(p, labels[p.stem]) for p in images if p.stem in labels]
+    pairs = [(p, labels[p.stem]) for p in images if p.stem in labels and (keep is None or p.stem in keep)]
     if not pairs:
         raise DataError(f"{folder}: no image/label pairs with matching names")
     return pairs
@@ -94,12 +95,14 @@ def thin_label(label: np.ndarray, px: int) -> np.ndarray:
     return out
 
 
-def load_folder(folder: Path, size: tuple[int, int], progress: bool = True) -> list[Sample]:
-    """Load every pair of a folder into memory at the network resolution ``size`` (width, height)."""
+def load_folder(folder: Path, size: tuple[int, int], progress: bool = True,
+                keep: set[str] | None = None) -> list[Sample]:
+    """Load every pair of a folder (``keep``: of these stems) into memory at the network resolution
+    ``size`` (width, height)."""
     from tqdm import tqdm
 
     samples = []
-    pairs = list_pairs(folder)
+    pairs = list_pairs(folder, keep)
     for img_p, lab_p in tqdm(pairs, desc=f"loading {Path(folder).name}", disable=not progress):
         img = cv2.resize(read_rgb(img_p), size, interpolation=cv2.INTER_AREA)
         samples.append(Sample(img_p.stem, img, read_label(lab_p, size)))

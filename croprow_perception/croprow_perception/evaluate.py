@@ -26,6 +26,7 @@ from .metrics import (
     report_block,
     summarise,
 )
+from .splits import UPRIGHT_DEG
 from .tsm import RowLine
 
 
@@ -143,17 +144,21 @@ def _plot(path: Path, errors: list[LineError], cats: dict[str, dict]) -> None:
     plt.close(fig)
 
 
-def labelled_frames(data: Path, progress: bool = True, desc: str = "eval"):
+def labelled_frames(data: Path, progress: bool = True, desc: str = "eval", keep: set[str] | None = None,
+                    upright_only: bool = False):
     """(image path, RGB, the label's central row at the image's size) for each pair of ``data`` in its
-    order; a label without a row is skipped with a warning."""
+    order (``keep``: of these stems; ``upright_only``: views whose central row is within UPRIGHT_DEG of the
+    vertical); a label without a row is skipped with a warning."""
     from tqdm import tqdm
 
-    for img_p, lab_p in tqdm(list_pairs(data), desc=desc, unit="img", disable=not progress, file=sys.stderr):
-        rgb = read_rgb(img_p)
+    for img_p, lab_p in tqdm(list_pairs(data, keep), desc=desc, unit="img", disable=not progress, file=sys.stderr):
         truth = central_row_from_label(read_label(lab_p))
         if truth is None:
             print(f"warning: {lab_p.name}: label has no row, image skipped", file=sys.stderr)
             continue
+        if upright_only and abs(truth.theta_deg) >= UPRIGHT_DEG:
+            continue
+        rgb = read_rgb(img_p)
         yield img_p, rgb, truth.scaled(rgb.shape[1], rgb.shape[0])
 
 
@@ -167,7 +172,7 @@ def detector_line(about: dict) -> str:
 def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None = None,
                     categories_csv: Path | None = None, overlays: bool = False, progress: bool = True,
                     baseline: dict | None = None, baseline_name: str = "the baseline",
-                    block: int | None = None) -> dict:
+                    block: int | None = None, keep: set[str] | None = None, upright_only: bool = False) -> dict:
     """Detect (or read predictions), compare with the label-derived central row, write reports; with
     ``baseline`` (another run's errors, ``load_baseline``) also the paired difference to it. The
     intervals resample blocks of ``block`` consecutive images (None: the length the errors'
@@ -181,7 +186,7 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     if overlays:
         (out / "overlays").mkdir(exist_ok=True)
     errors, per_image, missing_pred, mirrored = [], [], 0, 0
-    for img_p, rgb, truth in labelled_frames(data, progress):
+    for img_p, rgb, truth in labelled_frames(data, progress, keep=keep, upright_only=upright_only):
         prob, twice = None, None
         if preds is not None:
             if img_p.stem not in preds:

@@ -10,6 +10,10 @@ import numpy as np
 from .tsm import RowLine
 
 REFERENCE_WIDTH = 512  # ΔLx2 is reported in pixels of a 512 px wide image, as in the paper
+# a frame "off" the row: a line this far from the truth steers the robot onto a neighbouring row or the
+# crop (at 512 px, 25 px at the bottom edge is about a third of a 0.5 m row spacing); a missed line counts too
+TAIL_THETA_DEG = 5.0
+TAIL_LX2_PX = 25.0
 
 
 @dataclass(frozen=True)
@@ -84,10 +88,11 @@ def summarise(errors: list[LineError], theta_max: float | None = None, lx2_max: 
     n = len(errors)
     found = [e for e in errors if e.detected]
     out: dict = {"images": n, "detected": len(found), "detection_rate": (len(found) / n) if n else math.nan}
+    out.update(tail(errors))
     if not found:
         out.update(dict.fromkeys(
-            ["dtheta_mean_deg", "dtheta_median_deg", "dtheta_p90_deg", "dlx2_mean_px", "dlx2_median_px",
-             "dlx2_p90_px", "epsilon", "theta_max_deg", "lx2_max_px"], None))
+            ["dtheta_mean_deg", "dtheta_median_deg", "dtheta_p90_deg", "dtheta_p95_deg", "dlx2_mean_px",
+             "dlx2_median_px", "dlx2_p90_px", "dlx2_p95_px", "epsilon", "theta_max_deg", "lx2_max_px"], None))
         out.update(dtheta_interval_deg=(None, None), dlx2_interval_px=(None, None))
         return out
     th, lx = _error_series(found)
@@ -98,12 +103,27 @@ def summarise(errors: list[LineError], theta_max: float | None = None, lx2_max: 
              for e in errors]
     out.update(
         dtheta_mean_deg=float(th.mean()), dtheta_median_deg=float(np.median(th)),
-        dtheta_p90_deg=float(np.percentile(th, 90)), dlx2_mean_px=float(lx.mean()),
-        dlx2_median_px=float(np.median(lx)), dlx2_p90_px=float(np.percentile(lx, 90)),
+        dtheta_p90_deg=float(np.percentile(th, 90)), dtheta_p95_deg=float(np.percentile(th, 95)),
+        dlx2_mean_px=float(lx.mean()), dlx2_median_px=float(np.median(lx)), dlx2_p90_px=float(np.percentile(lx, 90)),
+        dlx2_p95_px=float(np.percentile(lx, 95)),
         epsilon=float(1 - sum(terms) / (2 * n)), theta_max_deg=tmax, lx2_max_px=lmax,
         dtheta_interval_deg=bootstrap_interval(th, block=block), dlx2_interval_px=bootstrap_interval(lx, block=block),
     )
     return out
+
+
+def off_row(e: LineError) -> bool:
+    """Whether a frame's line is in the tail: missed, or more than TAIL_THETA_DEG / TAIL_LX2_PX off."""
+    return not e.detected or e.dtheta_deg > TAIL_THETA_DEG or e.dlx2_px > TAIL_LX2_PX
+
+
+def tail(errors: list[LineError]) -> dict:
+    """The tail as its own figures: the share of frames off the row (``off_row``) and of those missed."""
+    n = len(errors)
+    off = sum(off_row(e) for e in errors)
+    missed = sum(not e.detected for e in errors)
+    return {"off_row": off, "off_row_share": off / n if n else math.nan,
+            "missed_share": missed / n if n else math.nan}
 
 
 def _error_series(found: list[LineError]) -> tuple[np.ndarray, np.ndarray]:
@@ -230,11 +250,14 @@ def span(interval, nd: int = 2) -> str:
 def markdown_table(rows: dict[str, dict]) -> str:
     """A markdown table of summaries keyed by row name."""
     head = (f"| set | images | detected | Δθ mean (°) | 95 % interval | Δθ median | ΔLx2 mean (px@{REFERENCE_WIDTH}) "
-            "| 95 % interval | ΔLx2 median | ε |\n")
-    head += "|---|---|---|---|---|---|---|---|---|---|\n"
+            f"| 95 % interval | ΔLx2 median | ε | Δθ p95 | ΔLx2 p95 | off row (> {TAIL_THETA_DEG:g}° / "
+            f"{TAIL_LX2_PX:g} px or missed) |\n")
+    head += "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     f = fmt  # short, for the long row below
     for name, s in rows.items():
         head += (f"| {name} | {s['images']} | {100 * s['detection_rate']:.1f} % | {f(s['dtheta_mean_deg'])} | "
                  f"{span(s.get('dtheta_interval_deg'))} | {f(s['dtheta_median_deg'])} | {f(s['dlx2_mean_px'])} | "
-                 f"{span(s.get('dlx2_interval_px'), 1)} | {f(s['dlx2_median_px'])} | {f(s['epsilon'], 3)} |\n")
+                 f"{span(s.get('dlx2_interval_px'), 1)} | {f(s['dlx2_median_px'])} | {f(s['epsilon'], 3)} | "
+                 f"{f(s.get('dtheta_p95_deg'))} | {f(s.get('dlx2_p95_px'), 1)} | "
+                 f"{s.get('off_row', 0)} ({100 * s.get('off_row_share', 0.0):.1f} %) |\n")
     return head

@@ -18,11 +18,12 @@ from .metrics import LineError, fmt, line_error, paired_difference, report_block
 EXAMPLE_WIDTH = 256  # each tile of examples.jpg
 
 
-def _errors(detector, data: Path, corrupt, progress: bool = False) -> tuple[list[LineError], tuple | None]:
+def _errors(detector, data: Path, corrupt, progress: bool = False, keep: set[str] | None = None,
+            upright_only: bool = False) -> tuple[list[LineError], tuple | None]:
     """Each frame's error under ``corrupt`` (None: as it is), and the first frame's view and lines. The
     frames are read again for each condition: a folder of thousands of camera frames does not fit in memory."""
     errors, first = [], None
-    for img_p, rgb, truth in labelled_frames(data, progress, desc="clean"):
+    for img_p, rgb, truth in labelled_frames(data, progress, desc="clean", keep=keep, upright_only=upright_only):
         view = rgb if corrupt is None else corrupt(rgb)
         line = detector.detect(view).line
         errors.append(line_error(img_p.stem, line, truth))
@@ -32,13 +33,13 @@ def _errors(detector, data: Path, corrupt, progress: bool = False) -> tuple[list
 
 
 def evaluate_robustness(data: Path, out: Path, detector, corruptions: list[Corruption], progress: bool = True,
-                        block: int | None = None) -> dict:
+                        block: int | None = None, keep: set[str] | None = None, upright_only: bool = False) -> dict:
     """Detect on ``data``'s frames as they are and under each corruption; write robustness.md / .json /
     .png and examples.jpg (one frame under each) to ``out``. Intervals: the bootstrap of
     ``metrics.summarise``, in blocks of ``block`` frames (None: chosen from the clean errors)."""
     from tqdm import tqdm
 
-    clean, first = _errors(detector, data, None, progress)
+    clean, first = _errors(detector, data, None, progress, keep, upright_only)
     if not clean:
         raise DataError(f"{data}: no labelled images to evaluate")
     out.mkdir(parents=True, exist_ok=True)
@@ -47,7 +48,7 @@ def evaluate_robustness(data: Path, out: Path, detector, corruptions: list[Corru
     rows = {"clean": summarise(clean, block=block)}
     examples = [("clean", *first)]
     for c in tqdm(corruptions, desc="robustness", unit="condition", disable=not progress, file=sys.stderr):
-        errors, view = _errors(detector, data, c)
+        errors, view = _errors(detector, data, c, keep=keep, upright_only=upright_only)
         rows[c.spec] = summarise(errors, block=block) | {"against_clean": paired_difference(errors, baseline,
                                                                                             block=block)}
         examples.append((c.spec, *view))

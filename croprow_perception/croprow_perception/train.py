@@ -13,10 +13,11 @@ import torch.nn.functional as F
 
 from croprow_msgs_py.errors import ConfigError
 
-from .dataset import Augmenter, Sample, load_folder, thin_label
+from .dataset import Augmenter, Sample, list_pairs, load_folder, thin_label
 from .groundtruth import central_row_from_label
 from .metrics import REFERENCE_WIDTH, line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
+from .splits import UPRIGHT_DEG, known_test_hashes, refuse_test_images, split_stems
 from .train_config import COLOUR_AUGMENTATIONS, TrainConfig
 from .tsm import TSMParams, triangle_scan
 from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
@@ -148,6 +149,28 @@ def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float, f
     return (1.0 - distill) * y + distill * soft
 
 
+def upright(samples: list[Sample]) -> list[Sample]:
+    """The samples a forward camera could have taken: a central row within UPRIGHT_DEG of the vertical."""
+    out = []
+    for s in samples:
+        truth = central_row_from_label(s.label)
+        if truth is not None and abs(truth.theta_deg) < UPRIGHT_DEG:
+            out.append(s)
+    return out
+
+
+def _refuse_test(cfg: TrainConfig, dirs: list[str], keeps: list, val_keep) -> None:
+    """TestSplitError when a training or validation image is one of a known test split (by content): a
+    checkpoint chosen on test frames fits them, and its test score stops being a result."""
+    roots = {Path(d).parent for d in dirs} | ({Path(cfg.val_dir).parent} if cfg.val_dir else set())
+    hashes = known_test_hashes(*roots)
+    for d, keep in zip(dirs, keeps):
+        refuse_test_images([p for p, _ in list_pairs(Path(d), keep)], hashes, "croprow train")
+    if cfg.val_dir:
+        refuse_test_images([p for p, _ in list_pairs(Path(cfg.val_dir), val_keep)], hashes,
+                           "croprow train (validation)")
+
+
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
     """Train, validate each epoch, keep last.pt (resumable), best.pt and final.pt (the newest epoch);
     returns the best stats."""
@@ -183,10 +206,13 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     teachers = _teachers(cfg, device)
     dirs = [cfg.train_dir] if isinstance(cfg.train_dir, str) else list(cfg.train_dir)
     size = model.config.input_shape[::-1]  # (width, height)
-    train_set = [s for d in dirs for s in load_folder(Path(d), size, progress)]
+    keeps = [split_stems(Path(d), cfg.train_split) if cfg.train_split else None for d in dirs]
+    val_keep = split_stems(Path(cfg.val_dir), cfg.val_split) if cfg.val_dir and cfg.val_split else None
+    _refuse_test(cfg, dirs, keeps, val_keep)
+    train_set = [s for d, keep in zip(dirs, keeps) for s in load_folder(Path(d), size, progress, keep)]
     if cfg.label_thin:  # thinner targets for training only: validation scores lines, not masks
         train_set = [replace(s, label=thin_label(s.label, cfg.label_thin)) for s in train_set]
-    val_set = load_folder(Path(cfg.val_dir), size, progress) if cfg.val_dir else []
+    val_set = upright(load_folder(Path(cfg.val_dir), size, progress, val_keep)) if cfg.val_dir else []
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = math.ceil(len(train_set) / cfg.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch, pct_start=0.1)
