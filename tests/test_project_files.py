@@ -10,7 +10,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim")
 # Pages other workstreams write; a link to one is accepted while it is absent, checked once it exists.
-PENDING_PAGES = {"docs/user/install.md", "docs/user/calibration.md", "docs/user/stopping.md"}
+PENDING_PAGES = {"docs/user/install.md", "docs/user/calibration.md", "docs/user/stopping.md", "docs/user/bags.md"}
 TEXT_SUFFIXES = {".py", ".md", ".txt", ".toml", ".cfg", ".xml", ".yaml", ".yml", ".json", ".sh", ".tunables", ""}
 
 
