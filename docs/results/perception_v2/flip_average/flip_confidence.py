@@ -10,7 +10,7 @@ confident tenth:
 - ``agreement``: −(|Δ top| + |Δ bottom|) between the lines the two maps give on their own (px);
 - ``support × agreement``: support · exp(−(|Δ top| + |Δ bottom|) / 10 px).
 
-    python docs/results/perception_v2/flip_average/flip_confidence.py --data ../shared/data/crdld_v1 \
+    python docs/results/perception_v2/flip_average/flip_confidence.py --data ../shared/data/crdld_v1 \\
         [--sim runs/simheld7]
 """
 from __future__ import annotations
