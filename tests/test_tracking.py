@@ -103,3 +103,28 @@ def test_a_gated_frame_holds_the_controllers_command():
     assert held[30] == held[29] == held[31]  # the command is held through the broken frame
     ungated = _commands(None, frames)
     assert ungated[:30] == held[:30] and ungated[30][1] > ungated[29][1]  # else: a turn towards the other row
+
+
+def test_with_no_track_an_unsure_line_steers_nothing_until_it_persists():
+    unsure = [replace(row(i, 0.02 + 0.002 * i), confidence=0.3) for i in range(4)]
+    out = run(RowTracker(TrackParams(reset_after=3)), unsure)
+    assert [v for _, v in out] == [Verdict.PENDING, Verdict.PENDING, Verdict.STARTED, Verdict.ACCEPTED]
+    assert [ln.confidence for ln, _ in out] == [0.0, 0.0, 0.3, 0.3]
+
+
+def test_unsure_lines_that_disagree_never_start_a_track():
+    jumping = [replace(row(i, 0.6 * (i % 2)), confidence=0.3) for i in range(6)]
+    out = run(RowTracker(), jumping)
+    assert all(v is Verdict.PENDING for _, v in out) and all(ln.confidence == 0.0 for ln, _ in out)
+
+
+def test_after_a_gap_the_track_starts_again_only_from_a_sure_line():
+    tracker = RowTracker(TrackParams(max_age=0.5))
+    first = run(tracker, [row(0), row(1)])
+    later = run(tracker, [replace(row(60, 0.3), confidence=0.2), row(61, 0.3)])  # 2 s later: the track is gone
+    assert [v for _, v in first + later] == [Verdict.STARTED, Verdict.ACCEPTED, Verdict.PENDING, Verdict.STARTED]
+
+
+def test_start_confidence_is_validated():
+    with pytest.raises(ValueError, match="start_confidence"):
+        TrackParams(start_confidence=1.5)

@@ -308,7 +308,7 @@ class PerceptionNode(Node):
         stamp = header.stamp
         line, verdict = self.tracker.update(det.to_line(stamp.sec, stamp.nanosec,
                                                         header.frame_id or names.CAMERA_OPTICAL_FRAME))
-        if verdict is not Verdict.GATED:  # a row outside the gate guides neither the window nor the memory
+        if verdict not in (Verdict.GATED, Verdict.PENDING):  # an ungated row alone guides the window and the memory
             self.window.update(det.line)
             if pose is not None and det.ground is not None and det.ground.confidence >= MEMORY_MIN_CONFIDENCE:
                 self.memory.add(pose, det.ground.inliers)
@@ -347,6 +347,7 @@ class PerceptionNode(Node):
                   "failed_frames": s["errors"], "colourless_frames": s["colourless"], "pale_frames": s["pale"],
                   "blue_frames": s["blue"],
                   "gated_frames": self.tracker.counts[Verdict.GATED],
+                  "pending_frames": self.tracker.counts[Verdict.PENDING],
                   "track_resets": self.tracker.counts[Verdict.RESET],
                   "network_threads": self._network_threads(),
                   "flip_average": self.detector.network.flip_average,

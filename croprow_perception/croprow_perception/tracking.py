@@ -7,7 +7,11 @@ accepted; outside, it is passed on with its confidences set to 0, which the cont
 bad frame (it repeats its last command, and stops after ``max_bad_frames``), and it is not
 remembered. A new row that persists — ``reset_after`` consecutive frames that agree with each other
 — restarts the track (after a headland turn, or when the first track was the wrong row). A track
-older than ``max_age`` is forgotten. Rows not found are passed on unchanged. Single images
+older than ``max_age`` is forgotten. Where there is no track — at the start, after a gap, on re-entry
+from the headland — a line starts one only when it is sure (``start_confidence``) or when
+``reset_after`` consecutive lines agree; until then it is passed on with its confidences set to 0, so
+that an unsure line (a weed patch, a sun-washed frame) steers nothing. Rows not found are passed on
+unchanged. Single images
 (``croprow detect``) never go through this; ``croprow bag detect --track`` does, as the node does.
 """
 from __future__ import annotations
@@ -36,11 +40,14 @@ class TrackParams:
                                   "restarts from them", 1, 100)
     max_age: float = setting(0.5, "seconds after which a track is forgotten (the next row found starts one)",
                              0.01, 60.0)
+    start_confidence: float = setting(
+        0.5, "with no track, a line at least this sure starts one; a less sure line starts one only when "
+             "reset_after consecutive lines agree (until then its confidences are 0)", 0.0, 1.0)
 
     def __post_init__(self) -> None:
         if not (self.gate_offset > 0 and self.gate_heading > 0 and self.gate_image > 0 and self.reset_after >= 1
-                and self.max_age > 0):
-            raise ValueError("track: gates and max_age > 0, reset_after >= 1")
+                and self.max_age > 0 and 0.0 <= self.start_confidence <= 1.0):
+            raise ValueError("track: gates and max_age > 0, reset_after >= 1, start_confidence within 0..1")
 
 
 class Verdict(Enum):
@@ -49,6 +56,7 @@ class Verdict(Enum):
     OFF = "off"  # tracking disabled
     MISSED = "missed"  # no row in the frame: passed on
     STARTED = "started"  # no track yet (or it was too old): this row starts one
+    PENDING = "pending"  # no track, and this row is too unsure to start one alone: confidences set to 0
     ACCEPTED = "accepted"  # inside the gate
     GATED = "gated"  # outside the gate: confidences set to 0
     RESET = "reset"  # outside the gate, but persistent: the track restarts from it
@@ -80,7 +88,7 @@ class RowTracker:
         """The line to publish for this frame and what was done with it."""
         verdict = self._judge(line)
         self.counts[verdict] += 1
-        if verdict is Verdict.GATED:
+        if verdict in (Verdict.GATED, Verdict.PENDING):
             line = replace(line, confidence=0.0, curve_confidence=0.0, row_end_confidence=0.0)
         return line, verdict
 
@@ -90,19 +98,28 @@ class RowTracker:
         if not line.found:
             return Verdict.MISSED
         track = self._track
-        if track is None or abs(line.stamp - track.stamp) > self.p.max_age:
-            self._start(line)
-            return Verdict.STARTED
+        if track is not None and abs(line.stamp - track.stamp) > self.p.max_age:
+            self._track = track = None
+        if track is None:
+            if line.confidence >= self.p.start_confidence or self._persists(line):
+                self._start(line)
+                return Verdict.STARTED
+            return Verdict.PENDING
         if _close(track, line, self.p):
             self._start(line)
             return Verdict.ACCEPTED
-        candidate = self._candidate
-        self._run = self._run + 1 if candidate is not None and _close(candidate, line, self.p) else 1
-        self._candidate = line
-        if self._run >= self.p.reset_after:
+        if self._persists(line):
             self._start(line)
             return Verdict.RESET
         return Verdict.GATED
+
+    def _persists(self, line: CropRowLine) -> bool:
+        """Whether ``line`` ends a run of ``reset_after`` consecutive candidate lines that agree."""
+        candidate = self._candidate
+        fresh = candidate is not None and abs(line.stamp - candidate.stamp) <= self.p.max_age
+        self._run = self._run + 1 if fresh and _close(candidate, line, self.p) else 1
+        self._candidate = line
+        return self._run >= self.p.reset_after
 
     def _start(self, line: CropRowLine) -> None:
         self._track, self._candidate, self._run = line, None, 0
