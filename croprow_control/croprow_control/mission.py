@@ -46,16 +46,16 @@ CURVATURE_MIN_SPAN = 1.5  # m of row a fit must span for its curvature to count
 END_SAMPLES = 5  # row-end estimates whose median is the end (the nearest ones are the most accurate)
 # m: in END_APPROACH the end is the point seen when the approach began; an estimate this far from it is
 # not that end. As the end enters the camera's blind zone (≈ 1.2 m), low-confidence frames can report
-# a row end 2 m ahead (headland weeds, the remembered row): session 13 saw six such frames in a row
-# outvote the median and the robot stop 1.35 m past the last plant (straight field, seed 1). Gated
+# a row end 2 m ahead (headland weeds, the remembered row): six such frames in a row once outvoted the
+# median and the robot stopped 1.35 m past the last plant (straight field, seed 1). Gated
 # against the moving median instead, estimates just inside the gate dragged it along (a unit test)
 END_GATE = 0.3
 # m: in END_APPROACH a curve fitted to ground this far past the row's end is not the row. Once the end
 # nears the camera's blind zone the row is out of view, but the frames still find lines — headland
 # weeds, a neighbouring row seen at an angle — with curves reaching 1.5–1.9 m past the end and headings of
 # 7–27°; steering by them turned the base 10° towards the next row 1 m before the end, and it then
-# entered the row beyond it (session 25: the short-field turn test, field seed 4; seed 1 with the blue
-# lift). The row's own curves end 0.15 m past it (its last plant and the row end's own scatter)
+# entered the row beyond it (the short-field turn test, field seed 4). The row's own curves end 0.15 m past
+# it (its last plant and the row end's own scatter)
 PAST_END = 0.5
 
 

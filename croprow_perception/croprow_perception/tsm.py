@@ -45,6 +45,9 @@ class TSMParams:
         0.1, "beyond the paper: B..C winner weaker than this → scan the whole bottom edge (0 = off, "
              "paper); 0.1 = lines as weak as those the controller's min_confidence 0.1 discards (CRDLD test "
              "unchanged)")
+    wide_min_confidence: float = setting(
+        0.0, "a line the wide scan found is kept only when its confidence reaches this; else the B..C line "
+             "stands (or none): an unsure line to the image edge is not the central row")
     refine: bool = setting(True, 'fit the line to the mask pixels around the TSM answer')
     refine_band: float = setting(0.035, 'half-width of the refinement band (fraction of width)')
     refine_iterations: int = setting(3, "fit / reject-outliers rounds of the refinement")
@@ -63,6 +66,7 @@ class TSMParams:
             "mask_threshold": 0 <= self.mask_threshold < 1,
             "min_confidence": 0 <= self.min_confidence <= 1,
             "wide_scan_below": 0 <= self.wide_scan_below <= 1,
+            "wide_min_confidence": 0 <= self.wide_min_confidence <= 1,
             "anchor_strip_start": 0 <= self.anchor_strip_start and self.anchor_strip_start + self.strip_scale <= 1,
             "near_strip_start": 0 <= self.near_strip_start and self.near_strip_start + self.strip_scale <= 1,
             "near_strip_margin": 0 <= self.near_strip_margin <= 1,
@@ -87,6 +91,7 @@ class RowLine:
     anchor_fallback: bool
     refined: bool = False
     anchor_y: float = 0.0  # row of the anchor point actually used
+    wide: bool = False  # its bottom point was found by the wide scan of the whole bottom edge
 
     @property
     def theta_rad(self) -> float:
@@ -105,7 +110,7 @@ class RowLine:
         sx = width / self.width
         return RowLine(
             self.lx1 * sx, self.lx2 * sx, width, height, self.confidence, self.anchor_fallback,
-            self.refined, self.anchor_y * height / self.height,
+            self.refined, self.anchor_y * height / self.height, self.wide,
         )
 
 
@@ -201,12 +206,10 @@ def line_support(prob: np.ndarray, lx_top: float, lx_bottom: float, ay: float) -
     (``lx_bottom``, H − 1), one sample (the nearest column) in each image row from the anchor's row ``ay``
     down — the rows the scan's score counts; a sample outside the image counts 0. Why not the score
     itself: the score is the thresholded mask's share along the scanned line, before the refinement
-    moves it; the network's own probability along the line it reports ranks the error better on the
-    three sets measured (Spearman ρ with |Δθ|: CRDLD test −0.313 → −0.334, its upright train frames
-    −0.208 → −0.268 (paired −0.060, −0.102 … −0.019), session 15's rendered held-out set −0.417 → −0.480;
-    the least confident tenth 1.49° → 1.87°, 2.34° → 3.19°, 10.4° → 13.3°; session 24,
-    ``docs/results/perception_v2/session24/confidence_probe.py``). From the anchor down, as the score:
-    a row ending inside the image has no plants above it."""
+    moves it; the network's own probability along the line it reports ranks the error better (Spearman ρ
+    with |Δθ| on upright training frames −0.208 → −0.268, rendered frames −0.417 → −0.480: the probe in
+    ``docs/results/perception_v2/line_confidence/``). From the anchor down, as the score: a row ending
+    inside the image has no plants above it."""
     h_img, w_img = prob.shape
     ys = np.arange(int(ay), h_img)
     if ys.size == 0:
@@ -224,16 +227,17 @@ def row_sums(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _best_line(mask: np.ndarray, anchors: list[tuple[float, float, bool]], params: TSMParams):
-    """Line scans from each anchor; (ax, lx2, score, ay, is_preset) of the best, None without anchors."""
+    """Line scans from each anchor; (ax, lx2, score, ay, is_preset, wide) of the best, None without anchors."""
     best = None
     for ax, ay, is_preset in anchors:
         lx2, score = line_scan(mask, ax, ay, params.begin, params.cease)
+        wide = False
         if score < params.wide_scan_below:  # the row may meet the bottom edge outside B..C
             wide_x, wide_score = line_scan(mask, ax, ay, 0.0, 1.0)
             if wide_score > score:
-                lx2, score = wide_x, wide_score
+                lx2, score, wide = wide_x, wide_score, True
         if best is None or score > best[2]:
-            best = (ax, lx2, score, ay, is_preset)
+            best = (ax, lx2, score, ay, is_preset, wide)
     return best
 
 
@@ -251,15 +255,28 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams(),
     if prob.ndim != 2 or prob.shape[0] < 8 or prob.shape[1] < 8:
         raise ValueError(f"mask must be a 2-D array of at least 8x8, got shape {prob.shape}")
     mask = (prob > params.mask_threshold).astype(np.float32)
-    h_img, w_img = mask.shape
     if not mask.any():
         return None
+    line = _scan(prob, mask, params, sums)
+    if line is not None and line.wide and line.confidence < params.wide_min_confidence:
+        return _scan(prob, mask, _without_wide_scan(params), sums)
+    return line
+
+
+@lru_cache(maxsize=16)
+def _without_wide_scan(params: TSMParams) -> TSMParams:
+    return replace(params, wide_scan_below=0.0)
+
+
+def _scan(prob: np.ndarray, mask: np.ndarray, params: TSMParams, sums) -> RowLine | None:
+    """Anchor, line scan (the near strip's too), refinement and the line's support."""
+    h_img, w_img = mask.shape
     best = _best_line(mask, anchor_scan(mask, params)[0], params)
     if params.near_strip_start > 0:
         near = _best_line(mask, [a for a in anchor_scan(mask, _near_strip(params))[0] if not a[2]], params)
         if near is not None and near[2] > best[2] + params.near_strip_margin:
             best = near
-    ax, lx2, score, ay, fallback = best
+    ax, lx2, score, ay, fallback, wide = best
     if score < params.min_confidence:
         return None
     # extrapolate the anchor → Lx2 segment to the top edge so that Lx1 is always at y = 0
@@ -272,7 +289,7 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams(),
             refined = True
     # a map of probabilities is read as it is; any other (a label, a 0/255 mask) as the mask
     support = prob if prob.dtype.kind == "f" else mask
-    return RowLine(top, lx2, w_img, h_img, line_support(support, top, lx2, ay), fallback, refined, ay)
+    return RowLine(top, lx2, w_img, h_img, line_support(support, top, lx2, ay), fallback, refined, ay, wide)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,68 @@
+"""Cache the default network's row maps (the frame's and its mirror image's) for the sets the tail is
+decided on, so that every line-finding variant is scored on the same maps.
+
+    python docs/results/tail/maps.py --crdld ../shared/data/crdld_v1 --sim runs/simheld \
+        --unlabelled ../shared/data/crdld_v2_unlabelled --out runs/tail_maps
+
+Sets: ``val`` — the split manifest's validation views of CRDLD train (upright ones), never the test split;
+``sim`` — rendered frames with labels that no model was trained on (``croprow sim dataset --n 400 --vary
+--seed 7 --set field.row_extension=0 --out runs/simheld``); ``v2`` — CRDLD v2's unlabelled frames (no
+truth: what the lines look like).
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from croprow_perception.dataset import list_pairs, read_label, read_rgb
+from croprow_perception.detector import CropRowDetector
+from croprow_perception.groundtruth import central_row_from_label
+from croprow_perception.splits import UPRIGHT_DEG, list_images, split_stems
+
+
+def frames(folder: Path, keep=None, labelled=True):
+    if not labelled:
+        for p in list_images(folder / "image"):
+            yield p.stem, read_rgb(p), None
+        return
+    for img_p, lab_p in list_pairs(folder, keep):
+        truth = central_row_from_label(read_label(lab_p))
+        if truth is None or abs(truth.theta_deg) >= UPRIGHT_DEG:
+            continue
+        yield img_p.stem, read_rgb(img_p), truth
+
+
+def cache(det: CropRowDetector, name: str, items, out: Path) -> None:
+    names, maps, mirrored, truths, sizes = [], [], [], [], []
+    for stem, rgb, truth in tqdm(list(items), desc=name, unit="img", mininterval=10):
+        x = det.prepare(rgb)
+        names.append(stem)
+        maps.append(det.infer(x).astype(np.float16))
+        mirrored.append(det.infer(x, mirrored=True).astype(np.float16))
+        sizes.append((rgb.shape[1], rgb.shape[0]))
+        truths.append((np.nan, np.nan) if truth is None else
+                      (truth.scaled(rgb.shape[1], rgb.shape[0]).lx1, truth.scaled(rgb.shape[1], rgb.shape[0]).lx2))
+    np.savez_compressed(out / f"{name}.npz", names=np.array(names), maps=np.stack(maps), mirrored=np.stack(mirrored),
+                        truths=np.array(truths), sizes=np.array(sizes))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--crdld", type=Path, required=True)
+    ap.add_argument("--sim", type=Path, required=True)
+    ap.add_argument("--unlabelled", type=Path, required=True)
+    ap.add_argument("--model", default=None)
+    ap.add_argument("--out", type=Path, default=Path("runs/tail_maps"))
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    det = CropRowDetector(args.model, threads=2)
+    cache(det, "val", frames(args.crdld / "train", split_stems(args.crdld / "train", "val")), args.out)
+    cache(det, "sim", frames(args.sim), args.out)
+    cache(det, "v2", frames(args.unlabelled, labelled=False), args.out)
+
+
+if __name__ == "__main__":
+    main()
