@@ -60,6 +60,7 @@ def root(tmp_path_factory) -> Path:
     _write(root / "test", "0", cv2.resize(shifted, (512, 512)), _label(0))
     _write(root / "test", "1", cv2.resize(_scene(99), (512, 512)), _label(1))
     (root / "scene_of.txt").write_text(" ".join(str(int(n) // 3) for n in order))
+    (root / "view_of.txt").write_text(" ".join(str(int(n) % 3) for n in order))
     return root
 
 
@@ -78,6 +79,13 @@ def test_views_of_one_scene_share_a_group_and_scenes_do_not(root, manifest):
         by_scene.setdefault(scene, set()).add(train[k].group)
     assert all(len(groups) == 1 for groups in by_scene.values())  # the squeezed view joins its crops
     assert len({next(iter(g)) for g in by_scene.values()}) == 5  # and no two scenes merge
+
+
+def test_the_squeezed_whole_frame_is_told_from_its_crops(root, manifest):
+    views = [int(s) for s in (root / "view_of.txt").read_text().split()]
+    train = {int(Path(e.file).stem): e.view for e in manifest if e.file.startswith("train/")}
+    assert [train[k] for k in range(15)] == ["whole" if v == 2 else "crop" for v in views]
+    assert all(e.view == "whole" for e in manifest if e.split == "test")
 
 
 def test_groups_go_to_one_side_and_test_neighbours_are_excluded(root, manifest):
@@ -136,7 +144,7 @@ def test_training_refuses_a_test_image_wherever_it_is(root, manifest, tmp_path):
 def test_eval_scores_validation_by_default_and_test_only_when_asked(root, manifest, tmp_path):
     r = _croprow("eval", "--data", str(root), "--out", str(tmp_path / "val"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    images = splits.split_stems(root / "train", "val")
+    images = splits.split_stems(root / "train", "val", views=("whole",))  # the frames as the camera sees them
     assert sum(1 for _ in open(tmp_path / "val" / "per_image.jsonl")) == len(images)
     r = _croprow("eval", "--data", str(root), "--split", "test", "--out", str(tmp_path / "test"), cwd=tmp_path)
     assert r.returncode == 0 and "a report, not a choice" in r.stderr

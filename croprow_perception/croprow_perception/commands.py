@@ -50,9 +50,9 @@ def _labelled_data_arg(p: argparse.ArgumentParser) -> None:
                    help="folder with image/ and label/, or a data root with train/ and test/ and a split manifest; "
                         "default $CROPROW_DATA")
     p.add_argument("--split", choices=("val", "test"), default="val",
-                   help="with a data root: val (default) scores the manifest's validation views of train/ (upright "
-                        "ones, as a forward camera sees them), where every choice is made; test scores test/, for a "
-                        "model's final report only")
+                   help="with a data root: val (default) scores the manifest's validation frames of train/ (the whole "
+                        "frames, as the camera sees them and as test/ holds them), where every choice is made; test "
+                        "scores test/, for a model's final report only")
 
 
 def _scored_data(args: argparse.Namespace) -> tuple[Path, set[str] | None, bool]:
@@ -66,11 +66,11 @@ def _scored_data(args: argparse.Namespace) -> tuple[Path, set[str] | None, bool]
     if args.split == "test":
         print(f"scoring the test split of {data}: a report, not a choice", file=sys.stderr)
         return data / "test", None, False
-    keep = split_stems(data / "train", "val")
+    keep = split_stems(data / "train", "val", views=("whole",))
     if keep is None:
         raise ConfigError(f"{data} has no split manifest: make one with 'croprow split --data {data}', or give "
                           "--split test for a final report")
-    return data / "train", keep, True
+    return data / "train", keep, False
 
 
 def register(verbs: Verbs) -> None:

@@ -1,8 +1,8 @@
 """Splits that cannot leak: CRDLD-style images grouped into base frames by their content, a validation
 part carved out of training by whole groups, and training's near-duplicates of the test split left out.
 
-CRDLD v1's 750 training images are views of 250 base frames (crops, rotated crops, the whole frame
-squeezed to a square), and neighbouring frames of one drive overlap; a few test frames are views or
+CRDLD v1's 750 training images are views of 250 base frames (two 512 px crops of the 16:9 frame and the
+whole frame squeezed to a square), and neighbouring frames of one drive overlap; a few test frames are views or
 neighbours of training frames. Grouping by file numbers would trust the data's order, so images are
 linked by what they show: SIFT keypoints matched across all images (each image also stretched to 16:9,
 so that a squeezed whole frame meets its own crops) and every candidate pair checked with a RANSAC
@@ -27,7 +27,9 @@ from croprow_msgs_py.errors import DataError
 from .dataset import IMAGE_SUFFIXES, _numeric_key
 
 SPLITS = ("train", "val", "test", "excluded")
-MANIFEST_FIELDS = ("file", "sha1", "group", "split")
+VIEWS = ("whole", "crop")  # the frame squeezed to a square (as the robot's frames reach the network), a 512 px
+# crop of the 16:9 frame
+MANIFEST_FIELDS = ("file", "sha1", "group", "split", "view")
 SHIPPED_DIR = Path(__file__).with_name("manifests")
 FEATURE_SIDE = 256  # px: images are matched at this height (the keypoints of a 512 px frame, 4x faster)
 FEATURES = 300  # SIFT keypoints an image and variant
@@ -36,8 +38,9 @@ NEIGHBOURS = 6  # nearest descriptors looked at for each keypoint
 RATIO = 0.8  # Lowe's ratio test against the second-best image
 MIN_VOTES = 6  # matched keypoints before a pair is checked geometrically
 MIN_INLIERS = 12  # keypoints a similarity transform must explain for two images to show one scene
-# a forward camera's central row: CRDLD's training views rotated by ±45° are no frame the robot sees, so
-# validation scores lines on the views whose labelled central row is within this of the image vertical
+# a forward camera's central row: in a crop of the frame the row nearest its centre can be a side row,
+# slanted by perspective, which the robot never straddles; training validation scores lines on the views
+# whose labelled central row is within this of the image vertical
 UPRIGHT_DEG = 20.0
 
 
@@ -55,6 +58,7 @@ class Entry:
     sha1: str  # of the file's bytes: the test guard recognises an image wherever it is copied
     group: int  # connected images (views of one base frame, or its neighbours)
     split: str  # train, val, test or excluded (training views of a test frame's group)
+    view: str = "whole"  # VIEWS
 
 
 def file_sha1(path: Path) -> str:
@@ -129,6 +133,56 @@ def match_images(paths: list[Path], progress: bool = True) -> np.ndarray:
     return inliers
 
 
+def _pair_geometry(fa, fb, matcher) -> tuple[int, int, int, float]:
+    """(inliers, variant of a, variant of b, rotation in degrees) of the best-matching variants of two
+    images' ``_features``."""
+    best = (0, 0, 0, 0.0)
+    for va in range(2):
+        for vb in range(2):
+            (pa, da), (pb, db) = fa[va], fb[vb]
+            if len(da) < 2 or len(db) < 2:
+                continue
+            ms = [m[0] for m in matcher.knnMatch(da, db, k=2) if len(m) == 2 and m[0].distance < RATIO * m[1].distance]
+            if len(ms) < MIN_VOTES:
+                continue
+            src = np.float32([pa[m.queryIdx] for m in ms])
+            dst = np.float32([pb[m.trainIdx] for m in ms])
+            t, mask = cv2.estimateAffinePartial2D(src, dst, method=cv2.RANSAC, ransacReprojThreshold=4.0)
+            if mask is not None and int(mask.sum()) > best[0]:
+                best = (int(mask.sum()), va, vb, float(np.degrees(np.arctan2(t[1, 0], t[0, 0]))))
+    return best
+
+
+def view_kinds(paths: list[Path], groups: np.ndarray, is_test: np.ndarray, progress: bool = True) -> list[str]:
+    """Which view each image is (VIEWS), from how it matches the other images of its group: a squeezed whole
+    frame meets its crops once stretched back to 16:9. In a group where one is found so, the others are its
+    crops; a group without one (a user's plain frames, neighbours of one drive) is of whole frames. Test
+    images are whole frames."""
+    from tqdm import tqdm
+
+    sift = cv2.SIFT_create(nfeatures=FEATURES)
+    matcher = cv2.BFMatcher(cv2.NORM_L2)
+    kinds = ["whole"] * len(paths)
+    members: dict[int, list[int]] = {}
+    for i, g in enumerate(groups.tolist()):
+        if not is_test[i]:
+            members.setdefault(g, []).append(i)
+    for idx in tqdm(list(members.values()), desc="views", unit="group", disable=not progress):
+        if len(idx) < 2:
+            continue
+        feats = {i: _features(paths[i], sift) for i in idx}
+        wholes = set()
+        for i in idx:
+            inl, vi, vj, _ = max((_pair_geometry(feats[i], feats[j], matcher) for j in idx if j != i),
+                                 key=lambda b: b[0])
+            if inl >= MIN_INLIERS and (vi, vj) == (1, 0):
+                wholes.add(i)
+        if wholes:
+            for i in idx:
+                kinds[i] = "whole" if i in wholes else "crop"
+    return kinds
+
+
 def components(linked: np.ndarray) -> np.ndarray:
     """Group label of each node of a boolean adjacency matrix (connected components)."""
     n = len(linked)
@@ -181,7 +235,9 @@ def build_manifest(root: Path, val_fraction: float = 0.2, seed: int = 0, progres
     groups = components(inliers >= min_inliers)
     is_test = np.array([False] * len(train) + [True] * len(test))
     splits = assign(groups, is_test, val_fraction, seed)
-    return [Entry(p.relative_to(root).as_posix(), file_sha1(p), int(g), s) for p, g, s in zip(paths, groups, splits)]
+    views = view_kinds(paths, groups, is_test, progress)
+    return [Entry(p.relative_to(root).as_posix(), file_sha1(p), int(g), s, v)
+            for p, g, s, v in zip(paths, groups, splits, views)]
 
 
 def write_manifest(entries: Iterable[Entry], path: Path) -> None:
@@ -191,7 +247,7 @@ def write_manifest(entries: Iterable[Entry], path: Path) -> None:
         w = csv.writer(fh)
         w.writerow(MANIFEST_FIELDS)
         for e in entries:
-            w.writerow((e.file, e.sha1, e.group, e.split))
+            w.writerow((e.file, e.sha1, e.group, e.split, e.view))
 
 
 def read_manifest(path: Path) -> list[Entry]:
@@ -204,11 +260,12 @@ def read_manifest(path: Path) -> list[Entry]:
     out = []
     for n, r in enumerate(rows, 2):
         try:
-            e = Entry(r["file"], r["sha1"], int(r["group"]), r["split"])
+            e = Entry(r["file"], r["sha1"], int(r["group"]), r["split"], r.get("view") or "whole")
         except (KeyError, TypeError, ValueError):
             raise ManifestError(f"{path}:{n}: not a split manifest row (columns {','.join(MANIFEST_FIELDS)})") from None
-        if e.split not in SPLITS:
-            raise ManifestError(f"{path}:{n}: split {e.split!r} is not one of {', '.join(SPLITS)}")
+        if e.split not in SPLITS or e.view not in VIEWS:
+            raise ManifestError(f"{path}:{n}: split {e.split!r} / view {e.view!r} is not one of {', '.join(SPLITS)} "
+                                f"/ {', '.join(VIEWS)}")
         out.append(e)
     if not out:
         raise ManifestError(f"{path}: no rows")
@@ -252,15 +309,16 @@ def manifest_for(root: Path) -> Path | None:
     return None
 
 
-def split_stems(folder: Path, split: str) -> set[str] | None:
+def split_stems(folder: Path, split: str, views: tuple[str, ...] = VIEWS) -> set[str] | None:
     """The stems of ``folder``'s images (``folder`` = ROOT/train or ROOT/test) that ROOT's manifest puts in
-    ``split``; None when ROOT has no manifest."""
+    ``split`` (of these ``views``); None when ROOT has no manifest."""
     folder = Path(folder)
     manifest = manifest_for(folder.parent)
     if manifest is None:
         return None
     prefix = folder.name + "/"
-    stems = {Path(e.file).stem for e in read_manifest(manifest) if e.split == split and e.file.startswith(prefix)}
+    stems = {Path(e.file).stem for e in read_manifest(manifest)
+             if e.split == split and e.view in views and e.file.startswith(prefix)}
     if not stems:
         raise ManifestError(f"{manifest}: no {split} images in {folder}")
     return stems

@@ -207,7 +207,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     dirs = [cfg.train_dir] if isinstance(cfg.train_dir, str) else list(cfg.train_dir)
     size = model.config.input_shape[::-1]  # (width, height)
     keeps = [split_stems(Path(d), cfg.train_split) if cfg.train_split else None for d in dirs]
-    val_keep = split_stems(Path(cfg.val_dir), cfg.val_split) if cfg.val_dir and cfg.val_split else None
+    # validation scores the whole frames, as the camera sends them and croprow eval --split val scores them
+    val_keep = split_stems(Path(cfg.val_dir), cfg.val_split, ("whole",)) if cfg.val_dir and cfg.val_split else None
     _refuse_test(cfg, dirs, keeps, val_keep)
     train_set = [s for d, keep in zip(dirs, keeps) for s in load_folder(Path(d), size, progress, keep)]
     if cfg.label_thin:  # thinner targets for training only: validation scores lines, not masks

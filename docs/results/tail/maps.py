@@ -2,12 +2,12 @@
 decided on, so that every line-finding variant is scored on the same maps.
 
     python docs/results/tail/maps.py --crdld ../shared/data/crdld_v1 --sim runs/simheld \
-        --unlabelled ../shared/data/crdld_v2_unlabelled --out runs/tail_maps
+        --unlabelled ../shared/data/crdld_v2_unlabelled --every 4 --out runs/tail_maps
 
-Sets: ``val`` — the split manifest's validation views of CRDLD train (upright ones), never the test split;
+Sets: ``val`` — the split manifest's validation frames of CRDLD train (whole frames), never the test split;
 ``sim`` — rendered frames with labels that no model was trained on (``croprow sim dataset --n 400 --vary
 --seed 7 --set field.row_extension=0 --out runs/simheld``); ``v2`` — CRDLD v2's unlabelled frames (no
-truth: what the lines look like).
+truth: what the lines look like; every fourth frame).
 """
 from __future__ import annotations
 
@@ -23,9 +23,9 @@ from croprow_perception.groundtruth import central_row_from_label
 from croprow_perception.splits import UPRIGHT_DEG, list_images, split_stems
 
 
-def frames(folder: Path, keep=None, labelled=True):
+def frames(folder: Path, keep=None, labelled=True, every: int = 1):
     if not labelled:
-        for p in list_images(folder / "image"):
+        for p in list_images(folder / "image")[::every]:
             yield p.stem, read_rgb(p), None
         return
     for img_p, lab_p in list_pairs(folder, keep):
@@ -56,12 +56,18 @@ def main() -> None:
     ap.add_argument("--unlabelled", type=Path, required=True)
     ap.add_argument("--model", default=None)
     ap.add_argument("--out", type=Path, default=Path("runs/tail_maps"))
+    ap.add_argument("--every", type=int, default=1, help="every n-th unlabelled frame")
+    ap.add_argument("--sets", default="val,sim,v2", help="which sets to cache")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     det = CropRowDetector(args.model, threads=2)
-    cache(det, "val", frames(args.crdld / "train", split_stems(args.crdld / "train", "val")), args.out)
-    cache(det, "sim", frames(args.sim), args.out)
-    cache(det, "v2", frames(args.unlabelled, labelled=False), args.out)
+    sets = args.sets.split(",")
+    if "val" in sets:  # the whole frames of the validation part, as croprow eval --split val scores them
+        cache(det, "val", frames(args.crdld / "train", split_stems(args.crdld / "train", "val", ("whole",))), args.out)
+    if "sim" in sets:
+        cache(det, "sim", frames(args.sim), args.out)
+    if "v2" in sets:
+        cache(det, "v2", frames(args.unlabelled, labelled=False, every=args.every), args.out)
 
 
 if __name__ == "__main__":

@@ -65,12 +65,23 @@ def looks(name: str, found, data, tsm: TSMParams) -> str:
             f"confidence < 0.5 {unsure:4d}  (of {n})")
 
 
+def straddled(data, tsm: TSMParams = TSMParams()) -> dict:
+    """The frames whose labelled central row meets the bottom edge within B..C: the robot straddles it. A
+    rendered frame taken halfway between two rows has two candidate central rows, 200 px apart, and its
+    label picks one; no line finding is scored on a coin toss."""
+    rel = data["truths"][:, 1] / (data["sizes"][:, 0] - 1)
+    keep = (rel >= tsm.begin) & (rel <= tsm.cease)
+    return {k: v[keep] for k, v in data.items()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--maps", type=Path, default=Path("runs/tail_maps"))
     args = ap.parse_args()
-    for set_name in ("val", "sim", "v2"):
-        data = np.load(args.maps / f"{set_name}.npz")
+    for set_name in ("val", "sim", "sim_straddled", "v2"):
+        data = dict(np.load(args.maps / f"{set_name.split('_')[0]}.npz"))
+        if set_name == "sim_straddled":
+            data = straddled(data)
         print(f"{set_name}: {len(data['names'])} frames")
         for name, over, fb, *post in VARIANTS:
             tsm = replace(TSMParams(), **over)
