@@ -1,4 +1,4 @@
-"""Session 25's probe: is the default network symmetric, and what would averaging it with its mirror
+"""Is the default network symmetric, and what would averaging it with its mirror
 image buy? Each network alone, fed the mirrored frame (its map mirrored back — the same function as the
 network with every kernel mirrored), and the mean of the two; the networks together; the default fed
 wider inputs (it is fully convolutional) alone and averaged with itself at 256×112. Scored as
@@ -13,9 +13,9 @@ beside the mean (a few frames whose row is lost carry much of the mean).
 Measured on the shipped default (``flip_probe.txt``): test 0.983° / 7.23 px alone, **mirrored 0.970° /
 7.04**, the mean of the two **0.942° / 6.87 px**; 272×112 0.98° / 7.14, 288×112 0.98° / 7.14 (but 7.22
 after fine-tuning at 272×112: two seeds, 4 epochs, their soup); upright train 1.357° / 10.26, with its
-mirror 1.345° / 9.95 (lower 95 % 6.91 → 6.92 px: no gain on the frames it learnt). ``flip_probe.txt`` was run
-on 93cec45, before the blue lift was on by default (no test frame is under its floor; about 1 % of CRDLD
-train's are, by its definition).
+mirror 1.345° / 9.95 (lower 95 % 6.91 → 6.92 px: no gain on the frames it learnt). ``flip_probe.txt`` was
+measured without the blue lift (``colour.blue_floor``), which no test frame is under and about 1 % of CRDLD
+train's are, by its definition.
 """
 from __future__ import annotations
 

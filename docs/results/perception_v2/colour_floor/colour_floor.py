@@ -4,8 +4,8 @@ frames as the detector prepares them for the default network (resized to its inp
     python docs/results/perception_v2/colour_floor/colour_floor.py \
         --data ../shared/data/crdld_v1/train --data runs/simtrain --data ../shared/data/crdld_v1/test
 
-Session 23 (``colour_floor.txt``): the first percentile over CRDLD train + the step-2 sim frames is the
-floor; the test split is printed for comparison only.
+Output: ``colour_floor.txt``. The first percentile over CRDLD train + the step-2 sim frames is the floor
+(its last line); the test split is printed for comparison only.
 """
 from __future__ import annotations
 

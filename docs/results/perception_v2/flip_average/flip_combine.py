@@ -1,4 +1,4 @@
-"""Session 26's probe: how to combine the two maps of ``network.flip_average`` — the mean of the two
+"""How to combine the two maps of ``network.flip_average`` — the mean of the two
 probabilities (what the detector does), or of the two logits (the sigmoid of their mean) — scored as
 ``croprow eval`` scores the lines, on CRDLD test, its train split's upright frames, a rendered set, and the
 test frames under the two camera faults where the option scored worse than the default (JPEG q15,

@@ -1,4 +1,4 @@
-"""Session 26's probe: with ``network.flip_average`` the line's confidence (the averaged map's probability
+"""With ``network.flip_average`` the line's confidence (the averaged map's probability
 along the line, ``tsm.line_support``) ranks the error less well than the default's (CRDLD test ρ −0.27
 against −0.33). The two maps it averages are two networks' views of one frame: does their disagreement
 say more? For each frame the averaged map's line (as the detector finds it) and its error, and

@@ -1,4 +1,4 @@
-"""Session 28's probe: the mirror pass only where the default line is unsure. ``network.flip_average``
+"""The mirror pass only where the default line is unsure. ``network.flip_average``
 runs every frame twice (1.4x the frame's time); if its gain sits in the frames whose default line has a low
 confidence, the second pass on those alone keeps the median frame at one pass. For each frame: the default
 line, its confidence (``line_support``), and the flip-averaged line; then, for confidence thresholds chosen

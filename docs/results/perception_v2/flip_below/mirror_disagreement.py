@@ -1,5 +1,4 @@
-"""Session 28's probe: why the mirror image costs under heavy JPEG blocks and at saturation 0.2 (session 26
-left it open), and whether a gate on the mirror pass would help. For every frame whose line is unsure
+"""Why the mirror image costs under heavy JPEG blocks and at saturation 0.2, and whether a gate on the mirror pass would help. For every frame whose line is unsure
 (confidence < 0.8, ``network.flip_below``): the line on the network's map alone and the line on the mean of
 its map and its mirror image's, their errors, and how far apart the two lines turn. Then the errors of a
 few rules — the mirror pass everywhere, on the unsure frames (the default), and on the unsure frames but

@@ -1,4 +1,4 @@
-"""A colour-cast correction, tried and not kept (session 24). Each frame's cast is the mean colour of the
+"""A colour-cast correction (not in the detector) and the blue floor it measures. Each frame's cast is the mean colour of the
 network's input on ``colour.relative_chroma``'s grid as ln(R/G), ln(B/G); a frame is moved to within
 0.03 of the nearest training frame's cast (``nn``: CRDLD train and the step-2 sim frames) or to CRDLD
 train's median cast (``greyworld``), its channels scaled by gains whose mean is 1, after the colour lift.
@@ -8,7 +8,7 @@ train's median cast (``greyworld``), its channels scaled by gains whose mean is 
     python docs/results/perception_v2/line_confidence/cast_correction.py --variant blue      # cast_correction_blue.txt
     python docs/results/perception_v2/line_confidence/cast_correction.py --variant blue --eval runs/simheld7
 
-Outputs of session 24: ``cast_ratios.txt``, ``cast_correction.txt`` (nn, greyworld), ``cast_correction_blue.txt``,
+Outputs: ``cast_ratios.txt``, ``cast_correction.txt`` (nn, greyworld), ``cast_correction_blue.txt``,
 ``eval_simheld7_blue.md`` (against ``eval_simheld7.md``, the default as it is).
 """
 from __future__ import annotations

@@ -1,20 +1,20 @@
 """Which per-frame number ranks the line's error best? Candidates computed from each frame's row
-probabilities and the reported line, against the line score the detector reported until session 24.
+probabilities and the reported line, against the Triangle Scan's own score.
 
-Run on the tree before the change (2cb8181, where ``line.confidence`` was the scan's score):
+``score`` is the ``line.confidence`` the detector reports; at 2cb8181 that was the scan's score, so
+``confidence_probe.txt`` is reproduced there:
 
     git worktree add ../croprow-2cb8181 2cb8181 && cd ../croprow-2cb8181 && python <this file> \
         --data ../shared/data/crdld_v1/test --data runs/upright --data runs/simheld7
 
 (``runs/…`` are this checkout's, so from the worktree give them as ``../main/runs/…`` or wherever the checkout
 lies; ``runs/upright``: links to the 509 upright frames of CRDLD train, ``runs/simheld7``: ``croprow sim
-dataset --n 400 --vary --seed 7 --set field.row_extension=0``.) On the tree after it ``score`` prints the
-new confidence, which is ``below_on``. Output of session 24: ``confidence_probe.txt``. Kept:
-``below_on``, the mean probability along the line from the anchor's row down (``tsm.line_support``),
-better than the score on all three sets. On the upright train frames ``mean_on`` (all rows) ranks a
-little better still (−0.290 against −0.268), but it counts the rows above the anchor, where a row that
-ends inside the image (the last metres of a row, a headland) has no plants: ``below_on`` counts the
-rows the score counts, so a row end lowers it no more than it lowered the score.
+dataset --n 400 --vary --seed 7 --set field.row_extension=0``.) On the current tree ``score`` prints the
+detector's confidence, which is ``below_on``: the mean probability along the line from the anchor's row
+down (``tsm.line_support``), better than the scan's score on all three sets. On the upright train frames
+``mean_on`` (all rows) ranks a little better still (−0.290 against −0.268), but it counts the rows above
+the anchor, where a row that ends inside the image (the last metres of a row, a headland) has no plants:
+``below_on`` counts the rows the score counts, so a row end lowers it no more than it lowers the score.
 """
 from __future__ import annotations
 
