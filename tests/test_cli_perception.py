@@ -44,7 +44,7 @@ def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tm
 
 
 # median |ΔLx2| (px @512) on the five fixture frames, with the mirror pass on the frames whose line is unsure
-# (network.flip_below 0.8, session 28): the default 256×112 network 4.1 (the network alone 6.7), the older 256 px
+# (network.flip_below 0.8): the default 256×112 network 4.1 (the network alone 6.7), the older 256 px
 # network 16.9 (alone 10.3: its median frame, 120, gets worse while two others gain; on the 250-image CRDLD test
 # split 7.95 → 7.75 px), the strided 192 px network 15.8 (alone 16.2)
 @pytest.mark.parametrize("model,bound", [([], 10), (["--model", "croprow_unet.pt"], 20),

@@ -185,7 +185,7 @@ def test_the_detector_notes_a_frame_whose_blue_it_raised(fixtures):
 
     rgb = cv2.cvtColor(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), cv2.COLOR_BGR2RGB)
     det, off = CropRowDetector(threads=1), CropRowDetector(threads=1, colour=ColourParams(blue_floor=0.0))
-    assert det.colour.blue_floor == BLUE_FLOOR  # on by default (session 25)
+    assert det.colour.blue_floor == BLUE_FLOOR  # on by default
     sunset = parse("white-balance:1.4/1/0.6")(rgb)
     assert not torch.equal(det.prepare(sunset), off.prepare(sunset))
     assert off.blue_gain == 1.0 and "blue_gain" not in colour_notes(off, sunset)  # 0: off

@@ -106,7 +106,7 @@ def test_the_compiled_area_resize_is_cv2s_inter_area_then_to_input_bit_for_bit(h
 
 
 def test_the_compiled_normalisation_applies_each_channels_gain_and_clips():
-    """What the blue lift's three broadcast ops did (session 24), in one pass: gains, clipping to 0–255,
+    """The blue lift as three broadcast ops would do it, in one pass: gains, clipping to 0–255,
     normalisation — within a rounding of float32 (the product is rounded once, not twice)."""
     from croprow_perception.kernels import normalise
     from croprow_perception.model_io import MEAN_T, STD_T
@@ -138,7 +138,7 @@ def test_the_detector_input_is_cv2s_for_every_frame_size_and_layout(detector, sh
         assert torch.equal(x, _cv2_input(np.ascontiguousarray(frame), detector.size))
 
 
-# the compiled loops (croprow_perception/kernels.py) against the numpy code they replaced (session 11)
+# the compiled loops (croprow_perception/kernels.py) against the numpy code they replaced
 
 def _numpy_line_scan_sums(mask, ax, ay, b, c):
     h_img, w_img = mask.shape
@@ -234,8 +234,8 @@ def test_band_centroids_and_cover_match_numpy():
 
 @pytest.mark.parametrize("rot", [0.0, 0.07, -0.4])
 def test_a_round_of_the_curve_fit_is_the_numpy_code_it_replaced_to_the_bit(rot):
-    """``band_points`` and ``curve_residuals`` against the array code of ``fit_ground_row`` before
-    session 20: which rows count, their points, turned, their weights, the residuals — the same bits."""
+    """``band_points`` and ``curve_residuals`` against ``fit_ground_row``'s arithmetic as array code: which
+    rows count, their points, turned, their weights, the residuals — the same bits."""
     from croprow_perception.curve import _rotate
     from croprow_perception.kernels import band_centroids, band_points, cumulative_row_sums, curve_residuals
 
@@ -342,7 +342,7 @@ def test_after_the_detector_starts_no_frame_waits_for_a_compile():
 
 @pytest.mark.parametrize("h, w", [(112, 256), (160, 224), (37, 41)])
 def test_the_compiled_colour_checks_are_the_grid_statistics_they_replaced(h, w):
-    """Session 23's torch code on the grid (every 4th pixel each way): its mean colour and relative chroma."""
+    """The same statistics as torch code on the grid (every 4th pixel each way): mean colour, relative chroma."""
     from croprow_perception.colour import CHROMA_STEP
     from croprow_perception.kernels import grid_colour
 

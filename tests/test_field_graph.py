@@ -23,8 +23,8 @@ def test_experiment_field_needs_rows_that_end(tmp_path):
         run_field(1, 1, tmp_path, "default", progress=False)
 
 
-# field seed 4: headland lines in the last metre of the row had turned the base into the row beyond the next
-# (session 25, mended in mission.PAST_END)
+# field seed 4: headland lines in the last metre of the row can turn the base into the row beyond the next
+# (mission.PAST_END keeps them from steering)
 @pytest.mark.parametrize("seed", [1, 4])
 def test_one_row_end_one_turn_and_the_next_row(tmp_path, seed):
     summary = run_field(2, 1, tmp_path, "field", ["field.row_length=3.0", "field.row_count=5"], at_row_end="turn_left",

@@ -171,7 +171,7 @@ def test_row_end_estimates_below_the_confidence_are_ignored():
 
 def test_false_ends_seen_from_the_blind_zone_do_not_move_the_end_it_drives_to():
     """In the last 2 m the camera cannot see the end; frames that report one 2.2 m ahead (the sim's
-    headland weeds seen by a low-confidence frame, session 13) must not outvote the end seen before."""
+    headland weeds seen by a low-confidence frame) must not outvote the end seen before."""
     def camera(world):
         to_end = END - world.x
         if 0.9 < to_end < 1.9:  # the blind zone: a run of frames with a far, false end
@@ -198,7 +198,7 @@ def _approach_camera(offset: float, heading_deg: float, far_past_end: float):
 def test_lines_fitted_past_the_row_end_do_not_steer_the_approach():
     """Near the end the row is out of view but frames still find lines — headland weeds, a neighbouring row
     seen at an angle: in the sim, curves 1.5–1.9 m past the end at 7–27°, which turned the base 10° towards
-    the next row and into the row beyond it (session 25). They are driven like lost frames."""
+    the next row and into the row beyond it. They are driven like lost frames."""
     m, world = mission(), World()
     states, cmd = drive(m, world, camera=_approach_camera(-0.04, 15.0, far_past_end=1.5))
     assert states == [State.FOLLOW, State.END_APPROACH, State.AT_END, State.DONE]

@@ -42,8 +42,8 @@ FIELD_SEEDS = (0, 1, 2, 3)
 def row_end_views(detector):
     """{(field seed, metres ahead): the line} — the robot that far before the central row's last plant on
     four fields (plants, weeds and soil drawn from the seed): one field's view can pass or fail by where
-    its last plants fell, four say what the model does (session 16: over eight fields both shipped models
-    miss 0.15 m on one or two views)."""
+    its last plants fell, four say what the model does (over eight fields a shipped model can miss 0.15 m
+    on one or two views)."""
     views = {}
     for seed in FIELD_SEEDS:
         sim = Simulation(load_scenario("default", FIELD + [f"field.seed={seed}"]))

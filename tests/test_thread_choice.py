@@ -6,7 +6,7 @@ import pytest
 
 from croprow_perception.thread_choice import ThreadChooser
 
-IDLE = {1: 18.4, 2: 14.0}  # ms a pass on the 2-core VM, idle (session 20's bench: 1 and 2 threads)
+IDLE = {1: 18.4, 2: 14.0}  # ms a pass on an idle 2-core machine, 1 and 2 threads (as croprow bench perception shows)
 
 
 def _run(chooser: ThreadChooser, ms_of, passes: int) -> np.ndarray:
@@ -35,7 +35,7 @@ def test_an_idle_machine_keeps_two_threads_and_tries_one_ever_more_rarely():
 
 
 def test_a_busy_machine_goes_to_one_thread_at_the_first_trial_and_back_when_the_load_ends():
-    busy = {1: 30.0, 2: 500.0}  # two other processes on the two cores (session 21: 34.8 and 503 ms a frame)
+    busy = {1: 30.0, 2: 500.0}  # two other processes on the two cores: a thread is often off its core
     used = _run(ThreadChooser(2), lambda n, i: (busy if i < 3000 else IDLE)[n], 12000)
     assert (used[:5] == 2).all() and (used[12:3000] == 1).mean() > 0.97
     back = 3000 + int(np.argmax(used[3000:] == 2))

@@ -1,9 +1,9 @@
 """Where the CPU went while a benchmark ran: the machine's shares (busy, idle, stolen by the hypervisor)
 from /proc/stat and the cores each process used (no ROS; Linux, else the figures are None).
 
-Why: on the project's 2-core VM the hypervisor took 28-43 % of the CPU ('steal' in vmstat) while
-`croprow bench graph` streamed 1280x720 JPEG at 30 Hz, and the perception node got 0.8 of a core; a
-benchmark that does not say so blames the software for the machine (session 8)."""
+Why: on a shared virtual machine the hypervisor can take a large share of the CPU ('steal' in vmstat)
+while a benchmark runs, and the node under test then gets less than the cores it seems to have; a
+benchmark that does not say so blames the software for the machine."""
 from __future__ import annotations
 
 import os
@@ -38,8 +38,8 @@ def machine_shares(before: dict[str, int], after: dict[str, int]) -> dict[str, f
 def parse_cpuinfo(text: str) -> str | None:
     """The processor's name and its widest vector instructions from /proc/cpuinfo ('AMD EPYC, AVX2').
 
-    Why: the project's VM moved between hosts — a Xeon with AVX-512 that ran ≈ 3x slow (sessions 6-9),
-    an AMD EPYC with AVX2 at ≈ 2.5x that speed (session 10) — and a figure without its host misleads."""
+    Why: a virtual machine can move between hosts of very different speeds (a Xeon with AVX-512 and an AMD
+    EPYC with AVX2 ran the same code at a third of each other's speed), and a figure without its host misleads."""
     name, flags = None, set()
     for line in text.splitlines():
         key, _, value = line.partition(":")
@@ -80,9 +80,9 @@ def process_cpu_seconds(pid: int) -> float | None:
 def reference_ms(repeats: int = 3) -> float:
     """The fastest of ``repeats`` runs of a fixed pure-Python loop, in ms: the machine's own speed now.
 
-    Why: in session 12 the VM ran a loop like this in 19-20 ms at one hour and 35 ms at the next, and
-    every stage of ``croprow bench perception`` with it, while /proc/stat showed no steal; a benchmark
-    that times this before and after says whether the machine changed under it."""
+    Why: a virtual machine's speed can change within an hour (this loop and every stage of ``croprow bench
+    perception`` with it) while /proc/stat shows no steal; a benchmark that times this before and after
+    says whether the machine changed under it."""
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()

@@ -98,7 +98,8 @@ def bench_perception(models: list[str | None] | None = None, frames: int = 60, f
     with 1 and 2 threads, for each of ``models`` (None: the shipped default), measured interleaved;
     ``ratio`` is each model's end-to-end time over the first's (median of per-frame ratios);
     ``unsure_frame`` the same path for a frame whose line is under ``network.flip_below`` — the bench's
-    frame is not (line confidence 0.96), a fifth of CRDLD's test frames are (session 28) — the mirror pass too;
+    frame is not (line confidence 0.96), a fifth of CRDLD's test frames are
+    (docs/results/perception_v2/flip_below/flip_when_unsure.txt) — the mirror pass too;
     ``stage_ms`` the slower of the node's two stages (decode + resize + normalise; U-Net + after);
     ``flip_average``: each model also with ``network.flip_average`` on, after them; ``stream``
     (``stream_jpegs``): also the path over those frames, each once per thread count — its median, p90 and

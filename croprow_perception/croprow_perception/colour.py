@@ -1,14 +1,14 @@
 """A frame with less colour than any the network was trained on, lifted to the least colourful of them
 before the network sees it; no ROS.
 
-Why: the network finds the rows by their colour. On the CRDLD test frames at saturation 0.2 (dusk, a
-washed-out or badly set camera) the default scored 2.31° / 19.5 px where it scores 0.98° / 7.23 px on the
-frames themselves (``croprow robustness``, session 22), and most such frames have less colour than any
-frame it learned from. Scaled up to the palest training frame's colour they are frames of a kind it
-knows: 1.36° / 10.8 px, 99.6 % detected (98.8 % before; session 23). A frame with that much colour or
-more is passed on untouched (the same tensor), so every frame like the training frames is detected
-exactly as before. The same for a frame's blue under a yellow cast (``blue_gains``, ``blue_floor``; on by
-default since session 25). Both work on pixel values (0–255), before the network's normalisation.
+Why: the network finds the rows by their colour, and a frame with less colour than any it learned from
+(dusk, a washed-out or badly set camera; the CRDLD test frames at saturation 0.2) is a kind of frame it
+does not know; scaled up to the palest training frame's colour it is one it knows. ``croprow robustness
+--data DATA`` (docs/results/perception_v2/flip_below/robustness.md) scores the default under that fault;
+``--colour-floor 0`` turns the lift off to compare. A frame with that much colour or more is passed on
+untouched (the same tensor), so every frame like the training frames is detected as without the lift.
+The same for a frame's blue under a yellow cast (``blue_gains``, ``blue_floor``, on by default). Both work
+on pixel values (0–255), before the network's normalisation.
 """
 from __future__ import annotations
 
@@ -23,26 +23,27 @@ from . import kernels
 
 # the first percentile of ``relative_chroma`` over the training frames (CRDLD v1 train, 750, and the sim
 # frames of models/README's step 2, 600) as the detector prepares them for the default network: the
-# colour of the palest frames the shipped networks learned from (session 23, ``docs/results/
-# perception_v2/session23/colour_floor.py``; CRDLD train alone 0.0163, the test split's palest 0.0155)
+# colour of the palest frames the shipped networks learned from (``python docs/results/perception_v2/
+# colour_floor/colour_floor.py`` → ``colour_floor.txt``; CRDLD train alone 0.0163, the test split's 0.0155)
 COLOUR_FLOOR = 0.0156
 # a frame's colour is scaled by at most this (the one value tried); a grey frame has none to scale and
 # stays grey (the node reports it: ``detector.colourless``)
 MAX_LIFT = 4.0
-# relative_chroma looks at every 4th pixel each way (1 792 of a 256×112 input): with all 86 016 the check
-# took 0.66 ms a frame on the decoding stage, on the grid 0.13 ms (1 or 2 threads; lifting a pale frame
-# 0.6–0.9 ms more; session 23, ``docs/results/perception_v2/session23/time_lift.py``) — in ``croprow bench
-# perception`` resize + normalise 0.30 → 0.48 ms, end to end 13.78 / 12.88 → 13.77 / 12.56 ms; compiled
-# (``kernels.grid_colour``, both checks in one pass) a few µs (session 26)
+# relative_chroma looks at every 4th pixel each way (1 792 of a 256×112 input): a frame's colour from a
+# sixteenth of its pixels, so the check that runs on every frame costs little on the decoding stage (compiled
+# with the blue check in one pass: ``kernels.grid_colour``). What the checks and a lift cost a frame:
+# ``python docs/results/perception_v2/blue_lift_mission_fix/blue_lift_time.py`` (flip_average/bench_perception.md)
 CHROMA_STEP = 4
 
 
 # blue over green of a frame's mean colour (on relative_chroma's grid): the first percentile over CRDLD train's 750
-# frames as the detector prepares them, ln(B/G) −0.122 (session 24, ``docs/results/perception_v2/session24/
-# cast_correction.py``, ``cast_ratios.txt``). Under a yellow cast — little blue — the CRDLD test frames scored 1.23°
-# (blue ×0.6) and 1.41° (a sunset's 1.4 / 1 / 0.6) where they score 0.98°; with their blue raised to this, 1.02°.
-# CRDLD's frames only: the sim's own frames carry less blue (median ln(B/G) −0.37), and raised too they score as
-# before (session 15's rendered held-out set 6.00° → 5.91°, 372 of 400 frames raised)
+# frames as the detector prepares them, ln(B/G) −0.122 (``docs/results/perception_v2/line_confidence/
+# cast_correction.py --ratios-only`` → ``cast_ratios.txt``). Under a yellow cast — little blue — the line is
+# worse; with their blue raised to this, the CRDLD test frames under a sunset's 1.4 / 1 / 0.6 score
+# 1.02° where they score 0.98° (``cast_correction.py --variant blue`` → ``cast_correction_blue.txt``; the lift
+# off: ``croprow robustness --data DATA --colour-blue-floor 0``). CRDLD's frames only: the sim's
+# own frames carry less blue (median ln(B/G) −0.37), and raised too they score as before (the rendered held-out
+# set 6.00° → 5.91°, 372 of 400 frames raised: ``eval_simheld7.md``, ``eval_simheld7_blue.md``)
 BLUE_FLOOR = 0.885
 
 
@@ -53,10 +54,8 @@ class ColourParams:
     floor: float = setting(COLOUR_FLOOR, "relative chroma below which a frame's colour is scaled up to it before "
                                          "the network (the palest training frames' colour); 0 = off", 0.0, 1.0)
 
-    # on by default since session 25. Session 24 had left it off: in the simulator, whose frames it nearly all
-    # raises, the short-field turn (tests/test_field_graph.py) departed with it on field seed 1. The cause was
-    # the mission's, not the lift's: lines found past the row's end steered the last metre (field seed 4
-    # departed without the lift too; mission.PAST_END); mended, both seeds pass either way
+    # on by default; it raises nearly all the simulator's frames, and the short-field turn
+    # (tests/test_field_graph.py) passes with it on or off (mission.PAST_END keeps lines past the row's end out)
     blue_floor: float = setting(BLUE_FLOOR, "blue / green of a frame's mean colour below which its blue is raised "
                                             "to it before the network (0.885: CRDLD's least blue frames); 0 = off",
                                 0.0, 1.0)

@@ -113,8 +113,8 @@ def erase_rows(img: np.ndarray, lab: np.ndarray, rng: np.random.Generator, patch
     """``img`` with up to ``patches`` stretches of row in its lower 65 % painted over by the soil beside
     them (the same image rows, shifted sideways to where the label has no row), the label unchanged: the
     row as a field shows it where plants are missing or tiny — the frames where both shipped networks
-    lose the central row near the robot and the line follows its far end (session 12: CRDLD test
-    frames 111, 113, 114, 120, 122, 123 carry 8 of the default's 12 largest errors)."""
+    lose the central row near the robot and the line follows its far end (CRDLD test frames 111, 113,
+    114, 120, 122 and 123 are such frames)."""
     h, w = lab.shape
     out = img.copy()
     for _ in range(int(rng.integers(1, patches + 1))):
@@ -195,10 +195,9 @@ def wide_colour(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """A uint8 RGB image under a colour cast — white balance ±25 % in red and blue, ±15 % in green (a
     camera's white balance drifts along the amber–blue axis more than towards magenta), saturation
     0.25–1.5, a tenth of the images grey — and a third of them re-compressed as JPEG at quality 20–95 (a
-    low-bandwidth link). Why: the shipped default on the CRDLD test frames (1.05°) loses 0.17° to a warm
-    cast of 1.15 / 1 / 0.85 and 0.19° to saturation 0.6 — both inside its training range — scores 2.50°
-    at saturation 0.2, 1.67° at JPEG quality 15, and in grey detects 0.4 % (session 18, ``croprow
-    robustness``): it finds the row by its colour."""
+    low-bandwidth link). Why: the network finds the row by its colour, and colour casts, low saturation,
+    grey frames and heavy JPEG cost it the most (``croprow robustness --data DATA`` →
+    docs/results/perception_v2/flip_below/robustness.md)."""
     out = img.astype(np.float32) * rng.uniform((0.75, 0.85, 0.75), (1.25, 1.15, 1.25))[None, None, :]
     grey = out.mean(axis=2, keepdims=True)
     out = grey + (out - grey) * (0.0 if rng.random() < 0.1 else rng.uniform(0.25, 1.5))

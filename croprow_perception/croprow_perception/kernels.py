@@ -1,16 +1,14 @@
 """Compiled inner loops of the Triangle Scan and the ground curve, and the network's input (numba; no ROS).
 
-What was left after the U-Net is hundreds of small array operations a frame, and on these CPUs
-numpy's cost per call (2–10 µs), not the arithmetic, is what a frame paid: ≈ 895 calls, 2.3 ms on
-the AMD EPYC host (session 10). Each kernel here is one of those loops written out once, compiled
-on first use and cached next to this file (``cache=True``; where that folder is read-only numba
-uses the user's cache): a fresh checkout compiles them once, ≈ 12 s here (session 12; 10.7 s
-before the input resize joined), which ``CropRowDetector`` pays at start-up, not on the first
-frame; a later process loads them in ≈ 0.4 s. The arithmetic is
+Why: what comes after the U-Net is hundreds of small array operations a frame, and numpy's cost per
+call (microseconds), not the arithmetic, is what a frame pays. Each kernel here is one of those loops
+written out once, compiled on first use and cached next to this file (``cache=True``; where that folder
+is read-only numba uses the user's cache): a fresh checkout compiles them once, which ``CropRowDetector``
+pays at start-up, not on the first frame; a later process loads them from the cache. The arithmetic is
 the numpy code's, in the same order and the same float widths (the Triangle Scan's line scan to the
 bit: it works in float32 as the array code did); sums run in another order, so a fit may differ in
 its last bits (250 test masks × 4 settings: 3.4e-11 relative at most, the same lines, curves, ends
-and spacings). The input's area resize is OpenCV's own algorithm, bit for bit (session 12).
+and spacings). The input's area resize is OpenCV's own algorithm, bit for bit.
 ``tests/test_fast_paths.py`` holds each kernel to the numpy (or OpenCV) code it replaced.
 """
 from __future__ import annotations
@@ -143,8 +141,8 @@ def refine_fit(csum: np.ndarray, csum_u: np.ndarray, top: float, bottom: float, 
             if mass > 0.5:
                 cx[n] = (csum_u[y, e] - csum_u[y, a]) / mass
                 # each image row one vote: a row's centroid is no surer for being wider (weighted by its
-                # mass, capped at 2r, the wide near rows decided the fit; one vote each: Δθ 0.01–0.04°
-                # lower for five networks on the CRDLD test split and the upright train frames, session 12)
+                # mass, capped at 2r, the wide near rows would decide the fit; the shipped networks' scores
+                # with one vote each: docs/results/perception_v2/one_vote_per_row/)
                 wt[n] = 1.0
                 ys[n] = y
                 n += 1
@@ -373,8 +371,7 @@ def area_resize(rgb: np.ndarray, out_w: int, out_h: int) -> np.ndarray:
     pixel values (out_h, out_w, 3), bit for bit — what ``normalise`` makes the network's input of.
 
     Each source row is converted to float32 once and the columns' sums run over a padded table of fixed
-    length (session 20, `docs/results/perception_v2/session20/resize_ab.py`: 320×180 → 256×112 0.67–0.75 → 0.32
-    ms, 640×360 → 192² 1.49 → 0.67 ms, interleaved, the same numbers)."""
+    length: a shorter inner loop for the same numbers."""
     h, w, _ = rgb.shape
     offset, weight = _dense_area_table(w, out_w)
     k_max = offset.shape[1]
@@ -424,8 +421,8 @@ def _round_row(acc: np.ndarray, out: np.ndarray) -> None:
 def normalise(pixels: np.ndarray, gains: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
     """The network's (H, W, 3) float32 input of (H, W, 3) float32 pixel values: each channel times its gain
     (``colour.blue_gains``; all 1: the pixels as they are, the same bits as without), clipped to 0–255, then
-    ``(pixel − mean) / std``. Why one compiled pass: the blue lift as three broadcast torch ops over the
-    channels-last input cost 0.66 ms a raised frame (each ≈ 5× its contiguous cost; session 25)."""
+    ``(pixel − mean) / std``. Why one compiled pass: as broadcast torch ops over the channels-last input
+    the blue lift cost several times what it costs on contiguous memory."""
     h, w, _ = pixels.shape
     flat = pixels.reshape(h * w * 3)
     out = np.empty(h * w * 3, np.float32)
@@ -444,7 +441,7 @@ def grid_colour(pixels: np.ndarray, step: int) -> np.ndarray:
     """On the grid of every ``step``-th pixel each way of an (H, W, 3) float32 image of pixel values: its mean
     colour (R, G, B) and ``colour.relative_chroma`` — each grid pixel's colour about that mean, its grey taken
     out, the absolute values' mean over the grid's mean grey level (at least 1) — as four float64 values. The
-    colour checks of every frame in one pass: as torch ops on the 28×64 grid they took 0.14 + 0.08 ms (session 26)."""
+    colour checks of every frame in one pass instead of several small torch ops on the grid."""
     h, w, _ = pixels.shape
     r = g = b = 0.0
     n = 0

@@ -137,12 +137,12 @@ BOOTSTRAP_DRAWS = 2000
 def bootstrap_interval(values, level: float = 0.95, draws: int = BOOTSTRAP_DRAWS, seed: int = 0,
                        block: int = 1) -> tuple:
     """The percentile bootstrap interval of the mean of ``values`` (``draws`` resamples from a fixed seed,
-    so a report repeats exactly). Why: on the 250 CRDLD test frames the default's mean Δθ of 1.05° has
-    an interval ≈ ±0.2° (in blocks), and networks 0.05° apart were ranked in opposite orders by a second image set
-    (session 16) — a mean without its interval overstates what a test split can tell apart.
+    so a report repeats exactly). Why: on the 250 CRDLD test frames the default's mean Δθ has an interval
+    of ≈ ±0.2° (in blocks; docs/results/perception_v2/flip_below/eval.md), wider than the gaps between
+    networks — a mean without its interval overstates what a test split can tell apart.
     ``block`` > 1: the circular block bootstrap (Politis & Romano 1992) — runs of ``block`` consecutive
     values, wrapping at the end — for values in the order they were recorded (the frames of a drive or a
-    bag), which are not independent; ``block`` 1 draws single values, the same draws as before blocks."""
+    bag), which are not independent; ``block`` 1 draws single values, the plain bootstrap."""
     v = np.asarray(values, dtype=float)
     if v.size == 0:
         return (None, None)

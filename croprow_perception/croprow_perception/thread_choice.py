@@ -1,10 +1,9 @@
 """How many CPU threads the network gets: the configured count, or one, whichever the frames show faster.
 
 Why: torch splits each layer among its threads and waits for the slowest at the layer's end. On an idle
-2-core machine two threads are the faster (the network 7.6 against ≈ 11 ms, session 20), but when other
-processes keep the cores busy one of the two is often off its core and every layer waits for it: with two
-training processes running, `croprow detect` of 1280x720 frames took 66–756 ms a frame with 2 threads and
-19–49 ms with 1 (session 21). No count is right for every machine, and a robot's load changes as its other
+2-core machine two threads are the faster, but when other processes keep the cores busy one of the two is
+often off its core and every layer waits for it, and one thread is then the faster, often by far
+(``croprow bench perception`` times both). No count is right for every machine, and a robot's load changes as its other
 nodes work, so the count is chosen from the network's own measured times, as it runs.
 
 Plain Python, no torch: the caller applies ``threads()`` before each pass and reports its time.
@@ -18,18 +17,17 @@ from statistics import fmean
 class ThreadChooser:
     """Keeps the count whose recent passes took less time on average; now and then tries the other.
 
-    Means, not medians: on a machine with one other busy process the network on two threads took 12 ms
-    most passes and ≈ 130 ms when a thread was off its core (a frame's median 40.6 ms, its p90 159 ms,
-    session 21) — the stalls are the cost. After every ``every_ms`` of the network's time (so trials come
-    by the clock's share the network uses, not by passes: at 500 ms a pass, 100 passes were 50 s of
-    stalls before the first trial) it runs ``trial`` passes with the other count (1 or ``most``; the
-    first discarded: a count's first pass sets its threads up) and switches when their mean is under
-    ``margin`` × the mean of the current count's last 2·``trial`` passes. A trial that does not switch
-    doubles the wait before the next (up to ``longest_ms``) and leaves its mean: once the current count
-    runs slower than the other did by the margin — the machine's load changed — the next trial starts at
-    once, however long the wait. A trial ends early, as one that failed, at a counted pass over ``abort`` ×
-    the current mean: on one thread beside two busy processes (30 ms a pass) a trial of two took 500 ms a
-    pass, 4 s for eight — a stalled line each time — where two passes tell.
+    Means, not medians: on a machine with another busy process the network on two threads takes its idle time on
+    most passes and ten times that when a thread is off its core — the stalls are the cost. After every
+    ``every_ms`` of the network's time (so trials come by the clock's share the network uses, not by passes: at
+    500 ms a pass, 100 passes would be 50 s of stalls before the first trial) it runs ``trial`` passes with the
+    other count (1 or ``most``; the first discarded: a count's first pass sets its threads up) and switches when
+    their mean is under ``margin`` × the mean of the current count's last 2·``trial`` passes. A trial that does
+    not switch doubles the wait before the next (up to ``longest_ms``) and leaves its mean: once the current count
+    runs slower than the other did by the margin — the machine's load changed — the next trial starts at once,
+    however long the wait. A trial ends early, as one that failed, at a counted pass over ``abort`` × the current
+    mean: on one thread beside two busy processes (30 ms a pass) a trial of two took 500 ms a pass, 4 s for eight
+    — a stalled line each time — where two passes tell.
     """
 
     def __init__(self, most: int, every_ms: float = 2000.0, trial: int = 8, margin: float = 0.85,

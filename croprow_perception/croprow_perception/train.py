@@ -84,10 +84,9 @@ def _score(stats: dict) -> float:
 
 def soup(models: list[UNet]) -> UNet:
     """The uniform mean of the weights (and BatchNorm statistics) of networks fine-tuned from one
-    checkpoint (a model soup, Wortsman et al. 2022): one network, no cost a frame. Why: two seeds of
-    the 256x112 fine-tune scored 1.00° and 1.05° on the CRDLD test split (heading > 5° 1.57° and
-    1.52°), their soup 1.00° with heading > 5° 1.49° (session 15). ConfigError unless all share one
-    architecture."""
+    checkpoint (a model soup, Wortsman et al. 2022): one network, no cost a frame. Why: what several seeds
+    learned in one network (the shipped default is such a soup: models/README.md). ConfigError unless all
+    share one architecture."""
     if not models:
         raise ConfigError("a soup needs at least one model")
     first = models[0]
@@ -127,11 +126,11 @@ def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float, f
     """The labels, blended with the teachers' mean probability on the same augmented images: a student
     learns where its teachers are unsure too, not only the labels' hard 0/1. A teacher of another input
     size sees the batch resized to its size (bilinear), and its probabilities are resized back. Why
-    several: the 192 and 256 px models together score 1.08° / 7.67 px on the CRDLD test split, each
-    alone 1.14° / 8.1 (session 10). ``flip``: each teacher also sees the batch mirrored left-right, its
-    map mirrored back into the mean — a flip-averaged teacher. Why: the default network is not symmetric
-    (its mirror image scores 0.970° / 7.04 px on the CRDLD test split, itself 0.983° / 7.23) and the mean of
-    the two 0.942° / 6.87 px, but a second pass at run time costs ≈ 1.7× the network's time (session 25)."""
+    several: networks of other sizes err on other frames, and their mean is surer than each alone.
+    ``flip``: each teacher also sees the batch mirrored left-right, its map mirrored back into the mean — a
+    flip-averaged teacher. Why: the default network is not symmetric and the mean of its map and its mirror
+    image's scores better than either (docs/results/perception_v2/blue_lift_mission_fix/flip_probe.txt), but a
+    second pass at run time costs the network's time again (flip_average/bench_perception.md)."""
     if not teachers:
         return y
     size = x.shape[-2:]

@@ -1,10 +1,10 @@
-"""Why the mirror image costs under heavy JPEG blocks and at saturation 0.2, and whether a gate on the mirror pass would help. For every frame whose line is unsure
-(confidence < 0.8, ``network.flip_below``): the line on the network's map alone and the line on the mean of
-its map and its mirror image's, their errors, and how far apart the two lines turn. Then the errors of a
-few rules — the mirror pass everywhere, on the unsure frames (the default), and on the unsure frames but
-keeping the first line when the averaged one turns more than a gate away (another row, not a correction) —
-on the train split's upright frames, the test split, and the test split under JPEG q15 and saturation 0.2;
-and every frame where the two lines turn ≥ 8° apart.
+"""Why the mirror image costs under heavy JPEG blocks and at saturation 0.2, and whether a gate on the mirror pass
+would help. For every frame whose line is unsure (confidence < 0.8, ``network.flip_below``): the line on the
+network's map alone and the line on the mean of its map and its mirror image's, their errors, and how far apart
+the two lines turn. Then the errors of a few rules — the mirror pass everywhere, on the unsure frames (the
+default), and on the unsure frames but keeping the first line when the averaged one turns more than a gate away
+(another row, not a correction) — on the train split's upright frames, the test split, and the test split under
+JPEG q15 and saturation 0.2; and every frame where the two lines turn ≥ 8° apart.
 
     python docs/results/perception_v2/flip_below/mirror_disagreement.py --data ../shared/data/crdld_v1
 """

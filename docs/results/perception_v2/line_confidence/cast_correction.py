@@ -1,7 +1,7 @@
-"""A colour-cast correction (not in the detector) and the blue floor it measures. Each frame's cast is the mean colour of the
-network's input on ``colour.relative_chroma``'s grid as ln(R/G), ln(B/G); a frame is moved to within
-0.03 of the nearest training frame's cast (``nn``: CRDLD train and the step-2 sim frames) or to CRDLD
-train's median cast (``greyworld``), its channels scaled by gains whose mean is 1, after the colour lift.
+"""A colour-cast correction (not in the detector) and the blue floor it measures. Each frame's cast is the mean
+colour of the network's input on ``colour.relative_chroma``'s grid as ln(R/G), ln(B/G); a frame is moved to within
+0.03 of the nearest training frame's cast (``nn``: CRDLD train and the step-2 sim frames) or to CRDLD train's
+median cast (``greyworld``), its channels scaled by gains whose mean is 1, after the colour lift.
 
     python docs/results/perception_v2/line_confidence/cast_correction.py --variant nn        # or greyworld
     python docs/results/perception_v2/line_confidence/cast_correction.py --ratios-only       # cast_ratios.txt
