@@ -3,7 +3,16 @@ import math
 
 import pytest
 
-from croprow_control.law import ControlParams, RowController, SafetyMonitor, SafetyParams, StopReason, rate_limit
+from croprow_control.law import (
+    Arming,
+    ControlParams,
+    RowController,
+    SafetyMonitor,
+    SafetyParams,
+    Stop,
+    StopReason,
+    rate_limit,
+)
 from croprow_msgs_py.line import CropRowLine
 
 
@@ -92,6 +101,91 @@ def test_a_line_stamped_in_the_future_is_not_fresh():
     assert not s.observe(10.0, _line(100.0))
     stop = s.reason_to_stop(10.0)
     assert stop.reason is StopReason.IMPLAUSIBLE and "in the future" in stop.detail
+
+
+def _watch(s: SafetyMonitor, t0: float, t1: float, step: float = 0.05, line_every: float | None = None):
+    """The node's watchdog from t0 to t1 (lines every ``line_every`` s, or none): the reasons seen."""
+    seen, t, next_line = [], t0, t0
+    while t < t1:
+        if line_every is not None and t >= next_line:
+            s.observe(t, _line(t))
+            next_line += line_every
+        stop = s.reason_to_stop(t)
+        seen.append(stop.reason if stop else None)
+        t = round(t + step, 6)
+    return seen
+
+
+def test_an_outage_longer_than_rearm_after_s_latches_until_a_new_monitor():
+    s = SafetyMonitor(SafetyParams(stale_timeout=0.5, rearm_after_s=2.0))
+    _watch(s, 0.0, 1.0, line_every=0.05)
+    assert s.reason_to_stop(1.0) is None
+    seen = _watch(s, 1.0, 6.0)  # 5 s without a line: stale after 0.5 s, latched 2 s after that
+    assert StopReason.STALE in seen and seen[-1] is StopReason.LATCHED
+    first = 1.0 + 0.05 * seen.index(StopReason.LATCHED)
+    assert 3.5 < first <= 3.6  # stale from 1.5x, latched when the stop has lasted over 2 s
+    assert s.outage_s(first) == pytest.approx(first - 1.5, abs=0.06)
+    stop = s.reason_to_stop(6.0)
+    assert "crop-row line is stale for" in stop.detail and "rearm_after_s 2 s" in stop.detail
+    assert set(_watch(s, 6.0, 8.0, line_every=0.05)) == {StopReason.LATCHED}  # good lines change nothing
+    fresh = SafetyMonitor(s.p)  # what arming again does
+    assert set(_watch(fresh, 8.0, 9.0, line_every=0.05)[1:]) == {None}
+
+
+def test_a_shorter_outage_resumes_and_a_lost_or_implausible_line_latches_too():
+    s = SafetyMonitor(SafetyParams(stale_timeout=0.5, max_bad_frames=3, rearm_after_s=2.0))
+    _watch(s, 0.0, 1.0, line_every=0.05)
+    seen = _watch(s, 1.0, 3.0)  # 2 s gap: a stop of ~1.5 s
+    assert StopReason.STALE in seen and StopReason.LATCHED not in seen
+    assert _watch(s, 3.0, 4.0, line_every=0.05)[-1] is None and s.outage_s(4.0) == 0.0
+    for t in [4.0 + 0.1 * k for k in range(25)]:  # 2.5 s of frames without a row
+        s.observe(t, _line(t, found=False))
+        last = s.reason_to_stop(t)
+    assert last.reason is StopReason.LATCHED and "lost" in last.detail
+    s = SafetyMonitor(SafetyParams(rearm_after_s=1.0))
+    for t in [0.1 * k for k in range(15)]:
+        s.observe(t, CropRowLine(0, int(t * 1e9), "cam", 640, 360, True, float("nan"), 320.0, 0.9))
+        last = s.reason_to_stop(t)
+    assert last.reason is StopReason.LATCHED and "implausible" in last.detail
+
+
+def test_rearm_after_s_zero_never_latches_and_no_line_yet_is_no_outage():
+    s = SafetyMonitor(SafetyParams(rearm_after_s=0.0))
+    _watch(s, 0.0, 1.0, line_every=0.05)
+    assert StopReason.LATCHED not in _watch(s, 1.0, 20.0)
+    assert _watch(s, 20.0, 21.0, line_every=0.05)[-1] is None
+    waiting = SafetyMonitor(SafetyParams(rearm_after_s=0.5))
+    assert set(_watch(waiting, 0.0, 10.0)) == {StopReason.NO_LINE}  # armed before perception is up
+    # a headland turn drives blind: its lost row is no stop and no outage
+    blind = SafetyMonitor(SafetyParams(rearm_after_s=0.5, max_bad_frames=1))
+    for t in [0.1 * k for k in range(20)]:
+        blind.observe(t, _line(t, found=False))
+        assert blind.reason_to_stop(t, blind=True) is None
+    assert blind.reason_to_stop(2.0).reason is StopReason.LOST
+
+
+@pytest.mark.parametrize("value", [-1.0, math.nan, math.inf])
+def test_rearm_after_s_is_validated(value):
+    with pytest.raises(ValueError, match="rearm_after_s"):
+        SafetyParams(rearm_after_s=value)
+
+
+def test_arming_the_estop_holds_refuses_and_needs_a_new_arm():
+    a = Arming(armed=True)
+    assert a.set_estop(False) is None and a.armed  # released: nothing happens
+    stop = a.set_estop(True)
+    assert stop.reason is StopReason.ESTOP and not a.armed
+    assert a.set_estop(True) is None  # held: the zero was commanded when it was pressed
+    assert "emergency stop is pressed" in a.arm() and not a.armed
+    assert a.set_estop(False) is None and not a.armed  # released: still disarmed
+    assert a.why.reason is StopReason.DISARMED and "arm again" in a.why.detail
+    assert a.arm() is None and a.armed and a.why is None
+    a.disarm(Stop(StopReason.SHUTDOWN, "SIGTERM"))
+    assert a.arm() == "refused: shutting down" and not a.armed
+    fresh = Arming()
+    assert not fresh.armed and fresh.why.reason is StopReason.DISARMED and fresh.estop is None
+    assert fresh.set_estop(True).reason is StopReason.ESTOP  # pressed at start: disarmed, arming refused
+    assert fresh.arm() is not None
 
 
 def _curve_line(offset, heading, curvature, confidence=0.9):

@@ -157,24 +157,41 @@ class SafetyParams:
     stale_timeout: float = setting(STALE_AFTER_S, "seconds without a line before stopping", 0.01, 10.0)
     min_confidence: float = setting(0.1, "lines below this confidence count as bad", 0.0, 1.0)
     max_bad_frames: int = setting(5, "consecutive lost/low-confidence lines before stopping", 1, 1000)
+    rearm_after_s: float = setting(
+        2.0, "a stop for a stale, lost or implausible line that lasts longer than this disarms the robot: it "
+             "stays stopped when the line comes back until it is armed again (~/enable); shorter outages resume "
+             "on their own. 0 = never disarm, always resume when the line is back (the simulator's default)",
+        0.0, 3600.0)
 
     def __post_init__(self) -> None:
         if not (self.stale_timeout > 0 and 0 <= self.min_confidence <= 1 and self.max_bad_frames >= 1):
             raise ValueError("invalid safety parameter(s): stale_timeout > 0, min_confidence within 0..1, "
                              f"max_bad_frames >= 1 (got {self.stale_timeout}, {self.min_confidence}, "
                              f"{self.max_bad_frames})")
+        if not (math.isfinite(self.rearm_after_s) and self.rearm_after_s >= 0):
+            raise ValueError(f"invalid safety parameter: rearm_after_s must be >= 0 s (0 = never latch), "
+                             f"got {self.rearm_after_s}")
 
 
 class StopReason(Enum):
     """Why the controller commands zero velocity."""
 
     DISARMED = "disarmed"
+    ESTOP = "emergency stop pressed"
     NO_LINE = "no crop-row line received yet"
     STALE = "crop-row line is stale"
     LOST = "crop row lost or low confidence"
     IMPLAUSIBLE = "implausible crop-row line"
+    LATCHED = "disarmed after a long outage of the line: arm again (~/enable)"
     ODOM_LOST = "odometry lost or stale"
     ROW_END = "at the row end"
+    SHUTDOWN = "shutting down"
+
+
+# the stops that end an outage of the line on their own (and so may latch when they last)
+OUTAGES = (StopReason.STALE, StopReason.LOST, StopReason.IMPLAUSIBLE)
+# the stops after which the robot stays disarmed until it is armed again
+DISARMING = (StopReason.DISARMED, StopReason.ESTOP, StopReason.LATCHED, StopReason.SHUTDOWN)
 
 
 @dataclass(frozen=True)
@@ -187,13 +204,20 @@ class Stop:
 
 
 class SafetyMonitor:
-    """Decides whether the robot may move, from the lines it is given; says why not."""
+    """Decides whether the robot may move, from the lines it is given; says why not.
+
+    An outage (stale, lost or implausible line) that lasts longer than ``rearm_after_s`` latches: from
+    then on the answer is a LATCHED stop, whatever lines come, until the monitor is replaced (the
+    node makes a new one when the robot is armed again).
+    """
 
     def __init__(self, params: SafetyParams = SafetyParams()) -> None:
         self.p = params
         self.last_time: float | None = None
         self.bad_frames = 0
         self.implausible: str | None = None
+        self.outage_since: float | None = None  # when the current outage's stop began
+        self.latched: Stop | None = None
 
     def observe(self, now: float, line: CropRowLine, steerable: bool | None = None) -> bool:
         """Record a line; returns whether it is usable for control.
@@ -219,8 +243,7 @@ class SafetyMonitor:
         self.bad_frames = 0 if good else self.bad_frames + 1
         return good
 
-    def reason_to_stop(self, now: float) -> Stop | None:
-        """None when moving is allowed, else the reason."""
+    def _line_stop(self, now: float) -> Stop | None:
         if self.implausible is not None:
             return Stop(StopReason.IMPLAUSIBLE, self.implausible)
         if self.last_time is None:
@@ -230,4 +253,63 @@ class SafetyMonitor:
             return Stop(StopReason.STALE, f"{age:.2f} s old > {self.p.stale_timeout:.2f} s")
         if self.bad_frames >= self.p.max_bad_frames:
             return Stop(StopReason.LOST, f"{self.bad_frames} frames")
+        return None
+
+    def reason_to_stop(self, now: float, blind: bool = False) -> Stop | None:
+        """None when moving is allowed, else the reason. ``blind``: a lost row is no reason to stop
+        (the mission drives without one, in a headland turn) and no outage."""
+        if self.latched is not None:
+            return self.latched
+        stop = self._line_stop(now)
+        if stop is not None and stop.reason is StopReason.LOST and blind:
+            stop = None
+        if stop is None or stop.reason not in OUTAGES:
+            self.outage_since = None
+            return stop
+        if self.outage_since is None:
+            self.outage_since = now
+        lasted = now - self.outage_since
+        if 0 < self.p.rearm_after_s < lasted:
+            self.latched = Stop(StopReason.LATCHED, f"{stop.reason.value} for {lasted:.1f} s > "
+                                                    f"rearm_after_s {self.p.rearm_after_s:g} s")
+            return self.latched
+        return stop
+
+    def outage_s(self, now: float) -> float:
+        """How long the current outage has lasted (0 without one)."""
+        return 0.0 if self.outage_since is None else max(now - self.outage_since, 0.0)
+
+
+class Arming:
+    """Whether the robot may drive at all (no ROS): the operator's arm and disarm, the e-stop input and
+    the stops that disarm (a latched outage, shutdown). Every way out of "armed" needs a new arm."""
+
+    def __init__(self, armed: bool = False) -> None:
+        self.armed = armed
+        self.estop: bool | None = None  # None: no e-stop message received
+        self.why: Stop | None = None if armed else Stop(StopReason.DISARMED)
+
+    def arm(self) -> str | None:
+        """Arm; returns why it is refused, or None when armed."""
+        if self.estop:
+            return "refused: the emergency stop is pressed (release it, then arm)"
+        if self.why is not None and self.why.reason is StopReason.SHUTDOWN:
+            return "refused: shutting down"
+        self.armed, self.why = True, None
+        return None
+
+    def disarm(self, stop: Stop) -> None:
+        self.armed, self.why = False, stop
+
+    def set_estop(self, pressed: bool) -> Stop | None:
+        """Record the e-stop's state; returns the stop to command when it has just been pressed."""
+        was, self.estop = self.estop, pressed
+        if pressed:
+            if was and not self.armed:
+                return None  # held: the stop was commanded when it was pressed
+            stop = Stop(StopReason.ESTOP)
+            self.disarm(stop)
+            return stop
+        if was and self.why is not None and self.why.reason is StopReason.ESTOP:
+            self.why = Stop(StopReason.DISARMED, "emergency stop released: arm again (~/enable)")
         return None

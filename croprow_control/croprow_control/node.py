@@ -1,5 +1,8 @@
-"""Controller node: crop-row line (+ odometry) → cmd_vel (TwistStamped or Twist), with arming, safety
-stops and the whole-field mission (row end, headland turn, next row: ``mission.py``)."""
+"""Controller node: crop-row line (+ odometry) → cmd_vel (TwistStamped or Twist), with arming, an e-stop
+input, safety stops and the whole-field mission (row end, headland turn, next row: ``mission.py``).
+
+Every stop publishes zero velocity at once, says why in one log line and in /diagnostics; the stops
+users meet are described in docs/user/stopping.md."""
 from __future__ import annotations
 
 import json
@@ -9,8 +12,9 @@ from dataclasses import dataclass
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.duration import Duration
 from rclpy.node import Node
-from std_msgs.msg import String
+from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool
 
 from croprow_msgs_py import diagnostics, names, qos
@@ -19,7 +23,7 @@ from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
 from croprow_msgs_py.node_main import run_node
 from croprow_msgs_py.params import ParameterHandler
 
-from .law import ControlParams, RowController, SafetyMonitor, SafetyParams, Stop, StopReason, usable
+from .law import DISARMING, Arming, ControlParams, RowController, SafetyMonitor, SafetyParams, Stop, StopReason, usable
 from .mission import Mission, MissionParams, Pose
 
 
@@ -32,6 +36,10 @@ class ControllerSettings:
     odom_topic: str = setting(names.ODOM, "input: nav_msgs/Odometry (Clearpath Jazzy Husky: "
                                           "/a200_XXXX/platform/odom/filtered)", live=False)
     mission_topic: str = setting(names.MISSION, "output: mission state as JSON (std_msgs/String)", live=False)
+    estop_topic: str = setting(
+        names.ESTOP, "input: std_msgs/Bool, true = emergency stop pressed: disarms at once, arming is refused while "
+                     "it is true and needed again after. Relative: resolved in the node's namespace (Clearpath: "
+                     "/a200_XXXX/platform/emergency_stop); empty = no e-stop input", live=False)
     stamped: bool = setting(True, "publish geometry_msgs/TwistStamped (Clearpath Jazzy); false = Twist", live=False)
     frame_id: str = setting(names.BASE_FRAME, "frame_id of TwistStamped commands")
     armed_on_start: bool = setting(False, "start armed; otherwise call ~/enable (std_srvs/SetBool) first",
@@ -65,7 +73,7 @@ class ControllerNode(Node):
         self.mission = Mission(self.params["mission"], self.law)
         self.pose: Pose | None = None
         self._published_state: tuple | None = None
-        self.armed = s.armed_on_start
+        self.arming = Arming(s.armed_on_start)
         self.stop: Stop | None = None if self.armed else Stop(StopReason.DISARMED)
         self._last_cmd_time: float | None = None
         self._last_cmd = (0.0, 0.0)  # what was last published, repeated by the watchdog between lines
@@ -79,6 +87,12 @@ class ControllerNode(Node):
         self.mission_pub = self.create_publisher(String, s.mission_topic, qos.LATCHED)
         self.create_subscription(PolygonStamped, s.line_topic, self._on_line, qos.RESULT)
         self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)
+        if s.estop_topic:
+            # Clearpath's platform driver publishes platform/emergency_stop with SensorDataQoS (best effort,
+            # volatile) at its MCU rate: a reliable or transient-local subscription would never match it.
+            # Best effort + volatile matches every publisher (reliable and latched ones too); a lost sample is
+            # replaced by the next. A one-shot latched publisher started before this node is not seen.
+            self.create_subscription(Bool, s.estop_topic, self._on_estop, qos.ESTOP)
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_timer(1.0 / s.watchdog_rate, self._watchdog)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -86,8 +100,15 @@ class ControllerNode(Node):
         self.get_logger().info(
             f"{'ARMED' if self.armed else 'disarmed (call ~/enable)'}; {s.line_topic} + {s.odom_topic} → "
             f"{s.cmd_vel_topic} ({msg_type.__name__}), law {c.law}, V* = {c.linear_speed} m/s, α = {c.alpha}, "
-            f"w1 = {c.w1}, w2 = {c.w2}; at the row end: {m.at_row_end}")
+            f"w1 = {c.w1}, w2 = {c.w2}; at the row end: {m.at_row_end}; e-stop input "
+            f"{self.resolve_topic_name(s.estop_topic) if s.estop_topic else 'none'}; " + (
+                f"outages over {self.safety.p.rearm_after_s:g} s disarm" if self.safety.p.rearm_after_s > 0
+                else "outages never disarm"))
         self._publish_mission()
+
+    @property
+    def armed(self) -> bool:
+        return self.arming.armed
 
     def _on_params(self, group: str, value) -> None:
         if group == "control":
@@ -128,6 +149,28 @@ class ControllerNode(Node):
         self._last_cmd_time = None
         self._publish(0.0, 0.0)
 
+    def stop_and_disarm(self, stop: Stop) -> None:
+        """Disarm, command zero velocity and say why: what disarm, the e-stop, a latched outage and
+        shutdown do (a lifecycle node's on_deactivate would call this). Publishes one zero: a disarmed
+        controller stays silent after it, so that twist_mux hands the base to the joystick."""
+        self.arming.disarm(stop)
+        self._halt(stop)
+        self._publish_mission()
+
+    def before_shutdown(self, why: str) -> None:
+        """Called by node_main before rclpy shuts down: zero velocity, then wait until the subscribers have
+        acknowledged it (a process that exits at once can take its last sample with it)."""
+        self.stop_and_disarm(Stop(StopReason.SHUTDOWN, why))
+        self._publish_diagnostics()
+        for pub in (self.cmd_pub, self.mission_pub, self.diag_pub):
+            pub.wait_for_all_acked(Duration(seconds=1.0))
+
+    def _stop_for(self, stop: Stop) -> None:
+        if stop.reason in DISARMING:
+            self.stop_and_disarm(stop)
+        else:
+            self._halt(stop)
+
     def _on_odom(self, msg: Odometry) -> None:
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         values = (p.x, p.y, q.x, q.y, q.z, q.w)
@@ -140,10 +183,7 @@ class ControllerNode(Node):
 
     def _safety_stop(self, now: float) -> Stop | None:
         """The safety monitor's reason to stop, less a lost row where the mission drives blind."""
-        stop = self.safety.reason_to_stop(now)
-        if stop and stop.reason is StopReason.LOST and not self.mission.expects_row:
-            return None
-        return stop
+        return self.safety.reason_to_stop(now, blind=not self.mission.expects_row)
 
     def _on_line(self, msg: PolygonStamped) -> None:
         try:
@@ -159,7 +199,7 @@ class ControllerNode(Node):
         good = self.safety.observe(now, line, usable(line, self.law.p))
         stop = self._safety_stop(now)
         if stop:
-            self._halt(stop)
+            self._stop_for(stop)
             self._publish_mission()
             return
         cmd = self.mission.step(now, line, good, self.pose, self._dt(now))
@@ -181,7 +221,7 @@ class ControllerNode(Node):
                 self.pose is None or now - self.pose.stamp > self.mission.p.odom_timeout):
             stop = Stop(StopReason.ODOM_LOST, f"needed in {self.mission.state.value}")
         if stop:
-            self._halt(stop)
+            self._stop_for(stop)
         elif now - self._last_publish >= self._hold_after:
             self._publish(*self._last_cmd)  # lines come slowly: hold the command (a stop stays zero)
 
@@ -204,30 +244,53 @@ class ControllerNode(Node):
         self.mission_pub.publish(String(data=json.dumps({"armed": self.armed, **self._mission_values()})))
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
-        was = self.armed
-        self.armed = bool(request.data)
-        if self.armed and not was:
-            self.safety = SafetyMonitor(self.safety.p)
-            self.mission.reset()
-            self.stop = Stop(StopReason.NO_LINE, "armed")
-            self.get_logger().info("armed")
-        elif was and not self.armed:
-            self._halt(Stop(StopReason.DISARMED))
+        if not request.data:
+            self.stop_and_disarm(Stop(StopReason.DISARMED, "~/enable false"))  # a zero even when disarmed
+            response.success, response.message = True, "disarmed"
+            return response
+        if self.armed:
+            response.success, response.message = True, "armed (already)"
+            return response
+        refused = self.arming.arm()
+        if refused:
+            self.get_logger().warning(f"arming {refused}")
+            response.success, response.message = False, refused
+            return response
+        self.safety = SafetyMonitor(self.safety.p)
+        self.mission.reset()
+        self.stop = Stop(StopReason.NO_LINE, "armed")
+        self.get_logger().info("armed")
         self._publish_mission()
-        response.success = True
-        response.message = "armed" if self.armed else "disarmed"
+        response.success, response.message = True, "armed"
         return response
 
+    def _on_estop(self, msg: Bool) -> None:
+        pressed = bool(msg.data)
+        was = self.arming.estop
+        stop = self.arming.set_estop(pressed)
+        if stop is not None:
+            self.stop_and_disarm(stop)
+        elif was and not pressed:
+            self.stop = self.arming.why if not self.armed else self.stop
+            self.get_logger().info("emergency stop released; the robot stays disarmed until ~/enable")
+            self._publish_mission()
+
     def _publish_diagnostics(self) -> None:
-        if not self.armed:
-            level, message = diagnostics.OK, "disarmed"
+        why = self.arming.why or self.stop
+        if not self.armed and why is not None and why.reason is not StopReason.DISARMED:
+            level, message = diagnostics.WARN, f"disarmed: {why}"
+        elif not self.armed:
+            level, message = diagnostics.OK, f"disarmed: {why}" if why and why.detail else "disarmed"
         elif self.stop and self.stop.reason is StopReason.ROW_END:
             level, message = diagnostics.OK, f"stopped: {self.stop}"
         elif self.stop:
             level, message = diagnostics.WARN, f"stopped: {self.stop}"
         else:
             level, message = diagnostics.OK, f"{self.mission.state.value}: {self.mission.reason}"
+        estop = self.arming.estop
         values = {"armed": self.armed, "v": self.law.v, "w": self.law.w, "bad_frames": self.safety.bad_frames,
+                  "estop": "unknown" if estop is None else ("pressed" if estop else "released"),
+                  "outage_s": self.safety.outage_s(self._now()), "rearm_after_s": self.safety.p.rearm_after_s,
                   **self._mission_values()}
         self._publish_mission(always=True)
         self.diag_pub.publish(diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: controller",

@@ -166,8 +166,11 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
             mission += ["-p", f"mission.at_row_end:={args.at_row_end}"]
         if args.rows is not None:
             mission += ["-p", f"mission.rows:={args.rows}"]
+        # the simulator resumes after any outage (trials reset the robot, lockstep frames pause); the robot and a
+        # replay keep the default latch: a long outage needs a new arm (croprow_control/law.py, SafetyParams)
+        latch = ["-p", "rearm_after_s:=0.0"] if args.mode == "sim" else []
         nodes.append(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
-                          + mission + common, respawn=args.respawn))
+                          + latch + mission + common, respawn=args.respawn))
     if args.view:
         nodes.append(NodeSpec("view", "croprow_msgs_py.cli", args=["view"], ros_args=sim_time, required=False))
     return nodes

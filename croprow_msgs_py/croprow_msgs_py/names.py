@@ -16,6 +16,9 @@ MISSION = "/croprow/mission"  # std_msgs/String, JSON: the controller's mission 
 SIM_TRUTH = "/croprow/sim/ground_truth"  # geometry_msgs/Vector3Stamped: x = heading error (rad), y = lateral (m)
 SIM_FIELD = "/croprow/sim/field"  # visualization_msgs/MarkerArray, latched: the plants in odom (top-down views)
 SIM_READY = "/croprow/sim/ready"  # std_msgs/Header, lockstep hand-shake
+# std_msgs/Bool, true = pressed; relative as Clearpath names it (/a200_XXXX/platform/emergency_stop): resolved
+# in the controller's namespace, so a controller started with -r __ns:=/a200_0000 hears the robot's
+ESTOP = "platform/emergency_stop"
 
 # --- frames (REP-103/105) --------------------------------------------------------------------
 CAMERA_OPTICAL_FRAME = "camera_color_optical_frame"

@@ -16,3 +16,6 @@ RESULT = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=Relia
 CMD_VEL = RESULT
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The e-stop input: matches Clearpath's SensorDataQoS publisher and any other (see the controller node).
+ESTOP = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT,
+                   durability=DurabilityPolicy.VOLATILE)

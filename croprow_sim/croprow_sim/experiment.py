@@ -61,7 +61,9 @@ class SimHarness:
         overlay = ["-p", "publish_overlay:=true"] if video else []
         self.session = GraphSession(
             [node("perception", sim_time + overlay + list(perception_args or [])),
-             node("controller", sim_time + ["-p", "armed_on_start:=true"] + list(controller_args or []))],
+             # rearm_after_s 0: the trials stop and reset the robot, it must resume without a new arm
+             node("controller", sim_time + ["-p", "armed_on_start:=true", "-p", "rearm_after_s:=0.0"]
+                  + list(controller_args or []))],
             LogSink(out / "graph.log"))
         self.settings = {"scenario": str(scenario or ""), "scenario_set": ";".join(overrides or [])}
         self.video = video

@@ -1,0 +1,239 @@
+"""Stops seen from outside: the controller in its own process over DDS, a probe in this one that publishes
+lines, the e-stop and ~/enable calls and records cmd_vel (docs/user/stopping.md)."""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
+from std_msgs.msg import Bool, String
+from std_srvs.srv import SetBool
+
+from croprow_msgs_py import names, qos
+from croprow_msgs_py.dds import graph_environment
+from croprow_msgs_py.line import CropRowLine
+from croprow_msgs_py.line_msg import line_to_msg
+from croprow_msgs_py.probe import Probe
+from croprow_msgs_py.session import GraphSession, node
+
+ENABLE = f"/{names.CONTROLLER_NODE}/enable"
+
+
+def _line(sec: int, nsec: int) -> PolygonStamped:
+    """A plausible line as perception publishes it (image line and ground curve)."""
+    return line_to_msg(CropRowLine(sec, nsec, names.CAMERA_OPTICAL_FRAME, 640, 360, True, 300.0, 330.0, 0.8,
+                                   row_offset_m=0.05, row_heading_rad=0.02, row_curvature=0.01,
+                                   curve_confidence=0.9, curve_near_m=1.2, curve_far_m=7.0))
+
+
+def _stream(probe, pub, seconds: float, rate: float = 20.0) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        now = probe.node.get_clock().now().to_msg()
+        pub.publish(_line(now.sec, now.nanosec))
+        time.sleep(1 / rate)
+
+
+def _twist(msg):
+    return msg.twist if isinstance(msg, TwistStamped) else msg
+
+
+def _moving(cmds, since: float) -> list:
+    return [t for t, m in list(cmds) if t > since and (_twist(m).linear.x != 0 or _twist(m).angular.z != 0)]
+
+
+def _zero(msg) -> bool:
+    tw = _twist(msg)
+    return (tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z) == (0,) * 6
+
+
+def _call(probe, request: bool, timeout: float = 20.0) -> SetBool.Response:
+    client = probe.node.create_client(SetBool, ENABLE)
+    assert client.wait_for_service(timeout_sec=timeout), f"{ENABLE} not available"
+    future = client.call_async(SetBool.Request(data=request))
+    end = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < end:
+        time.sleep(0.02)
+    assert future.done(), f"{ENABLE} did not answer"
+    return future.result()
+
+
+def _drive(session, probe, pub, cmds, seconds: float = 1.0) -> None:
+    """Lines until the controller drives (the control: these tests could not pass on a robot that never moves)."""
+    start = time.monotonic()
+    end = start + 30
+    while not _moving(cmds, start):
+        assert time.monotonic() < end, f"the controller never drove; it said:\n{session.log.tail()}"
+        _stream(probe, pub, 0.25)
+    _stream(probe, pub, seconds)
+
+
+def _status(diags) -> dict:
+    st = diags[-1][1].status[0]
+    return {"message": st.message, "level": st.level, **{kv.key: kv.value for kv in st.values}}
+
+
+@pytest.fixture(scope="module")
+def controller():
+    """An armed controller with the default re-arm latch (2 s) and the default e-stop topic."""
+    with GraphSession([node("controller", ["-p", "armed_on_start:=true"])]) as session:
+        probe = session.probe("croprow_test_stops")
+        cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
+        diags = probe.record(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
+        mission = probe.record(String, names.MISSION, qos.LATCHED)
+        pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+        estop = probe.node.create_publisher(Bool, "/" + names.ESTOP, qos.RESULT)  # reliable, as a test bench's
+        session.wait_until(lambda: pub.get_subscription_count() > 0 and estop.get_subscription_count() > 0
+                           and len(cmds) > 0, 60, "the controller (zero velocity while it waits for a line)")
+        yield session, probe, pub, estop, cmds, diags, mission
+
+
+def _armed(session, probe) -> None:
+    answer = _call(probe, True)
+    assert answer.success, answer.message
+
+
+def test_disarm_publishes_zero_and_nothing_moves_until_armed(controller):
+    session, probe, pub, _, cmds, diags, _ = controller
+    _armed(session, probe)
+    _drive(session, probe, pub, cmds)
+    called = time.monotonic()
+    assert _call(probe, False).success
+    probe.wait_for(lambda: any(t > called and _zero(m) for t, m in list(cmds)), 10, "a zero after disarm")
+    _stream(probe, pub, 1.0)
+    assert not _moving(cmds, called), "a disarmed controller drove"
+    # disarming a disarmed controller still sends a zero (the button an operator presses twice)
+    again = time.monotonic()
+    assert _call(probe, False).success
+    probe.wait_for(lambda: any(t > again and _zero(m) for t, m in list(cmds)), 10, "a zero after a second disarm")
+    probe.wait_for(lambda: diags and diags[-1][0] > again and _status(diags)["armed"] == "False", 10, "diagnostics")
+    assert _status(diags)["stop_reason"] == "DISARMED"
+    _armed(session, probe)
+    _drive(session, probe, pub, cmds)
+    session.check()
+
+
+def test_estop_stops_at_once_refuses_arming_and_needs_a_new_arm(controller):
+    session, probe, pub, estop, cmds, diags, mission = controller
+    _armed(session, probe)
+    _drive(session, probe, pub, cmds)
+    pressed = time.monotonic()
+    estop.publish(Bool(data=True))
+    probe.wait_for(lambda: any(t > pressed and _zero(m) for t, m in list(cmds)), 10, "a zero after the e-stop")
+    for _ in range(4):  # held: the platform repeats it, lines keep coming
+        estop.publish(Bool(data=True))
+        _stream(probe, pub, 0.25)
+    assert not _moving(cmds, pressed), "the robot drove with the e-stop pressed"
+    refused = _call(probe, True)
+    assert not refused.success and "emergency stop" in refused.message, refused
+    probe.wait_for(lambda: diags and diags[-1][0] > pressed + 1.1, 10, "diagnostics while pressed")
+    st = _status(diags)
+    assert st["stop_reason"] == "ESTOP" and st["estop"] == "pressed" and st["armed"] == "False", st
+    assert "emergency stop" in st["message"]
+    released = time.monotonic()
+    estop.publish(Bool(data=False))
+    _stream(probe, pub, 1.0)
+    assert not _moving(cmds, pressed), "the robot drove on its own after the e-stop was released"
+    assert json.loads(mission[-1][1].data)["armed"] is False
+    _armed(session, probe)
+    _drive(session, probe, pub, cmds)
+    assert _moving(cmds, released)
+    assert "stopping: emergency stop pressed" in session.log.text()
+    session.check()
+
+
+def test_a_short_outage_resumes_on_its_own(controller):
+    session, probe, pub, _, cmds, _, _ = controller
+    _armed(session, probe)
+    _drive(session, probe, pub, cmds)
+    gap = time.monotonic()
+    time.sleep(1.0)  # stale after 0.5 s: a stop of ~0.5 s, under rearm_after_s (2 s)
+    assert any(t > gap and _zero(m) for t, m in list(cmds)), "no zero while the line was gone"
+    back = time.monotonic()
+    _stream(probe, pub, 2.0)
+    assert _moving(cmds, back), "the robot did not resume after a short outage"
+    session.check()
+
+
+def test_after_a_5_s_camera_outage_the_robot_stays_stopped_until_armed_again(controller):
+    session, probe, pub, _, cmds, diags, _ = controller
+    _armed(session, probe)
+    _drive(session, probe, pub, cmds)
+    gap = time.monotonic()
+    time.sleep(5.0)
+    back = time.monotonic()
+    _stream(probe, pub, 3.0)
+    # the held command ends with the stale limit (0.5 s); nothing moves after it, nor when the line is back
+    assert not _moving(cmds, gap + 1.0), f"{len(_moving(cmds, gap + 1.0))} moving commands after the outage"
+    probe.wait_for(lambda: diags and diags[-1][0] > back + 1.1, 10, "diagnostics after the outage")
+    st = _status(diags)
+    assert st["stop_reason"] == "LATCHED" and st["armed"] == "False" and "arm again" in st["message"], st
+    assert "stopping: disarmed after a long outage" in session.log.text()
+    armed = time.monotonic()
+    _armed(session, probe)
+    _stream(probe, pub, 2.0)
+    assert _moving(cmds, armed), "the robot did not drive after it was armed again"
+    session.check()
+
+
+@pytest.mark.parametrize("sig,stamped", [(signal.SIGINT, True), (signal.SIGTERM, False)])
+def test_zero_cmd_vel_after_a_signal(sig, stamped):
+    """Ctrl-C (SIGINT) or SIGTERM while driving and while lines still come: the last command heard by
+    another process is zero (Twist when stamped is false)."""
+    msg_type = TwistStamped if stamped else Twist
+    with GraphSession([node("controller", ["-p", "armed_on_start:=true", "-p",
+                                           f"stamped:={'true' if stamped else 'false'}"])]) as session:
+        probe = session.probe("croprow_test_signal")
+        cmds = probe.record(msg_type, names.CMD_VEL, qos.CMD_VEL)
+        pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+        session.wait_until(lambda: pub.get_subscription_count() > 0 and len(cmds) > 0, 60, "the controller")
+        _drive(session, probe, pub, cmds)
+        proc = session.graph.procs["controller"]
+        sent = time.monotonic()
+        proc.send_signal(sig)
+        end = time.monotonic() + 20
+        while proc.poll() is None and time.monotonic() < end:
+            _stream(probe, pub, 0.1)
+        assert proc.poll() == 0, f"exit code {proc.poll()}; it said:\n{session.log.tail()}"
+        time.sleep(0.5)
+        last_t, last = cmds[-1]
+        assert last_t > sent and _zero(last), f"last command {_twist(last)}"
+        assert f"shutting down ({sig.name})" in session.log.text()
+
+
+def test_an_interrupted_launcher_stops_each_controller_with_a_zero(tmp_path):
+    """`croprow launch robot --armed` interrupted (Ctrl-C reaches the launcher only: its nodes run in
+    their own sessions): it passes the signal on, and the controller's zero reaches another process."""
+    env = graph_environment()
+    launch = subprocess.Popen([sys.executable, "-m", "croprow_msgs_py.cli", "launch", "robot", "--armed"], env=env,
+                              stdout=open(tmp_path / "launch.log", "w"), stderr=subprocess.STDOUT)
+    try:
+        with Probe("croprow_test_launch") as probe:
+            cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
+            pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+            probe.wait_for(lambda: pub.get_subscription_count() >= 1 and len(cmds) > 0, 120,
+                           "the launched controller")
+            start = time.monotonic()
+            while not _moving(cmds, start):
+                assert time.monotonic() < start + 30 and launch.poll() is None, (tmp_path / "launch.log").read_text()
+                _stream(probe, pub, 0.25)
+            _stream(probe, pub, 1.0)
+            sent = time.monotonic()
+            launch.send_signal(signal.SIGINT)
+            end = time.monotonic() + 30
+            while launch.poll() is None and time.monotonic() < end:
+                _stream(probe, pub, 0.1)
+            time.sleep(0.5)
+            log = (tmp_path / "launch.log").read_text()
+            assert launch.poll() == 0, log
+            last_t, last = cmds[-1]
+            assert last_t > sent and _zero(last), f"last command {_twist(last)}; launch output:\n{log}"
+            assert "shutting down (SIGINT)" in log
+    finally:
+        if launch.poll() is None:
+            launch.kill()
