@@ -173,7 +173,7 @@ def test_after_a_5_s_camera_outage_the_robot_stays_stopped_until_armed_again(con
     probe.wait_for(lambda: diags and diags[-1][0] > back + 1.1, 10, "diagnostics after the outage")
     st = _status(diags)
     assert st["stop_reason"] == "LATCHED" and st["armed"] == "False" and "arm again" in st["message"], st
-    assert "stopping: disarmed after a long outage" in session.log.text()
+    assert "stopping: latched after a long outage" in session.log.text()
     armed = time.monotonic()
     _armed(session, probe)
     _stream(probe, pub, 2.0)
@@ -190,6 +190,7 @@ def test_zero_cmd_vel_after_a_signal(sig, stamped):
                                            f"stamped:={'true' if stamped else 'false'}"])]) as session:
         probe = session.probe("croprow_test_signal")
         cmds = probe.record(msg_type, names.CMD_VEL, qos.CMD_VEL)
+        diags = probe.record(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
         pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
         session.wait_until(lambda: pub.get_subscription_count() > 0 and len(cmds) > 0, 60, "the controller")
         _drive(session, probe, pub, cmds)
@@ -203,7 +204,9 @@ def test_zero_cmd_vel_after_a_signal(sig, stamped):
         time.sleep(0.5)
         last_t, last = cmds[-1]
         assert last_t > sent and _zero(last), f"last command {_twist(last)}"
-        assert f"shutting down ({sig.name})" in session.log.text()
+        assert f"stopping: shutting down ({sig.name})" in session.log.text()
+        st = _status(diags)  # the controller's last word on /diagnostics says why it stopped
+        assert diags[-1][0] > sent and st["stop_reason"] == "SHUTDOWN" and st["armed"] == "False", st
 
 
 def test_an_interrupted_launcher_stops_each_controller_with_a_zero(tmp_path):

@@ -182,7 +182,7 @@ class StopReason(Enum):
     STALE = "crop-row line is stale"
     LOST = "crop row lost or low confidence"
     IMPLAUSIBLE = "implausible crop-row line"
-    LATCHED = "disarmed after a long outage of the line: arm again (~/enable)"
+    LATCHED = "latched after a long outage of the line: arm again (~/enable)"
     ODOM_LOST = "odometry lost or stale"
     ROW_END = "at the row end"
     SHUTDOWN = "shutting down"

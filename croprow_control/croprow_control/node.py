@@ -277,10 +277,12 @@ class ControllerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         why = self.arming.why or self.stop
-        if not self.armed and why is not None and why.reason is not StopReason.DISARMED:
-            level, message = diagnostics.WARN, f"disarmed: {why}"
+        if not self.armed and why is not None and why.reason in (StopReason.ESTOP, StopReason.LATCHED):
+            level, message = diagnostics.WARN, f"disarmed: {why}"  # not what the operator asked for
+        elif not self.armed and why is not None and why.reason is not StopReason.DISARMED:
+            level, message = diagnostics.OK, f"disarmed: {why}"  # shutting down
         elif not self.armed:
-            level, message = diagnostics.OK, f"disarmed: {why}" if why and why.detail else "disarmed"
+            level, message = diagnostics.OK, f"disarmed ({why.detail})" if why and why.detail else "disarmed"
         elif self.stop and self.stop.reason is StopReason.ROW_END:
             level, message = diagnostics.OK, f"stopped: {self.stop}"
         elif self.stop:
