@@ -73,6 +73,11 @@ def _drive(session, probe, pub, cmds, seconds: float = 1.0) -> None:
     _stream(probe, pub, seconds)
 
 
+def _croprow(*argv) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "croprow_msgs_py.cli", *argv], capture_output=True, text=True,
+                          timeout=60, env=graph_environment())
+
+
 def _status(diags) -> dict:
     st = diags[-1][1].status[0]
     return {"message": st.message, "level": st.level, **{kv.key: kv.value for kv in st.values}}
@@ -107,9 +112,11 @@ def test_disarm_publishes_zero_and_nothing_moves_until_armed(controller):
     probe.wait_for(lambda: any(t > called and _zero(m) for t, m in list(cmds)), 10, "a zero after disarm")
     _stream(probe, pub, 1.0)
     assert not _moving(cmds, called), "a disarmed controller drove"
-    # disarming a disarmed controller still sends a zero (the button an operator presses twice)
+    # disarming a disarmed controller still sends a zero (the button an operator presses twice), here from
+    # the command line
     again = time.monotonic()
-    assert _call(probe, False).success
+    done = _croprow("disarm")
+    assert done.returncode == 0 and "disarmed" in done.stderr, done.stderr
     probe.wait_for(lambda: any(t > again and _zero(m) for t, m in list(cmds)), 10, "a zero after a second disarm")
     probe.wait_for(lambda: diags and diags[-1][0] > again and _status(diags)["armed"] == "False", 10, "diagnostics")
     assert _status(diags)["stop_reason"] == "DISARMED"
@@ -131,6 +138,9 @@ def test_estop_stops_at_once_refuses_arming_and_needs_a_new_arm(controller):
     assert not _moving(cmds, pressed), "the robot drove with the e-stop pressed"
     refused = _call(probe, True)
     assert not refused.success and "emergency stop" in refused.message, refused
+    cli = _croprow("arm")
+    assert cli.returncode == 2 and cli.stderr.startswith("croprow: /croprow_controller did not arm: refused: the "
+                                                         "emergency stop is pressed"), cli.stderr
     probe.wait_for(lambda: diags and diags[-1][0] > pressed + 1.1, 10, "diagnostics while pressed")
     st = _status(diags)
     assert st["stop_reason"] == "ESTOP" and st["estop"] == "pressed" and st["armed"] == "False", st

@@ -102,6 +102,16 @@ def register(verbs: Verbs) -> None:
     q.add_argument("value", help="as ros2 param set takes it: 2.0, true, text")
     q.set_defaults(func=cmd_param_set)
 
+    for verb, armed, text in (("arm", True, "arm the controller: it drives when it sees the row (refused while the "
+                                             "emergency stop is pressed)"),
+                              ("disarm", False, "disarm the controller: one zero cmd_vel, then it stays silent "
+                                                "(the base's twist_mux hands over to the joystick)")):
+        q = verbs.verb(verb, help=text, description="Calls the controller's ~/enable service (std_srvs/SetBool), "
+                                                    "as 'ros2 service call /croprow_controller/enable' does.")
+        q.add_argument("--node", default="croprow_controller",
+                       help="the controller's node name, with its namespace if it has one (default croprow_controller)")
+        q.set_defaults(func=cmd_arm, armed=armed)
+
     bg = verbs.group("bag", help="rosbag2 tools: record, info, replay, detect")
     q = bg.add_parser("record", help="record live topics into a rosbag2 bag")
     q.add_argument("out", type=Path)
@@ -285,4 +295,11 @@ def cmd_param_set(args: argparse.Namespace) -> int:
 
     param_set(args.node, args.name, args.value)
     print(f"{args.name} = {args.value}: set and applied", file=sys.stderr)
+    return 0
+
+
+def cmd_arm(args: argparse.Namespace) -> int:
+    from .param_tool import set_armed
+
+    print(f"{args.node}: {set_armed(args.node, args.armed)}", file=sys.stderr)
     return 0

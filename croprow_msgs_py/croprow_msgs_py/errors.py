@@ -39,5 +39,9 @@ class GraphError(CroprowError):
     """The node graph did not come up, a node died, or a topic is not there."""
 
 
+class RefusedError(CroprowError):
+    """A node refused a request, with its reason (arming while the emergency stop is pressed)."""
+
+
 class StartupError(CroprowError):
     """A node could not start (missing model, bad parameter)."""

@@ -1,4 +1,5 @@
-"""``croprow param list | get | set`` over a node's parameter services (our ``ros2 param``)."""
+"""``croprow param list | get | set`` over a node's parameter services (our ``ros2 param``), and
+``croprow arm | disarm`` over the controller's ~/enable service."""
 from __future__ import annotations
 
 import sys
@@ -7,8 +8,9 @@ import time
 import yaml
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+from std_srvs.srv import SetBool
 
-from .errors import ConfigError, GraphError
+from .errors import ConfigError, GraphError, RefusedError
 from .probe import Probe
 
 _FIELDS = {ParameterType.PARAMETER_BOOL: "bool_value", ParameterType.PARAMETER_INTEGER: "integer_value",
@@ -93,3 +95,12 @@ def param_set(node: str, name: str, text: str, timeout: float = 10.0) -> None:
                        SetParameters.Request(parameters=[Parameter(name=name, value=value)]), timeout).results[0]
     if not result.successful:
         raise ConfigError(f"{_node(node)} refused {name} = {text}: {result.reason}")
+
+
+def set_armed(node: str, armed: bool, timeout: float = 10.0) -> str:
+    """Call ``NODE/enable`` (std_srvs/SetBool); returns the node's answer, RefusedError when it says no."""
+    with Probe("croprow_arm") as probe:
+        answer = _call(probe, SetBool, f"{_node(node)}/enable", SetBool.Request(data=armed), timeout)
+    if not answer.success:
+        raise RefusedError(f"{_node(node)} did not {'arm' if armed else 'disarm'}: {answer.message}")
+    return answer.message
