@@ -193,3 +193,23 @@ def test_after_a_5_s_camera_outage_the_robot_stays_stopped_until_armed_again(con
     _stream(probe, pub, 2.0)
     assert _moving(cmds, armed), "the robot did not drive after it was armed again"
     session.check()
+
+
+def test_rearm_after_s_is_live_and_validated_and_the_estop_topic_resolves_in_the_namespace():
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from croprow_control.node import ControllerNode
+
+    rclpy.init()
+    try:
+        ctl = ControllerNode()
+        assert ctl.set_parameters([Parameter("rearm_after_s", value=0.5)])[0].successful
+        assert ctl.safety.p.rearm_after_s == 0.5
+        for bad in (-1.0, float("nan")):
+            refused = ctl.set_parameters([Parameter("rearm_after_s", value=bad)])[0]
+            assert not refused.successful and ctl.safety.p.rearm_after_s == 0.5
+        assert ctl.resolve_topic_name(ctl.params["node"].estop_topic) == "/platform/emergency_stop"
+        ctl.destroy_node()
+    finally:
+        rclpy.shutdown()
