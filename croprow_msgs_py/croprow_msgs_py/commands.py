@@ -102,6 +102,16 @@ def register(verbs: Verbs) -> None:
     q.add_argument("value", help="as ros2 param set takes it: 2.0, true, text")
     q.set_defaults(func=cmd_param_set)
 
+    for verb, armed, text in (("arm", True, "arm the controller: it drives when it sees the row (refused while the "
+                                             "emergency stop is pressed)"),
+                              ("disarm", False, "disarm the controller: one zero cmd_vel, then it stays silent "
+                                                "(the base's twist_mux hands over to the joystick)")):
+        q = verbs.verb(verb, help=text, description="Calls the controller's ~/enable service (std_srvs/SetBool), "
+                                                    "as 'ros2 service call /croprow_controller/enable' does.")
+        q.add_argument("--node", default="croprow_controller",
+                       help="the controller's node name, with its namespace if it has one (default croprow_controller)")
+        q.set_defaults(func=cmd_arm, armed=armed)
+
     bg = verbs.group("bag", help="rosbag2 tools: record, info, replay, detect")
     q = bg.add_parser("record", help="record live topics into a rosbag2 bag")
     q.add_argument("out", type=Path)
@@ -166,8 +176,11 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
             mission += ["-p", f"mission.at_row_end:={args.at_row_end}"]
         if args.rows is not None:
             mission += ["-p", f"mission.rows:={args.rows}"]
+        # the simulator resumes after any outage (trials reset the robot, lockstep frames pause); the robot and a
+        # replay keep the default latch: a long outage needs a new arm (croprow_control/law.py, SafetyParams)
+        latch = ["-p", "rearm_after_s:=0.0"] if args.mode == "sim" else []
         nodes.append(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
-                          + mission + common, respawn=args.respawn))
+                          + latch + mission + common, respawn=args.respawn))
     if args.view:
         nodes.append(NodeSpec("view", "croprow_msgs_py.cli", args=["view"], ros_args=sim_time, required=False))
     return nodes
@@ -282,4 +295,11 @@ def cmd_param_set(args: argparse.Namespace) -> int:
 
     param_set(args.node, args.name, args.value)
     print(f"{args.name} = {args.value}: set and applied", file=sys.stderr)
+    return 0
+
+
+def cmd_arm(args: argparse.Namespace) -> int:
+    from .param_tool import set_armed
+
+    print(f"{args.node}: {set_armed(args.node, args.armed)}", file=sys.stderr)
     return 0
