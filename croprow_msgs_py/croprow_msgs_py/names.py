@@ -6,6 +6,11 @@ from __future__ import annotations
 CAMERA_IMAGE = "/camera/camera/color/image_raw"
 CAMERA_COMPRESSED = CAMERA_IMAGE + "/compressed"  # image_transport's compressed stream (transport_topic)
 CAMERA_INFO = "/camera/camera/color/camera_info"
+# align_depth.enable:=true: depth in the colour camera's pixels and intrinsics, 16UC1 millimetres, 0 = no return
+CAMERA_DEPTH = "/camera/camera/aligned_depth_to_color/image_raw"
+CAMERA_DEPTH_INFO = "/camera/camera/aligned_depth_to_color/camera_info"
+# enable_accel:=true enable_gyro:=true unite_imu_method:=2 (linear interpolation): one sensor_msgs/Imu stream
+CAMERA_IMU = "/camera/camera/imu"
 LINE = "/croprow/line"  # geometry_msgs/PolygonStamped, see line_msg.py
 OVERLAY = "/croprow/debug/overlay"  # sensor_msgs/Image rgb8
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
@@ -19,6 +24,7 @@ SIM_READY = "/croprow/sim/ready"  # std_msgs/Header, lockstep hand-shake
 
 # --- frames (REP-103/105) --------------------------------------------------------------------
 CAMERA_OPTICAL_FRAME = "camera_color_optical_frame"
+CAMERA_IMU_FRAME = "camera_imu_optical_frame"  # x right, y down, z forward (as the colour optical frame)
 BASE_FRAME = "base_link"
 ODOM_FRAME = "odom"
 

@@ -21,6 +21,7 @@ class CameraParams:
     mount_height: float = setting(0.9, "camera height above the ground (m)")
     mount_forward: float = setting(0.35, "camera ahead of the robot centre (m)")
     pitch_deg: float = setting(-25.0, "camera pitch (negative = looking down)")
+    roll_deg: float = setting(0.0, "camera roll about its optical axis (positive = clockwise seen from behind)")
     rate: float = setting(30.0, "frames per second")
 
     def __post_init__(self) -> None:
@@ -68,7 +69,8 @@ def camera_pose(cam: CameraParams, x: float, y: float, yaw: float, pitch: float 
     """(position, R world←optical) for a robot at (x, y, yaw) with body pitch/roll disturbances (rad)."""
     r_body = _rot_z(yaw) @ _rot_y(-pitch) @ _rot_x(roll)  # positive pitch = nose up
     pos = np.array([x, y, 0.0]) + r_body @ np.array([cam.mount_forward, 0.0, cam.mount_height])
-    r_mount = _rot_y(-math.radians(cam.pitch_deg))  # pitch_deg < 0 tilts the camera down
+    # pitch_deg < 0 tilts the camera down; roll turns it about its own (pitched) forward axis
+    r_mount = _rot_y(-math.radians(cam.pitch_deg)) @ _rot_x(math.radians(cam.roll_deg))
     return pos, r_body @ r_mount @ _BODY_FROM_OPTICAL
 
 

@@ -13,7 +13,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu
 from visualization_msgs.msg import Marker, MarkerArray
 
 from croprow_msgs_py import names, qos
@@ -44,10 +44,30 @@ class SimSettings:
                                           "that run on (row_extension > 0); fields whose rows end run on")
     publish_compressed: bool = setting(False, "also publish JPEG CompressedImage on .../image_raw/compressed",
                                        live=False)
+    depth_rate: float = setting(0.0, "aligned depth images per simulated second (0 = none; each costs a render "
+                                     "as long as a colour frame's)", 0.0, 30.0, live=False)
+    imu_rate: float = setting(0.0, "IMU samples per simulated second on camera/camera/imu (0 = none)", 0.0, 400.0,
+                              live=False)
 
     def __post_init__(self) -> None:
         if not 0.01 <= self.lockstep_timeout <= 60:
             raise ValueError(f"lockstep_timeout must be within 0.01..60 s, got {self.lockstep_timeout}")
+        if not (0 <= self.depth_rate <= 30 and 0 <= self.imu_rate <= 400):
+            raise ValueError("depth_rate within 0..30 Hz and imu_rate within 0..400 Hz (0 = off)")
+
+
+def imu_message(accel, gyro, stamp: Time, accel_sd: float, gyro_sd: float) -> Imu:
+    """A sample as realsense2_camera's united IMU stream sends it: no orientation (covariance[0] = −1)."""
+    msg = Imu()
+    msg.header.stamp = stamp
+    msg.header.frame_id = names.CAMERA_IMU_FRAME
+    msg.orientation_covariance[0] = -1.0
+    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(v) for v in accel)
+    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (float(v) for v in gyro)
+    for i in (0, 4, 8):
+        msg.linear_acceleration_covariance[i] = accel_sd ** 2
+        msg.angular_velocity_covariance[i] = gyro_sd ** 2
+    return msg
 
 
 def camera_info(cam, stamp: Time) -> CameraInfo:
@@ -102,6 +122,12 @@ class SimNode(Node):
         self.info_pub = self.create_publisher(CameraInfo, names.CAMERA_INFO, qos.CAMERA_PUB)
         self.compressed_pub = self.create_publisher(CompressedImage, names.CAMERA_COMPRESSED, qos.CAMERA_PUB) \
             if p.publish_compressed else None
+        self.depth_pub = self.create_publisher(Image, names.CAMERA_DEPTH, qos.CAMERA_PUB) if p.depth_rate else None
+        self.depth_info_pub = self.create_publisher(CameraInfo, names.CAMERA_DEPTH_INFO, qos.CAMERA_PUB) \
+            if p.depth_rate else None
+        self.imu_pub = self.create_publisher(Imu, names.CAMERA_IMU, qos.RESULT) if p.imu_rate else None
+        self._next_depth = 0.0  # sim time of the next depth image
+        self._next_imu = 0.0  # sim time of the next IMU sample
         self.odom_pub = self.create_publisher(Odometry, names.ODOM, qos.RESULT)
         self.truth_pub = self.create_publisher(Vector3Stamped, names.SIM_TRUTH, qos.RESULT)
         self.clock_pub = self.create_publisher(Clock, names.CLOCK, qos.RESULT)
@@ -125,7 +151,9 @@ class SimNode(Node):
         self.get_logger().info(
             f"scenario {self.scenario.name}: {len(self.sim.field.plants)} plants, "
             f"{self.scenario.camera.width}x{self.scenario.camera.height} @ {self.scenario.camera.rate} Hz, "
-            f"lockstep {'on' if p.lockstep else 'off'}")
+            f"lockstep {'on' if p.lockstep else 'off'}"
+            + (f", aligned depth @ {p.depth_rate:g} Hz" if p.depth_rate else "")
+            + (f", IMU @ {p.imu_rate:g} Hz" if p.imu_rate else ""))
         if autostart:
             self.start()
 
@@ -198,6 +226,7 @@ class SimNode(Node):
         if self.compressed_pub is not None:
             self.compressed_pub.publish(rgb_to_compressed(rgb, "jpeg", 85, stamp, names.CAMERA_OPTICAL_FRAME))
         self.info_pub.publish(camera_info(sim.cam, stamp))
+        self._publish_depth(stamp)
         s = sim.robot.state
         odom = Odometry()
         odom.header.stamp = stamp
@@ -216,6 +245,27 @@ class SimNode(Node):
         self.truth_pub.publish(gt)
         self.frames += 1
 
+    def _publish_depth(self, stamp: Time) -> None:
+        rate = self.settings["node"].depth_rate
+        if self.depth_pub is None or self.sim.time + 1e-9 < self._next_depth:
+            return
+        self._next_depth = self.sim.time + 1.0 / rate
+        depth = self.sim.render_depth()
+        self.depth_pub.publish(numpy_to_image(depth, "16UC1", stamp, names.CAMERA_OPTICAL_FRAME))
+        self.depth_info_pub.publish(camera_info(self.sim.cam, stamp))
+
+    def _publish_imu(self) -> None:
+        """Every IMU sample due by the simulation's time, stamped at its own time."""
+        if self.imu_pub is None:
+            return
+        period = 1.0 / self.settings["node"].imu_rate
+        p = self.sim.scenario.imu
+        while self._next_imu <= self.sim.time + 1e-9:
+            accel, gyro = self.sim.imu_sample()
+            self.imu_pub.publish(imu_message(accel, gyro, to_time(self._next_imu), p.accel_noise_mps2,
+                                             p.gyro_noise_rps))
+            self._next_imu += period
+
     def wait_for_answer(self) -> None:
         """Lockstep: wait for the line of the current frame and, if a row was found, the cmd_vel."""
         timeout = self.settings["node"].lockstep_timeout
@@ -230,6 +280,7 @@ class SimNode(Node):
             for _ in range(substeps):
                 self.sim.step(self.period / substeps, substeps=2)
                 self._publish_clock()
+                self._publish_imu()
 
     def _loop(self) -> None:
         try:

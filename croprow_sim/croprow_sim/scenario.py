@@ -11,11 +11,13 @@ from croprow_msgs_py.config import build
 from croprow_msgs_py.errors import ConfigError
 
 from .camera import CameraParams
+from .d435i import DepthParams, ImuParams
 from .field import FieldParams
 from .robot import RobotParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
-SECTIONS = {"field": FieldParams, "camera": CameraParams, "robot": RobotParams}
+SECTIONS = {"field": FieldParams, "camera": CameraParams, "robot": RobotParams, "depth": DepthParams,
+            "imu": ImuParams}
 
 
 class ScenarioError(ConfigError):
@@ -28,6 +30,8 @@ class Scenario:
     field: FieldParams = dataclasses.field(default_factory=FieldParams)
     camera: CameraParams = dataclasses.field(default_factory=CameraParams)
     robot: RobotParams = dataclasses.field(default_factory=RobotParams)
+    depth: DepthParams = dataclasses.field(default_factory=DepthParams)
+    imu: ImuParams = dataclasses.field(default_factory=ImuParams)
 
     def to_dict(self) -> dict:
         return {"name": self.name, **{k: dataclasses.asdict(getattr(self, k)) for k in SECTIONS}}

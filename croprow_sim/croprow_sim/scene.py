@@ -181,6 +181,20 @@ class FieldRenderer:
 
     def render(self, pos: np.ndarray, r_world_optical: np.ndarray, robot_xy_yaw=None) -> np.ndarray:
         """RGB uint8 (H, W, 3) seen from an optical-frame pose."""
+        self._pose(pos, r_world_optical, robot_xy_yaw)
+        return self.renderer.render().copy()
+
+    def render_depth(self, pos: np.ndarray, r_world_optical: np.ndarray, robot_xy_yaw=None) -> np.ndarray:
+        """Metric z-depth (m, float32 H×W, along the optical axis) in the colour camera's pixels: what
+        the D435i's depth aligned to colour measures before noise (see ``d435i.depth_image``)."""
+        self._pose(pos, r_world_optical, robot_xy_yaw)
+        self.renderer.enable_depth_rendering()
+        try:
+            return self.renderer.render().copy()
+        finally:
+            self.renderer.disable_depth_rendering()
+
+    def _pose(self, pos: np.ndarray, r_world_optical: np.ndarray, robot_xy_yaw) -> None:
         mj = self._mj
         r_mj = r_world_optical @ np.diag([1.0, -1.0, -1.0])  # MuJoCo cameras look along −z, y up
         quat = np.zeros(4)
@@ -195,7 +209,6 @@ class FieldRenderer:
         mj.mj_kinematics(self.model, self.data)
         mj.mj_camlight(self.model, self.data)
         self.renderer.update_scene(self.data, camera="d435i", scene_option=self.options)
-        return self.renderer.render().copy()
 
     def _cull(self, pos: np.ndarray, optical_axis: np.ndarray) -> None:
         fwd = optical_axis[:2] / max(1e-9, float(np.linalg.norm(optical_axis[:2])))

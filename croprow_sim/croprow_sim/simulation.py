@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import camera_pose
+from .d435i import Imu, depth_image
 from .field import generate_field
 from .labels import row_label_mask, tracking_errors
 from .robot import DiffDrive, GroundDisturbance, RobotState
@@ -31,6 +32,8 @@ class Simulation:
         self.renderer = None  # created on first render(): a GL context belongs to the thread that made it
         self.can_render = render
         self.row = self.field.central_row
+        self.imu = Imu(scenario.imu, seed=scenario.field.seed)
+        self._depth_rng = np.random.default_rng(scenario.field.seed + 5309)
         self.reset()
 
     def reset(self, x: float = 0.0, lateral: float = 0.0, heading_deg: float = 0.0) -> None:
@@ -41,31 +44,51 @@ class Simulation:
         self.time = 0.0
         self.odometer = 0.0
         self.start = (x, y, yaw)
+        self.accel_body = (0.0, 0.0)  # m/s² forward and left (the IMU's specific force)
 
     def command(self, v: float, w: float) -> bool:
         return self.robot.command(v, w)
 
     def step(self, dt: float, substeps: int = 4) -> None:
+        v0 = self.robot.state.v
         for _ in range(substeps):
             s = self.robot.step(dt / substeps)
             self.odometer += abs(s.v) * dt / substeps
         self.time += dt
+        self.accel_body = ((s.v - v0) / dt if dt > 0 else 0.0, s.v * s.w)
 
     def camera(self) -> tuple[np.ndarray, np.ndarray]:
         s = self.robot.state
         pitch, roll = self.disturbance(self.odometer)
         return camera_pose(self.cam, s.x, s.y, s.yaw, pitch, roll)
 
-    def render(self) -> np.ndarray:
-        """The camera view (call render and close from one thread)."""
+    def _renderer(self):
         if self.renderer is None:
             if not self.can_render:
                 raise RuntimeError("this Simulation was created with render=False")
             from .scene import FieldRenderer
 
             self.renderer = FieldRenderer(self.field, self.cam)
+        return self.renderer
+
+    def render(self) -> np.ndarray:
+        """The camera view (call render, render_depth and close from one thread)."""
         s = self.robot.state
-        return self.renderer.render(*self.camera(), robot_xy_yaw=(s.x, s.y, s.yaw))
+        return self._renderer().render(*self.camera(), robot_xy_yaw=(s.x, s.y, s.yaw))
+
+    def render_depth(self) -> np.ndarray:
+        """The D435i's depth aligned to the colour view: uint16 mm, 0 = no return (``d435i``)."""
+        s = self.robot.state
+        z = self._renderer().render_depth(*self.camera(), robot_xy_yaw=(s.x, s.y, s.yaw))
+        return depth_image(z, self.scenario.depth, self._depth_rng)
+
+    def imu_sample(self) -> tuple[np.ndarray, np.ndarray]:
+        """One (accelerometer m/s², gyro rad/s) sample in the camera's IMU optical frame, now."""
+        s = self.robot.state
+        ax, ay = self.accel_body
+        c, si = math.cos(s.yaw), math.sin(s.yaw)
+        accel_world = (ax * c - ay * si, ax * si + ay * c, 0.0)
+        return self.imu.sample(self.camera()[1], accel_world, (0.0, 0.0, s.w), s.v)
 
     def label(self) -> np.ndarray:
         return row_label_mask(self.field, self.cam, *self.camera())
