@@ -41,3 +41,15 @@ class GraphError(CroprowError):
 
 class StartupError(CroprowError):
     """A node could not start (missing model, bad parameter)."""
+
+
+class CalibrationError(CroprowError):
+    """``croprow calibrate`` refuses: its data cannot give the camera's mount (the message says why)."""
+
+
+class RobotMovingError(CalibrationError):
+    """The robot moved (or shook) during the calibration window."""
+
+
+class GroundNotVisibleError(CalibrationError):
+    """The depth image shows no ground plane: too few returns, no dominant plane, or one not level."""

@@ -1,4 +1,4 @@
-"""User-facing verbs of the perception core: train, detect, eval, bench perception|graph, bag detect."""
+"""User-facing verbs of the perception core: train, detect, eval, calibrate, bench perception|graph, bag detect."""
 from __future__ import annotations
 
 import argparse
@@ -173,6 +173,16 @@ def register(verbs: Verbs) -> None:
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench_transport)
 
+    from .calibrate_io import add_args as add_calibrate_args
+
+    c = verbs.verb("calibrate", help="measure the camera's height and pitch with its IMU and aligned depth (robot "
+                                     "standing on level ground) and write the camera.* parameter file",
+                   description="From the live topics (--seconds of them) or a bag (--bag). Pitch and roll from "
+                               "gravity in the IMU, height from the ground plane in the aligned depth; refuses when "
+                               "the robot moves or the ground is not in view. See docs/user/calibration.md.")
+    add_calibrate_args(c)
+    c.set_defaults(func=cmd_calibrate)
+
     q = verbs.group("bag", help="rosbag2 tools: record, info, replay, detect").add_parser(
         "detect", help="offline perception on every image of a bag → new bag + summary")
     q.add_argument("bag", type=Path)
@@ -188,6 +198,12 @@ def register(verbs: Verbs) -> None:
     add_flags(q, ColourParams, "colour", "frames paler than the network's training frames, or with less blue")
     add_flags(q, NetworkParams, "network", "how the network is run on a frame")
     q.set_defaults(func=cmd_bag_detect)
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from .calibrate_io import cmd_calibrate as run
+
+    return run(args)
 
 
 def _split(data: Path | None, split: str) -> Path:
