@@ -46,7 +46,10 @@ class CalibrationParams:
     stride: int = setting(4, "use every STRIDE-th depth pixel in each direction", 1, 64)
     max_range_m: float = setting(3.5, "leave out depth beyond this (m; the noise grows with z²)", 0.3, 65.0)
     ransac_iterations: int = setting(300, "RANSAC plane hypotheses", 10, 100_000)
-    inlier_m: float = setting(0.02, "RANSAC inlier distance at 1 m, growing with z² beyond (m)", 0.001, 1.0)
+    depth_rms_1m_m: float = setting(0.0036, "the depth's RMS error at 1 m, growing with z² (m; Intel's model for "
+                                            "the D435i: 3.6 mm)", 0.0, 1.0)
+    inlier_sigmas: float = setting(3.0, "a point is on the plane within this many of its noise's σ", 0.5, 100.0)
+    inlier_floor_m: float = setting(0.01, "… and always within this distance (m)", 0.0, 1.0)
     min_inlier_share: float = setting(0.5, "refuse when the plane holds less of the points than this", 0.0, 1.0)
     max_tilt_deg: float = setting(3.0, "refuse when the plane's normal is farther from gravity than this (deg)",
                                   0.0, 90.0)
@@ -187,6 +190,13 @@ def _weighted_fit(points: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, 
     return n, float(n @ c)
 
 
+def _tolerance(points: np.ndarray, norm: np.ndarray, n: np.ndarray, params: CalibrationParams) -> np.ndarray:
+    """Each point's inlier distance to the plane with normal ``n``: an error δz in depth moves the point
+    along its ray p/z, i.e. by δz·|n·p|/z off the plane, with δz's RMS growing with z²."""
+    sigma = params.depth_rms_1m_m * norm * np.abs(points @ n)  # rms(z)·|n·p|/z = k·z·|n·p|
+    return np.maximum(params.inlier_floor_m, params.inlier_sigmas * sigma)
+
+
 def fit_ground_plane(points: np.ndarray, params: CalibrationParams = CalibrationParams()) -> Plane:
     """RANSAC over point triples, then noise-weighted least squares on the inliers (twice, the
     second time with the refined plane's inliers); the normal points up (towards the camera)."""
@@ -197,26 +207,25 @@ def fit_ground_plane(points: np.ndarray, params: CalibrationParams = Calibration
                                     "(sky, a covered lens, or no depth stream: align_depth.enable:=true)")
     rng = np.random.default_rng(params.seed)
     z = points[:, 2]
-    tol = params.inlier_m * np.maximum(1.0, z * z)  # the stereo noise grows with z²
     best, best_count = None, -1
     for _ in range(params.ransac_iterations):
         hyp = _plane_through(points[rng.choice(n_pts, 3, replace=False)])
         if hyp is None:
             continue
         n, d = hyp
-        count = int(np.count_nonzero(np.abs(points @ n - d) < tol))
+        count = int(np.count_nonzero(np.abs(points @ n - d) < _tolerance(points, z, n, params)))
         if count > best_count:
             best, best_count = hyp, count
     if best is None:
         raise GroundNotVisibleError("the depth points lie on a line: no plane can be fitted")
     n, d = best
-    weights = 1.0 / np.maximum(1.0, z * z) ** 2  # 1/σ², σ ∝ z²
-    for _ in range(2):
+    for _ in range(3):
+        tol = _tolerance(points, z, n, params)
         inliers = np.abs(points @ n - d) < tol
         if np.count_nonzero(inliers) < 3:
             break
-        n, d = _weighted_fit(points[inliers], weights[inliers])
-    inliers = np.abs(points @ n - d) < tol
+        n, d = _weighted_fit(points[inliers], 1.0 / tol[inliers] ** 2)
+    inliers = np.abs(points @ n - d) < _tolerance(points, z, n, params)
     if d > 0:  # orient the normal from the ground towards the camera at the origin
         n, d = -n, -d
     return Plane(n, d, float(np.count_nonzero(inliers)) / n_pts, n_pts)
