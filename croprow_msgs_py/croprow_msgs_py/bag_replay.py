@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from .bags import BagError, open_reader, select_connections
+from .bags import IMAGE_TOPIC_RULE, BagError, open_reader, select_connections
 
 DISCOVERY_SETTLE = 0.5  # s after the publisher sees its subscribers, before the first message
 
@@ -31,41 +31,69 @@ def _wait_for_subscribers(pubs: dict, wanted: list[str] | None, timeout: float) 
     time.sleep(min(DISCOVERY_SETTLE, timeout))
 
 
+CLOCK_PERIOD = 0.025  # s of wall time between /clock messages while the bag is quiet (ros2 bag play: 40 Hz)
+
+
+def _stamp(ns: int):
+    from builtin_interfaces.msg import Time
+
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
 def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False, topics: list[str] | None = None,
            remap: dict[str, str] | None = None, start_delay: float = 2.0, log=sys.stderr,
-           wait_for: list[str] | None = None) -> int:
-    """Publish every message of ``bag`` (optionally only ``topics``); returns the number published.
+           wait_for: list[str] | None = None, image_topic: str | None = None) -> int:
+    """Publish every message of ``bag`` (optionally only ``topics``) in bag time order; returns the number
+    published. ``image_topic``: play what ``croprow launch replay`` plays (bags.replay_plan: that image
+    and the sensors); "auto" chooses the image as bags.choose_image_topic does.
+
+    ``clock``: /clock carries the bag time (receive stamps) of each message, and the time in between
+    every CLOCK_PERIOD s, so that nodes on use_sim_time run their timers and staleness on bag time.
+    Topics that are not played (not wanted, or their type is not installed here) are named in one line.
 
     Before the first message it waits up to ``start_delay`` s for subscribers of ``wait_for`` (default:
     every replayed topic): on a busy 2-core machine discovery took over 2 s and the first frames of a
     replay went to nobody.
     """
-    from builtin_interfaces.msg import Time
     from rclpy.executors import ExternalShutdownException
     from rosgraph_msgs.msg import Clock
 
     from . import names, qos
+    from .bags import bag_info, replay_plan
     from .msgtypes import UnknownTypeError, get_message
     from .probe import Probe
 
     if rate <= 0:
         raise BagError("--rate must be > 0")
     remap = remap or {}
+    skipped: list[str] = []
+    if image_topic:
+        plan = replay_plan(bag_info(bag)["topics"], None if image_topic == "auto" else image_topic, bag)
+        topics = [t for t in plan.topics if not topics or t in topics]
+        skipped += plan.skipped
     reader = open_reader(bag)
     probe = Probe("croprow_bag_replay")
     published = 0
     try:
         conns = select_connections(reader, topics)
         pubs = {}
+        missing_types: dict[str, str] = {}
         for c in conns:
             try:
                 cls = get_message(c.msgtype)
             except UnknownTypeError:
-                print(f"warning: {c.topic}: message type {c.msgtype} is not installed; skipped", file=log)
+                missing_types[c.topic] = c.msgtype
                 continue
             is_image = c.msgtype.startswith("sensor_msgs/msg/") and "Image" in c.msgtype
-            profile = qos.CAMERA_PUB if is_image else qos.RESULT
+            latched = c.topic.endswith("tf_static")  # tf2's static transforms are sent once, latched
+            profile = qos.CAMERA_PUB if is_image else qos.LATCHED if latched else qos.RESULT
             pubs[c.id] = probe.node.create_publisher(cls, remap.get(c.topic, c.topic), profile)
+        if skipped or missing_types:
+            parts = [f"{len(skipped)} topic(s) croprow does not replay: {', '.join(skipped)}"] if skipped else []
+            if missing_types:
+                parts.append(f"{len(missing_types)} whose type is not installed here: "
+                             + ", ".join(f"{t} [{ty}]" for t, ty in missing_types.items()))
+            print(f"replay: skipped {'; '.join(parts)}", file=log)
         if not pubs:
             raise BagError("nothing to publish")
         clock_pub = probe.node.create_publisher(Clock, names.CLOCK, qos.RESULT) if clock else None
@@ -80,11 +108,16 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
                 if t_bag0 is None:
                     t_bag0 = stamp
                 due = t_wall0 + (stamp - t_bag0) / 1e9 / rate
-                delay = due - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
+                while (delay := due - time.monotonic()) > 0:
+                    if clock_pub is None:
+                        time.sleep(delay)
+                        break
+                    time.sleep(min(delay, CLOCK_PERIOD))
+                    if due - time.monotonic() > 0:  # the bag is quiet: its time goes on
+                        now = t_bag0 + int((time.monotonic() - t_wall0) * rate * 1e9)
+                        clock_pub.publish(Clock(clock=_stamp(min(now, stamp))))
                 if clock_pub is not None:
-                    clock_pub.publish(Clock(clock=Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000)))
+                    clock_pub.publish(Clock(clock=_stamp(stamp)))
                 pubs[conn.id].publish(bytes(data))
                 published += 1
             if not loop:
@@ -114,8 +147,12 @@ def add_replay_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("bag", type=Path)
     ap.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
     ap.add_argument("--loop", action="store_true")
-    ap.add_argument("--clock", action="store_true", help="publish /clock from the bag (for use_sim_time)")
-    ap.add_argument("--topics", nargs="+", default=None)
+    ap.add_argument("--clock", action="store_true",
+                    help="publish /clock from the bag's time, also between messages (for nodes on use_sim_time)")
+    ap.add_argument("--topics", nargs="+", default=None, help="only these topics (default: every topic)")
+    ap.add_argument("--image-topic", default=None, metavar="TOPIC",
+                    help="play what 'croprow launch replay' plays: this image topic ('auto': " + IMAGE_TOPIC_RULE
+                         + ") with the camera_info, IMU, TF and odometry topics, nothing else")
     ap.add_argument("--remap", nargs="+", default=[], metavar="OLD:=NEW")
     ap.add_argument("--start-delay", type=float, default=2.0, help="at most this many seconds to wait for subscribers")
     ap.add_argument("--wait-for", nargs="+", default=None, metavar="TOPIC",
@@ -126,7 +163,7 @@ def run_replay(args: argparse.Namespace) -> int:
     if args.start_delay < 0:
         raise BagError("--start-delay must be >= 0")
     n = replay(args.bag, args.rate, args.loop, args.clock, args.topics, parse_remaps(args.remap), args.start_delay,
-               wait_for=args.wait_for)
+               wait_for=args.wait_for, image_topic=args.image_topic)
     print(f"published {n} messages from {args.bag}", file=sys.stderr)
     return 0
 

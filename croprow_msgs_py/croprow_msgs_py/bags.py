@@ -8,11 +8,19 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+# zstd as ros2 bag writes it: mcap compresses its chunks (the mcap plugin's default and its zstd presets),
+# sqlite3 each message (--compression-mode message). rosbags reads lz4 mcap chunks too but cannot write them.
+COMPRESSIONS = ("none", "zstd")
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+# what `croprow launch replay` plays beside the chosen image: the sensors of a D435i on a Husky
+SENSOR_TYPES = ("sensor_msgs/msg/CameraInfo", "sensor_msgs/msg/Imu", "nav_msgs/msg/Odometry", "tf2_msgs/msg/TFMessage")
+IMAGE_TOPIC_RULE = ("the bag's only image topic, else its colour stream (a topic with /color/ in its name, as "
+                    "realsense2_camera and Clearpath name it), its CompressedImage variant when the bag has one")
+IMAGE_TOPIC_HELP = f"image topic to run on (default: {IMAGE_TOPIC_RULE})"
 
 
 from .errors import BagError, DataError  # noqa: E402  (BagError re-exported: the bag tools' error)
@@ -74,7 +82,8 @@ def bag_info(path: Path) -> dict:
             t.count += c.msgcount
         start, end = reader.start_time, reader.end_time
         storage = storage_of(path)
-        return {"path": str(path), "storage": storage, "messages": reader.message_count,
+        return {"path": str(path), "storage": storage, "compression": compression_of(reader),
+                "messages": reader.message_count,
                 "duration_s": max(0, end - start) / 1e9 if reader.message_count else 0.0,
                 "start_ns": start if reader.message_count else None, "end_ns": end if reader.message_count else None,
                 "topics": [t.__dict__ for t in sorted(topics.values(), key=lambda t: t.topic)]}
@@ -82,8 +91,18 @@ def bag_info(path: Path) -> dict:
         reader.close()
 
 
+def compression_of(reader: Reader) -> str:
+    """'none', 'zstd (message)', 'zstd (file)' (rosbag2's compression) or 'zstd (chunks)' / 'lz4 (chunks)' (mcap's)."""
+    if reader.compression_mode:
+        return f"{reader.compression_format} ({reader.compression_mode})"
+    chunks = {c.compression for st in getattr(reader.storage, "storages", []) for c in getattr(st, "chunks", [])}
+    chunks.discard("")
+    return f"{', '.join(sorted(chunks))} (chunks)" if chunks else "none"
+
+
 def format_info(info: dict) -> str:
     lines = [f"Files:             {info['path']}", f"Storage id:        {info['storage']}",
+             f"Compression:       {info['compression']}",
              f"Duration:          {info['duration_s']:.3f}s", f"Messages:          {info['messages']}",
              "Topic information:"]
     for t in info["topics"]:
@@ -102,12 +121,84 @@ def select_connections(reader: Reader, topics: list[str] | None):
     return [c for c in reader.connections if c.topic in topics]
 
 
+def _listed(topics: list[dict]) -> str:
+    return ", ".join(f"{t['topic']} [{t['msgtype'].rsplit('/', 1)[-1]}]" for t in topics) or "none"
+
+
+def choose_image_topic(topics: list[dict], wanted: str | None = None, bag: Path | str = "") -> dict:
+    """The image topic ({topic, msgtype, count} of ``bag_info``) that perception runs on: one rule for
+    ``croprow launch replay`` and ``croprow bag detect`` (IMAGE_TOPIC_HELP says it to the user).
+
+    ``wanted`` when given; else the only image topic; else the colour stream (``/color/`` in the name:
+    realsense2_camera's ``…/color/image_raw``, Clearpath's ``…/color/image``, not ``aligned_depth_to_color``),
+    its CompressedImage variant first: perception decodes JPEG at a reduced scale, and it is the stream a
+    robot on stock DDS settings delivers whole. BagError listing the bag's image topics otherwise."""
+    images = [t for t in topics if t["msgtype"] in IMAGE_TYPES]
+    where = f"bag {bag}" if str(bag) else "the bag"
+    if not images:
+        have = ", ".join(f"{t['topic']} [{t['msgtype']}]" for t in topics) or "nothing"
+        raise BagError(f"{where} has no Image or CompressedImage topic; it has: {have}")
+    if wanted:
+        for t in images:
+            if t["topic"] == wanted:
+                return t
+        raise BagError(f"--image-topic {wanted} is not an image topic of {where}; its image topics: {_listed(images)}")
+    if len(images) == 1:
+        return images[0]
+    colour = [t for t in images if "/color/" in t["topic"] + "/"]
+    if len(colour) > 1:
+        compressed = [t for t in colour if t["msgtype"].endswith("CompressedImage")]
+        colour = compressed or colour
+    if len(colour) > 1:  # several colour cameras: realsense2_camera's default names, else the user says
+        colour = [t for t in colour if t["topic"] in ("/camera/camera/color/image_raw/compressed",
+                                                      "/camera/camera/color/image_raw")][:1]
+    if len(colour) != 1:
+        raise BagError(f"{where} has several image topics and no single colour stream; choose one with "
+                       f"--image-topic: {_listed(images)}")
+    return colour[0]
+
+
+@dataclass(frozen=True)
+class ReplayPlan:
+    """What ``croprow launch replay`` plays of a bag, and what perception and the controller listen to."""
+
+    image: dict  # the chosen image topic ({topic, msgtype, count})
+    camera_info: str | None  # the CameraInfo beside it
+    odometry: str | None  # the robot's odometry (Clearpath: the EKF's …/odom/filtered first)
+    topics: tuple[str, ...]  # replayed: the image and every sensor topic (SENSOR_TYPES)
+    skipped: tuple[str, ...]  # not replayed: other images, the bag's own outputs (lines, cmd_vel), its /clock
+
+    @property
+    def compressed(self) -> bool:
+        return self.image["msgtype"].endswith("CompressedImage")
+
+
+def replay_plan(topics: list[dict], image_topic: str | None = None, bag: Path | str = "") -> ReplayPlan:
+    """The chosen image with the sensors of the robot that recorded it; the replay's own /clock, from
+    bag time, replaces a recorded one, and recorded croprow outputs must not mix with the live nodes'."""
+    from . import names
+
+    image = choose_image_topic(topics, image_topic, bag)
+    sensors = [t for t in topics if t["msgtype"] in SENSOR_TYPES and t["topic"] != names.CLOCK]
+    infos = [t["topic"] for t in sensors if t["msgtype"] == "sensor_msgs/msg/CameraInfo"]
+    stream = image["topic"].removesuffix("/compressed")
+    sibling = stream.rsplit("/", 1)[0] + "/camera_info"
+    info = sibling if sibling in infos else (infos[0] if len(infos) == 1 else None)
+    odoms = sorted(t["topic"] for t in sensors if t["msgtype"] == "nav_msgs/msg/Odometry")
+    odom = next((o for o in odoms if o.endswith("/odom/filtered")), odoms[0] if odoms else None)
+    played = {image["topic"], *(t["topic"] for t in sensors)}
+    return ReplayPlan(image, info, odom, tuple(t["topic"] for t in topics if t["topic"] in played),
+                      tuple(t["topic"] for t in topics if t["topic"] not in played))
+
+
 class BagWriter:
     """A rosbag2 writer that only shows the bag under its final name once it is complete."""
 
-    def __init__(self, path: Path, storage: str = "mcap") -> None:
+    def __init__(self, path: Path, storage: str = "mcap", compression: str = "none") -> None:
         if storage not in STORAGES:
             raise BagError(f"unknown storage {storage!r} (mcap or sqlite3)")
+        if compression not in COMPRESSIONS:
+            raise BagError(f"unknown compression {compression!r} ({' or '.join(COMPRESSIONS)})")
         self.path = Path(path)
         if self.path.exists():
             raise BagError(f"output {self.path} exists already; choose another name or remove it")
@@ -117,6 +208,9 @@ class BagWriter:
 
             shutil.rmtree(self.partial)
         self.writer = Writer(self.partial, version=9, storage_plugin=STORAGES[storage])
+        if compression == "zstd":
+            mode = CompressionMode.STORAGE if storage == "mcap" else CompressionMode.MESSAGE
+            self.writer.set_compression(mode, CompressionFormat.ZSTD)
         self.writer.open()
         self.store = typestore()
         self.connections: dict[str, object] = {}
@@ -157,7 +251,8 @@ class BagWriter:
 
 
 def record(out: Path, topics: list[str] | None, storage: str = "mcap", duration: float | None = None,
-           discovery: float = 2.0, log=sys.stderr, stop: threading.Event | None = None) -> int:
+           discovery: float = 2.0, log=sys.stderr, stop: threading.Event | None = None,
+           compression: str = "none") -> int:
     """Record live topics (all discovered when ``topics`` is None) until Ctrl-C, ``stop`` or ``duration``."""
     import queue
 
@@ -166,7 +261,7 @@ def record(out: Path, topics: list[str] | None, storage: str = "mcap", duration:
     from .msgtypes import get_message
     from .probe import Probe
 
-    writer = BagWriter(out, storage)  # written from this thread only (sqlite3 objects are thread-bound)
+    writer = BagWriter(out, storage, compression)  # written from this thread only (sqlite3 objects are thread-bound)
     probe = Probe("croprow_bag_record")
     pending: queue.SimpleQueue = queue.SimpleQueue()
     subscribed: set[str] = set()

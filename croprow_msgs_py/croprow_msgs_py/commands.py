@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from .bags import COMPRESSIONS, IMAGE_TOPIC_HELP
 from .errors import ConfigError
 from .plugins import Verbs
 
@@ -23,6 +24,9 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--armed", action="store_true", help="start the controller armed (robot/replay)")
     p.add_argument("--no-controller", action="store_true", help="replay: perception only")
+    p.add_argument("--image-topic", default=None, metavar="TOPIC",
+                   help=f"replay: {IMAGE_TOPIC_HELP}; it is played with the bag's camera_info, IMU, TF and "
+                        "odometry topics on the bag's /clock")
     p.add_argument("--loop", action="store_true", help="replay: play the bag again and again (else stop at its end)")
     p.add_argument("--rate", type=float, default=1.0,
                    help="replay: playback speed factor (below 1 lets a slow machine answer every frame)")
@@ -107,6 +111,8 @@ def register(verbs: Verbs) -> None:
     q.add_argument("out", type=Path)
     q.add_argument("--topics", nargs="+", default=None, help="default: every topic discovered")
     q.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
+    q.add_argument("--compression", choices=COMPRESSIONS, default="none",
+                   help="zstd: mcap's chunks (as ros2 bag's zstd presets), sqlite3's messages")
     q.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
     q.set_defaults(func=cmd_bag_record)
     q = bg.add_parser("info", help="topics, types, counts and duration of a bag")
@@ -132,6 +138,7 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
     common = param_file_args(args.params) + list(extra_ros)
     sim_time = ["-p", "use_sim_time:=true"] if args.mode == "sim" else []
     perception_input: list[str] = []
+    odom: list[str] = []  # replay: the bag's odometry topic for perception and the controller
     nodes = []
     if args.mode == "sim":
         scenario = args.scenario
@@ -142,16 +149,25 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
     if args.mode == "replay":
         if args.bag is None:
             raise ConfigError("croprow launch replay needs a BAG")
-        image, camera_topics = replay_camera_topics(args.bag)
+        from .bags import bag_info, replay_plan
+
+        plan = replay_plan(bag_info(args.bag)["topics"], args.image_topic, args.bag)
         replay = node("replay", required=False, ends_graph=not args.loop)
-        # only the camera: the bag's own lines and cmd_vel must not mix with the live nodes' outputs;
-        # perception loads its model for a few seconds: wait for it before the first frame goes out
-        replay.args = [str(args.bag), "--clock", "--topics", *camera_topics, "--start-delay", "60",
-                       "--wait-for", image["topic"], "--rate", str(args.rate)] + (["--loop"] if args.loop else [])
+        # the image and the robot's sensors on the bag's clock, not the bag's own lines and cmd_vel (they must
+        # not mix with the live nodes' outputs); perception loads its model for a few seconds: wait for it
+        replay.args = [str(args.bag), "--clock", "--image-topic", plan.image["topic"], "--start-delay", "60",
+                       "--wait-for", plan.image["topic"], "--rate", str(args.rate)] + (["--loop"] if args.loop else [])
         nodes.append(replay)
         sim_time = ["-p", "use_sim_time:=true"]
-        compressed = "true" if image["msgtype"].endswith("CompressedImage") else "false"
-        perception_input = ["-p", f"image_topic:={image['topic']}", "-p", f"compressed:={compressed}"]
+        perception_input = ["-p", f"image_topic:={plan.image['topic']}",
+                            "-p", f"compressed:={'true' if plan.compressed else 'false'}"]
+        if plan.camera_info:
+            perception_input += ["-p", f"camera_info_topic:={plan.camera_info}"]
+        if plan.odometry:
+            odom = ["-p", f"odom_topic:={plan.odometry}"]
+            perception_input += odom
+    elif args.image_topic:
+        raise ConfigError("--image-topic is for 'croprow launch replay' (robot: -p image_topic:=…)")
     if args.compressed:
         if args.mode != "robot":
             raise ConfigError("--compressed is for 'croprow launch robot' (sim and replay choose their input)")
@@ -167,24 +183,10 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
         if args.rows is not None:
             mission += ["-p", f"mission.rows:={args.rows}"]
         nodes.append(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
-                          + mission + common, respawn=args.respawn))
+                          + mission + odom + common, respawn=args.respawn))
     if args.view:
         nodes.append(NodeSpec("view", "croprow_msgs_py.cli", args=["view"], ros_args=sim_time, required=False))
     return nodes
-
-
-def replay_camera_topics(bag: Path) -> tuple[dict, list[str]]:
-    """The bag's one image topic ({topic, msgtype, count}) for perception, and the camera topics to replay."""
-    from .bags import IMAGE_TYPES, BagError, bag_info
-
-    topics = bag_info(bag)["topics"]
-    images = [t for t in topics if t["msgtype"] in IMAGE_TYPES]
-    if len(images) != 1:
-        have = ", ".join(f"{t['topic']} [{t['msgtype']}]" for t in images) or "none"
-        raise BagError(f"croprow launch replay needs a bag with one image topic (it has: {have}); "
-                       "for other bags use 'croprow bag replay' with 'croprow launch robot'")
-    info = [t["topic"] for t in topics if t["msgtype"] == "sensor_msgs/msg/CameraInfo"]
-    return images[0], [images[0]["topic"], *info]
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
@@ -251,7 +253,7 @@ def cmd_topic_hz(args: argparse.Namespace) -> int:
 def cmd_bag_record(args: argparse.Namespace) -> int:
     from .bags import record
 
-    record(args.out, args.topics, args.storage, args.duration)
+    record(args.out, args.topics, args.storage, args.duration, compression=args.compression)
     return 0
 
 

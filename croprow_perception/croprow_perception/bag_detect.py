@@ -10,11 +10,10 @@ from pathlib import Path
 from croprow_msgs_py import names
 from croprow_msgs_py.bags import (
     IMAGE_TYPES,
-    BagError,
     BagWriter,
+    choose_image_topic,
     decode,
     open_reader,
-    select_connections,
     storage_of,
     typestore,
 )
@@ -57,19 +56,12 @@ def _plot(path: Path, rows: list[dict]) -> None:
 
 
 def image_connection(reader, topic: str | None, bag: Path):
-    """The one image connection to run on (``topic``, or the bag's only image topic); BagError else."""
-    images = [c for c in reader.connections if c.msgtype in IMAGE_TYPES]
-    if topic:
-        images = [c for c in select_connections(reader, [topic]) if c.msgtype in IMAGE_TYPES]
-        if not images:
-            raise BagError(f"topic {topic} is not an Image/CompressedImage topic")
-    if not images:
-        have = ", ".join(f"{c.topic} [{c.msgtype}]" for c in reader.connections) or "nothing"
-        raise BagError(f"bag {bag} has no Image or CompressedImage topic; it has: {have}")
-    if len({c.topic for c in images}) > 1:
-        raise BagError(f"bag has several image topics ({', '.join(sorted({c.topic for c in images}))}); "
-                       f"choose one with --topic")
-    return images
+    """The connections of the image topic to run on: ``topic``, else bags.choose_image_topic's choice."""
+    topics = {}
+    for c in reader.connections:
+        topics.setdefault(c.topic, {"topic": c.topic, "msgtype": c.msgtype, "count": 0})["count"] += c.msgcount
+    chosen = choose_image_topic(list(topics.values()), topic, bag)
+    return [c for c in reader.connections if c.topic == chosen["topic"] and c.msgtype in IMAGE_TYPES]
 
 
 class _Copier:

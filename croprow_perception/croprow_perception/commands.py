@@ -7,6 +7,7 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
+from croprow_msgs_py.bags import IMAGE_TOPIC_HELP
 from croprow_msgs_py.config import add_flags, from_flags
 from croprow_msgs_py.errors import ConfigError
 from croprow_msgs_py.plugins import Verbs
@@ -177,7 +178,7 @@ def register(verbs: Verbs) -> None:
         "detect", help="offline perception on every image of a bag → new bag + summary")
     q.add_argument("bag", type=Path)
     q.add_argument("--out", type=Path, required=True, help="output bag folder")
-    q.add_argument("--topic", default=None, help="image topic (default: the bag's only image topic)")
+    q.add_argument("--image-topic", "--topic", dest="topic", default=None, metavar="TOPIC", help=IMAGE_TOPIC_HELP)
     q.add_argument("--overlays", action="store_true", help="also write the debug overlay topic")
     q.add_argument("--storage", choices=["mcap", "sqlite3"], default=None, help="default: as the input")
     q.add_argument("--model", default=None)
