@@ -284,3 +284,212 @@ def test_bag_detect_says_which_frames_took_the_mirror_pass(tmp_path, fixtures):
         assert summary["mirrored_frames"] == sum(bool(r.get("mirrored")) for r in rows) == expected
         assert summary["detector"]["flip_below"] == (0.8 if expected else 0.0)
         assert summary["rows_found"] == 5
+
+
+# --- a bag as a D435i on a Husky records it (bags/husky_d435i, made by bags/make_sample_bags.py husky) -----------
+
+HUSKY = Path(__file__).resolve().parents[1] / "bags" / "husky_d435i"
+HUSKY_COUNTS = {  # 2 s: camera 6 Hz, IMU 200 Hz, odometry and /tf 50 Hz, cmd_vel 20 Hz
+    "/a200_0000/cmd_vel": 40, "/a200_0000/platform/odom": 100, "/a200_0000/platform/odom/filtered": 100,
+    "/camera/camera/aligned_depth_to_color/camera_info": 12, "/camera/camera/aligned_depth_to_color/image_raw": 12,
+    "/camera/camera/color/camera_info": 12, "/camera/camera/color/image_raw": 12,
+    "/camera/camera/color/image_raw/compressed": 12, "/camera/camera/imu": 400,
+    "/camera/camera/infra1/camera_info": 12, "/camera/camera/infra1/image_rect_raw": 12,
+    "/camera/camera/infra2/camera_info": 12, "/camera/camera/infra2/image_rect_raw": 12,
+    "/tf": 100, "/tf_static": 1}
+# as rosbag2_py's tests: every storage plugin, and mcap with zstd chunks (what ros2 bag's mcap presets write)
+REAL_STORAGES = {"sqlite3": ("sqlite3", "none"), "mcap": ("mcap", "none"), "mcap+zstd": ("mcap", "zstd")}
+
+
+def convert(src: Path, out: Path, storage: str, compression: str) -> Path:
+    """Every message of ``src`` into a new bag of ``storage``/``compression``, with its receive time."""
+    from croprow_msgs_py.bags import open_reader
+
+    reader = open_reader(src)
+    w = BagWriter(out, storage, compression)
+    try:
+        for conn, stamp, data in reader.messages():
+            w.write(conn.topic, conn.msgtype, stamp, bytes(data))
+    finally:
+        reader.close()
+    return w.close()
+
+
+@pytest.fixture(scope="module", params=list(REAL_STORAGES))
+def husky_bag(request, tmp_path_factory):
+    """The shipped bag (mcap + zstd) as it is, or converted into the other storage."""
+    storage, compression = REAL_STORAGES[request.param]
+    if (storage, compression) == ("mcap", "zstd"):
+        return HUSKY
+    return convert(HUSKY, tmp_path_factory.mktemp("husky") / f"husky_{storage}", storage, compression)
+
+
+def bag_messages(bag: Path) -> dict[str, list[tuple[int, object]]]:
+    """topic → [(receive time ns, decoded message)] read with rosbags (not through croprow's replay)."""
+    from croprow_msgs_py.bags import open_reader, typestore
+
+    store, out = typestore(), {}
+    reader = open_reader(bag)
+    try:
+        for conn, stamp, data in reader.messages():
+            out.setdefault(conn.topic, []).append((stamp, store.deserialize_cdr(data, conn.msgtype)))
+    finally:
+        reader.close()
+    return out
+
+
+def test_choose_image_topic_takes_the_colour_stream_and_its_jpeg_first():
+    from croprow_msgs_py.bags import BagError, choose_image_topic
+
+    def topics(*items):
+        return [{"topic": t, "msgtype": f"sensor_msgs/msg/{ty}", "count": 1} for t, ty in items]
+
+    rs = topics(("/camera/camera/aligned_depth_to_color/image_raw", "Image"),
+                ("/camera/camera/color/image_raw", "Image"), ("/camera/camera/infra1/image_rect_raw", "Image"),
+                ("/camera/camera/color/camera_info", "CameraInfo"))
+    assert choose_image_topic(rs)["topic"] == "/camera/camera/color/image_raw"
+    rs += topics(("/camera/camera/color/image_raw/compressed", "CompressedImage"))
+    assert choose_image_topic(rs)["topic"] == "/camera/camera/color/image_raw/compressed"
+    assert choose_image_topic(rs, "/camera/camera/infra1/image_rect_raw")["topic"].endswith("infra1/image_rect_raw")
+    clearpath = topics(("/a200_0000/sensors/camera_0/color/image", "Image"),
+                       ("/a200_0000/sensors/camera_0/depth/image", "Image"))
+    assert choose_image_topic(clearpath)["topic"] == "/a200_0000/sensors/camera_0/color/image"
+    assert choose_image_topic(topics(("/mono", "Image")))["topic"] == "/mono"  # a bag's only image topic
+    two = topics(("/front/color/image", "Image"), ("/rear/color/image", "Image"))
+    with pytest.raises(BagError, match="no single colour stream; choose one with --image-topic: /front/color/image"):
+        choose_image_topic(two)
+    with pytest.raises(BagError, match=r"--image-topic /camera/camera/color/camera_info is not an image topic"):
+        choose_image_topic(rs, "/camera/camera/color/camera_info")
+
+
+@pytest.mark.parametrize("name", ["sqlite3", "sqlite3+zstd", "mcap", "mcap+zstd"])
+def test_bag_info_lists_every_topic_of_a_real_bag(tmp_path, name):
+    storage, _, compression = name.partition("+")
+    bag = HUSKY if name == "mcap+zstd" else convert(HUSKY, tmp_path / "b", storage, compression or "none")
+    res = subprocess.run(CROPROW + ["bag", "info", str(bag), "--json"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    info = json.loads(res.stdout)
+    assert {t["topic"]: t["count"] for t in info["topics"]} == HUSKY_COUNTS
+    assert info["storage"] == storage and info["messages"] == sum(HUSKY_COUNTS.values())
+    assert info["compression"] == {"": "none", "zstd": "zstd (chunks)" if storage == "mcap" else "zstd (message)"}[
+        compression]
+    text = subprocess.run(CROPROW + ["bag", "info", str(bag)], capture_output=True, text=True, timeout=120).stdout
+    assert "Topic: /tf_static | Type: tf2_msgs/msg/TFMessage | Count: 1" in text
+
+
+def test_bag_detect_runs_on_the_colour_stream_or_the_chosen_topic(tmp_path, husky_bag):
+    base = CROPROW + ["bag", "detect", str(husky_bag), "--threads", "1"]
+    runs = {"default": [], "raw": ["--image-topic", "/camera/camera/color/image_raw"],
+            "infra1": ["--image-topic", "/camera/camera/infra1/image_rect_raw"]}
+    summaries = {}
+    for name, flags in runs.items():
+        out = tmp_path / name
+        res = subprocess.run(base + ["--out", str(out), *flags], capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr[-3000:]
+        summaries[name] = s = json.loads(res.stdout)
+        assert s["frames"] == 12 and s["bad_frames"] == 0
+        counts = {t["topic"]: t["count"] for t in bag_info(out)["topics"]}
+        assert counts == {**HUSKY_COUNTS, names.LINE: 12}  # every message copied, one line per frame
+        assert len(Path(f"{out}.jsonl").read_text().splitlines()) == 12
+    assert summaries["default"]["image_topic"] == "/camera/camera/color/image_raw/compressed"
+    assert summaries["raw"]["image_topic"] == "/camera/camera/color/image_raw"
+    assert summaries["default"]["rows_found"] == summaries["raw"]["rows_found"] == 12  # a drive along a row
+    assert summaries["infra1"]["image_topic"] == "/camera/camera/infra1/image_rect_raw"
+    assert summaries["infra1"]["colourless_frames"] == 12  # mono8: said, not guessed at
+
+
+def test_replay_plays_the_image_and_the_sensors_on_the_bags_clock(husky_bag):
+    """``croprow bag replay --image-topic auto --clock`` (what ``launch replay`` starts) in its own process:
+    the colour JPEG, its camera_info, odometry, IMU, TF and /clock reach a subscriber here, each topic
+    in order with the bag's header stamps, interleaved as in the bag; depth, infra and the recorded
+    cmd_vel stay out."""
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import CameraInfo, CompressedImage, Imu
+
+    try:
+        from tf2_msgs.msg import TFMessage
+    except ImportError:  # the PyPI ROS wheels have no tf2_msgs: the replay says it skips TF
+        TFMessage = None
+    deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    played = {"/camera/camera/color/image_raw/compressed": CompressedImage, "/camera/camera/color/camera_info":
+              CameraInfo, "/a200_0000/platform/odom": Odometry, "/a200_0000/platform/odom/filtered": Odometry,
+              "/camera/camera/imu": Imu}
+    if TFMessage is not None:
+        played["/tf"] = TFMessage
+    held_back = {"/camera/camera/color/image_raw": Image, "/camera/camera/aligned_depth_to_color/image_raw": Image,
+                 "/camera/camera/aligned_depth_to_color/camera_info": CameraInfo,
+                 "/camera/camera/infra1/image_rect_raw": Image, "/a200_0000/cmd_vel": TwistStamped}
+    bag = bag_messages(husky_bag)
+    with Probe("croprow_test_real_replay") as probe:
+        got = {t: probe.record(cls, t, deep) for t, cls in {**played, **held_back}.items()}
+        clock = probe.record(Clock, names.CLOCK, deep)
+        static = probe.record(TFMessage, "/tf_static", qos.LATCHED) if TFMessage is not None else None
+        proc = subprocess.Popen(CROPROW + ["bag", "replay", str(husky_bag), "--image-topic", "auto", "--clock",
+                                           "--rate", "0.5", "--start-delay", "30"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            _, err = proc.communicate(timeout=180)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            raise
+        assert proc.returncode == 0, err[-3000:]
+        probe.wait_for(lambda: all(len(got[t]) >= len(bag[t]) for t in played), 30,
+                       "every replayed message: " + ", ".join(f"{t} {len(got[t])}/{len(bag[t])}" for t in played))
+        time.sleep(0.5)
+        if static is not None:
+            probe.wait_for(lambda: static, 10, "the latched /tf_static")
+    played_count = sum(HUSKY_COUNTS[t] for t in played) + (HUSKY_COUNTS["/tf_static"] if TFMessage else 0)
+    assert f"published {played_count} messages" in err, err[-2000:]
+    assert ("replay: skipped 8 topic(s) croprow does not replay: /a200_0000/cmd_vel, "
+            "/camera/camera/aligned_depth_to_color/camera_info, /camera/camera/aligned_depth_to_color/image_raw, "
+            "/camera/camera/color/image_raw, "
+            "/camera/camera/infra1/camera_info, /camera/camera/infra1/image_rect_raw, "
+            "/camera/camera/infra2/camera_info, /camera/camera/infra2/image_rect_raw") in err, err[-2000:]
+    if TFMessage is None:
+        assert ("whose type is not installed here: /tf [tf2_msgs/msg/TFMessage], /tf_static [tf2_msgs/msg/TFMessage]"
+                in err), err[-2000:]
+    else:
+        assert [m.transforms[0].child_frame_id for _, m in static[:1]] == ["camera_link"]
+    assert len([ln for ln in err.splitlines() if ln.startswith("replay: skipped")]) == 1  # one summary line
+    for t in played:  # each topic whole, in order, with the bag's header stamps
+        def stamps(msgs):
+            return [(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs]
+        assert stamps(m for _, m in got[t]) == stamps(m for _, m in bag[t]), t
+    assert all(not got[t] for t in held_back), {t: len(got[t]) for t in held_back}
+    # /clock is the bag's time (receive stamps, not header stamps): from its first message to its last
+    ticks = [c.clock.sec * 10**9 + c.clock.nanosec for _, c in clock]
+    receive = sorted(s for t in played for s, _ in bag[t])
+    assert ticks == sorted(ticks) and ticks[0] >= receive[0] and ticks[-1] == receive[-1]
+    # interleaved as in the bag: before each image, about as many IMU samples as the bag holds before it
+    # (40 of slack: 200 ms of bag time, for a busy machine's bunched deliveries)
+    image_topic, imu = "/camera/camera/color/image_raw/compressed", "/camera/camera/imu"
+    for (t_img, _), (s_img, _) in zip(got[image_topic], bag[image_topic]):
+        arrived = sum(t < t_img for t, _ in got[imu])
+        in_bag = sum(s < s_img for s, _ in bag[imu])
+        assert abs(arrived - in_bag) <= 40, (arrived, in_bag)
+
+
+def test_replay_clock_goes_on_between_sparse_messages(tmp_path, fixtures):
+    """Nodes on use_sim_time run timers (the controller's watchdog) on /clock: it must not stand still
+    for the 100 ms between two frames of a 10 Hz bag."""
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import CompressedImage
+
+    bag = tmp_path / "sparse"
+    write_image_bag(bag, field_frames(fixtures, 3), "mcap", compressed=True, start_s=1_700_200_000)
+    receive = [s for s, _ in bag_messages(bag)[names.CAMERA_COMPRESSED]]
+    with Probe("croprow_test_clock") as probe:
+        clock = probe.record(Clock, names.CLOCK, qos.RESULT)
+        probe.record(CompressedImage, names.CAMERA_COMPRESSED, qos.CAMERA_SUB)  # the replay waits for it
+        res = subprocess.run(CROPROW + ["bag", "replay", str(bag), "--clock", "--start-delay", "30"],
+                             capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stderr
+        probe.wait_for(lambda: clock and clock[-1][1].clock.sec * 10**9 + clock[-1][1].clock.nanosec == receive[-1],
+                       20, "the last frame's /clock")
+    ticks = [c.clock.sec * 10**9 + c.clock.nanosec for _, c in clock]
+    assert ticks == sorted(ticks) and set(receive) <= set(ticks)
+    between = [t for t in ticks if receive[0] < t < receive[-1] and t not in receive]
+    assert between, ticks  # at 40 Hz of wall time, several in each 100 ms gap

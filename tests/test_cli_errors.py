@@ -61,6 +61,17 @@ CASES = [
     (["bag", "replay", "bags/crdld_field", "--rate", "0"], "--rate must be > 0"),
     (["bag", "replay", "bags/crdld_field", "--topics", "/nope"], "/nope not in the bag"),
     (["bag", "detect", "missing", "--out", "unused"], "bag not found"),
+    (["launch", "replay", "bags/husky_d435i", "--image-topic", "/nope"],
+     "--image-topic /nope is not an image topic of bag bags/husky_d435i; its image topics: "
+     "/camera/camera/aligned_depth_to_color/image_raw [Image], /camera/camera/color/image_raw [Image], "
+     "/camera/camera/color/image_raw/compressed [CompressedImage], /camera/camera/infra1/image_rect_raw [Image], "
+     "/camera/camera/infra2/image_rect_raw [Image]"),
+    (["bag", "detect", "bags/husky_d435i", "--out", "unused", "--image-topic", "/tf"],
+     "--image-topic /tf is not an image topic of bag bags/husky_d435i; its image topics: /camera/camera/aligned"),
+    (["bag", "replay", "bags/husky_d435i", "--image-topic", "/camera/camera/imu"], "its image topics:"),
+    (["launch", "sim", "--image-topic", "/camera/camera/color/image_raw"],
+     "--image-topic is for 'croprow launch replay'"),
+    (["bag", "record", "unused", "--compression", "lz4"], "invalid choice: 'lz4'"),
     (["bag", "detect", "bags/sim_run", "--out", "unused", "--colour-blue-floor", "7"], "blue_floor=7.0"),
     (["topic", "echo", "/no/such/topic", "--wait", "1"], "topic /no/such/topic not found"),
     (["topic", "echo", "/rosout", "not/a/type", "--wait", "1"], "not installed"),

@@ -146,7 +146,7 @@ def test_echo_of_a_missing_topic_says_what_is_there():
 
 def test_launch_replay_answers_every_frame_of_a_compressed_bag():
     """The user's path for a field recording: the launcher sets perception's input from the bag and
-    replays only the camera (bags/sim_run also holds recorded lines and cmd_vel)."""
+    replays the camera and odometry (bags/sim_run also holds recorded lines and cmd_vel)."""
     bag = Path(__file__).resolve().parents[1] / "bags" / "sim_run"
     with Probe("croprow_test_launch_replay") as probe:
         lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
@@ -157,7 +157,10 @@ def test_launch_replay_answers_every_frame_of_a_compressed_bag():
                               text=True, timeout=240, env=graph_environment())
         time.sleep(0.5)
     assert proc.returncode == 0, proc.stdout[-3000:]
-    assert "published 239 messages" in proc.stdout  # 119 images + 120 camera_info, no lines or cmd_vel
+    # 119 images + 120 camera_info + 119 odometry; not the bag's lines, cmd_vel, ground truth or /clock
+    assert "published 358 messages" in proc.stdout
+    assert ("replay: skipped 4 topic(s) croprow does not replay: /clock, /cmd_vel, /croprow/line, "
+            "/croprow/sim/ground_truth") in proc.stdout
     assert "[launch] replay finished; stopping the graph" in proc.stdout
     stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in lines}
     # one line per frame, never two; CI once answered 112 of 119 (frames dropped while a busy machine's

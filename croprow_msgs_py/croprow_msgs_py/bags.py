@@ -165,7 +165,7 @@ class ReplayPlan:
     image: dict  # the chosen image topic ({topic, msgtype, count})
     camera_info: str | None  # the CameraInfo beside it
     odometry: str | None  # the robot's odometry (Clearpath: the EKF's …/odom/filtered first)
-    topics: tuple[str, ...]  # replayed: the image and every sensor topic (SENSOR_TYPES)
+    topics: tuple[str, ...]  # replayed: the image, its camera_info, every IMU, TF and odometry topic
     skipped: tuple[str, ...]  # not replayed: other images, the bag's own outputs (lines, cmd_vel), its /clock
 
     @property
@@ -186,7 +186,9 @@ def replay_plan(topics: list[dict], image_topic: str | None = None, bag: Path | 
     info = sibling if sibling in infos else (infos[0] if len(infos) == 1 else None)
     odoms = sorted(t["topic"] for t in sensors if t["msgtype"] == "nav_msgs/msg/Odometry")
     odom = next((o for o in odoms if o.endswith("/odom/filtered")), odoms[0] if odoms else None)
-    played = {image["topic"], *(t["topic"] for t in sensors)}
+    # the other streams' camera_info stay out with their images
+    played = {image["topic"], *(t["topic"] for t in sensors if t["msgtype"] != "sensor_msgs/msg/CameraInfo")}
+    played |= {info} if info else set()
     return ReplayPlan(image, info, odom, tuple(t["topic"] for t in topics if t["topic"] in played),
                       tuple(t["topic"] for t in topics if t["topic"] not in played))
 
