@@ -167,3 +167,37 @@ def test_launch_replay_answers_every_frame_of_a_compressed_bag():
     # executor or the probe's discovery lagged), which is this design's live behaviour, not a broken path
     assert len(stamps) == len(lines) and 0.85 * 119 <= len(lines) <= 119, (len(stamps), len(lines))
     assert all(m.twist.linear.x == 0 for _, m in cmds), "replay starts the controller disarmed"
+
+
+@pytest.mark.parametrize("image_topic", [None, "/camera/camera/color/image_raw"])
+def test_launch_replay_of_a_real_bag_wires_the_graph_to_its_topics(image_topic):
+    """bags/husky_d435i holds what a D435i on a Husky records: the launcher gives perception the colour
+    JPEG stream (or --image-topic's), its camera_info and the EKF's odometry, the controller that odometry,
+    and both nodes run on the bag's /clock; every frame is answered with its own stamp."""
+    from croprow_msgs_py.bags import decode, open_reader, typestore
+
+    bag = Path(__file__).resolve().parents[1] / "bags" / "husky_d435i"
+    flags = ["--image-topic", image_topic] if image_topic else []
+    with Probe("croprow_test_launch_real_replay") as probe:
+        lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+        cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
+        proc = subprocess.run(CROPROW + ["launch", "replay", str(bag), "--rate", "0.5", *flags], capture_output=True,
+                              text=True, timeout=240, env=graph_environment())
+        time.sleep(0.5)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    started = {ln.split("]")[1].split()[1]: ln for ln in proc.stdout.splitlines() if ln.startswith("[launch] started")}
+    image = image_topic or "/camera/camera/color/image_raw/compressed"
+    assert (f"-p image_topic:={image} -p compressed:={'false' if image_topic else 'true'} "
+            "-p camera_info_topic:=/camera/camera/color/camera_info "
+            "-p odom_topic:=/a200_0000/platform/odom/filtered") in started["perception"]
+    assert "use_sim_time:=true" in started["perception"] and "use_sim_time:=true" in started["controller"]
+    assert "/croprow/line + /a200_0000/platform/odom/filtered → /cmd_vel" in proc.stdout  # the controller's topics
+    assert "published 624 messages" in proc.stdout  # 12 frames + 12 camera_info + 2 × 100 odometry + 400 IMU
+    stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in lines}
+    reader, store = open_reader(bag), typestore()
+    frames = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in (
+        decode(store, d, c.msgtype) for c, _, d in reader.messages() if c.topic == image)}
+    reader.close()
+    assert len(frames) == 12
+    assert stamps <= frames and len(stamps) == len(lines) >= 10, sorted(stamps)
+    assert all(m.twist.linear.x == 0 for _, m in cmds), "replay starts the controller disarmed"
