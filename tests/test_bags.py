@@ -182,7 +182,8 @@ def test_unknown_message_type_is_skipped_with_a_warning(tmp_path, fixtures):
                             "RIHS01_" + "ab" * 32)])
     res = subprocess.run(CROPROW + ["bag", "replay", str(bag), "--start-delay", "0.2"], capture_output=True,
                          text=True, timeout=120)
-    assert res.returncode == 0 and "my_msgs/msg/Answer is not installed; skipped" in res.stderr
+    assert res.returncode == 0, res.stderr
+    assert "replay: skipped 1 topic(s) whose type is not installed here: /custom [my_msgs/msg/Answer]" in res.stderr
     out = tmp_path / "det"
     res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out)], capture_output=True, text=True,
                          timeout=300)

@@ -91,7 +91,7 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
         if skipped or missing_types:
             parts = [f"{len(skipped)} topic(s) croprow does not replay: {', '.join(skipped)}"] if skipped else []
             if missing_types:
-                parts.append(f"{len(missing_types)} whose type is not installed here: "
+                parts.append(f"{len(missing_types)} topic(s) whose type is not installed here: "
                              + ", ".join(f"{t} [{ty}]" for t, ty in sorted(missing_types.items())))
             print(f"replay: skipped {'; '.join(parts)}", file=log)
         if not pubs:
