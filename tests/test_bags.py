@@ -303,11 +303,17 @@ REAL_STORAGES = {"sqlite3": ("sqlite3", "none"), "mcap": ("mcap", "none"), "mcap
 
 
 def convert(src: Path, out: Path, storage: str, compression: str) -> Path:
-    """Every message of ``src`` into a new bag of ``storage``/``compression``, with its receive time."""
+    """Every message of ``src`` into a new bag of ``storage``/``compression``, with its receive time.
+    ``lz4``: mcap chunks as ros2 bag writes them with ``compression: Lz4``; rosbags reads those but has
+    no writer for them, so its mcap writer's chunk compressor is swapped here (rosbags 0.11)."""
     from croprow_msgs_py.bags import open_reader
 
     reader = open_reader(src)
-    w = BagWriter(out, storage, compression)
+    w = BagWriter(out, storage, "none" if compression == "lz4" else compression)
+    if compression == "lz4":
+        import lz4.frame
+
+        w.writer.storage.compression, w.writer.storage.compressor = "lz4", lz4.frame.compress
     try:
         for conn, stamp, data in reader.messages():
             w.write(conn.topic, conn.msgtype, stamp, bytes(data))
@@ -363,7 +369,7 @@ def test_choose_image_topic_takes_the_colour_stream_and_its_jpeg_first():
         choose_image_topic(rs, "/camera/camera/color/camera_info")
 
 
-@pytest.mark.parametrize("name", ["sqlite3", "sqlite3+zstd", "mcap", "mcap+zstd"])
+@pytest.mark.parametrize("name", ["sqlite3", "sqlite3+zstd", "mcap", "mcap+zstd", "mcap+lz4"])
 def test_bag_info_lists_every_topic_of_a_real_bag(tmp_path, name):
     storage, _, compression = name.partition("+")
     bag = HUSKY if name == "mcap+zstd" else convert(HUSKY, tmp_path / "b", storage, compression or "none")
@@ -372,10 +378,11 @@ def test_bag_info_lists_every_topic_of_a_real_bag(tmp_path, name):
     info = json.loads(res.stdout)
     assert {t["topic"]: t["count"] for t in info["topics"]} == HUSKY_COUNTS
     assert info["storage"] == storage and info["messages"] == sum(HUSKY_COUNTS.values())
-    assert info["compression"] == {"": "none", "zstd": "zstd (chunks)" if storage == "mcap" else "zstd (message)"}[
-        compression]
+    assert info["compression"] == {"": "none", "lz4": "lz4 (chunks)",
+                                   "zstd": "zstd (chunks)" if storage == "mcap" else "zstd (message)"}[compression]
     text = subprocess.run(CROPROW + ["bag", "info", str(bag)], capture_output=True, text=True, timeout=120).stdout
     assert "Topic: /tf_static | Type: tf2_msgs/msg/TFMessage | Count: 1" in text
+    assert {t: len(m) for t, m in bag_messages(bag).items()} == HUSKY_COUNTS  # every chunk or message decoded
 
 
 def test_bag_detect_runs_on_the_colour_stream_or_the_chosen_topic(tmp_path, husky_bag):

@@ -133,7 +133,7 @@ def choose_image_topic(topics: list[dict], wanted: str | None = None, bag: Path 
     realsense2_camera's ``…/color/image_raw``, Clearpath's ``…/color/image``, not ``aligned_depth_to_color``),
     its CompressedImage variant first: perception decodes JPEG at a reduced scale, and it is the stream a
     robot on stock DDS settings delivers whole. BagError listing the bag's image topics otherwise."""
-    images = [t for t in topics if t["msgtype"] in IMAGE_TYPES]
+    images = sorted((t for t in topics if t["msgtype"] in IMAGE_TYPES), key=lambda t: t["topic"])
     where = f"bag {bag}" if str(bag) else "the bag"
     if not images:
         have = ", ".join(f"{t['topic']} [{t['msgtype']}]" for t in topics) or "nothing"
