@@ -166,6 +166,10 @@ def test_bad_bags_give_clear_errors(tmp_path, fixtures):
     res = run("bag", "detect", str(noimg), "--out", str(tmp_path / "o3"))
     assert res.returncode == 2 and f"it has: {names.LINE}" in res.stderr
     assert not (tmp_path / "o3").exists()
+    for verb in (["launch", "replay", str(noimg)], ["bag", "replay", str(noimg), "--image-topic", "auto"]):
+        res = run(*verb)
+        errors = [ln for ln in res.stderr.splitlines() if ln.startswith("croprow:")]
+        assert res.returncode == 2 and len(errors) == 1 and "no Image or CompressedImage topic" in errors[0], res.stderr
     # a missing topic names what is there
     res = run("bag", "replay", str(noimg), "--topics", "/nope")
     assert res.returncode == 2 and "/nope" in res.stderr and names.LINE in res.stderr
