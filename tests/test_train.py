@@ -209,6 +209,23 @@ def test_the_folded_and_inference_networks_stay_on_the_trained_networks_device()
     assert {p.device.type for p in fuse_batchnorm(model).parameters()} == {"meta"}
 
 
+def test_loading_a_model_and_detecting_a_frame_imports_no_dynamo():
+    """torch._dynamo imports triton, which crashes the process of some CUDA builds of torch: loading the
+    shipped model, detecting frames and folding a network on another device (meta) must not import it."""
+    code = ("import json, sys, numpy as np, torch\n"
+            "from croprow_perception.detector import CropRowDetector\n"
+            "from croprow_perception.unet import InferenceUNet, UNet, UNetConfig, fuse_batchnorm\n"
+            "det = CropRowDetector(threads=1)\n"
+            "frame = np.random.default_rng(0).integers(0, 256, (360, 640, 3), dtype=np.uint8)\n"
+            "[det.detect(frame) for _ in range(2)]\n"
+            "InferenceUNet(UNet(UNetConfig(3, 4, 2, 32)).to('meta').eval())\n"
+            "fuse_batchnorm(UNet(UNetConfig(3, 4, 2, 32)).to('meta').eval())\n"
+            "print(json.dumps({m: m in sys.modules for m in ('torch._dynamo', 'triton')}))\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout.splitlines()[-1]) == {"torch._dynamo": False, "triton": False}
+
+
 def test_strided_maxima_pool_as_max_pool2d_does_odd_sides_included():
     from croprow_perception.unet import _max_pool2
 

@@ -124,6 +124,23 @@ def _placed_as(conv: nn.Conv2d) -> dict:
     return {"device": conv.weight.device, "dtype": conv.weight.dtype}
 
 
+def _folded(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
+    """``conv`` followed by ``bn`` (eval statistics) as one convolution with a bias, by hand, with no
+    torch.fx or torch._dynamo (torch.nn.utils.fusion.fuse_conv_bn_eval differs in the last bit: rsqrt)."""
+    fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, stride=conv.stride,
+                      padding=conv.padding, bias=True, **_placed_as(conv))
+    if conv.weight.is_meta:
+        # no numbers to fold; torch's meta kernels for arithmetic are Python decompositions that import
+        # torch._dynamo (and triton, which crashes some CUDA builds' processes)
+        return fused
+    with torch.no_grad():
+        scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        fused.weight.copy_(conv.weight * scale[:, None, None, None])
+        base = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
+        fused.bias.copy_((base - bn.running_mean) * scale + bn.bias)
+    return fused
+
+
 def fuse_batchnorm(model: UNet) -> UNet:
     """Fold every BatchNorm into the preceding convolution (inference only, in place)."""
     for block in model.modules():
@@ -132,15 +149,7 @@ def fuse_batchnorm(model: UNet) -> UNet:
         layers = list(block)
         for i, layer in enumerate(layers):
             if isinstance(layer, nn.BatchNorm2d) and isinstance(layers[i - 1], nn.Conv2d):
-                conv, bn = layers[i - 1], layer
-                scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-                fused = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, stride=conv.stride,
-                                  padding=conv.padding, bias=True, **_placed_as(conv))
-                with torch.no_grad():
-                    fused.weight.copy_(conv.weight * scale[:, None, None, None])
-                    base = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
-                    fused.bias.copy_((base - bn.running_mean) * scale + bn.bias)
-                block[i - 1] = fused
+                block[i - 1] = _folded(layers[i - 1], layer)
                 block[i] = nn.Identity()
     return model
 
