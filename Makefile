@@ -8,7 +8,19 @@ export GLIBC_TUNABLES ?= $(shell cat croprow_msgs_py/croprow_msgs_py/config/mall
 export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE = 1
 
-.PHONY: setup test lint demo clean bench
+# the tests that start no DDS graph (no node processes, no probes): what `make test-py312` runs on a
+# second Python beside the full suite on the first
+NOGRAPH_TESTS ?= tests/test_architecture.py tests/test_cli_errors.py tests/test_cli_perception.py \
+	tests/test_colour.py tests/test_control_law.py tests/test_corruptions.py tests/test_curved_rows.py \
+	tests/test_fast_paths.py tests/test_ground.py tests/test_latest.py tests/test_messages.py \
+	tests/test_metrics.py tests/test_mission.py tests/test_network_params.py tests/test_row_end.py \
+	tests/test_sim_core.py tests/test_thread_choice.py tests/test_tracking.py tests/test_train.py tests/test_tsm.py
+# python3.12 on PATH, else pyenv's (its shim answers only where 3.12 is the selected version)
+PY312 ?= $(shell for c in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12; do \
+	$$c -c "" 2>/dev/null && { echo $$c; break; }; done)
+VENV312 ?= .venv312
+
+.PHONY: setup test test-nograph test-py312 lint demo clean bench
 
 setup: $(VENV)/.installed
 
@@ -32,6 +44,17 @@ lint: setup
 test: lint
 	$(BIN)/python -m pytest -q
 
+test-nograph: setup
+	$(BIN)/python -m pytest -q $(NOGRAPH_TESTS)
+
+# Python 3.12 (Ubuntu 24.04's) in its own venv; skipped with a line where there is no python3.12
+test-py312:
+	@if [ -n "$(PY312)" ] && $(PY312) -c "" 2>/dev/null; then \
+		$(MAKE) --no-print-directory test-nograph PY=$(PY312) VENV=$(VENV312); \
+	else \
+		echo "test-py312: skipped: no working python3.12 on this machine (give PY312=/path/to/python3.12)"; \
+	fi
+
 demo: setup
 	$(BIN)/croprow demo --out demo_out
 
@@ -39,4 +62,4 @@ bench: setup
 	$(BIN)/croprow bench perception
 
 clean:
-	rm -rf $(VENV) demo_out eval_out .pytest_cache
+	rm -rf $(VENV) $(VENV312) demo_out eval_out .pytest_cache

@@ -24,7 +24,7 @@ ROS_ADAPTERS = {
                         "node_main", "param_tool", "params", "probe", "qos", "session", "stamps", "topic_tool", "view"},
     "croprow_perception": {"node", "bag_detect", "graph_bench", "camera_standin"},
     "croprow_control": {"node"},
-    "croprow_sim": {"node", "experiment", "field_experiment"},
+    "croprow_sim": {"node", "experiment", "field_experiment", "soak"},
 }
 # python modules → rosdep key ("pip:NAME" for dependencies without a rosdep key)
 PYTHON_DEPS = {"numpy": "python3-numpy", "cv2": "python3-opencv", "yaml": "python3-yaml",

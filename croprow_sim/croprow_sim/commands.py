@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from croprow_msgs_py.config import add_flags, from_flags
 from croprow_msgs_py.errors import ConfigError
 from croprow_msgs_py.plugins import Verbs
 
@@ -73,6 +74,24 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--frames", type=int, default=90)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_bench_sim)
+
+    from .soak_metrics import SoakLimits
+
+    p = verbs.group("bench", help="benchmarks that print figures").add_parser(
+        "soak", help="the armed graph driving in the simulator for N minutes: per-minute rate, latency, the "
+                     "nodes' RSS, threads and open fds, stops; fails on growth, a falling rate or a stop",
+        description="The default field's rows are looped (the robot is moved back to the row start at "
+                    "row_length, odometry and clock going on). Everything after --ros-args goes to the "
+                    "perception and controller nodes. Exit code 1 when the verdict fails.")
+    p.add_argument("--minutes", type=float, default=30.0, help="minutes of driving measured (default 30)")
+    p.add_argument("--out", type=Path, default=Path("soak_out"), help="folder for soak.md, soak.json, graph.log")
+    p.add_argument("--scenario", default=None, help="scenario YAML or name whose rows run on (default: default)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
+    p.add_argument("--realtime", action="store_true",
+                   help="the simulator publishes at the camera's rate whether or not perception keeps up "
+                        "(default: lockstep, each frame waits for its answer)")
+    add_flags(p, SoakLimits, "limit", "what the soak may show and still pass")
+    p.set_defaults(func=cmd_soak)
 
     p = verbs.verb("demo", help="one headless sim-in-the-loop trial: errors, plot and GIF")
     p.add_argument("--out", type=Path, default=Path("demo_out"))
@@ -177,6 +196,23 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
     print(json.dumps(res) if args.json else
           f"{res['scenario']}: {res['plants']} plants at {res['resolution']}: {res['fps']:.1f} frames/s "
           f"(median {res['ms_median']:.1f} ms, p90 {res['ms_p90']:.1f} ms)")
+    return 0
+
+
+def cmd_soak(args: argparse.Namespace) -> int:
+    from .soak import run_soak
+    from .soak_metrics import SoakLimits
+
+    limits = from_flags(args, SoakLimits, "limit")
+    result = run_soak(args.minutes, args.out, args.scenario, args.set, limits, args.realtime,
+                      getattr(args, "ros_args", []), getattr(args, "ros_args", []))
+    v = result["verdict"]
+    print((args.out / "soak.md").read_text())
+    print(f"written: {args.out}/soak.md, soak.json, graph.log", file=sys.stderr)
+    if not v["passed"]:
+        print(f"croprow bench soak: FAIL: {'; '.join(v['failures'])}", file=sys.stderr)
+        return 1
+    print(f"croprow bench soak: PASS ({args.minutes:g} min)", file=sys.stderr)
     return 0
 
 

@@ -54,7 +54,8 @@ class SimHarness:
     sim node in this process (a real rclpy node on DDS) so trials can be reset between runs."""
 
     def __init__(self, out: Path, scenario: str | None, overrides: list[str] | None,
-                 controller_args: list[str] | None, perception_args: list[str] | None, video: bool) -> None:
+                 controller_args: list[str] | None, perception_args: list[str] | None, video: bool,
+                 sim_settings: dict | None = None) -> None:
         from croprow_msgs_py.session import GraphSession, LogSink, node
 
         sim_time = ["-p", "use_sim_time:=true"]
@@ -63,7 +64,8 @@ class SimHarness:
             [node("perception", sim_time + overlay + list(perception_args or [])),
              node("controller", sim_time + ["-p", "armed_on_start:=true"] + list(controller_args or []))],
             LogSink(out / "graph.log"))
-        self.settings = {"scenario": str(scenario or ""), "scenario_set": ";".join(overrides or [])}
+        self.settings = {"scenario": str(scenario or ""), "scenario_set": ";".join(overrides or []),
+                         **(sim_settings or {})}
         self.video = video
         self.recording = threading.Event()
         self.video_frames: list[np.ndarray] = []

@@ -42,6 +42,9 @@ class SimSettings:
     cmd_vel_stamped: bool = setting(True, "cmd_vel is geometry_msgs/TwistStamped (false: Twist)", live=False)
     stop_at_row_end: bool = setting(True, "servoing trials: pause when the robot has driven row_length of rows "
                                           "that run on (row_extension > 0); fields whose rows end run on")
+    loop_row: bool = setting(False, "at row_length of rows that run on, move the robot back to the row's start "
+                                    "(its offset and heading to the row kept; odometry and clock go on): an "
+                                    "endless row (croprow bench soak); before stop_at_row_end")
     publish_compressed: bool = setting(False, "also publish JPEG CompressedImage on .../image_raw/compressed",
                                        live=False)
 
@@ -117,6 +120,8 @@ class SimNode(Node):
         self._stop = threading.Event()
         self.frames = 0
         self.on_frame = None  # callback(truth, line_found) after each frame was answered (experiment runner)
+        self.on_published = None  # callback((sec, nanosec)) right after each camera frame went out (soak)
+        self.row_loops = 0  # times loop_row moved the robot back
         self.idle = threading.Event()
         self._pending: Simulation | None = None  # a new field, swapped in by the loop thread while paused
         self._thread = threading.Thread(target=self._loop, name="croprow-sim", daemon=True)
@@ -195,6 +200,8 @@ class SimNode(Node):
         self._line_found = False
         rgb = sim.render()
         self.image_pub.publish(numpy_to_image(rgb, "rgb8", stamp, names.CAMERA_OPTICAL_FRAME))
+        if self.on_published is not None:
+            self.on_published(self._frame_stamp)
         if self.compressed_pub is not None:
             self.compressed_pub.publish(rgb_to_compressed(rgb, "jpeg", 85, stamp, names.CAMERA_OPTICAL_FRAME))
         self.info_pub.publish(camera_info(sim.cam, stamp))
@@ -248,6 +255,9 @@ class SimNode(Node):
                 continue
             self._swap()
             self.idle.clear()
+            if self.settings["node"].loop_row and self.sim.row_ended:
+                self.sim.rewind(self.scenario.field.row_length)
+                self.row_loops += 1
             if self.settings["node"].stop_at_row_end and self.sim.row_ended:
                 self._running.clear()
                 self.get_logger().info("row ended: simulation paused")

@@ -82,6 +82,17 @@ class Simulation:
         f = self.scenario.field
         return f.row_extension > 0 and self.robot.state.x >= f.row_length
 
+    def rewind(self, distance: float) -> None:
+        """Move the robot ``distance`` m back along its row, its offset and heading to the row kept: an
+        endless row for soaks. The odometry frame moves with it (odometry goes on without a jump on
+        straight rows); time and the odometer go on."""
+        s = self.robot.state
+        x = s.x - distance
+        y = float(self.field.row_y(self.row, x)) + s.y - float(self.field.row_y(self.row, s.x))
+        yaw = s.yaw + self.field.row_heading(x) - self.field.row_heading(s.x)
+        self.start = (self.start[0] - distance, self.start[1] + y - s.y, self.start[2])
+        s.x, s.y, s.yaw = x, y, yaw
+
     def close(self) -> None:
         if self.renderer is not None:
             self.renderer.close()
