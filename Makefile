@@ -2,8 +2,11 @@
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-# CPU build of torch by default; a GPU user sets TORCH_REQ to their own torch requirement (or to empty).
+# torch==2.13.0 is the CPU build where pip finds its +cpu wheel (this project's machines, Python 3.11), else
+# PyPI's, a CUDA build on Linux x86_64; TORCH_INDEX=https://download.pytorch.org/whl/cpu takes torch from
+# PyTorch's CPU index; TORCH_REQ= (empty) keeps a torch installed beforehand (docs/user/install.md)
 TORCH_REQ ?= torch==2.13.0
+TORCH_INDEX ?=
 export GLIBC_TUNABLES ?= $(shell cat croprow_msgs_py/croprow_msgs_py/config/malloc.tunables)
 export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE = 1
@@ -30,7 +33,7 @@ $(VENV)/.installed: pyproject.toml requirements.txt
 		|| echo "warning: libEGL not found and could not be installed; the simulator will not render"
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip setuptools
-	$(if $(strip $(TORCH_REQ)),$(BIN)/pip install --quiet "$(TORCH_REQ)")
+	$(if $(strip $(TORCH_REQ)),$(BIN)/pip install --quiet "$(TORCH_REQ)" $(if $(strip $(TORCH_INDEX)),--index-url $(TORCH_INDEX)))
 	$(BIN)/pip install --quiet -r requirements.txt
 	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
 	@# each ROS package folder holds a same-named Python package; put the folders on sys.path so that

@@ -15,7 +15,7 @@ import threading
 import time
 from pathlib import Path
 
-from croprow_msgs_py.errors import ConfigError
+from croprow_msgs_py.errors import ConfigError, GraphError
 
 from .soak_metrics import Minute, SoakLimits, markdown, process_resources, verdict
 
@@ -105,6 +105,7 @@ def run_soak(minutes: float, out: Path, scenario: str | None = None, overrides: 
     result_minutes: list[dict] = []
     samples: list[dict] = []
     sim_settings = {"loop_row": True, "lockstep": not realtime}
+    died = ""
     with SimHarness(out, scenario, overrides, controller_args, perception_args, False, sim_settings) as h:
         probe = h.session.probe("croprow_bench_soak")
         probe.node.create_subscription(PolygonStamped, names.LINE, rec.on_line, qos.RESULT)
@@ -140,7 +141,12 @@ def run_soak(minutes: float, out: Path, scenario: str | None = None, overrides: 
                 minute_start = now
                 if now >= end:
                     break
-            h.session.check()
+            try:
+                h.session.check()
+            except GraphError as exc:  # a node died: the minutes so far are still written, and fail
+                died = str(exc).splitlines()[0]
+                print(f"soak: {died}", file=log)
+                break
             time.sleep(max(0.0, min(0.2, next_sample - now, minute_end - now)))
         with rec.lock:
             rec.measuring = False
@@ -152,6 +158,9 @@ def run_soak(minutes: float, out: Path, scenario: str | None = None, overrides: 
                            "controller_args": list(controller_args or []), "description": description},
               "processes": list(pids), "minutes": result_minutes, "samples": samples}
     result["verdict"] = verdict(result_minutes, samples, limits)
+    if died:
+        result["verdict"]["passed"] = False
+        result["verdict"]["failures"].insert(0, died)
     (out / "soak.json").write_text(json.dumps(result, indent=1))
     (out / "soak.md").write_text(markdown(result))
     return result
