@@ -19,9 +19,9 @@ def _samples(rss, threads=None, fds=None, every_min=0.1):
                            for p in ("perception", "controller")}} for k in range(n)]
 
 
-def _minute(k, lines=300, frames=300, stops=(), lateral=0.02):
+def _minute(k, lines=300, frames=300, stops=(), lateral=0.02, load=1.0):
     return {"minute": k, "frames": frames, "lines": lines, "lines_per_s": lines / 60, "stops": list(stops),
-            "lateral_max_m": lateral}
+            "lateral_max_m": lateral, "load_avg": load}
 
 
 def test_proc_status_gives_rss_and_threads_and_this_process_is_read():
@@ -66,6 +66,8 @@ def test_a_silent_minute_a_falling_rate_a_stop_or_leaving_the_row_fail():
     assert verdict([_minute(1), _minute(2)], flat, limits)["passed"]
     cases = {"minute 2: no frame answered": [_minute(1), _minute(2, lines=0)],
              "the rate fell": [_minute(1), _minute(2, lines=150)],
+             "the rate fell: 2.5 answered frames/s in the last minute, 5.0 in the first (50%; limit 70%; the "
+             "machine's load average 1.0 → 9.5)": [_minute(1), _minute(2, lines=150, load=9.5)],
              "the controller stopped STALE ×2, LOST ×1": [_minute(1, stops=["STALE", "LOST"]),
                                                           _minute(2, stops=["STALE"])],
              "the robot left its row: 0.45 m": [_minute(1), _minute(2, lateral=0.45)]}
@@ -75,6 +77,29 @@ def test_a_silent_minute_a_falling_rate_a_stop_or_leaving_the_row_fail():
     assert verdict([_minute(1), _minute(2, lines=150)], flat, SoakLimits(rate_drop=0.6))["passed"]
     missing = [{"t_min": 0.1 * k, "processes": {"perception": None, "controller": None}} for k in range(5)]
     assert "no resource samples of the perception process" in verdict([_minute(1)], missing, limits)["failures"]
+
+
+@pytest.mark.parametrize("curvature", [0.0, 0.03], ids=["straight", "curved"])
+def test_rewinding_keeps_the_robot_on_its_row_and_the_odometry_going_on(curvature):
+    from croprow_sim.scenario import load_scenario
+    from croprow_sim.simulation import Simulation
+
+    sim = Simulation(load_scenario(None, [f"field.curvature={curvature}"]), render=False)
+    sim.reset(0.0, 0.05, 4.0)
+    sim.command(0.4, 0.02)
+    for _ in range(200):
+        sim.step(1 / 30)
+    s = sim.robot.state
+    before, odom, t, odo = sim.truth(), (s.x - sim.start[0], s.y - sim.start[1]), sim.time, sim.odometer
+    x = s.x
+    sim.rewind(2.0)
+    after = sim.truth()
+    assert sim.robot.state.x == pytest.approx(x - 2.0)
+    assert (after.heading_error, after.lateral) == pytest.approx((before.heading_error, before.lateral), abs=1e-9)
+    assert after.distance == pytest.approx(before.distance)
+    assert (sim.time, sim.odometer) == (t, odo)
+    s = sim.robot.state
+    assert (s.x - sim.start[0], s.y - sim.start[1]) == pytest.approx(odom, abs=1e-9)
 
 
 @pytest.mark.graph
@@ -96,7 +121,7 @@ def test_a_two_minute_soak_keeps_driving_answering_and_steady(tmp_path):
     for m in minutes:
         assert m["lines"] > 0 and m["frames"] > 0 and 0.5 < m["answered"] <= 1.0, m
         assert 0 < m["latency_ms_p50"] <= m["latency_ms_p90"] <= m["latency_ms_p99"]
-        assert m["driven_m"] > 0.1 and m["stops"] == [], m
+        assert m["driven_m"] > 0.1 and m["stops"] == [] and m["load_avg"] > 0, m
         for name in ("perception", "controller"):
             p = m["processes"][name]
             assert p["rss_mb"] > 20 and p["threads"] >= 2 and p["fds"] >= 3

@@ -84,12 +84,14 @@ class Simulation:
 
     def rewind(self, distance: float) -> None:
         """Move the robot ``distance`` m back along its row, its offset and heading to the row kept: an
-        endless row for soaks. The odometry frame moves with it (odometry goes on without a jump on
-        straight rows); time and the odometer go on."""
-        s = self.robot.state
+        endless row for soaks. The odometry frame moves with it (odometry's position goes on without a
+        jump; on curved rows its heading turns by the rows' change of direction); time and the odometer
+        go on."""
+        s, f = self.robot.state, self.field
         x = s.x - distance
-        y = float(self.field.row_y(self.row, x)) + s.y - float(self.field.row_y(self.row, s.x))
-        yaw = s.yaw + self.field.row_heading(x) - self.field.row_heading(s.x)
+        _, lateral = tracking_errors(f, self.row, s.x, s.y, s.yaw)
+        y = float(f.row_y(self.row, x)) + lateral / math.cos(f.row_heading(x))
+        yaw = s.yaw + f.row_heading(x) - f.row_heading(s.x)
         self.start = (self.start[0] - distance, self.start[1] + y - s.y, self.start[2])
         s.x, s.y, s.yaw = x, y, yaw
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from croprow_msgs_py.errors import ConfigError, GraphError
 
-from .soak_metrics import Minute, SoakLimits, markdown, process_resources, verdict
+from .soak_metrics import Minute, SoakLimits, fmt, load_average, markdown, process_resources, verdict
 
 SAMPLE_S = 5.0  # seconds between readings of the processes' resources
 
@@ -136,7 +136,8 @@ def run_soak(minutes: float, out: Path, scenario: str | None = None, overrides: 
                 m.driven_m, odo = sim.sim.odometer - odo, sim.sim.odometer
                 m.row_loops, loops = sim.row_loops - loops, sim.row_loops
                 resources = {n: process_resources(pid) for n, pid in pids.items()}
-                result_minutes.append(m.summary(len(result_minutes) + 1, now - minute_start, resources))
+                result_minutes.append(m.summary(len(result_minutes) + 1, now - minute_start, resources,
+                                                load_average()))
                 print(_progress(result_minutes[-1], minutes), file=log, flush=True)
                 minute_start = now
                 if now >= end:
@@ -172,4 +173,4 @@ def _progress(m: dict, total: float) -> str:
     return (f"minute {m['minute']}/{total:g}: {m['lines']}/{m['frames']} frames answered "
             f"({m['lines_per_s']:.1f}/s), latency p50 {m['latency_ms_p50']:.0f} p90 {m['latency_ms_p90']:.0f} "
             f"p99 {m['latency_ms_p99']:.0f} ms, {m['driven_m']:.1f} m driven, stops "
-            f"{', '.join(m['stops']) or 0}; {procs}")
+            f"{', '.join(m['stops']) or 0}, load average {fmt(m['load_avg'], '.1f')}; {procs}")

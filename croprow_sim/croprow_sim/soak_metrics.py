@@ -65,6 +65,15 @@ def process_resources(pid: int) -> dict[str, float] | None:
     return res
 
 
+def load_average() -> float | None:
+    """The machine's 1-minute load average (/proc/loadavg): a falling rate on a shared machine may be its."""
+    try:
+        with open("/proc/loadavg") as f:
+            return float(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 @dataclass
 class Minute:
     """What one wall-clock minute of the soak saw."""
@@ -77,13 +86,13 @@ class Minute:
     lateral_max_m: float = 0.0
     row_loops: int = 0
 
-    def summary(self, index: int, seconds: float, resources: dict) -> dict:
+    def summary(self, index: int, seconds: float, resources: dict, load: float | None = None) -> dict:
         lat = np.array(self.latencies_s) * 1000
         pct = {f"latency_ms_p{q}": float(np.percentile(lat, q)) if lat.size else float("nan") for q in (50, 90, 99)}
         return {"minute": index, "seconds": seconds, "frames": self.frames, "lines": self.lines,
                 "answered": self.lines / self.frames if self.frames else 0.0, "lines_per_s": self.lines / seconds,
                 **pct, "driven_m": self.driven_m, "lateral_max_m": self.lateral_max_m, "row_loops": self.row_loops,
-                "stops": list(self.stops), "processes": resources}
+                "stops": list(self.stops), "load_avg": load, "processes": resources}
 
 
 def slope_per_min(t_min: np.ndarray, values: np.ndarray) -> float:
@@ -133,9 +142,12 @@ def verdict(minutes: list[dict], samples: list[dict], limits: SoakLimits) -> dic
     if len(minutes) >= 2 and minutes[0]["lines_per_s"] > 0:
         ratio = minutes[-1]["lines_per_s"] / minutes[0]["lines_per_s"]
         if ratio < 1 - limits.rate_drop:
+            loads = [minutes[i].get("load_avg") for i in (0, -1)]
+            load = (f"; the machine's load average {loads[0]:.1f} → {loads[1]:.1f}"
+                    if None not in loads else "")
             failures.append(f"the rate fell: {minutes[-1]['lines_per_s']:.1f} answered frames/s in the last minute, "
                             f"{minutes[0]['lines_per_s']:.1f} in the first ({ratio:.0%}; limit "
-                            f"{1 - limits.rate_drop:.0%})")
+                            f"{1 - limits.rate_drop:.0%}{load})")
     stops = [s for m in minutes for s in m["stops"]]
     if stops:
         counts = {r: stops.count(r) for r in dict.fromkeys(stops)}
@@ -146,7 +158,8 @@ def verdict(minutes: list[dict], samples: list[dict], limits: SoakLimits) -> dic
     return {"passed": not failures, "failures": failures, "growth": fits, "limits": asdict(limits)}
 
 
-def _fmt(value: float, spec: str) -> str:
+def fmt(value: float | None, spec: str) -> str:
+    """``value`` formatted, n/a for None or NaN."""
     return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else format(value, spec)
 
 
@@ -158,15 +171,16 @@ def markdown(result: dict) -> str:
     """The per-minute table, the growth fits and the verdict."""
     minutes, names = result["minutes"], result["processes"]
     head = ["minute", "frames", "answered", "answered/s", "latency p50 / p90 / p99 ms", "driven m (row loops)",
-            "stops"] + [f"{n} RSS MB / threads / fds" for n in names]
+            "stops", "load avg"] + [f"{n} RSS MB / threads / fds" for n in names]
     out = [f"# croprow bench soak: {result['settings']['minutes']} min", "",
            f"{result['settings']['description']}", "",
            "| " + " | ".join(head) + " |", "|" + "---:|" * len(head)]
     for m in minutes:
         row = [str(m["minute"]), str(m["frames"]), f"{m['answered']:.0%} ({m['lines']})", f"{m['lines_per_s']:.1f}",
-               " / ".join(_fmt(m[f"latency_ms_p{q}"], ".0f") for q in (50, 90, 99)),
+               " / ".join(fmt(m[f"latency_ms_p{q}"], ".0f") for q in (50, 90, 99)),
                f"{m['driven_m']:.1f} ({m['row_loops']})",
-               ", ".join(m["stops"]) or "0"] + [_resources(m["processes"].get(n)) for n in names]
+               ", ".join(m["stops"]) or "0", fmt(m.get("load_avg"), ".1f")] + \
+            [_resources(m["processes"].get(n)) for n in names]
         out.append("| " + " | ".join(row) + " |")
     v = result["verdict"]
     out += ["", f"Growth after the first {v['limits']['warmup_min']:g} min (slope of a linear fit over the "
