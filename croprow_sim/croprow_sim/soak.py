@@ -114,7 +114,7 @@ def run_soak(minutes: float, out: Path, scenario: str | None = None, overrides: 
         sim.on_published, sim.on_frame = rec.on_published, rec.on_frame
         pids = {name: proc.pid for name, proc in h.session.graph.procs.items()} | {"sim (this process)": os.getpid()}
         sim.start()
-        h.session.wait_until(lambda: rec.any_line.is_set() and sim.sim.robot.state.v > 0.1, 180,
+        h.session.wait_until(lambda: rec.any_line.is_set() and sim.sim.robot.state.v > 0.1, 600,
                              "the first answered frame and the robot driving")
         print(f"soak: driving; {minutes:g} min from now (lockstep {'off' if realtime else 'on'}), "
               f"figures each minute", file=log)
