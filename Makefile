@@ -2,13 +2,28 @@
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-# CPU build of torch by default; a GPU user sets TORCH_REQ to their own torch requirement (or to empty).
+# torch==2.13.0 is the CPU build where pip finds its +cpu wheel (this project's machines, Python 3.11), else
+# PyPI's, a CUDA build on Linux x86_64; TORCH_INDEX=https://download.pytorch.org/whl/cpu takes torch from
+# PyTorch's CPU index; TORCH_REQ= (empty) keeps a torch installed beforehand (docs/user/install.md)
 TORCH_REQ ?= torch==2.13.0
+TORCH_INDEX ?=
 export GLIBC_TUNABLES ?= $(shell cat croprow_msgs_py/croprow_msgs_py/config/malloc.tunables)
 export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE = 1
 
-.PHONY: setup test lint demo clean bench
+# the tests that start no DDS graph (no node processes, no probes): what `make test-py312` runs on a
+# second Python beside the full suite on the first
+NOGRAPH_TESTS ?= tests/test_architecture.py tests/test_cli_errors.py tests/test_cli_perception.py \
+	tests/test_colour.py tests/test_control_law.py tests/test_corruptions.py tests/test_curved_rows.py \
+	tests/test_fast_paths.py tests/test_ground.py tests/test_latest.py tests/test_messages.py \
+	tests/test_metrics.py tests/test_mission.py tests/test_network_params.py tests/test_row_end.py \
+	tests/test_sim_core.py tests/test_thread_choice.py tests/test_tracking.py tests/test_train.py tests/test_tsm.py
+# python3.12 on PATH, else pyenv's (its shim answers only where 3.12 is the selected version)
+PY312 ?= $(shell for c in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12; do \
+	$$c -c "" 2>/dev/null && { echo $$c; break; }; done)
+VENV312 ?= .venv312
+
+.PHONY: setup test test-nograph test-py312 lint demo clean bench
 
 setup: $(VENV)/.installed
 
@@ -18,7 +33,7 @@ $(VENV)/.installed: pyproject.toml requirements.txt
 		|| echo "warning: libEGL not found and could not be installed; the simulator will not render"
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip setuptools
-	$(if $(strip $(TORCH_REQ)),$(BIN)/pip install --quiet "$(TORCH_REQ)")
+	$(if $(strip $(TORCH_REQ)),$(BIN)/pip install --quiet "$(TORCH_REQ)" $(if $(strip $(TORCH_INDEX)),--index-url $(TORCH_INDEX)))
 	$(BIN)/pip install --quiet -r requirements.txt
 	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
 	@# each ROS package folder holds a same-named Python package; put the folders on sys.path so that
@@ -32,6 +47,17 @@ lint: setup
 test: lint
 	$(BIN)/python -m pytest -q
 
+test-nograph: setup
+	$(BIN)/python -m pytest -q $(NOGRAPH_TESTS)
+
+# Python 3.12 (Ubuntu 24.04's) in its own venv; skipped with a line where there is no python3.12
+test-py312:
+	@if [ -n "$(PY312)" ] && $(PY312) -c "" 2>/dev/null; then \
+		$(MAKE) --no-print-directory test-nograph PY=$(PY312) VENV=$(VENV312); \
+	else \
+		echo "test-py312: skipped: no working python3.12 on this machine (give PY312=/path/to/python3.12)"; \
+	fi
+
 demo: setup
 	$(BIN)/croprow demo --out demo_out
 
@@ -39,4 +65,4 @@ bench: setup
 	$(BIN)/croprow bench perception
 
 clean:
-	rm -rf $(VENV) demo_out eval_out .pytest_cache
+	rm -rf $(VENV) $(VENV312) demo_out eval_out .pytest_cache

@@ -105,6 +105,19 @@ class Simulation:
         f = self.scenario.field
         return f.row_extension > 0 and self.robot.state.x >= f.row_length
 
+    def rewind(self, distance: float) -> None:
+        """Move the robot ``distance`` m back along its row, its offset and heading to the row kept: an
+        endless row for soaks. The odometry frame moves with it (odometry's position goes on without a
+        jump; on curved rows its heading turns by the rows' change of direction); time and the odometer
+        go on."""
+        s, f = self.robot.state, self.field
+        x = s.x - distance
+        _, lateral = tracking_errors(f, self.row, s.x, s.y, s.yaw)
+        y = float(f.row_y(self.row, x)) + lateral / math.cos(f.row_heading(x))
+        yaw = s.yaw + f.row_heading(x) - f.row_heading(s.x)
+        self.start = (self.start[0] - distance, self.start[1] + y - s.y, self.start[2])
+        s.x, s.y, s.yaw = x, y, yaw
+
     def close(self) -> None:
         if self.renderer is not None:
             self.renderer.close()
