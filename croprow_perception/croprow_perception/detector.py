@@ -68,13 +68,19 @@ def colour_notes(detector: "CropRowDetector", rgb: np.ndarray) -> dict:
     grey one (no row can be found), else ``colour_gain`` when its colour was scaled up and ``blue_gain`` when
     its blue was (``colour.py``), else nothing — for the node's counts, ``croprow detect`` and ``croprow bag
     detect``."""
+    return gain_notes(rgb, detector.colour_gain, detector.blue_gain)
+
+
+def gain_notes(rgb: np.ndarray, colour_gain: float, blue_gain: float) -> dict:
+    """``colour_notes`` of a frame prepared with these gains (``Prepared``: frames prepared on several
+    threads at once each carry their own)."""
     if colourless(rgb):
         return {"colourless": True}
     notes = {}
-    if detector.colour_gain > 1.0:
-        notes["colour_gain"] = round(detector.colour_gain, 3)
-    if detector.blue_gain > 1.0:
-        notes["blue_gain"] = round(detector.blue_gain, 3)
+    if colour_gain > 1.0:
+        notes["colour_gain"] = round(colour_gain, 3)
+    if blue_gain > 1.0:
+        notes["blue_gain"] = round(blue_gain, 3)
     return notes
 
 
@@ -117,6 +123,14 @@ class Detection:
             curve.update(row_end_m=self.row_end.distance, row_end_confidence=self.row_end.confidence)
         return CropRowLine(stamp_sec, stamp_nanosec, frame_id, self.width, self.height, True, ln.lx1, ln.lx2,
                            ln.confidence, ln.anchor_fallback, self.latency_ms, **curve)
+
+
+class Prepared(NamedTuple):
+    """The network's input for one frame and the gains its colour and its blue were lifted by (1: as it came)."""
+
+    x: torch.Tensor
+    colour_gain: float
+    blue_gain: float
 
 
 class RowCurve(NamedTuple):
@@ -211,7 +225,13 @@ class CropRowDetector:
         """The network's input for one RGB frame of any size (checked, resized, normalised): the part
         of segmenting that a node can do on another thread while the network runs on the last frame; a
         frame paler than the network's training frames has its colour lifted to theirs, one with less blue than
-        CRDLD's frames its blue (``colour``)."""
+        CRDLD's frames its blue (``colour``); the gains are kept in ``colour_gain`` and ``blue_gain``."""
+        p = self.prepare_frame(rgb)
+        self.colour_gain, self.blue_gain = p.colour_gain, p.blue_gain
+        return p.x
+
+    def prepare_frame(self, rgb: np.ndarray) -> Prepared:
+        """``prepare``, its gains returned instead of kept: safe to call on several threads at once."""
         check_image(rgb)
         h, w = rgb.shape[:2]
         nw, nh = self.size
@@ -226,44 +246,49 @@ class CropRowDetector:
         view = torch.from_numpy(pixels)[None].permute(0, 3, 1, 2)  # (1, 3, H, W) over the same memory
         stats = colour_stats(view)  # both checks' grid statistics in one compiled pass
         lifted, gain = lift_colour(view, self.colour.floor, stats)
-        self.colour_gain = float(gain[0])  # 1: the frame as it came (the node counts the others)
+        colour_gain = float(gain[0])  # 1: the frame as it came (the node counts the others)
         if lifted is not view:
             pixels = np.ascontiguousarray(lifted[0].permute(1, 2, 0).numpy())
             stats = colour_stats(lifted)
         gains, gain = blue_gains(lifted, self.colour.blue_floor, stats)
-        self.blue_gain = float(gain[0])
         # the gains, their clipping and the normalisation in one compiled pass (kernels.normalise)
         x = kernels.normalise(pixels, gains[0].numpy(), MEAN, STD)
         x = torch.from_numpy(x)[None].permute(0, 3, 1, 2)  # channels-last, as the network runs it
-        return x.to(self.device, memory_format=torch.channels_last)
+        return Prepared(x.to(self.device, memory_format=torch.channels_last), colour_gain, float(gain[0]))
 
-    @torch.inference_mode()
     def infer(self, x: torch.Tensor, mirrored: bool = False) -> np.ndarray:
         """Row probability (the input's height × width, float32) for an input made by ``prepare``; with
         ``mirrored``, the mirrored input's map mirrored back (the network alone, one pass)."""
+        return self.infer_batch(x, mirrored)[0]
+
+    @torch.inference_mode()
+    def infer_batch(self, x: torch.Tensor, mirrored: bool = False) -> np.ndarray:
+        """``infer`` for a batch of inputs (N, 3, H, W; channels-last) in one pass: (N, H, W) maps."""
         chooser = self.thread_chooser
         if chooser is None:
-            return self._row_map(x, mirrored)
+            return self._row_maps(x, mirrored)
         n = chooser.threads()
         # torch's count is each OS thread's own (OpenMP's): set on the thread that runs the network
         if torch.get_num_threads() != n:
             torch.set_num_threads(n)
         t0 = time.perf_counter()
-        prob = self._row_map(x, mirrored)
-        chooser.record((time.perf_counter() - t0) * 1000)
+        prob = self._row_maps(x, mirrored)
+        chooser.record((time.perf_counter() - t0) * 1000 / len(x))  # a frame's share: batches of any size
         return prob
 
-    def _row_map(self, x: torch.Tensor, mirrored: bool = False) -> np.ndarray:
-        """The network's row probability for ``x`` — with ``network.flip_average`` the mean of its map and
-        of the mirrored frame's map mirrored back (one batch of two); ``mirrored``: the latter alone."""
+    def _row_maps(self, x: torch.Tensor, mirrored: bool = False) -> np.ndarray:
+        """The network's row probability for each input of ``x`` (N, H, W) — with ``network.flip_average`` the
+        mean of its map and of the mirrored input's map mirrored back (one batch of 2N); ``mirrored``: the
+        latter alone."""
         if mirrored:
             flipped = x.flip(3).contiguous(memory_format=torch.channels_last)
-            return torch.sigmoid(self.model(flipped))[0, 0].flip(1).float().cpu().numpy()
+            return torch.sigmoid(self.model(flipped))[:, 0].flip(2).float().cpu().numpy()
         if not self.network.flip_average:
-            return torch.sigmoid(self.model(x))[0, 0].float().cpu().numpy()
+            return torch.sigmoid(self.model(x))[:, 0].float().cpu().numpy()
+        n = len(x)
         both = torch.cat([x, x.flip(3)]).contiguous(memory_format=torch.channels_last)
         prob = torch.sigmoid(self.model(both))[:, 0]
-        return ((prob[0] + prob[1].flip(1)) * 0.5).float().cpu().numpy()
+        return ((prob[:n] + prob[n:].flip(2)) * 0.5).float().cpu().numpy()
 
     def unsure(self, det: Detection) -> bool:
         """Whether ``det``, found on the network's map alone, is unsure enough for the mirror pass
@@ -285,6 +310,34 @@ class CropRowDetector:
         det = self.locate((prob + self.infer(x, mirrored=True)) * 0.5, size, remembered, tsm)
         det.mirrored = True
         return det
+
+    def find_batch(self, xs: list[torch.Tensor], sizes: list[tuple[int, int]],
+                   tsm: TSMParams | None = None) -> list[Detection]:
+        """``find`` for several frames at once (no remembered points): the network on all their inputs as one
+        batch, ``locate`` on each map, then the mirror pass for the unsure ones as a second batch. Why: a batch
+        costs the network less per frame than single passes (offline detection, ``croprow bag detect``).
+        Each Detection's ``latency_ms`` is its ``locate`` and its share of the batches' network time."""
+        if not xs:
+            return []
+        batch = torch.cat(xs).contiguous(memory_format=torch.channels_last)
+        t0 = time.perf_counter()
+        probs = self.infer_batch(batch)
+        share = (time.perf_counter() - t0) * 1000 / len(xs)
+        dets = [self.locate(prob, size, None, tsm) for prob, size in zip(probs, sizes)]
+        for det in dets:
+            det.latency_ms += share
+            det.mirrored = self.network.flip_average
+        unsure = [i for i, det in enumerate(dets) if not det.mirrored and self.unsure(det)]
+        if unsure:
+            t0 = time.perf_counter()
+            mirrored = self.infer_batch(batch[unsure], mirrored=True)
+            share_mirror = (time.perf_counter() - t0) * 1000 / len(unsure)
+            for i, other in zip(unsure, mirrored):
+                det = self.locate((probs[i] + other) * 0.5, sizes[i], None, tsm)
+                det.latency_ms += dets[i].latency_ms + share_mirror
+                det.mirrored = True
+                dets[i] = det
+        return dets
 
     def segment(self, rgb: np.ndarray) -> np.ndarray:
         """Row probability (the input's height × width, float32) for one RGB frame of any size."""
