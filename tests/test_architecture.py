@@ -22,7 +22,7 @@ ROS_MODULES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "
 ROS_ADAPTERS = {
     "croprow_msgs_py": {"bag_replay", "bags", "cli", "commands", "diagnostics", "image_conv", "line_msg", "msgtypes",
                         "node_main", "param_tool", "params", "probe", "qos", "session", "stamps", "topic_tool", "view"},
-    "croprow_perception": {"node", "bag_detect", "graph_bench", "camera_standin"},
+    "croprow_perception": {"node", "bag_detect", "bag_bench", "graph_bench", "camera_standin"},
     "croprow_control": {"node"},
     "croprow_sim": {"node", "experiment", "field_experiment"},
 }

@@ -11,6 +11,7 @@ from croprow_msgs_py.config import add_flags, from_flags
 from croprow_msgs_py.errors import ConfigError
 from croprow_msgs_py.plugins import Verbs
 
+from .bag_detect import OfflineParams
 from .colour import ColourParams
 from .curve import CurveParams
 from .detector import NetworkParams
@@ -173,10 +174,25 @@ def register(verbs: Verbs) -> None:
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench_transport)
 
+    b = bench.add_parser("bag-detect", help="frames/s of 'croprow bag detect' on a bag: one frame at a time against "
+                                            "the batched defaults (or a sweep), interleaved, medians")
+    b.add_argument("bag", type=Path, help="the bag (made first with --make-from)")
+    b.add_argument("--make-from", type=Path, default=None, metavar="IMAGES",
+                   help="first write BAG from this folder of images (a CRDLD split's, cycled), each as a 1280x720 "
+                        "JPEG q80, as 'bench perception --stream' sends them")
+    b.add_argument("--make-frames", type=int, default=430, help="frames of the bag --make-from writes")
+    b.add_argument("--runs", type=int, default=5, help="runs of each way")
+    b.add_argument("--sweep", nargs="?", const="", default=None, metavar="B,../D,../WxT,..",
+                   help="also every batch size × decoding threads × network workers x torch threads each (fixed "
+                        "counts; default 1,4,16,32/1,2/1x2,1x1,2x1)")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bench_bag_detect)
+
     q = verbs.group("bag", help="rosbag2 tools: record, info, replay, detect").add_parser(
         "detect", help="offline perception on every image of a bag → new bag + summary")
-    q.add_argument("bag", type=Path)
-    q.add_argument("--out", type=Path, required=True, help="output bag folder")
+    q.add_argument("bag", type=Path, help="a bag, or a folder of bags (each bag in it is run)")
+    q.add_argument("--out", type=Path, required=True,
+                   help="output bag folder (for a folder of bags: the folder that gets one output bag each)")
     q.add_argument("--topic", default=None, help="image topic (default: the bag's only image topic)")
     q.add_argument("--overlays", action="store_true", help="also write the debug overlay topic")
     q.add_argument("--storage", choices=["mcap", "sqlite3"], default=None, help="default: as the input")
@@ -187,6 +203,7 @@ def register(verbs: Verbs) -> None:
                         "defaults; column 'track' says what was done); default: every frame on its own")
     add_flags(q, ColourParams, "colour", "frames paler than the network's training frames, or with less blue")
     add_flags(q, NetworkParams, "network", "how the network is run on a frame")
+    add_flags(q, OfflineParams, "offline", "batches and decoding threads (the same lines whatever they are)")
     q.set_defaults(func=cmd_bag_detect)
 
 
@@ -397,16 +414,29 @@ def cmd_bench_transport(args: argparse.Namespace) -> int:
                                          args.publisher, args.dds, args.deserialize), args.json)
 
 
-def cmd_bag_detect(args: argparse.Namespace) -> int:
-    from .bag_detect import bag_detect
-    from .detector import CropRowDetector
-    from .tracking import RowTracker
+def cmd_bench_bag_detect(args: argparse.Namespace) -> int:
+    from .bag_bench import ONE_AT_A_TIME, bench_bag_detect, default_way, make_stream_bag, parse_sweep
 
-    detector = CropRowDetector(args.model, threads=_checked_threads(args), adaptive_threads=not args.fixed_threads,
+    ways = [ONE_AT_A_TIME, default_way()] + (parse_sweep(args.sweep) if args.sweep is not None else [])
+    if args.make_from is not None:
+        if args.make_frames < 1:
+            raise ConfigError("--make-frames must be at least 1")
+        make_stream_bag(args.bag, _split(args.make_from, "test"), args.make_frames)
+        print(f"wrote {args.bag}", file=sys.stderr)
+    return _print_result(bench_bag_detect(args.bag, ways, args.runs, log=sys.stderr), args.json)
+
+
+def cmd_bag_detect(args: argparse.Namespace) -> int:
+    from .bag_detect import NETWORK_THREADS, OfflineParams, detect_bags
+    from .detector import CropRowDetector
+
+    offline = from_flags(args, OfflineParams, "offline")  # a bad flag before the model loads
+    detector = CropRowDetector(args.model, threads=_checked_threads(args) or NETWORK_THREADS,
+                               adaptive_threads=not args.fixed_threads,
                                colour=from_flags(args, ColourParams, "colour"),
                                network=from_flags(args, NetworkParams, "network"))
-    s = bag_detect(args.bag, args.out, args.topic, args.overlays, detector, args.storage,
-                   tracker=RowTracker() if args.track else None)
+    s = detect_bags(args.bag, args.out, args.topic, args.overlays, detector, args.storage, track=args.track,
+                    offline=offline)
     print(json.dumps(s, indent=1))
     if s["colourless_frames"]:
         print(f"warning: {s['colourless_frames']} of {s['frames']} frames carry no colour (a mono stream or grey "
@@ -415,6 +445,8 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
         print(f"note: {s['pale_frames']} of {s['frames']} frames had less colour than the network's training frames "
               "and had it scaled up (colour.floor; the .jsonl's colour_gain): check the camera's saturation and "
               "exposure", file=sys.stderr)
-    print(f"{s['frames']} frames at {s['frames_per_s']:.1f} frames/s; rows found in {s['rows_found']}; "
-          f"written {args.out} (+ .jsonl, .csv, .png)", file=sys.stderr)
+    bags = f" in {len(s['bags'])} bags" if "bags" in s else ""
+    print(f"{s['frames']} frames{bags} at {s['frames_per_s']:.1f} frames/s; rows found in {s['rows_found']}; "
+          f"{s['bad_frames']} bad; written {args.out} (+ .jsonl, .csv, .png{' for each bag' if bags else ''})",
+          file=sys.stderr)
     return 0
