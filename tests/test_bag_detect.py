@@ -169,7 +169,8 @@ def test_bag_detect_of_jpeg_frames_equals_the_live_node(tmp_path, fixtures):
         replay(bag, rate=0.25, start_delay=30, wait_for=[names.CAMERA_COMPRESSED])
         probe.wait_for(lambda: len(lines) >= len(frames), 60, f"live lines (got {len(lines)})")
         live = {(m.header.stamp.sec, m.header.stamp.nanosec): line_from_msg(m) for _, m in lines}
-    summary, _ = run_detect(bag, "--out", tmp_path / "det", "--offline-batch", "3")
+    # --track: each frame gated against the last frames' row, as the live node does by default
+    summary, _ = run_detect(bag, "--out", tmp_path / "det", "--offline-batch", "3", "--track")
     assert summary["decode"] == "reduced"
     offline = records(tmp_path / "det")
     assert len(offline) == len(stamps) and set(stamps) <= set(live)
@@ -178,7 +179,7 @@ def test_bag_detect_of_jpeg_frames_equals_the_live_node(tmp_path, fixtures):
         assert rec["found"] == ln.found and rec["width"] == 1280 and rec["height"] == 720
         if ln.found:
             assert abs(rec["lx1"] - ln.lx1) <= 1e-2 and abs(rec["lx2"] - ln.lx2) <= 1e-2  # (the message's float32)
-            assert rec["confidence"] == pytest.approx(ln.confidence, abs=1e-3)
+            assert rec["confidence"] == pytest.approx(ln.confidence, abs=1e-3)  # gated in both, or in neither
 
 
 def test_a_folder_of_bags_under_one_progress_bar(tmp_path, fixtures):
