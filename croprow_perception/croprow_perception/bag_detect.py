@@ -72,6 +72,46 @@ def image_connection(reader, topic: str | None, bag: Path):
     return images
 
 
+def bag_image_count(bag: Path, topic: str | None = None) -> tuple[str, int]:
+    """(the image topic, its message count) of a bag (``topic``, or its only image topic); BagError else."""
+    reader = open_reader(bag)
+    try:
+        images = image_connection(reader, topic, bag)
+        return images[0].topic, sum(c.msgcount for c in images)
+    finally:
+        reader.close()
+
+
+def bag_images(bag: Path, topic: str | None = None, wanted: set[int] | None = None):
+    """Yield (index, bag time ns, RGB frame, the message before it as an RGB frame or None) for the image
+    messages of ``topic`` whose index (in bag order) is in ``wanted`` (None: all); a frame that cannot be
+    decoded comes as the DataError that says why, in its place. The message before is decoded only for a
+    wanted one: consecutive frames of a drive see one row, so they can be compared (``croprow adapt``)."""
+    def rgb_of(data: bytes, msgtype: str):
+        msg = decode(store, data, msgtype)
+        return compressed_to_rgb(msg) if msgtype.endswith("CompressedImage") else image_to_rgb(msg)
+
+    reader = open_reader(bag)
+    try:
+        images = image_connection(reader, topic, bag)
+        store = typestore()
+        before = None  # (msgtype, data) of the last image message
+        for index, (conn, stamp, data) in enumerate(reader.messages(connections=images)):
+            if wanted is None or index in wanted:
+                try:
+                    rgb = rgb_of(data, conn.msgtype)
+                except DataError as exc:
+                    rgb = exc
+                try:
+                    previous = rgb_of(before[1], before[0]) if before is not None else None
+                except DataError:
+                    previous = None
+                yield index, stamp, rgb, previous
+            before = (conn.msgtype, data)
+    finally:
+        reader.close()
+
+
 class _Copier:
     """Copies every message to the output bag, with its definition when the type is not built in."""
 

@@ -1,4 +1,4 @@
-"""User-facing verbs of the perception core: train, detect, eval, bench perception|graph, bag detect."""
+"""User-facing verbs of the perception core: train, adapt, detect, eval, bench perception|graph, bag detect."""
 from __future__ import annotations
 
 import argparse
@@ -161,6 +161,19 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--block", default="auto", help="the bootstrap's runs of consecutive frames (as croprow eval)")
     _model_args(p)
     p.set_defaults(func=cmd_robustness)
+
+    p = verbs.verb("adapt", help="fine-tune the network on unlabelled frames of your field (a folder of images or a "
+                                 "bag) by self-training on its own confident, mirror-consistent lines")
+    p.add_argument("frames", type=Path, help="a folder of images (a CRDLD-style folder: its image/) or a rosbag2 bag")
+    p.add_argument("--out", type=Path, required=True,
+                   help="the adapted model file (a report .adapt.json/.adapt.md beside it); never a shipped model")
+    p.add_argument("--model", default=None, help="the model adapted (default: the shipped default model); its input "
+                                                 "size is kept")
+    p.add_argument("--image-topic", default=None, help="a bag's colour image topic (default: its only image topic)")
+    p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    _adapt_flags(p)
+    p.set_defaults(func=cmd_adapt)
 
     bench = verbs.group("bench", help="benchmarks that print figures")
     p = bench.add_parser("perception", help="ms/frame of decode+resize+U-Net+TSM on a 1280x720 frame")
@@ -396,6 +409,33 @@ def _block(text: str) -> int | None:
     if not text.isdigit() or int(text) < 1:
         raise ConfigError(f"--block must be auto or a whole number of images >= 1, not {text!r}")
     return int(text)
+
+
+def _adapt_flags(p: argparse.ArgumentParser) -> None:
+    """One flag a field of adapt.AdaptParams, named as the field (``--min-confidence``), checked by it."""
+    from croprow_msgs_py.config import describe
+
+    from .adapt import AdaptParams
+
+    for s in describe(AdaptParams):
+        p.add_argument(f"--{s.name.replace('_', '-')}", dest=f"adapt_{s.name}", default=None, metavar="VALUE",
+                       help=f"{s.doc} (default {s.default})")
+
+
+def cmd_adapt(args: argparse.Namespace) -> int:
+    from .adapt import AdaptParams, adapt, report_paths
+
+    params = from_flags(args, AdaptParams, "adapt")
+    report = adapt(args.frames, args.out, args.model, params, args.image_topic, args.device,
+                   _checked_threads(args))
+    b, a = report["before"], report["after"]
+    print(json.dumps({k: report[k] for k in ("frames_seen", "frames_read")} |
+                     {"pseudo_labels": [r["pseudo_labels"] for r in report["rounds"]], "refused": b["refused"],
+                      "mean_confidence": [b["mean_confidence"], a["mean_confidence"]],
+                      "mirror_agreement": [b["mirror_agreement"], a["mirror_agreement"]]}))
+    js, md = report_paths(args.out)
+    print(f"written: {args.out}, {js}, {md}", file=sys.stderr)
+    return 0
 
 
 def cmd_bench_perception(args: argparse.Namespace) -> int:

@@ -23,9 +23,18 @@ from .tsm import TSMParams, triangle_scan
 from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 
-def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float) -> torch.Tensor:
-    bce = F.binary_cross_entropy_with_logits(logits, target, pos_weight=torch.tensor(pos_weight, device=logits.device))
+def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float,
+          weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Weighted BCE + Dice; ``weight`` (0/1, the targets' shape): only its pixels count (``croprow adapt``
+    leaves out those its pseudo-labels are unsure of)."""
+    pw = torch.tensor(pos_weight, device=logits.device)
     p = torch.sigmoid(logits)
+    if weight is None:
+        bce = F.binary_cross_entropy_with_logits(logits, target, pos_weight=pw)
+    else:
+        bce = (F.binary_cross_entropy_with_logits(logits, target, weight=weight, pos_weight=pw, reduction="sum")
+               / weight.sum().clamp(min=1.0))
+        p, target = p * weight, target * weight
     inter = (p * target).sum(dim=(1, 2, 3))
     dice = 1 - (2 * inter + 1) / (p.sum(dim=(1, 2, 3)) + target.sum(dim=(1, 2, 3)) + 1)
     return bce + dice_weight * dice.mean()
