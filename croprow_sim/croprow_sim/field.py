@@ -36,6 +36,8 @@ class FieldParams:
     gap_length: float = setting(0.5, "m mean length of a gap")
     weed_density: float = setting(0.0, "weeds per m² between the rows")
     soil_color: tuple = setting((0.42, 0.36, 0.30), "RGB 0..1 mean soil colour")
+    leaf_color: tuple = setting((0.22, 0.52, 0.16), "RGB 0..1 mean colour of the crop's leaves (each plant varies "
+                                                    "about it; weeds keep theirs)")
     soil_roughness: float = setting(0.5, "0..1 contrast of stones and clods in the soil texture")
     light_direction: tuple = setting((0.3, 0.4, -1.0), "direction of the sun light")
     light_intensity: float = setting(0.8, "0..1 diffuse strength of the sun")
@@ -59,8 +61,10 @@ class FieldParams:
             raise ValueError(f"gap_probability must be within 0..1, got {self.gap_probability}")
         if not 0 <= self.light_intensity <= 1 or not 0 <= self.soil_roughness <= 1:
             raise ValueError("light_intensity and soil_roughness must be within 0..1")
-        if len(self.soil_color) != 3 or len(self.light_direction) != 3:
-            raise ValueError("soil_color and light_direction need 3 values")
+        if len(self.soil_color) != 3 or len(self.light_direction) != 3 or len(self.leaf_color) != 3:
+            raise ValueError("soil_color, leaf_color and light_direction need 3 values")
+        if not all(0 <= c <= 1 for c in self.leaf_color):
+            raise ValueError("leaf_color must be within 0..1")
         if self.plant_height_spread >= self.plant_height:
             raise ValueError("plant_height_spread must be smaller than plant_height")
 

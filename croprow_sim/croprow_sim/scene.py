@@ -107,7 +107,9 @@ def build_mjcf(fld: Field, cam: CameraParams) -> tuple[str, dict[str, bytes]]:
                                 f'face="{faces}"/>')
             protos[key] = name
         g = rng.uniform(-0.06, 0.06)
-        rgba = (0.22 + g, 0.52 + g * 1.5, 0.16 + g * 0.5) if not plant.weed else (0.35 + g, 0.50 + g, 0.18)
+        lc = p.leaf_color
+        rgba = (tuple(min(1.0, max(0.0, c + g * k)) for c, k in zip(lc, (1.0, 1.5, 0.5))) if not plant.weed
+                else (0.35 + g, 0.50 + g, 0.18))
         geoms.append(f'<geom type="mesh" mesh="{protos[key]}" pos="{plant.x:.4f} {plant.y:.4f} 0" '
                      f'rgba="{rgba[0]:.3f} {rgba[1]:.3f} {rgba[2]:.3f} 1" '
                      f'material="leaf" contype="0" conaffinity="0" group="1"/>')
