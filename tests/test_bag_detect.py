@@ -52,16 +52,17 @@ def same_detection(a, b) -> None:
         assert a.ground.heading == pytest.approx(b.ground.heading, abs=1e-4)
 
 
-@pytest.mark.parametrize("network", ["default", "mirror_all", "flip_average"])
+@pytest.mark.parametrize("network", ["default", "mirror_unsure", "mirror_all", "flip_average"])
 @pytest.mark.parametrize("bag", SHIPPED, ids=lambda p: p.name)
 def test_batches_find_the_lines_of_frame_by_frame(detector, bag, network):
     """find_batch (one network pass for the batch, then the mirror pass on the unsure ones as a second) gives each
     frame of the shipped bags the Detection find gives it alone — whatever the batch size, the last one short; with
-    the mirror pass on every frame (flip_below 1) and with flip_average too."""
+    the mirror pass on the unsure frames (flip_below 0.8), on every frame (flip_below 1) and with flip_average."""
     from croprow_perception.detector import NetworkParams
 
     frames = node_inputs(detector, bag)
-    detector.network = {"default": NetworkParams(), "mirror_all": NetworkParams(flip_below=1.0),
+    detector.network = {"default": NetworkParams(), "mirror_unsure": NetworkParams(flip_below=0.8),
+                        "mirror_all": NetworkParams(flip_below=1.0),
                         "flip_average": NetworkParams(flip_average=True)}[network]
     try:
         single = [detector.find(f.prepared.x, f.size) for f in frames]
@@ -74,8 +75,9 @@ def test_batches_find_the_lines_of_frame_by_frame(detector, bag, network):
     finally:
         detector.network = NetworkParams()
     mirrored = sum(d.mirrored for d in single)
-    # crdld_field: 8 of its 48 frames are unsure, the sim's frames none; with flip_below 1 nearly every frame is
-    assert mirrored == {"default": 8 if bag.name == "crdld_field" else 0, "flip_average": len(single)}.get(
+    # crdld_field: 9 of its 48 frames are unsure, the sim's frames none; with flip_below 1 nearly every frame is
+    assert mirrored == {"default": 0, "mirror_unsure": 9 if bag.name == "crdld_field" else 0,
+                        "flip_average": len(single)}.get(
         network, mirrored) and (network != "mirror_all" or mirrored > 0.9 * len(single))
     for got in batched.values():
         assert len(got) == len(single)

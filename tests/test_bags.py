@@ -274,12 +274,12 @@ def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
 
 
 def test_bag_detect_says_which_frames_took_the_mirror_pass(tmp_path, fixtures):
-    """network.flip_below (0.8 by default): a frame whose line is unsure is found again with its mirror image;
-    the .jsonl marks it and the summary counts it — of the five fixture frames the default network is unsure
-    of two (line confidence 0.68 and 0.56) — and ``--network-flip-below 0`` runs none twice."""
+    """network.flip_below (0 by default: no mirror pass): at 0.8 a frame whose line is unsure is found again
+    with its mirror image; the .jsonl marks it and the summary counts it — of the five fixture frames the
+    default network is unsure of two (line confidence 0.68 and 0.56) — and by default none runs twice."""
     bag = tmp_path / "cam"
     write_image_bag(bag, field_frames(fixtures, 5), "mcap")
-    for flags, expected in (([], 2), (["--network-flip-below", "0"], 0)):
+    for flags, expected in ((["--network-flip-below", "0.8"], 2), ([], 0)):
         out = tmp_path / f"det{expected}"
         res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out), "--threads", "1", *flags],
                              capture_output=True, text=True, timeout=300)

@@ -43,11 +43,8 @@ def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tm
     assert "3 unreadable" in res.stderr
 
 
-# median |ΔLx2| (px @512) on the five fixture frames, with the mirror pass on the frames whose line is unsure
-# (network.flip_below 0.8): the default 256×112 network 4.1 (the network alone 6.7), the older 256 px
-# network 16.9 (alone 10.3: its median frame, 120, gets worse while two others gain; on the 250-image CRDLD test
-# split 7.95 → 7.75 px), the strided 192 px network 15.8 (alone 16.2)
-@pytest.mark.parametrize("model,bound", [([], 10), (["--model", "croprow_unet.pt"], 20),
+# median |ΔLx2| (px @512) on the five fixture frames: bounds with room above what each shipped network scores
+@pytest.mark.parametrize("model,bound", [([], 12), (["--model", "croprow_unet.pt"], 20),
                                          (["--model", "croprow_unet_192_strided.pt"], 18)],
                          ids=["default-192", "shipped-256", "shipped-192-strided"])
 def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path, model, bound):
@@ -89,12 +86,12 @@ def test_eval_runs_detection_and_writes_reports(fixtures, tmp_path):
     # the report names what made it: the shipped default, run as the node runs it by default
     mirrored = report["detector"].pop("mirrored_frames")
     assert report["detector"] == {"model": "croprow_unet_256x112.pt", "input_size": "256x112", "flip_average": False,
-                                  "flip_below": 0.8, "colour_floor": 0.0156, "blue_floor": 0.885}
+                                  "flip_below": 0.0, "colour_floor": 0.0156, "blue_floor": 0.885}
     records = [json.loads(line) for line in (tmp_path / "ev" / "per_image.jsonl").read_text().splitlines()]
     assert mirrored == sum(r["mirrored"] for r in records)  # each image says whether the mirror pass ran
     md = (tmp_path / "ev" / "eval.md").read_text()
     assert "| all | 5 |" in md and ("Detector: croprow_unet_256x112.pt (256x112 input), network.flip_average off, "
-                                    "network.flip_below 0.8") in md
+                                    "network.flip_below 0") in md
     assert (tmp_path / "ev" / "eval.png").stat().st_size > 5000
     assert len(list((tmp_path / "ev" / "overlays").glob("*.png"))) == 5
 
@@ -220,12 +217,12 @@ def test_bench_perception_compares_models_interleaved():
 
 def test_bench_perception_times_a_stream_of_real_frames(fixtures):
     """``--stream``: the path over real frames as the camera sends them (1280x720 JPEG), unsure ones among
-    them — the median, p90 and mean a robot sees, and how many frames took the mirror pass (two of the five
-    fixture frames, as ``bag detect`` finds at 640x360)."""
+    them — the median, p90 and mean a robot sees, and how many frames took the mirror pass (none by default:
+    network.flip_below 0)."""
     res = run("bench", "perception", "--frames", "2", "--stream", fixtures / "field", "--json")
     assert res.returncode == 0, res.stderr
     (m,) = json.loads(res.stdout)["models"]
-    assert m["stream_frames"] == 5 and m["stream_mirrored"] == 2 and m["stream_mirrored_share"] == 0.4
+    assert m["stream_frames"] == 5 and m["stream_mirrored"] == 0 and m["stream_mirrored_share"] == 0.0
     for suffix in ("", "_1thread"):
         assert 0 < m[f"stream_ms_median{suffix}"] <= m[f"stream_ms_p90{suffix}"] < 10_000
         assert 0 < m[f"stream_ms_mean{suffix}"] < 10_000

@@ -179,11 +179,11 @@ def test_live_parameters_reach_the_law_the_triangle_scan_the_colour_lift_and_the
         assert per.detector.network.flip_average is False  # off by default
         assert per.set_parameters([Parameter("network.flip_average", value=True)])[0].successful
         assert per.detector.network.flip_average is True
-        assert per.detector.network.flip_below == 0.8  # the mirror pass on unsure frames, by default
-        assert per.set_parameters([Parameter("network.flip_below", value=0.0)])[0].successful
-        assert per.detector.network.flip_below == 0.0
+        assert per.detector.network.flip_below == 0.0  # no mirror pass by default
+        assert per.set_parameters([Parameter("network.flip_below", value=0.8)])[0].successful
+        assert per.detector.network.flip_below == 0.8
         bad = per.set_parameters([Parameter("network.flip_below", value=1.5)])[0]  # a confidence is 0 … 1
-        assert not bad.successful and "flip_below" in bad.reason and per.detector.network.flip_below == 0.0
+        assert not bad.successful and "flip_below" in bad.reason and per.detector.network.flip_below == 0.8
         per.close()
         per.destroy_node()
     finally:
@@ -292,7 +292,7 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
         # the network's thread count: the configured two, chosen by the node (no trial of one after 3 passes)
         assert per.detector.thread_chooser.most == 2 and values["network_threads"] == "2"
         assert values["flip_average"] == "False"  # how the network runs, as `croprow topic echo` shows it
-        assert values["flip_below"] == "0.800" and values["mirrored_frames"] == "0"  # grey frames: no line, one pass
+        assert values["flip_below"] == "0.000" and values["mirrored_frames"] == "0"  # grey frames: no line, one pass
         assert status.level == diagnostics.WARN and status.message == COLOURLESS_MESSAGE
         # a colour frame paler than the training frames: its colour scaled up (colour.py), and counted
         rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)

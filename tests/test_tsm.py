@@ -8,7 +8,8 @@ import pytest
 from croprow_perception.synthetic import converging_rows, row_mask
 from croprow_perception.tsm import RowLine, TSMParams, line_support, triangle_scan
 
-PLAIN = TSMParams(refine=False, anchor_candidates=1, wide_scan_below=0.0, near_strip_start=0.0)  # the paper's TSM
+PLAIN = TSMParams(refine=False, anchor_candidates=1, wide_scan_below=0.0, near_strip_start=0.0, strip_scale=0.2,
+                  fallback_min_confidence=0.0)  # the paper's TSM
 
 
 @pytest.mark.parametrize("size", [(256, 256), (512, 512), (640, 360)])

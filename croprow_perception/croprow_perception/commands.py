@@ -1,4 +1,4 @@
-"""User-facing verbs of the perception core: train, adapt, detect, eval, calibrate, bench perception|graph, bag detect."""
+"""User-facing verbs of the perception core: train, adapt, detect, eval, calibrate, bench, bag detect."""
 from __future__ import annotations
 
 import argparse

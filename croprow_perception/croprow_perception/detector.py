@@ -53,8 +53,9 @@ COLOURLESS_SAMPLES = 1024  # pixels looked at, on a regular grid, whatever the f
 
 def colourless(rgb: np.ndarray) -> bool:
     """Whether a frame carries (almost) no colour: a mono camera's stream (``mono8`` is replicated into
-    RGB) or a grey image. Why: the network finds the rows by their colour — on the CRDLD test frames made
-    grey it detects 0.4 % (``croprow robustness``, session 18) — so such a stream stops the robot, and the
+    RGB) or a grey image. Why: the network finds the rows by their colour — on CRDLD frames made grey it
+    detects under 1 % (``croprow robustness --corruption saturation:0``, docs/results/perception_v2/
+    flip_below/robustness.md) — so such a stream stops the robot, and the
     perception node says why instead of reporting no row in silence. On a grid of about a thousand
     pixels, on the node's decoding stage: every 8th pixel of a 1280×720 frame took 2.9 ms (busy machine)."""
     h, w = rgb.shape[:2]
@@ -149,25 +150,13 @@ class RowCurve(NamedTuple):
 class NetworkParams:
     """How the network is run on a frame (``network.*``)."""
 
-    # the default network is not symmetric: fed the mirrored frame (its map mirrored back) it scores 0.970° /
-    # 7.04 px on CRDLD test where it scores 0.983° / 7.23 (session 25, docs/results/perception_v2/session25/
-    # flip_probe.py), and with the two maps averaged 0.942° / 6.87 px (paired −0.041°, −0.36 px, both intervals
-    # excluding zero), the train split's upright frames 10.26 → 9.95 px, closed loop 0.624° / 0.488 cm (session
-    # 26). Both go through the network as one batch of two: the network 1.6–1.7×, the frame 1.4× (20.2 against
-    # 14.4–14.6 ms here, ``croprow bench perception --flip-average``) — over the 15 ms these 2 cores allow, hence
-    # off by default (``flip_below`` runs the mirror on the unsure frames alone); on a robot computer with more
-    # cores or a GPU, the better line
+    # the mirrored frame through the network as a second map averaged with the first: on the validation frames
+    # neither on every frame nor on the unsure ones alone did it lower the error or the tail, and it costs a
+    # second pass (docs/results/tail/decisions.md); kept as an option
     flip_average: bool = setting(False, "also run the network on the mirrored frame and average the two row maps "
                                         "(a more accurate line for 1.6-1.7x the network's time)")
-    # the mirror's gain sits in the frames whose own line is unsure: on the train split's upright frames,
-    # their least confident three tenths (line confidence < 0.80) gain −4.1, −0.26 and −0.20 px (trimmed
-    # means), the tenths above +0.11 … −0.35 px, none consistently; the mirror pass on those alone scores
-    # 9.03 px there, on every frame 9.95, the network alone 10.26 (session 28, docs/results/perception_v2/
-    # session28/flip_when_unsure.py). So a frame whose line is under this confidence goes through the network
-    # a second time, mirrored, and its line is found on the mean of the two maps; the others — the median
-    # frame — keep one pass. A frame with no line keeps none: the mirror sharpens a line, it is not a search
-    # (and a headland's frames, rowless, would all pay it)
-    flip_below: float = setting(0.8, "when flip_average is off: a frame whose line's confidence is below this "
+    # a frame with no line keeps none: the mirror sharpens a line, it is not a search
+    flip_below: float = setting(0.0, "when flip_average is off: a frame whose line's confidence is below this "
                                      "also goes through the network mirrored, and its line is found on the mean "
                                      "of the two row maps (0 = never)")
 
@@ -189,8 +178,7 @@ class CropRowDetector:
         model, self.info = load_checkpoint(model_path, device)
         self.model_name = Path(model_path).name if model_path else DEFAULT_MODEL.name
         # folded BatchNorm + channels-last memory: ≈1.6x faster on these CPUs than the plain model; and
-        # three rewrites of the same function run as plain calls (unet.InferenceUNet): 0.97–0.98x the
-        # folded network's forward pass, then 0.91–0.96x that (session 20)
+        # its layers run as plain calls (unet.InferenceUNet), a few per cent faster again
         self.model = InferenceUNet(model)
         self.device = torch.device(device)
         self.size = model.config.input_shape[::-1]  # (width, height) of the network's input
@@ -206,8 +194,8 @@ class CropRowDetector:
         self.thread_chooser: ThreadChooser | None = None  # (made after the warm-up: warm passes only)
         for _ in range(2):  # first inference allocates and tunes kernels: do it before frames arrive
             self.segment(np.zeros((self.size[1], self.size[0], 3), np.uint8))
-        # and the compiled loops are compiled or loaded from their cache on first use — ≈ 12 s in a
-        # fresh checkout, 0.4 s later (measured here, session 12)
+        # and the compiled loops are compiled or loaded from their cache on first use — seconds in a
+        # fresh checkout, a fraction of one later
         kernels.warm_up()
         # ``adaptive_threads``: the network's passes timed, and one thread instead of ``threads`` whenever
         # one runs it faster (thread_choice: a busy machine); CPU only — a GPU's pass does not use them

@@ -21,7 +21,9 @@ from .kernels import cumulative_row_sums, line_scan_sums, refine_fit
 class TSMParams:
     """Hyperparameters of the Triangle Scan Method (fractions of the image size)."""
 
-    strip_scale: float = setting(0.2, 's: anchor strip height h = s·H')
+    # 0.25 rather than the paper's 0.2: on the validation frames and the simulator's held-out renders a taller
+    # strip misplaces fewer anchors (docs/results/tail/decisions.md)
+    strip_scale: float = setting(0.25, 's: anchor strip height h = s·H')
     anchor_threshold: float = setting(0.4, 'peak column sum must reach this fraction of h')
     begin: float = setting(190 / 512, 'B: left end of the bottom scan segment')
     cease: float = setting(350 / 512, 'C: right end of the bottom scan segment')
@@ -48,8 +50,13 @@ class TSMParams:
     wide_min_confidence: float = setting(
         0.0, "a line the wide scan found is kept only when its confidence reaches this; else the B..C line "
              "stands (or none): an unsure line to the image edge is not the central row")
+    # an anchor-fallback line (the preset anchor, no strong column) this unsure is no row: on the
+    # simulator's held-out renders nearly every such line is off the row (docs/results/tail/decisions.md)
+    fallback_min_confidence: float = setting(
+        0.3, "a line from the preset anchor (anchor_fallback) is reported only when its confidence reaches this; "
+             "else no row")
     refine: bool = setting(True, 'fit the line to the mask pixels around the TSM answer')
-    refine_band: float = setting(0.035, 'half-width of the refinement band (fraction of width)')
+    refine_band: float = setting(0.025, 'half-width of the refinement band (fraction of width)')
     refine_iterations: int = setting(3, "fit / reject-outliers rounds of the refinement")
 
     def __post_init__(self) -> None:
@@ -67,6 +74,7 @@ class TSMParams:
             "min_confidence": 0 <= self.min_confidence <= 1,
             "wide_scan_below": 0 <= self.wide_scan_below <= 1,
             "wide_min_confidence": 0 <= self.wide_min_confidence <= 1,
+            "fallback_min_confidence": 0 <= self.fallback_min_confidence <= 1,
             "anchor_strip_start": 0 <= self.anchor_strip_start and self.anchor_strip_start + self.strip_scale <= 1,
             "near_strip_start": 0 <= self.near_strip_start and self.near_strip_start + self.strip_scale <= 1,
             "near_strip_margin": 0 <= self.near_strip_margin <= 1,
@@ -259,7 +267,9 @@ def triangle_scan(prob: np.ndarray, params: TSMParams = TSMParams(),
         return None
     line = _scan(prob, mask, params, sums)
     if line is not None and line.wide and line.confidence < params.wide_min_confidence:
-        return _scan(prob, mask, _without_wide_scan(params), sums)
+        line = _scan(prob, mask, _without_wide_scan(params), sums)
+    if line is not None and line.anchor_fallback and line.confidence < params.fallback_min_confidence:
+        return None
     return line
 
 

@@ -5,6 +5,7 @@ decided on, so that every line-finding variant is scored on the same maps.
         --unlabelled ../shared/data/crdld_v2_unlabelled --every 4 --out runs/tail_maps
 
 Sets: ``val`` — the split manifest's validation frames of CRDLD train (whole frames), never the test split;
+``valcrops`` — the upright crops among the validation views;
 ``sim`` — rendered frames with labels that no model was trained on (``croprow sim dataset --n 400 --vary
 --seed 7 --set field.row_extension=0 --out runs/simheld``); ``v2`` — CRDLD v2's unlabelled frames (no
 truth: what the lines look like; every fourth frame).
@@ -57,13 +58,16 @@ def main() -> None:
     ap.add_argument("--model", default=None)
     ap.add_argument("--out", type=Path, default=Path("runs/tail_maps"))
     ap.add_argument("--every", type=int, default=1, help="every n-th unlabelled frame")
-    ap.add_argument("--sets", default="val,sim,v2", help="which sets to cache")
+    ap.add_argument("--sets", default="val,valcrops,sim,v2", help="which sets to cache")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     det = CropRowDetector(args.model, threads=2)
     sets = args.sets.split(",")
     if "val" in sets:  # the whole frames of the validation part, as croprow eval --split val scores them
         cache(det, "val", frames(args.crdld / "train", split_stems(args.crdld / "train", "val", ("whole",))), args.out)
+    if "valcrops" in sets:  # its upright 512 px crops of the 16:9 frames: more frames, closer to the row
+        cache(det, "valcrops", frames(args.crdld / "train", split_stems(args.crdld / "train", "val", ("crop",))),
+              args.out)
     if "sim" in sets:
         cache(det, "sim", frames(args.sim), args.out)
     if "v2" in sets:

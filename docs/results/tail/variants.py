@@ -15,7 +15,10 @@ import numpy as np
 from croprow_perception.metrics import line_error, summarise
 from croprow_perception.tsm import RowLine, TSMParams, triangle_scan
 
-# (name, TSM overrides, mirror pass below this confidence)
+# the line finding before these decisions (the paper's strip, a wider refinement band, every anchor-fallback
+# line kept); each variant below overrides it, and "decided" is TSMParams() as it now stands, with no mirror pass
+BEFORE = {"strip_scale": 0.2, "refine_band": 0.035, "fallback_min_confidence": 0.0}
+# (name, TSM overrides, mirror pass below this confidence[, an anchor-fallback line below this confidence: none])
 VARIANTS = [
     ("wide scan, mirror < 0.8", {}, 0.8),
     ("wide scan, no mirror", {}, 0.0),
@@ -24,7 +27,20 @@ VARIANTS = [
     *[(f"wide if conf >= {c}, mirror < 0.8", {"wide_min_confidence": c}, 0.8) for c in (0.3, 0.5, 0.7)],
     *[(f"wide if conf >= {c}, no mirror", {"wide_min_confidence": c}, 0.0) for c in (0.3, 0.5, 0.7)],
     *[(f"wide if conf >= 0.5, mirror < {f}", {"wide_min_confidence": 0.5}, f) for f in (0.5, 0.6, 0.7)],
-    ("wide if conf >= 0.5, no mirror, fallback anchor < 0.3 none", {"wide_min_confidence": 0.5}, 0.0, 0.3),
+    *[(f"wide scan, no mirror, fallback anchor < {c} none", {}, 0.0, c) for c in (0.2, 0.25, 0.3, 0.4, 0.5)],
+]
+# the Triangle Scan's own settings, one at a time about the candidate default (wide scan, no mirror, an
+# anchor-fallback line under 0.3 reported as none)
+SETTINGS = [
+    ("  candidate", {}, 0.0, 0.3),
+    ("  strip_scale 0.25 + refine_band 0.025", {"strip_scale": 0.25, "refine_band": 0.025}, 0.0, 0.3),
+    *[(f"  mask_threshold {v}", {"mask_threshold": v}, 0.0, 0.3) for v in (0.4, 0.6)],
+    *[(f"  anchor_threshold {v}", {"anchor_threshold": v}, 0.0, 0.3) for v in (0.3, 0.5)],
+    *[(f"  near_strip_margin {v}", {"near_strip_margin": v}, 0.0, 0.3) for v in (0.0, 0.2)],
+    *[(f"  strip_scale {v}", {"strip_scale": v}, 0.0, 0.3) for v in (0.15, 0.25)],
+    ("  refine off", {"refine": False}, 0.0, 0.3),
+    *[(f"  refine_band {v}", {"refine_band": v}, 0.0, 0.3) for v in (0.025, 0.05)],
+    *[(f"  min_confidence {v}", {"min_confidence": v}, 0.0, 0.3) for v in (0.1, 0.2)],
 ]
 
 
@@ -78,15 +94,20 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--maps", type=Path, default=Path("runs/tail_maps"))
     args = ap.parse_args()
-    for set_name in ("val", "sim", "sim_straddled", "v2"):
-        data = dict(np.load(args.maps / f"{set_name.split('_')[0]}.npz"))
+    for set_name in ("val", "valcrops", "sim", "sim_straddled", "v2"):
+        path = args.maps / f"{set_name.split('_')[0]}.npz"
+        if not path.exists():
+            continue
+        data = dict(np.load(path))
         if set_name == "sim_straddled":
             data = straddled(data)
         print(f"{set_name}: {len(data['names'])} frames")
-        for name, over, fb, *post in VARIANTS:
-            tsm = replace(TSMParams(), **over)
+        for name, over, fb, *post in VARIANTS + ([] if set_name == "v2" else SETTINGS):
+            tsm = replace(TSMParams(), **{**BEFORE, **over})
             found = lines(data["maps"], data["mirrored"], tsm, fb, *post)
             print(looks(name, found, data, tsm) if set_name == "v2" else score(name, found, data))
+        found = lines(data["maps"], data["mirrored"], TSMParams(), 0.0)
+        print(looks("decided", found, data, TSMParams()) if set_name == "v2" else score("decided", found, data))
 
 
 if __name__ == "__main__":
