@@ -52,6 +52,7 @@ def test_adapt_on_rendered_frames_writes_a_model_that_loads_and_still_finds_thei
     used = rep["rounds"][0]["pseudo_labels"]
     assert 8 <= used <= 12 and used + sum(rep["before"]["refused"].values()) == 12
     assert extra["pseudo_labels"] == [used]
+    assert extra["train_config"] == load_checkpoint(DEFAULT_MODEL)[1]["train_config"]  # its recipe kept
     assert rep["before"]["mean_confidence"] > 0.7 and rep["after"]["mean_confidence"] is not None
     assert out.with_suffix(".adapt.md").read_text().count("| lines found |") == 1
     summary = json.loads(r.stdout)

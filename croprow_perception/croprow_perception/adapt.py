@@ -287,7 +287,7 @@ def adapt(source: Path, out: Path, model_path: str | Path | None = None, p: Adap
         torch.set_num_threads(threads)
     dev = torch.device(device)
     t0 = time.time()
-    model, _ = load_checkpoint(model_path, str(dev))  # a bad model fails before the frames are read
+    model, source_extra = load_checkpoint(model_path, str(dev))  # a bad model fails before the frames are read
     name = Path(model_path).name if model_path else DEFAULT_MODEL.name
     size = model.config.input_shape[::-1]
     frames, read = read_frames(source, size, p.frames, image_topic, progress)
@@ -320,6 +320,8 @@ def adapt(source: Path, out: Path, model_path: str | Path | None = None, p: Adap
               "seconds": round(time.time() - t0, 1)}
     extra = {"adapted_from": name, "adapt": {k: report[k] for k in ("source", "kind", "frames_read", "settings")},
              "pseudo_labels": [r["pseudo_labels"] for r in rounds]}
+    if "train_config" in source_extra:  # the labelled recipe of the network adapted stays with it
+        extra["train_config"] = source_extra["train_config"]
     save_checkpoint(out, model, extra)
     js, md = report_paths(out)
     js.write_text(json.dumps(report, indent=1) + "\n")
