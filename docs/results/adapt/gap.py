@@ -55,6 +55,11 @@ def errors(folder: Path) -> dict:
             "mean_confidence": round(float(conf.mean()), 4)}
 
 
+MODELS = {"adapted": [], "adapted_3rounds": ["--rounds", 3]}  # croprow adapt's flags beyond the defaults
+SCORED = {"look_val": "reddish-brown, seed 201 (choice of rounds)", "look_scored": "reddish-brown crop",
+          "ordinary_scored": "ordinary (green)"}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", type=Path, default=Path("runs/adapt_gap"), help="renders, models and eval folders")
@@ -64,30 +69,37 @@ def main() -> int:
     w = args.work
     w.mkdir(parents=True, exist_ok=True)
     log = w / "gap.log"
-    sets = {"adapt_frames": (301, [LOOK]), "look_scored": (302, [LOOK]), "ordinary_scored": (302, [])}
-    for name, (seed, looks) in sets.items():
+    sets = {"adapt_frames": (301, args.n, [LOOK]), "look_val": (201, 60, [LOOK]),
+            "look_scored": (302, args.n, [LOOK]), "ordinary_scored": (302, args.n, [])}
+    for name, (seed, n, looks) in sets.items():
         if not (w / name / "image").is_dir():
-            croprow("sim", "dataset", "--n", args.n, "--seed", seed, *RENDER,
+            croprow("sim", "dataset", "--n", n, "--seed", seed, *RENDER,
                     *[a for s in looks for a in ("--set", s)], "--out", w / name, log=log)
-    model = w / "adapted.pt"
-    if not model.is_file():
-        croprow("adapt", w / "adapt_frames" / "image", "--out", model, "--threads", args.threads, log=log)
+    for name, flags in MODELS.items():
+        if not (w / f"{name}.pt").is_file():
+            croprow("adapt", w / "adapt_frames" / "image", "--out", w / f"{name}.pt", *flags,
+                    "--threads", args.threads, log=log)
     evals = {}
-    for data in ("look_scored", "ordinary_scored"):
-        for label, m in (("default", None), ("adapted", model)):
+    for data in SCORED:
+        for label in ("default", *MODELS):
             out = w / f"eval_{data}_{label}"
-            extra = ["--model", m, "--baseline", w / f"eval_{data}_default"] if m else []
+            extra = [] if label == "default" else ["--model", w / f"{label}.pt",
+                                                   "--baseline", w / f"eval_{data}_default"]
             if not (out / "per_image.jsonl").is_file():
                 croprow("eval", "--data", w / data, "--threads", args.threads, "--out", out, *extra, log=log)
             evals[f"{data}/{label}"] = errors(out)
-            if m:
+            if extra:
                 paired = json.loads((out / "eval.json").read_text())["baseline"]
                 paired["baseline"] = Path(paired["baseline"]).name  # the folder under --work
                 evals[f"{data}/{label}"]["paired_to_default"] = paired
-    rep = json.loads(model.with_suffix(".adapt.json").read_text())
-    result = {"look": LOOK, "render": RENDER, "n": args.n, "seeds": {k: v[0] for k, v in sets.items()},
-              "adapt": {k: rep[k] for k in ("frames_read", "settings", "before", "after", "rounds", "seconds")},
-              "scores": evals}
+    adapt = {}
+    for name, flags in MODELS.items():
+        rep = json.loads((w / f"{name}.adapt.json").read_text())
+        adapt[name] = {"flags": flags, **{k: rep[k] for k in ("frames_read", "settings", "before", "after", "rounds",
+                                                              "seconds")}}
+    result = {"look": LOOK, "render": RENDER, "sets": {k: {"seed": v[0], "n": v[1], "look": bool(v[2])}
+                                                       for k, v in sets.items()},
+              "adapt": adapt, "scores": evals}
     (HERE / "gap.json").write_text(json.dumps(result, indent=1) + "\n")
     (HERE / "gap.md").write_text(markdown(result))
     print(HERE / "gap.md")
@@ -95,49 +107,54 @@ def main() -> int:
 
 
 def markdown(res: dict) -> str:
-    a, s = res["adapt"], res["scores"]
-    b, af = a["before"], a["after"]
-    n = res["n"]
-    refused = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in b["refused"].items())
+    s, n = res["scores"], res["sets"]["look_scored"]["n"]
     render = " ".join(res["render"])
     lines = [
         "# croprow adapt on a crop unlike the training frames", "",
         "Made by `python docs/results/adapt/gap.py --work WORK` ([gap.py](gap.py); figures in [gap.json](gap.json)). "
-        "Renders: "
-        f"`croprow sim dataset --n {n} {render} --set {res['look']} --seed S`, a reddish-brown crop on the "
-        "ordinary soil. Adapted on the images of seed 301 (their labels unused), scored on seed 302; "
-        "\"ordinary\" is seed 302 without the look (the same poses and fields, green leaves).", "",
-        f"`croprow adapt WORK/adapt_frames/image --out WORK/adapted.pt` (default settings): {a['frames_read']} frames, "
-        f"{a['rounds'][0]['pseudo_labels']} of them pseudo-labels "
-        f"(refused: {refused}), "
-        f"{a['seconds']:.0f} s on one thread.", "",
-        "| on the adaptation frames (no labels) | default | adapted |", "|---|---|---|",
-        f"| mean line confidence (frames with a line) | {b['mean_confidence']:.3f} | {af['mean_confidence']:.3f} |",
-        f"| mean line confidence (every frame, none = 0) | {b['mean_confidence_all']:.3f} | "
-        f"{af['mean_confidence_all']:.3f} |",
-        f"| share agreeing with the mirror image | {b['mirror_agreement']:.3f} | {af['mirror_agreement']:.3f} |",
-        f"| frames that would be pseudo-labels | {b['pseudo_labels']} | {af['pseudo_labels']} |", "",
-        f"Scored against the labels of {n} held-out renders (`croprow eval --data DIR [--model adapted.pt]`; "
-        "a miss counts above both limits):", "",
-        "| frames | model | detected | Δθ mean / median / p95 (°) | ΔLx2 mean / median / p95 (px at 512) | "
-        "> 5° | > 25 px | either | mean confidence |", "|---|---|---|---|---|---|---|---|---|"]
-    for data, title in (("look_scored", "reddish-brown crop"), ("ordinary_scored", "ordinary (green)")):
-        for label in ("default", "adapted"):
+        f"Renders: `croprow sim dataset --n N {render} --set {res['look']} --seed S`, a reddish-brown crop on the "
+        f"ordinary soil. Adapted on the images of seed 301 (N = {n}, their labels unused); the number of rounds "
+        "chosen on seed 201 (N = 60); scored on seed 302 (N = "
+        f"{n}). \"Ordinary\" is seed 302 without the look (the same poses and fields, green leaves).", "",
+        "| on the adaptation frames (no labels) | default | " + " | ".join(
+            f"`croprow adapt WORK/adapt_frames/image {' '.join(map(str, a['flags']))}`".replace(" `", "`")
+            for a in res["adapt"].values()) + " |", "|---|---|" + "---|" * len(res["adapt"])]
+    first = next(iter(res["adapt"].values()))
+    rows = [("mean line confidence (every frame, none = 0)", "mean_confidence_all", ".3f"),
+            ("share agreeing with the mirror image", "mirror_agreement", ".3f"),
+            ("frames that would be pseudo-labels", "pseudo_labels", "d")]
+    for title, key, fmt in rows:
+        lines.append(f"| {title} | {format(first['before'][key], fmt)} | "
+                     + " | ".join(format(a["after"][key], fmt) for a in res["adapt"].values()) + " |")
+    lines.append("| pseudo-labels by round | – | " + " | ".join(
+        ", ".join(str(r["pseudo_labels"]) for r in a["rounds"]) for a in res["adapt"].values()) + " |")
+    lines.append("| seconds on one thread | – | " + " | ".join(f"{a['seconds']:.0f}" for a in res["adapt"].values())
+                 + " |")
+    refused = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in first["before"]["refused"].items())
+    lines += ["", f"Of the {first['frames_read']} frames the default refused as pseudo-labels: {refused}.", "",
+              "Scored against the labels of held-out renders (`croprow eval --data DIR [--model WORK/NAME.pt]`; "
+              "a miss counts above both limits):", "",
+              "| frames | model | detected | Δθ mean / median / p95 (°) | ΔLx2 mean / median / p95 (px at 512) | "
+              "> 5° | > 25 px | either | mean confidence |", "|---|---|---|---|---|---|---|---|---|"]
+    for data, title in SCORED.items():
+        for label in ("default", *res["adapt"]):
             e = s[f"{data}/{label}"]
             t, x = e["dtheta_deg"], e["dlx2_px"]
             lines.append(f"| {title} | {label} | {e['detected']}/{e['frames']} | {t['mean']:.2f} / {t['median']:.2f} / "
                          f"{t['p95']:.2f} | {x['mean']:.1f} / {x['median']:.1f} / {x['p95']:.1f} | "
                          f"{e['share_dtheta_over_5']:.1%} | {e['share_dlx2_over_25']:.1%} | {e['share_off_row']:.1%} | "
                          f"{e['mean_confidence']:.3f} |")
-    lines += ["", "The adapted model minus the default, frame by frame on the frames both detected (`croprow eval "
-              "--model adapted.pt --baseline DEFAULT_EVAL`, paired block bootstrap, 95 %):", "",
-              "| frames | both detected | Δθ difference (°) | ΔLx2 difference (px) | Δθ smaller / larger |",
-              "|---|---|---|---|---|"]
-    for data, title in (("look_scored", "reddish-brown crop"), ("ordinary_scored", "ordinary (green)")):
-        d = s[f"{data}/adapted"]["paired_to_default"]
-        (t0, t1), (x0, x1) = d["dtheta_diff_interval_deg"], d["dlx2_diff_interval_px"]
-        lines.append(f"| {title} | {d['images']} | {d['dtheta_diff_deg']:+.2f} ({t0:+.2f} … {t1:+.2f}) | "
-                     f"{d['dlx2_diff_px']:+.1f} ({x0:+.1f} … {x1:+.1f}) | {d['dtheta_better']} / {d['dtheta_worse']} |")
+    lines += ["", "An adapted model minus the default, frame by frame on the frames both detected (`croprow eval "
+              "--model WORK/NAME.pt --baseline DEFAULT_EVAL`, paired block bootstrap, 95 %):", "",
+              "| frames | model | both detected | Δθ difference (°) | ΔLx2 difference (px) | Δθ smaller / larger |",
+              "|---|---|---|---|---|---|"]
+    for data, title in SCORED.items():
+        for label in res["adapt"]:
+            d = s[f"{data}/{label}"]["paired_to_default"]
+            (t0, t1), (x0, x1) = d["dtheta_diff_interval_deg"], d["dlx2_diff_interval_px"]
+            lines.append(f"| {title} | {label} | {d['images']} | {d['dtheta_diff_deg']:+.2f} ({t0:+.2f} … {t1:+.2f}) | "
+                         f"{d['dlx2_diff_px']:+.1f} ({x0:+.1f} … {x1:+.1f}) | {d['dtheta_better']} / "
+                         f"{d['dtheta_worse']} |")
     lines.append("")
     return "\n".join(lines)
 
