@@ -8,7 +8,9 @@ renders of another seed (201), by the default model's score alone: of five looks
 brown, bronze, yellow on dark soil, dark green on sand) the reddish-brown and red crops were the two the model
 scored clearly worse on than on ordinary renders, and the red one left 5 % of the frames a confident line
 (too few to self-train on), the reddish-brown 23 %.
-The adaptation runs with croprow adapt's default settings. Its frames (seed 301) are used as images only;
+The adaptation runs with croprow adapt's default settings, and again with ``--rounds 3``: that variant was
+tried after the one-round model's scores were seen, and one and three rounds were compared only on 60 labelled
+renders of seed 201 (``look_val``), not on the scored set. Its frames (seed 301) are used as images only;
 the labelled frames that score it (seed 302) are rendered apart, and the same seed without the look gives the
 ordinary renders of the same poses and fields.
 """
