@@ -83,7 +83,8 @@ def test_adapt_on_a_bag_also_asks_consecutive_frames_to_agree(rendered, tmp_path
     assert rep["kind"] == "bag" and rep["image_topic"] == names.CAMERA_IMAGE and rep["frames_seen"] == 24
     refused = rep["before"]["refused"]
     assert refused["previous_disagrees"] >= 6  # most first twins follow another pose
-    assert 8 <= rep["rounds"][0]["pseudo_labels"] <= 12
+    # at most the second of each twin and the bag's first frame (no frame before it to disagree)
+    assert 8 <= rep["rounds"][0]["pseudo_labels"] <= 13
     load_checkpoint(out)
 
 
