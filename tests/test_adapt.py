@@ -52,6 +52,7 @@ def test_adapt_on_rendered_frames_writes_a_model_that_loads_and_still_finds_thei
     used = rep["rounds"][0]["pseudo_labels"]
     assert 8 <= used <= 12 and used + sum(rep["before"]["refused"].values()) == 12
     assert extra["pseudo_labels"] == [used]
+    assert extra["train_config"] == load_checkpoint(DEFAULT_MODEL)[1]["train_config"]  # its recipe kept
     assert rep["before"]["mean_confidence"] > 0.7 and rep["after"]["mean_confidence"] is not None
     assert out.with_suffix(".adapt.md").read_text().count("| lines found |") == 1
     summary = json.loads(r.stdout)
@@ -82,7 +83,8 @@ def test_adapt_on_a_bag_also_asks_consecutive_frames_to_agree(rendered, tmp_path
     assert rep["kind"] == "bag" and rep["image_topic"] == names.CAMERA_IMAGE and rep["frames_seen"] == 24
     refused = rep["before"]["refused"]
     assert refused["previous_disagrees"] >= 6  # most first twins follow another pose
-    assert 8 <= rep["rounds"][0]["pseudo_labels"] <= 12
+    # at most the second of each twin and the bag's first frame (no frame before it to disagree)
+    assert 8 <= rep["rounds"][0]["pseudo_labels"] <= 13
     load_checkpoint(out)
 
 
