@@ -24,6 +24,7 @@ CASES = [
     (["bench", "perception", "--stream", "no/such/folder"], "no such folder of images to stream"),
     (["detect", IMAGES, "--threads", "0"], "--threads must be >= 1"),
     (["detect", IMAGES, "--model", "missing.pt"], "model file not found"),
+    (["detect", IMAGES, "--out", "unused/x.jsonl"], "--out unused/x.jsonl: folder unused does not exist"),
     (["eval"], "no data folder: give --data DIR or set CROPROW_DATA"),
     (["eval", "--data", "tests"], "is not a CRDLD-style folder"),
     (["eval", "--data", "tests/fixtures/field", "--baseline", "missing", "--out", "unused"], "baseline not found"),

@@ -25,8 +25,8 @@ from croprow_msgs_py.bags import (
     typestore,
 )
 from croprow_msgs_py.config import setting
-from croprow_msgs_py.errors import DataError
-from croprow_msgs_py.image_conv import compressed_to_rgb_scaled, image_to_rgb, numpy_to_image
+from croprow_msgs_py.errors import BagError, DataError
+from croprow_msgs_py.image_conv import compressed_to_rgb, compressed_to_rgb_scaled, image_to_rgb, numpy_to_image
 from croprow_msgs_py.line import RECORD_FIELDS
 
 from .detector import CropRowDetector, Detection, Prepared, gain_notes

@@ -1,4 +1,4 @@
-"""User-facing verbs of the perception core: train, adapt, detect, eval, calibrate, bench perception|graph, bag detect."""
+"""User-facing verbs of the perception core: train, adapt, detect, eval, calibrate, bench, bag detect."""
 from __future__ import annotations
 
 import argparse
@@ -392,6 +392,9 @@ def detect_files(detector, files, overlays: Path | None = None, progress: bool =
 
 
 def cmd_detect(args: argparse.Namespace) -> int:
+    # refused before the model loads; a mistyped folder is not created behind the user's back
+    if args.out != "-" and not Path(args.out).parent.is_dir():
+        raise ConfigError(f"--out {args.out}: folder {Path(args.out).parent} does not exist")
     detector = _load_detector(args)
     out = sys.stdout if args.out == "-" else open(args.out, "w")
     n = bad = 0
