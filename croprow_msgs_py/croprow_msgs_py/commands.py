@@ -36,7 +36,7 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--rows", type=int, default=None, help="controller: rows to drive in serpentine (0 = no limit)")
     p.add_argument("--compressed", action="store_true",
                    help="robot: perception takes the camera's JPEG stream <image_topic>/compressed "
-                        "(what an outside driver on stock DDS settings delivers whole, see README)")
+                        "(what an outside driver on stock DDS settings delivers whole, docs/user/robot.md)")
     p.add_argument("--view", action="store_true",
                    help="also start the live view (Foxglove WebSocket on 127.0.0.1:8765, see 'croprow view')")
     p.add_argument("--respawn", type=int, default=0, metavar="N",

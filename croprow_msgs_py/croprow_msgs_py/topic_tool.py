@@ -169,7 +169,7 @@ def hz(topic: str, type_str: str | None = None, window: int = 100, duration: flo
                     warned.append(True)
                     out.write(f"note: messages over {STOCK_SHM_SEGMENT // 1024} KB do not fit stock FastDDS's shared "
                               "memory segment: a publisher on stock settings loses most of them "
-                              "(README, 'Run on the Husky')\n")
+                              "(docs/user/robot.md, 'Raw frames or JPEG: the DDS segment')\n")
                 out.flush()
                 last_print[0] = now
             return False
