@@ -33,8 +33,9 @@ class ControllerSettings:
 
     line_topic: str = setting(names.LINE, "input: crop-row line (geometry_msgs/PolygonStamped)", live=False)
     cmd_vel_topic: str = setting(names.CMD_VEL, "output velocity topic", live=False)
-    odom_topic: str = setting(names.ODOM, "input: nav_msgs/Odometry (Clearpath Jazzy Husky: "
-                                          "/a200_XXXX/platform/odom/filtered)", live=False)
+    odom_topic: str = setting(names.ODOM, "input: nav_msgs/Odometry that drives the row end and the headland turn; "
+                                          "Clearpath Jazzy: /<namespace>/platform/odom (wheels) or "
+                                          "/<namespace>/platform/odom/filtered (EKF)", live=False)
     mission_topic: str = setting(names.MISSION, "output: mission state as JSON (std_msgs/String)", live=False)
     estop_topic: str = setting(
         names.ESTOP, "input: std_msgs/Bool, true = emergency stop pressed: disarms at once, arming is refused while "

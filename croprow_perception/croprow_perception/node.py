@@ -61,7 +61,8 @@ class PerceptionSettings:
     camera_info_topic: str = setting(names.CAMERA_INFO, "intrinsics for the ground geometry (else camera.*fov)",
                                      live=False)
     odom_topic: str = setting(names.ODOM, "nav_msgs/Odometry that moves remembered row points (curve.memory); "
-                                          "Clearpath Jazzy: /<namespace>/platform/odom", live=False)
+                                          "Clearpath Jazzy: /<namespace>/platform/odom (wheels) or "
+                                          "/<namespace>/platform/odom/filtered (EKF)", live=False)
     compressed: bool = setting(False, "subscribe sensor_msgs/CompressedImage (jpeg/png) on <image_topic>/compressed, "
                                       "as image_transport names it", live=False)
     reduced_decode: bool = setting(True, "decode JPEG at the smallest 1/2, 1/4, 1/8 scale the network's input "
