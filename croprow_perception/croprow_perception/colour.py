@@ -32,7 +32,8 @@ MAX_LIFT = 4.0
 # relative_chroma looks at every 4th pixel each way (1 792 of a 256×112 input): a frame's colour from a
 # sixteenth of its pixels, so the check that runs on every frame costs little on the decoding stage (compiled
 # with the blue check in one pass: ``kernels.grid_colour``). What the checks and a lift cost a frame:
-# ``python docs/results/perception_v2/blue_lift_mission_fix/blue_lift_time.py`` (flip_average/bench_perception.md)
+# ``python docs/results/perception_v2/blue_lift_mission_fix/blue_lift_time.py`` → perception_v2/flip_average/
+# bench_perception.md (before and after the fold into one pass)
 CHROMA_STEP = 4
 
 

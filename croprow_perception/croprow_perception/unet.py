@@ -18,12 +18,12 @@ class UNetConfig:
     depth: int = 4  # number of down-sampling stages
     input_size: int = 256  # the side of the square the image is resized to; its width with input_height
     # 2: the first level is a stride-2 convolution and the logits are up-sampled x2 at the end. The
-    # full-resolution level (8 channels at 192x192) was ~12 of ~30 ms of convolution; without it the
-    # U-Net takes 0.6x the time (20.5 -> 12.5 ms at 192 px, 2 threads, session 8)
+    # full-resolution level is the costliest in memory traffic; without it the network takes about 0.6x
+    # the time (models/README.md, croprow_unet_192_strided.pt; measure: croprow bench perception --model FILE)
     stem_stride: int = 1
     # > 0: the input is input_size wide and input_height high, not square. A 16:9 frame seen as 224x160
-    # instead of 192x192 (3 % fewer pixels) has 1.17x the horizontal resolution, which is where a row's
-    # position is read (session 13)
+    # instead of 192x192 (3 % fewer pixels) has 1.17x the horizontal resolution, and a row's position is
+    # read across the image (croprow_unet_224x160.pt: docs/results/perception_v2/wide_input/eval.md)
     input_height: int = 0
 
     def __post_init__(self) -> None:
@@ -205,8 +205,8 @@ def _conv_ops(layers) -> tuple:
 
 def _run_plain(ops: tuple, y: torch.Tensor) -> torch.Tensor:
     """``_conv_ops`` applied by ``torch.conv2d`` and ``torch.relu_`` themselves: nn.Module's call machinery
-    (hooks, a call per Identity and ReLU, parameters looked up through ``__getattr__``) was ≈ 0.05–0.1 of
-    the 256×112 network's forward pass on these CPUs (session 20, ``session20/plain_calls_ab.py``)."""
+    (hooks, a call per Identity and ReLU, parameters looked up through ``__getattr__``) is a visible share
+    of a network this small's forward pass on a CPU, and skipping it changes no logit."""
     for op in ops:
         if op is None:
             torch.relu_(y)
@@ -219,11 +219,9 @@ class InferenceUNet(nn.Module):
     """A trained UNet for inference: BatchNorm folded, channels-last, and three rewrites that compute the
     same function in fewer passes over memory — pooling by strided maxima, decoder blocks without their
     concatenation (``_SplitUp``) and the 1×1 head as one matrix product over channels. Outputs within
-    2e-5 of the UNet's logits (row probabilities within 3e-6 on the CRDLD test frames, at most one mask pixel
-    in 9 M changed); the 224×160 network's forward pass 0.97–0.98× the folded network's, 2 threads (three
-    runs of 1000 calls interleaved, `docs/results/perception_v2/inference_unet_ab.py`), the strided one
-    unchanged (0.997–1.015×). Its layers run as plain calls (``_run_plain``, session 20): 0.91–0.96× again,
-    the same logits to the bit (`docs/results/perception_v2/session20/plain_calls_ab.py`)."""
+    2e-5 of the UNet's logits (tests/test_train.py holds it to that). Its layers run as plain calls (``_run_plain``),
+    without nn.Module's call machinery, to the same logits. What the network costs a frame: ``croprow bench
+    perception`` (docs/results/perception_v2/flip_below/bench_perception.md)."""
 
     def __init__(self, model: UNet) -> None:
         super().__init__()
