@@ -9,8 +9,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim")
-# Pages other workstreams write; a link to one is accepted while it is absent, checked once it exists.
-PENDING_PAGES = {"docs/user/install.md", "docs/user/calibration.md", "docs/user/stopping.md", "docs/user/bags.md"}
 TEXT_SUFFIXES = {".py", ".md", ".txt", ".toml", ".cfg", ".xml", ".yaml", ".yml", ".json", ".sh", ".tunables", ""}
 
 
@@ -77,8 +75,7 @@ def test_relative_links_resolve():
             if re.match(r"^[a-z]+:", target) or target.startswith("#"):
                 continue
             path = (page.parent / target.split("#")[0]).resolve()
-            rel = path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else str(path)
-            if not path.exists() and rel not in PENDING_PAGES:
+            if not path.exists():
                 broken.append(f"{page.relative_to(ROOT)} → {target}")
     assert not broken, "links to missing files:\n" + "\n".join(broken)
 
