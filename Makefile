@@ -11,19 +11,14 @@ export GLIBC_TUNABLES ?= $(shell cat croprow_msgs_py/croprow_msgs_py/config/mall
 export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE = 1
 
-# the tests that start no DDS graph (no node processes, no probes): what `make test-py312` runs on a
-# second Python beside the full suite on the first
-NOGRAPH_TESTS ?= tests/test_architecture.py tests/test_cli_errors.py tests/test_cli_perception.py \
-	tests/test_colour.py tests/test_control_law.py tests/test_corruptions.py tests/test_curved_rows.py \
-	tests/test_fast_paths.py tests/test_ground.py tests/test_latest.py tests/test_messages.py \
-	tests/test_metrics.py tests/test_mission.py tests/test_network_params.py tests/test_row_end.py \
-	tests/test_sim_core.py tests/test_thread_choice.py tests/test_tracking.py tests/test_train.py tests/test_tsm.py
+# `make test-fast`: the tests that start no DDS graph and render no simulator (pytest markers, CONTRIBUTING.md)
+FAST_MARKS ?= not graph and not sim
 # python3.12 on PATH, else pyenv's (its shim answers only where 3.12 is the selected version)
 PY312 ?= $(shell for c in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12; do \
 	$$c -c "" 2>/dev/null && { echo $$c; break; }; done)
 VENV312 ?= .venv312
 
-.PHONY: setup test test-nograph test-py312 lint demo clean bench
+.PHONY: setup test test-fast test-nograph test-py312 lint demo clean bench
 
 setup: $(VENV)/.installed
 
@@ -47,8 +42,13 @@ lint: setup
 test: lint
 	$(BIN)/python -m pytest -q
 
+test-fast: setup
+	$(BIN)/python -m pytest -q -m "$(FAST_MARKS)"
+
+# the suite without DDS graphs, rendering kept: what `make test-py312` runs on a second Python beside the full
+# suite on the first
 test-nograph: setup
-	$(BIN)/python -m pytest -q $(NOGRAPH_TESTS)
+	$(BIN)/python -m pytest -q -m "not graph"
 
 # Python 3.12 (Ubuntu 24.04's) in its own venv; skipped with a line where there is no python3.12
 test-py312:

@@ -18,6 +18,8 @@ from croprow_msgs_py.bags import BagWriter
 from croprow_msgs_py.image_conv import numpy_to_image
 from croprow_perception.model_io import DEFAULT_MODEL, load_checkpoint
 
+pytestmark = [pytest.mark.unit]
+
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 TIMEOUT = 1800  # s: a loaded machine
 
@@ -39,6 +41,7 @@ def _report(model: Path) -> dict:
     return json.loads(model.with_suffix(".adapt.json").read_text())
 
 
+@pytest.mark.sim
 def test_adapt_on_rendered_frames_writes_a_model_that_loads_and_still_finds_their_rows(rendered, tmp_path):
     out = tmp_path / "field.pt"
     r = run("adapt", rendered / "image", "--out", out, "--epochs", 1, "--threads", 2)
@@ -64,6 +67,7 @@ def test_adapt_on_rendered_frames_writes_a_model_that_loads_and_still_finds_thei
     assert overall["detection_rate"] >= 0.9 and overall["dtheta_mean_deg"] < 5.0, overall
 
 
+@pytest.mark.sim
 def test_adapt_on_a_bag_also_asks_consecutive_frames_to_agree(rendered, tmp_path):
     """Each rendered pose twice in a row: a frame after its twin agrees with it, one after another pose not."""
     bag = tmp_path / "drive"
@@ -110,6 +114,7 @@ def test_frames_without_rows_are_refused_in_one_line_and_nothing_is_written(tmp_
     assert list(tmp_path.glob("soil*")) == [folder]
 
 
+@pytest.mark.sim
 def test_an_out_naming_a_shipped_model_is_refused_and_the_model_untouched(rendered, tmp_path):
     before = hashlib.sha256(DEFAULT_MODEL.read_bytes()).hexdigest()
     r = run("adapt", rendered / "image", "--out", DEFAULT_MODEL, "--epochs", 1)
@@ -124,6 +129,7 @@ def test_an_out_naming_a_shipped_model_is_refused_and_the_model_untouched(render
     assert r.returncode == 2 and "is the model adapted from" in r.stderr, r.stderr
 
 
+@pytest.mark.sim
 def test_bad_settings_are_refused_before_any_work(rendered, tmp_path):
     r = run("adapt", rendered / "image", "--out", tmp_path / "x.pt", "--min-confidence", 1.5)
     assert r.returncode == 2 and r.stderr.startswith("croprow: ") and "min_confidence" in r.stderr, r.stderr

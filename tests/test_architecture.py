@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = [pytest.mark.unit]
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim")
 # which croprow packages each package may import: the contract depends on none of ours

@@ -14,6 +14,8 @@ from test_bags import CROPROW, field_frames, write_image_bag
 from croprow_msgs_py import names
 from croprow_msgs_py.bags import IMAGE_TYPES, bag_info, decode, open_reader, typestore
 
+pytestmark = [pytest.mark.unit]
+
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = [ROOT / "bags" / "crdld_field", ROOT / "bags" / "sim_run"]
 PX = 1e-4  # a line's tolerance in pixels between a batch and single frames
@@ -147,6 +149,7 @@ def test_bag_detect_in_batches_writes_the_lines_of_one_frame_at_a_time(tmp_path,
         {t: len(v) for t, v in before.items() if t != names.LINE}  # every other message copied
 
 
+@pytest.mark.graph
 def test_bag_detect_of_jpeg_frames_equals_the_live_node(tmp_path, fixtures):
     """1280×720 JPEG frames replayed into a live perception node (compressed:=true; it decodes them at 1/4, its
     reduced_decode) and the same bag through ``bag detect`` in batches: the same lines, frame by frame."""

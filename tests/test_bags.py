@@ -22,6 +22,8 @@ from croprow_msgs_py.line_msg import line_from_msg, line_to_msg
 from croprow_msgs_py.probe import Probe
 from croprow_msgs_py.session import GraphSession, node
 
+pytestmark = [pytest.mark.unit]
+
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 STORAGES = ["mcap", "sqlite3"]
 
@@ -67,6 +69,7 @@ def perception():
 
 
 @pytest.mark.parametrize("storage", STORAGES)
+@pytest.mark.graph
 def test_record_info_replay_into_live_perception(tmp_path, fixtures, storage, perception):
     probe, lines = perception
     frames = field_frames(fixtures, 6)
@@ -106,6 +109,7 @@ def test_record_info_replay_into_live_perception(tmp_path, fixtures, storage, pe
 
 
 @pytest.mark.parametrize("storage", STORAGES)
+@pytest.mark.graph
 def test_bag_detect_equals_live_replay(tmp_path, fixtures, storage, perception):
     probe, lines = perception
     frames = field_frames(fixtures, 5)
@@ -178,6 +182,7 @@ def test_bad_bags_give_clear_errors(tmp_path, fixtures):
     assert res.returncode == 2
 
 
+@pytest.mark.graph
 def test_unknown_message_type_is_skipped_with_a_warning(tmp_path, fixtures):
     bag = tmp_path / "mixed"
     msgdef = "int32 answer\n"
@@ -410,6 +415,7 @@ def test_bag_detect_runs_on_the_colour_stream_or_the_chosen_topic(tmp_path, husk
     assert summaries["infra1"]["colourless_frames"] == 12  # mono8: said, not guessed at
 
 
+@pytest.mark.graph
 def test_replay_plays_the_image_and_the_sensors_on_the_bags_clock(husky_bag):
     """``croprow bag replay --image-topic auto --clock`` (what ``launch replay`` starts) in its own process:
     the colour JPEG, its camera_info, odometry, IMU, TF and /clock reach a subscriber here, each topic
@@ -484,6 +490,7 @@ def test_replay_plays_the_image_and_the_sensors_on_the_bags_clock(husky_bag):
         assert abs(arrived - in_bag) <= 40, (arrived, in_bag)
 
 
+@pytest.mark.graph
 def test_replay_clock_goes_on_between_sparse_messages(tmp_path, fixtures):
     """Nodes on use_sim_time run timers (the controller's watchdog) on /clock: it must not stand still
     for the 100 ms between two frames of a 10 Hz bag."""

@@ -8,8 +8,11 @@ import pytest
 
 from croprow_perception.graph_bench import bench_graph, latency_figures
 
+pytestmark = [pytest.mark.unit]
+
 
 @pytest.mark.parametrize("compressed", [False, True], ids=["rgb8", "jpeg"])
+@pytest.mark.graph
 def test_bench_graph_measures_lines_and_commands(compressed):
     r = bench_graph(seconds=2.0, rate=10.0, domain_id=int(os.environ["ROS_DOMAIN_ID"]), compressed=compressed)
     assert abs(r["frames_sent"] - 20) <= 1
@@ -21,6 +24,7 @@ def test_bench_graph_measures_lines_and_commands(compressed):
 
 
 @pytest.mark.parametrize("compressed", [False, True], ids=["rgb8", "jpeg"])
+@pytest.mark.graph
 def test_bench_graph_outside_publisher_is_a_process_on_stock_dds_settings(compressed):
     # raw frames at 320x180 (169 KB): they fit stock FastDDS's 512 KB shared-memory segment, so what is
     # tested is the bench, not the stock transport's loss of larger raw frames (CI run 19: 640x360 rgb8
@@ -77,6 +81,7 @@ def test_the_meter_times_the_machine_at_both_ends():
 
 
 @pytest.mark.parametrize("deserialize", [False, True], ids=["raw", "messages"])
+@pytest.mark.graph
 def test_bench_transport_counts_what_reaches_a_bare_subscriber(deserialize):
     from croprow_perception.graph_bench import bench_transport
 
@@ -96,6 +101,7 @@ def test_stand_in_driver_runs_without_croprows_dds_settings():
     assert env["ROS_DOMAIN_ID"] == "7"
 
 
+@pytest.mark.graph
 def test_bench_graph_cli_prints_json(python):
     out = subprocess.run([python, "-m", "croprow_msgs_py.cli", "bench", "graph", "--seconds", "1", "--rate", "10",
                           "--json"], capture_output=True, text=True, timeout=120, check=True).stdout

@@ -23,6 +23,8 @@ from croprow_sim.node import camera_info, imu_message
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation
 
+pytestmark = [pytest.mark.unit]
+
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 IMU_DT = 0.01
 
@@ -66,6 +68,7 @@ def test_attitude_from_up_inverts_the_mount_convention():
 
 
 @pytest.mark.parametrize("height, pitch, roll", random_mounts(6, seed=37))
+@pytest.mark.sim
 def test_recovers_the_mount_from_rendered_depth_and_the_imu(height, pitch, roll):
     sc = mount_scenario(height, pitch, roll, seed=int(height * 1000))
     sim = Simulation(sc)
@@ -80,6 +83,7 @@ def test_recovers_the_mount_from_rendered_depth_and_the_imu(height, pitch, roll)
 
 
 @pytest.mark.parametrize("drive, says", [((0.5, 0.0), "moved"), ((0.0, 0.5), "turned")])
+@pytest.mark.sim
 def test_refuses_a_moving_robot(drive, says):
     sc = mount_scenario(0.9, -25, 0)
     sim = Simulation(sc)
@@ -94,6 +98,7 @@ def test_refuses_a_moving_robot(drive, says):
         calibrate(depth, intrinsics(sc.camera), still_accel, np.zeros_like(gyro), speeds=[0.0, 0.3])
 
 
+@pytest.mark.sim
 def test_refuses_when_the_camera_sees_no_ground():
     sc = mount_scenario(0.9, -25, 0, extra=["camera.pitch_deg=15"])  # looking above the horizon: sky
     sim = Simulation(sc)
@@ -105,6 +110,7 @@ def test_refuses_when_the_camera_sees_no_ground():
         calibrate(depth, intrinsics(sc.camera), accel, gyro)
 
 
+@pytest.mark.sim
 def test_refuses_scattered_depth_and_ground_that_is_not_level():
     sc = mount_scenario(0.9, -25, 0)
     intr = intrinsics(sc.camera)
@@ -168,6 +174,7 @@ def run(*args, timeout=300, env=None):
                           env=env)
 
 
+@pytest.mark.sim
 def test_calibrate_a_bag_writes_the_parameter_file(tmp_path):
     sc = mount_scenario(1.05, -31.0, 1.2, seed=3)
     sim = Simulation(sc)
@@ -187,6 +194,7 @@ def test_calibrate_a_bag_writes_the_parameter_file(tmp_path):
                + 31.0) < 0.5
 
 
+@pytest.mark.sim
 def test_calibrate_refuses_a_bag_of_a_moving_robot_in_one_line(tmp_path):
     sim = Simulation(mount_scenario(0.9, -25.0, 0.0))
     try:
@@ -202,6 +210,8 @@ def test_calibrate_refuses_a_bag_of_a_moving_robot_in_one_line(tmp_path):
     assert r.returncode == 2 and r.stderr.startswith("croprow: bag not found")
 
 
+@pytest.mark.graph
+@pytest.mark.sim
 def test_calibrate_live_from_the_sim_node_and_the_perception_node_takes_the_file(tmp_path):
     sets = "camera.mount_height=0.75;camera.pitch_deg=-35;field.row_count=9"
     sim = node("sim", ["-p", "depth_rate:=2.0", "-p", "imu_rate:=100.0", "-p", "lockstep:=false",

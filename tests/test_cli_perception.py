@@ -8,6 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
+pytestmark = [pytest.mark.unit]
+
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 
 

@@ -14,6 +14,8 @@ from croprow_perception.colour import (
     relative_chroma,
 )
 
+pytestmark = [pytest.mark.unit]
+
 
 def _frame(chroma: float, seed: int = 0, h: int = 112, w: int = 256) -> np.ndarray:
     """A frame of mid greys (no clipping when lifted) whose colour is scaled to ``chroma``."""

@@ -15,6 +15,8 @@ from croprow_control.law import (
 )
 from croprow_msgs_py.line import CropRowLine
 
+pytestmark = [pytest.mark.unit]
+
 
 def _line(t: float, found: bool = True, confidence: float = 0.9, **kw) -> CropRowLine:
     sec = int(t)

@@ -5,6 +5,8 @@ import pytest
 from croprow_msgs_py.errors import ConfigError
 from croprow_perception.corruptions import DEFAULT_SPECS, parse
 
+pytestmark = [pytest.mark.unit]
+
 
 def _frame(w=512, h=288, seed=0):
     return np.random.default_rng(seed).integers(0, 256, (h, w, 3), dtype=np.uint8)

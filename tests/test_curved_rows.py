@@ -9,6 +9,8 @@ from croprow_perception.tsm import TSMParams, triangle_scan
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation
 
+pytestmark = [pytest.mark.sim]
+
 
 def _theta_deg(line) -> float:
     return math.degrees(math.atan((line.lx2 - line.lx1) / line.height))

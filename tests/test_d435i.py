@@ -13,6 +13,8 @@ from croprow_sim.d435i import Imu as ImuModel
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation
 
+pytestmark = [pytest.mark.unit]
+
 
 def test_depth_noise_grows_with_the_square_of_range_and_range_limits_give_no_return():
     p = DepthParams(speckle_holes=0.0, blob_holes=0.0)
@@ -34,6 +36,7 @@ def test_depth_holes_take_their_share():
     assert 0.05 < float(np.mean(img == 0)) < 0.10
 
 
+@pytest.mark.sim
 def test_imu_at_rest_reads_gravity_up_in_the_optical_frame_and_vibrates_when_driving():
     imu = ImuModel(ImuParams(), seed=4)
     sim = Simulation(load_scenario(None, ["camera.pitch_deg=-30", "camera.roll_deg=2"]), render=False)
@@ -46,6 +49,7 @@ def test_imu_at_rest_reads_gravity_up_in_the_optical_frame_and_vibrates_when_dri
     assert driving.std(axis=0).min() > 5 * still.std(axis=0).max()
 
 
+@pytest.mark.sim
 def test_rendered_depth_of_the_ground_matches_the_mount():
     sc = load_scenario(None, ["camera.pitch_deg=-20", "field.row_count=5", "depth.speckle_holes=0",
                               "depth.blob_holes=0"])
@@ -65,6 +69,8 @@ def test_rendered_depth_of_the_ground_matches_the_mount():
     assert float(np.mean(depth[0] == 0)) > 0.9  # the top row looks past the depth range
 
 
+@pytest.mark.graph
+@pytest.mark.sim
 def test_sim_node_publishes_aligned_depth_and_imu():
     sim = node("sim", ["-p", "depth_rate:=2.0", "-p", "imu_rate:=100.0", "-p", "lockstep:=false",
                        "-p", "scenario_set:=field.row_count=5"])

@@ -10,6 +10,8 @@ import torch
 from croprow_perception.curve import _fit, _median, _row_picker, _solve, linspace
 from croprow_perception.model_io import MEAN, STD, to_input
 
+pytestmark = [pytest.mark.unit]
+
 
 @pytest.mark.parametrize("start, stop, num", [(-1.0, 9.3, 400), (2.5, 7.0, 4), (0.3, 0.3, 5), (1.25, 6.8, 12),
                                               (2.5, 7.0, 1), (7.0, -3.0, 2)])

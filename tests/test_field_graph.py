@@ -8,6 +8,8 @@ import pytest
 
 from croprow_sim.field_experiment import run_field, trial_overrides
 
+pytestmark = [pytest.mark.unit]
+
 
 def test_trial_overrides_cycle_through_the_grid_with_a_new_seed_each():
     sets = trial_overrides(["field.row_length=4"], ["field.row_spacing=0.5,0.75", "field.curvature=0,0.04"], 5, 3)
@@ -16,6 +18,8 @@ def test_trial_overrides_cycle_through_the_grid_with_a_new_seed_each():
     assert sets[4][1:3] == ["field.row_spacing=0.5", "field.curvature=0"]
 
 
+@pytest.mark.graph
+@pytest.mark.sim
 def test_experiment_field_needs_rows_that_end(tmp_path):
     from croprow_msgs_py.errors import ConfigError
 
@@ -26,6 +30,8 @@ def test_experiment_field_needs_rows_that_end(tmp_path):
 # field seed 4: headland lines in the last metre of the row can turn the base into the row beyond the next
 # (mission.PAST_END keeps them from steering)
 @pytest.mark.parametrize("seed", [1, 4])
+@pytest.mark.graph
+@pytest.mark.sim
 def test_one_row_end_one_turn_and_the_next_row(tmp_path, seed):
     summary = run_field(2, 1, tmp_path, "field", ["field.row_length=3.0", "field.row_count=5"], at_row_end="turn_left",
                         start_x=0.2, seed=seed, gif_trial=None, progress=False)

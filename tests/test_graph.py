@@ -12,6 +12,8 @@ from croprow_msgs_py.image_conv import numpy_to_image
 from croprow_msgs_py.line_msg import line_from_msg
 from croprow_msgs_py.session import GraphSession, node
 
+pytestmark = [pytest.mark.graph]
+
 
 @pytest.fixture(scope="module")
 def graph():

@@ -12,6 +12,8 @@ from croprow_sim.camera import CameraParams, camera_pose, project
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation
 
+pytestmark = [pytest.mark.unit]
+
 
 def _camera(cam: CameraParams) -> GroundCamera:
     return GroundCamera.from_k(cam.width, cam.height, cam.K.ravel(),
@@ -64,6 +66,7 @@ TURNED = [(4.0, -0.08, -8.0), (3.0, 0.05, 12.0), (2.0, 0.0, -15.0)]
 
 @pytest.mark.parametrize("curvature", [0.0, 0.02, 0.04, -0.05])
 @pytest.mark.parametrize("poses,cm,deg", [(FOLLOWING, 1.0, 0.5), (TURNED, 1.5, 1.0)], ids=["following", "turned"])
+@pytest.mark.sim
 def test_ground_errors_match_the_simulator_truth(curvature, poses, cm, deg):
     """Offset and heading within 1 cm / 0.5° when following (|heading| ≤ 5°; 1.5 cm / 1° turned up to
     15°), curvature within 0.01 1/m, on label masks of known poses."""
@@ -83,6 +86,7 @@ def test_ground_errors_match_the_simulator_truth(curvature, poses, cm, deg):
 
 
 @pytest.mark.parametrize("x,lateral,heading", [(5.0, 0.0, -20.0), (3.0, 0.05, 15.0)])
+@pytest.mark.sim
 def test_the_row_under_the_robot_wins_over_the_one_nearest_the_image_centre(x, lateral, heading):
     """At large headings the Triangle Scan picks the neighbour row that meets the image bottom
     nearest its centre; the curve follows the row nearest the robot centre."""
@@ -115,6 +119,7 @@ def test_remembered_points_move_with_the_robot_and_age_out():
     assert len(mem.points_in((1.0, 0.0, 0.0, 2.5))) == 0  # 2.5 m of travel later: forgotten
 
 
+@pytest.mark.sim
 def test_memory_bridges_a_gap_in_front_of_the_robot():
     """Row points seen from farther back keep the fit right when the near part of the row is missing."""
     from croprow_perception.curve import RowMemory

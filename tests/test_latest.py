@@ -2,7 +2,11 @@
 import threading
 import time
 
+import pytest
+
 from croprow_msgs_py.latest import LatestSlot
+
+pytestmark = [pytest.mark.unit]
 
 
 def test_the_newest_item_wins_and_the_replaced_ones_are_counted():

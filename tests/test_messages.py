@@ -20,6 +20,8 @@ from croprow_msgs_py.image_conv import (
 from croprow_msgs_py.line import CropRowLine
 from croprow_msgs_py.line_msg import LineMessageError, line_from_msg, line_to_msg
 
+pytestmark = [pytest.mark.unit]
+
 
 @pytest.fixture
 def rgb():

@@ -20,6 +20,8 @@ from croprow_perception.metrics import (
 from croprow_perception.synthetic import converging_rows, row_mask
 from croprow_perception.tsm import RowLine
 
+pytestmark = [pytest.mark.unit]
+
 
 def _line(lx1, lx2, w=512, h=512):
     return RowLine(lx1, lx2, w, h, 1.0, False)

@@ -14,6 +14,8 @@ from croprow_control.law import ControlParams, RowController, StopReason
 from croprow_control.mission import Mission, MissionParams, Pose, RowRef, State, path_ref
 from croprow_msgs_py.line import CropRowLine
 
+pytestmark = [pytest.mark.unit]
+
 END = 5.0
 SPACING = 0.6
 DT = 1 / 30

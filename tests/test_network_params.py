@@ -7,6 +7,8 @@ from croprow_perception.colour import ColourParams
 from croprow_perception.detector import CropRowDetector, NetworkParams
 from croprow_perception.synthetic import field_image
 
+pytestmark = [pytest.mark.unit]
+
 
 @pytest.fixture(scope="module")
 def detector():

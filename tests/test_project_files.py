@@ -1,11 +1,14 @@
 """The project's own files: one version everywhere, the licence, no history words, links that resolve,
-and a parameter reference that matches the code."""
+a parameter reference that matches the code, and test modules that name their kind."""
+import ast
 import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+pytestmark = [pytest.mark.unit]
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim")
@@ -94,3 +97,20 @@ def test_parameter_reference_check_names_the_command(tmp_path):
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 1
     assert "python -m croprow_msgs_py.param_doc --out docs/user/parameters.md" in run.stderr
+
+
+KINDS = {"unit", "graph", "sim", "slow"}
+
+
+def test_every_test_module_names_its_kind():
+    """Each test module declares ``pytestmark`` with unit, graph, sim or slow, so ``-m`` selects every test."""
+    missing = []
+    for path in sorted((ROOT / "tests").glob("test_*.py")):
+        marks = set()
+        for stmt in ast.parse(path.read_text()).body:
+            if isinstance(stmt, ast.Assign) and any(getattr(t, "id", None) == "pytestmark" for t in stmt.targets):
+                values = stmt.value.elts if isinstance(stmt.value, (ast.List, ast.Tuple)) else [stmt.value]
+                marks |= {v.attr for v in values if isinstance(v, ast.Attribute)}
+        if not marks & KINDS:
+            missing.append(path.name)
+    assert not missing, f"test modules without pytestmark = [pytest.mark.unit | graph | sim | slow]: {missing}"

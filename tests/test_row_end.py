@@ -10,6 +10,8 @@ from croprow_sim.field import generate_field
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation
 
+pytestmark = [pytest.mark.unit]
+
 FIELD = ["field.row_extension=0", "field.row_length=6", "field.row_count=7"]
 
 
@@ -72,6 +74,7 @@ def test_over_four_fields_the_end_is_placed_within_a_tenth_of_a_metre(row_end_vi
     # (the 224x160 network: 0.066 / 0.084 / 0.048)
 
 
+@pytest.mark.sim
 def test_a_one_metre_gap_in_the_row_is_never_an_end(detector):
     sc = load_scenario("default", ["field.row_count=7"])
     sim = Simulation(sc)
@@ -85,6 +88,7 @@ def test_a_one_metre_gap_in_the_row_is_never_an_end(detector):
         sim.close()
 
 
+@pytest.mark.sim
 def test_grass_in_the_headland_is_not_more_row(detector):
     sc = load_scenario("default", FIELD + ["field.headland_weeds=12", "field.seed=4"])
     fld = generate_field(sc.field)
@@ -98,6 +102,7 @@ def test_grass_in_the_headland_is_not_more_row(detector):
         sim.close()
 
 
+@pytest.mark.sim
 def test_the_steering_part_alone_is_what_the_whole_detection_steers_by(detector):
     """``row_curve`` (what `croprow bench perception` times as 'TSM + curve') is the first part of
     ``locate``: the same line and ground row, without the row end and the spacing."""

@@ -11,6 +11,8 @@ from croprow_sim.robot import DiffDrive, RobotParams, RobotState
 from croprow_sim.scenario import ScenarioError, from_dict, load_scenario
 from croprow_sim.servo_metrics import TrialTrace, summarise_trials, trial_headings
 
+pytestmark = [pytest.mark.unit]
+
 
 def test_field_defaults_follow_table_4():
     f = generate_field(FieldParams(plant_jitter=0.0, row_extension=0.0))
@@ -105,6 +107,7 @@ def test_servo_metrics():
     assert len(hs) == 20 and sum(x > 0 for x in hs) == 10 and max(map(abs, hs)) == 20
 
 
+@pytest.mark.sim
 def test_render_matches_labels(tmp_path):
     from croprow_sim.simulation import Simulation
 

@@ -10,6 +10,8 @@ from croprow_msgs_py import names, qos
 from croprow_msgs_py.probe import Probe
 from croprow_sim.experiment import run_servoing
 
+pytestmark = [pytest.mark.graph, pytest.mark.sim]
+
 
 def test_robot_stays_on_a_short_row(tmp_path):
     summary = run_servoing(trials=2, out=tmp_path, max_heading=10.0, progress=False,

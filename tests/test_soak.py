@@ -7,6 +7,8 @@ import pytest
 
 from croprow_sim.soak_metrics import SoakLimits, growth, parse_status, process_resources, verdict
 
+pytestmark = [pytest.mark.unit]
+
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 
 
@@ -80,6 +82,7 @@ def test_a_silent_minute_a_falling_rate_a_stop_or_leaving_the_row_fail():
 
 
 @pytest.mark.parametrize("curvature", [0.0, 0.03], ids=["straight", "curved"])
+@pytest.mark.sim
 def test_rewinding_keeps_the_robot_on_its_row_and_the_odometry_going_on(curvature):
     from croprow_sim.scenario import load_scenario
     from croprow_sim.simulation import Simulation
@@ -104,6 +107,7 @@ def test_rewinding_keeps_the_robot_on_its_row_and_the_odometry_going_on(curvatur
 
 @pytest.mark.graph
 @pytest.mark.slow
+@pytest.mark.sim
 def test_a_two_minute_soak_keeps_driving_answering_and_steady(tmp_path):
     """The armed graph drives a looped row (1.5 m, so the robot is moved back several times) for two
     minutes: every minute has answered frames, the controller never stops, nothing grows beyond limits

@@ -13,6 +13,8 @@ import pytest
 from croprow_perception import splits
 from croprow_perception.dataset import list_pairs
 
+pytestmark = [pytest.mark.unit]
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

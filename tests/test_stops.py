@@ -19,6 +19,8 @@ from croprow_msgs_py.line import CropRowLine
 from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.session import GraphSession, node
 
+pytestmark = [pytest.mark.graph]
+
 ENABLE = f"/{names.CONTROLLER_NODE}/enable"
 
 

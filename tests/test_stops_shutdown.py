@@ -17,6 +17,8 @@ from croprow_msgs_py.dds import graph_environment
 from croprow_msgs_py.probe import Probe
 from croprow_msgs_py.session import GraphSession, node
 
+pytestmark = [pytest.mark.graph]
+
 
 @pytest.mark.parametrize("sig,stamped", [(signal.SIGINT, True), (signal.SIGTERM, False)])
 def test_zero_cmd_vel_after_a_signal(sig, stamped):

@@ -6,6 +6,8 @@ import pytest
 
 from croprow_perception.thread_choice import ThreadChooser
 
+pytestmark = [pytest.mark.unit]
+
 IDLE = {1: 18.4, 2: 14.0}  # ms a pass on an idle 2-core machine, 1 and 2 threads (as croprow bench perception shows)
 
 

@@ -18,9 +18,12 @@ from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.probe import Probe
 from croprow_msgs_py.session import LogSink, node
 
+pytestmark = [pytest.mark.unit]
+
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 
 
+@pytest.mark.graph
 def test_missing_model_stops_the_graph_with_a_clear_message(tmp_path):
     out = LogSink()
     code = Graph([node("perception", ["-p", f"model_path:={tmp_path / 'nope.pt'}"])], out=out).run(duration=60)
@@ -28,6 +31,7 @@ def test_missing_model_stops_the_graph_with_a_clear_message(tmp_path):
     assert "model file not found" in out.text() and "[perception]" in out.text()
 
 
+@pytest.mark.graph
 def test_corrupt_model_file_is_reported(tmp_path):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"this is not a checkpoint")
@@ -37,6 +41,7 @@ def test_corrupt_model_file_is_reported(tmp_path):
 
 
 @pytest.mark.parametrize("arg, says", [("threads:=0", "out of range"), ("adaptive_threads:=maybe", "expecting type")])
+@pytest.mark.graph
 def test_a_refused_start_up_parameter_is_one_fatal_line(arg, says):
     out = LogSink()
     code = Graph([node("perception", ["-p", arg])], out=out).run(duration=60)
@@ -44,6 +49,7 @@ def test_a_refused_start_up_parameter_is_one_fatal_line(arg, says):
     assert code == 2 and "[FATAL] parameter refused" in text and says in text and "Traceback" not in text
 
 
+@pytest.mark.graph
 def test_respawn_is_bounded(tmp_path):
     """A node that keeps dying is restarted --respawn times, then the graph stops with its exit code."""
     out = LogSink()
@@ -69,6 +75,7 @@ def test_params_file_is_validated(tmp_path):
         param_file_args(tmp_path / "missing.yaml")
 
 
+@pytest.mark.graph
 def test_launch_robot_forwards_params_and_stops_cleanly_on_sigint(tmp_path):
     params = tmp_path / "p.yaml"
     params.write_text("/**:\n  ros__parameters:\n    linear_speed: 0.25\n    threads: 1\n")
@@ -105,6 +112,7 @@ def test_dds_env_prints_the_profile_for_a_camera_driver():
     assert shell == graph_environment("loopback", base={})["FASTDDS_DEFAULT_PROFILES_FILE"]
 
 
+@pytest.mark.graph
 def test_topic_list_and_echo_decode_the_line():
     with Probe("croprow_test_talker") as probe:
         pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
@@ -138,12 +146,14 @@ def test_topic_list_and_echo_decode_the_line():
             t.join()
 
 
+@pytest.mark.graph
 def test_echo_of_a_missing_topic_says_what_is_there():
     res = subprocess.run(CROPROW + ["topic", "echo", "/no/such/topic", "--wait", "1"], capture_output=True,
                          text=True, timeout=60, env=graph_environment())
     assert res.returncode != 0 and "not found" in res.stderr
 
 
+@pytest.mark.graph
 def test_launch_replay_answers_every_frame_of_a_compressed_bag():
     """The user's path for a field recording: the launcher sets perception's input from the bag and
     replays the camera and odometry (bags/sim_run also holds recorded lines and cmd_vel)."""
@@ -170,6 +180,7 @@ def test_launch_replay_answers_every_frame_of_a_compressed_bag():
 
 
 @pytest.mark.parametrize("image_topic", [None, "/camera/camera/color/image_raw"])
+@pytest.mark.graph
 def test_launch_replay_of_a_real_bag_wires_the_graph_to_its_topics(image_topic):
     """bags/husky_d435i holds what a D435i on a Husky records: the launcher gives perception the colour
     JPEG stream (or --image-topic's), its camera_info and the EKF's odometry, the controller that odometry,

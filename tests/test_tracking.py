@@ -11,6 +11,8 @@ from croprow_control.mission import Mission, MissionParams
 from croprow_msgs_py.line import CropRowLine
 from croprow_perception.tracking import RowTracker, TrackParams, Verdict
 
+pytestmark = [pytest.mark.unit]
+
 W, H = 640, 360
 
 

@@ -22,6 +22,8 @@ from croprow_perception.unet import (
     strided_from_full,
 )
 
+pytestmark = [pytest.mark.unit]
+
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 
 

@@ -8,6 +8,8 @@ import pytest
 from croprow_perception.synthetic import converging_rows, row_mask
 from croprow_perception.tsm import RowLine, TSMParams, line_support, triangle_scan
 
+pytestmark = [pytest.mark.unit]
+
 PLAIN = TSMParams(refine=False, anchor_candidates=1, wide_scan_below=0.0, near_strip_start=0.0)  # the paper's TSM
 
 

@@ -19,6 +19,8 @@ from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.session import GraphSession
 from croprow_msgs_py.view import CH_ANNOTATIONS, CH_CAMERA, CH_LINE, CH_OVERLAY, CHANNELS, layout_json, layout_topics
 
+pytestmark = [pytest.mark.graph]
+
 websockets = pytest.importorskip("websockets")
 LAYOUT = ROOT / "docs" / "foxglove" / "croprow_layout.json"
 
