@@ -18,6 +18,22 @@ def test_trial_overrides_cycle_through_the_grid_with_a_new_seed_each():
     assert sets[4][1:3] == ["field.row_spacing=0.5", "field.curvature=0"]
 
 
+def test_the_first_trials_seed_is_the_scenario_files_unless_seed_is_given(tmp_path):
+    from croprow_msgs_py.cli import build_parser
+    from croprow_sim.field_experiment import first_seed
+
+    scenario = tmp_path / "mine.yaml"
+    scenario.write_text("field:\n  seed: 42\n  row_extension: 0\n")
+    args = build_parser().parse_args(["experiment", "field", "--scenario", str(scenario)])
+    assert first_seed(args.scenario, args.set, args.seed) == 42  # --seed's default does not replace the file's
+    args = build_parser().parse_args(["experiment", "field", "--scenario", str(scenario), "--set", "field.seed=5"])
+    assert first_seed(args.scenario, args.set, args.seed) == 5
+    args = build_parser().parse_args(["experiment", "field", "--scenario", str(scenario), "--seed", "3"])
+    assert first_seed(args.scenario, args.set, args.seed) == 3
+    assert first_seed("field", [], None) == 1  # the field scenario: what --seed's old default gave
+    assert trial_overrides([], [], 2, first_seed(str(scenario), [], None))[1] == ["field.seed=43"]
+
+
 @pytest.mark.graph
 @pytest.mark.sim
 def test_experiment_field_needs_rows_that_end(tmp_path):

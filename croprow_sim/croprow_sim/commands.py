@@ -51,7 +51,7 @@ def register(verbs: Verbs) -> None:
     p.set_defaults(func=cmd_sweep)
 
     p = e.add_parser("field", help="whole fields: row ends, headland turns, next rows (full node graph)",
-                     description="Each trial is a new field (field.seed = --seed + trial, and the next "
+                     description="Each trial is a new field (field.seed = the first trial's seed + trial, and the next "
                                  "combination of --vary). Everything after --ros-args goes to the perception "
                                  "and controller nodes (e.g. --ros-args -p mission.end_offset:=0.2).")
     p.add_argument("--rows", type=int, default=4, help="rows to drive per trial (serpentine)")
@@ -63,7 +63,8 @@ def register(verbs: Verbs) -> None:
                    help="values the trials cycle through (repeat for a grid), e.g. field.row_spacing=0.5,0.75")
     p.add_argument("--start-x", type=float, default=None,
                    help="start position along the first row (m; default 0.3, or 3.5 m before the end for stop)")
-    p.add_argument("--seed", type=int, default=1, help="field seed of the first trial")
+    p.add_argument("--seed", type=int, default=None,
+                   help="field seed of the first trial (default: the scenario's field.seed; the field scenario's is 1)")
     p.add_argument("--gif-trial", type=int, default=0, help="write field.gif of this trial (0-based; -1 = none)")
     p.add_argument("--out", type=Path, default=Path("field_out"))
     p.set_defaults(func=cmd_field)

@@ -33,6 +33,12 @@ def trial_overrides(base: list[str], vary: list[str], trials: int, seed: int) ->
     return [list(base) + list(grid[k % len(grid)]) + [f"field.seed={seed + k}"] for k in range(trials)]
 
 
+def first_seed(scenario: str | None, overrides: list[str] | None, seed: int | None) -> int:
+    """The first trial's field.seed: ``seed`` when given, else what the scenario file (and its overrides) says,
+    so that a flag left at its default never replaces a value the file sets."""
+    return seed if seed is not None else load_scenario(scenario, list(overrides or [])).field.seed
+
+
 class _MissionWatch:
     """The controller's mission state (its latched JSON topic), read by the sim node's executor."""
 
@@ -151,16 +157,17 @@ def _plot_paths(out: Path, fields, traces: list[list[Frame]], per_trial: list[di
 
 def run_field(rows: int, trials: int, out: Path, scenario: str | None = None, overrides: list[str] | None = None,
               vary: list[str] | None = None, at_row_end: str = "serpentine", start_x: float | None = None,
-              seed: int = 1, gif_trial: int | None = 0, ros_args: list[str] | None = None, progress: bool = True,
-              log=sys.stderr) -> dict:
-    """Run the trials; writes summary.json, trials.json, paths.png and field.gif (of ``gif_trial``)."""
+              seed: int | None = None, gif_trial: int | None = 0, ros_args: list[str] | None = None,
+              progress: bool = True, log=sys.stderr) -> dict:
+    """Run the trials; writes summary.json, trials.json, paths.png and field.gif (of ``gif_trial``). Trial k's
+    field.seed is ``seed`` + k; ``seed`` None: the scenario's own field.seed (with ``overrides``) + k."""
     from tqdm import tqdm
 
     from .experiment import SimHarness, write_gif
     from .field import generate_field
 
     out.mkdir(parents=True, exist_ok=True)
-    per_trial_sets = trial_overrides(overrides or [], vary or [], trials, seed)
+    per_trial_sets = trial_overrides(overrides or [], vary or [], trials, first_seed(scenario, overrides, seed))
     scenarios = [load_scenario(scenario, sets) for sets in per_trial_sets]  # validated before anything starts
     for sc in scenarios:
         if sc.field.row_extension > 0:
