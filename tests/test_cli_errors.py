@@ -1,4 +1,5 @@
 """Every careless invocation ends in exactly one ``croprow: …`` line and exit code 2, never a traceback."""
+import json
 import os
 import subprocess
 from pathlib import Path
@@ -87,16 +88,34 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("argv,message", CASES, ids=[" ".join(a) or "no-verb" for a, _ in CASES])
-def test_careless_arguments_get_one_clear_line(python, argv, message):
+@pytest.fixture(scope="module")
+def answers(python) -> dict:
+    """Each case's (exit code, stderr), every one a process of its own (tests/cli_forks.py)."""
     env = {k: v for k, v in os.environ.items() if k != "CROPROW_DATA"}
-    proc = subprocess.run([python, "-m", "croprow_msgs_py.cli", *argv], capture_output=True, text=True,
-                          timeout=120, cwd=ROOT, env=env)
-    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("croprow:")]
-    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
-    assert len(errors) == 1 and message in errors[0], proc.stderr[-2000:]
-    assert "Traceback" not in proc.stderr
+    proc = subprocess.run([python, str(ROOT / "tests" / "cli_forks.py")], input=json.dumps([a for a, _ in CASES]),
+                          capture_output=True, text=True, timeout=1800, cwd=ROOT, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return {tuple(a): tuple(r) for (a, _), r in zip(CASES, json.loads(proc.stdout))}
+
+
+@pytest.mark.parametrize("argv,message", CASES, ids=[" ".join(a) or "no-verb" for a, _ in CASES])
+def test_careless_arguments_get_one_clear_line(answers, argv, message):
+    code, stderr = answers[tuple(argv)]
+    errors = [ln for ln in stderr.splitlines() if ln.startswith("croprow:")]
+    assert code == 2, (code, stderr[-2000:])
+    assert len(errors) == 1 and message in errors[0], stderr[-2000:]
+    assert "Traceback" not in stderr
     assert not (ROOT / "unused.jsonl").exists() and not (ROOT / "unused").exists()
+
+
+def test_the_command_itself_gives_the_one_line(python):
+    """The fork runner above stands for ``python -m croprow_msgs_py.cli``; one case through the real thing."""
+    env = {k: v for k, v in os.environ.items() if k != "CROPROW_DATA"}
+    proc = subprocess.run([python, "-m", "croprow_msgs_py.cli", "detect", IMAGES, "--threads", "0"],
+                          capture_output=True, text=True, timeout=120, cwd=ROOT, env=env)
+    assert proc.returncode == 2 and proc.stderr.strip().splitlines()[-1] == "croprow: --threads must be >= 1", \
+        proc.stderr
+    assert "Traceback" not in proc.stderr
 
 
 def test_view_on_a_busy_port_says_so(python):
