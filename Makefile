@@ -11,8 +11,9 @@ export GLIBC_TUNABLES ?= $(shell cat croprow_msgs_py/croprow_msgs_py/config/mall
 export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE = 1
 
-# `make test-fast`: the tests that start no DDS graph and render no simulator (pytest markers, CONTRIBUTING.md)
-FAST_MARKS ?= not graph and not sim
+# `make test-fast`: the tests that start no DDS graph, render no simulator and take seconds, not tens of
+# seconds (pytest markers, CONTRIBUTING.md)
+FAST_MARKS ?= not graph and not sim and not slow
 # python3.12 on PATH, else pyenv's (its shim answers only where 3.12 is the selected version)
 PY312 ?= $(shell for c in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12; do \
 	$$c -c "" 2>/dev/null && { echo $$c; break; }; done)

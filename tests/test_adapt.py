@@ -99,6 +99,7 @@ def _soil(rng: np.random.Generator) -> np.ndarray:
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
+@pytest.mark.slow
 def test_frames_without_rows_are_refused_in_one_line_and_nothing_is_written(tmp_path):
     folder = tmp_path / "soil"
     folder.mkdir()

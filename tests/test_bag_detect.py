@@ -56,6 +56,7 @@ def same_detection(a, b) -> None:
 
 @pytest.mark.parametrize("network", ["default", "mirror_all", "flip_average"])
 @pytest.mark.parametrize("bag", SHIPPED, ids=lambda p: p.name)
+@pytest.mark.slow
 def test_batches_find_the_lines_of_frame_by_frame(detector, bag, network):
     """find_batch (one network pass for the batch, then the mirror pass on the unsure ones as a second) gives each
     frame of the shipped bags the Detection find gives it alone — whatever the batch size, the last one short; with
@@ -115,6 +116,7 @@ def run_detect(*args, timeout=600):
 
 
 @pytest.mark.parametrize("bag", SHIPPED, ids=lambda p: p.name)
+@pytest.mark.slow
 def test_bag_detect_in_batches_writes_the_lines_of_one_frame_at_a_time(tmp_path, bag):
     """The CLI's defaults (batches, a decoding thread) against one frame at a time on the network's thread: the
     same records, frame by frame, and a line message at each image's bag time."""
@@ -185,6 +187,7 @@ def test_bag_detect_of_jpeg_frames_equals_the_live_node(tmp_path, fixtures):
             assert rec["confidence"] == pytest.approx(ln.confidence, abs=1e-3)  # gated in both, or in neither
 
 
+@pytest.mark.slow
 def test_a_folder_of_bags_under_one_progress_bar(tmp_path, fixtures):
     """``bag detect DIR`` runs every bag in DIR: OUT/NAME and its .jsonl for each, one summary adding them up (and
     each bag's own), one progress bar over all their frames."""
@@ -236,6 +239,7 @@ def test_a_corrupt_jpeg_frame_is_counted_and_reported(tmp_path, fixtures):
     assert len(lines) == 4  # a frame that could not be read has no line (as before batches)
 
 
+@pytest.mark.slow
 def test_bench_bag_detect_makes_its_bag_and_compares_the_ways(tmp_path, fixtures):
     """``croprow bench bag-detect BAG --make-from IMAGES`` writes a bag of 1280×720 JPEG frames and prints frames/s of
     one frame at a time and of the defaults (no speed is asserted: figures are the bench's)."""

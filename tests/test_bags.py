@@ -141,6 +141,7 @@ def test_bag_detect_equals_live_replay(tmp_path, fixtures, storage, perception):
     assert verdicts[0] == "started" and set(verdicts[1:]) <= {"accepted", "gated", "reset", "missed"}
 
 
+@pytest.mark.slow
 def test_bad_bags_give_clear_errors(tmp_path, fixtures):
     run = lambda *a: subprocess.run(CROPROW + list(a), capture_output=True, text=True, timeout=120)  # noqa: E731
     # not a bag / missing
@@ -235,6 +236,7 @@ def test_bag_detect_takes_the_ground_geometry_from_the_bags_camera_info(tmp_path
     assert all(r["found"] and r["row_offset_m"] is not None for r in rows)  # the curve columns are filled
 
 
+@pytest.mark.slow
 def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
     """A mono camera's frames (mono8) are read, flagged in the .jsonl and counted with a warning: the
     network finds rows by colour and a user should not have to guess why none is found. A pale colour
@@ -278,6 +280,7 @@ def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
     assert len((tmp_path / "det.csv").read_text().splitlines()) == 5  # the CSV keeps its columns
 
 
+@pytest.mark.slow
 def test_bag_detect_says_which_frames_took_the_mirror_pass(tmp_path, fixtures):
     """network.flip_below (0.8 by default): a frame whose line is unsure is found again with its mirror image;
     the .jsonl marks it and the summary counts it — of the five fixture frames the default network is unsure
@@ -394,6 +397,7 @@ def test_bag_info_lists_every_topic_of_a_real_bag(tmp_path, name):
     assert {t: len(m) for t, m in bag_messages(bag).items()} == HUSKY_COUNTS  # every chunk or message decoded
 
 
+@pytest.mark.slow
 def test_bag_detect_runs_on_the_colour_stream_or_the_chosen_topic(tmp_path, husky_bag):
     base = CROPROW + ["bag", "detect", str(husky_bag), "--threads", "1"]
     runs = {"default": [], "raw": ["--image-topic", "/camera/camera/color/image_raw"],

@@ -52,6 +52,7 @@ def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tm
 @pytest.mark.parametrize("model,bound", [([], 10), (["--model", "croprow_unet.pt"], 20),
                                          (["--model", "croprow_unet_192_strided.pt"], 18)],
                          ids=["default-192", "shipped-256", "shipped-192-strided"])
+@pytest.mark.slow
 def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path, model, bound):
     from croprow_perception.dataset import read_label
     from croprow_perception.groundtruth import central_row_from_label
@@ -68,6 +69,7 @@ def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path, model,
     assert np.median(errs) < bound, errs
 
 
+@pytest.mark.slow
 def test_missing_or_corrupt_model_fails_with_a_clear_message(fixtures, tmp_path):
     res = run("detect", fixtures / "field" / "image", "--model", tmp_path / "none.pt")
     assert res.returncode != 0 and "model file not found" in res.stderr and "Traceback" not in res.stderr
@@ -82,6 +84,7 @@ def test_missing_or_corrupt_model_fails_with_a_clear_message(fixtures, tmp_path)
     assert res.stderr.strip().splitlines()[-1] == lines[0], res.stderr
 
 
+@pytest.mark.slow
 def test_eval_runs_detection_and_writes_reports(fixtures, tmp_path):
     res = run("eval", "--data", fixtures / "field", "--out", tmp_path / "ev", "--overlays")
     assert res.returncode == 0, res.stderr
@@ -127,6 +130,7 @@ def test_eval_of_given_predictions_with_categories(fixtures, tmp_path):
     assert lo == pytest.approx(0.0, abs=1e-9) and 0 < hi <= 8.0  # one image of four off by 8 px
 
 
+@pytest.mark.slow
 def test_eval_against_a_baseline_reports_the_paired_difference(fixtures, tmp_path):
     """The same predictions against themselves differ by nothing; a second set with one line 8 px off at
     512 differs by 8 px on that image (2 px over four) and its interval holds that."""
@@ -201,6 +205,7 @@ def test_robustness_pairs_each_condition_with_the_clean_frames(fixtures, tmp_pat
     assert all((tmp_path / "r" / f).stat().st_size > 1000 for f in ("robustness.png", "examples.jpg"))
 
 
+@pytest.mark.slow
 def test_bench_perception_compares_models_interleaved():
     res = run("bench", "perception", "--frames", "3", "--model", "croprow_unet.pt", "--model",
               "croprow_unet_192.pt", "--json")
@@ -220,6 +225,7 @@ def test_bench_perception_compares_models_interleaved():
     assert rep["cpu"]["busy"] + rep["cpu"]["idle"] + rep["cpu"]["steal"] == pytest.approx(1.0)
 
 
+@pytest.mark.slow
 def test_bench_perception_times_a_stream_of_real_frames(fixtures):
     """``--stream``: the path over real frames as the camera sends them (1280x720 JPEG), unsure ones among
     them — the median, p90 and mean a robot sees, and how many frames took the mirror pass (two of the five

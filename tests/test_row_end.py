@@ -58,6 +58,7 @@ def row_end_views(detector):
     return views
 
 
+@pytest.mark.slow
 def test_the_end_of_a_row_is_found_on_every_field_within_a_plant_and_a_mask_row(row_end_views):
     """An estimate is off by whole mask rows (up to 0.14 m at 4.5 m with the default's 112 of them, 0.09 m
     with 160) and whole plants (0.16 m apart: a far one missed or one more seen)."""

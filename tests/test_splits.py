@@ -143,6 +143,7 @@ def test_training_refuses_a_test_image_wherever_it_is(root, manifest, tmp_path):
     assert not (tmp_path / "run" / "best.pt").exists()
 
 
+@pytest.mark.slow
 def test_eval_scores_validation_by_default_and_test_only_when_asked(root, manifest, tmp_path):
     r = _croprow("eval", "--data", str(root), "--out", str(tmp_path / "val"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr

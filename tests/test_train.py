@@ -120,6 +120,7 @@ def _train_tiny(field, out, *flags, epochs: int = 1) -> subprocess.CompletedProc
                           capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_train_one_epoch_exports_a_model_that_detect_loads(fixtures, tmp_path):
     field = fixtures / "field"
     res = _train_tiny(field, tmp_path / "run", "--label-thin", 1, "--export", tmp_path / "m.pt")
@@ -338,6 +339,7 @@ def test_a_bad_init_or_teacher_fails_before_the_data_is_read(fixtures, tmp_path)
         assert "loading" not in res.stderr and "Traceback" not in res.stderr
 
 
+@pytest.mark.slow
 def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
     from croprow_perception.model_io import load_checkpoint, save_checkpoint
 
@@ -383,6 +385,7 @@ def test_a_soup_is_the_mean_of_its_networks_weights_and_batchnorm_statistics():
         soup([])
 
 
+@pytest.mark.slow
 def test_croprow_soup_writes_a_model_detect_loads_and_refuses_a_mix_in_one_line(fixtures, tmp_path):
     from croprow_perception.model_io import load_checkpoint, save_checkpoint
 
