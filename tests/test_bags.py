@@ -382,6 +382,7 @@ def test_choose_image_topic_takes_the_colour_stream_and_its_jpeg_first():
 
 
 @pytest.mark.parametrize("name", ["sqlite3", "sqlite3+zstd", "mcap", "mcap+zstd", "mcap+lz4"])
+@pytest.mark.slow
 def test_bag_info_lists_every_topic_of_a_real_bag(tmp_path, name):
     storage, _, compression = name.partition("+")
     bag = HUSKY if name == "mcap+zstd" else convert(HUSKY, tmp_path / "b", storage, compression or "none")

@@ -69,6 +69,7 @@ def test_the_end_of_a_row_is_found_on_every_field_within_a_plant_and_a_mask_row(
 
 
 @pytest.mark.parametrize("ahead", AHEAD)
+@pytest.mark.slow
 def test_over_four_fields_the_end_is_placed_within_a_tenth_of_a_metre(row_end_views, ahead):
     errors = [abs(row_end_views[seed, ahead].row_end_m - ahead) for seed in FIELD_SEEDS]
     assert np.mean(errors) <= 0.10, errors  # measured: 0.044 / 0.089 / 0.070 m at 2.4 / 3.5 / 4.5 m

@@ -126,6 +126,7 @@ def _croprow(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_training_refuses_a_test_image_wherever_it_is(root, manifest, tmp_path):
     # a copy of a test image under another name in a training folder without a manifest, and the test split
     # given as --val

@@ -100,6 +100,7 @@ def test_launch_robot_forwards_params_and_stops_cleanly_on_sigint(tmp_path):
     assert "[launch] all nodes stopped (exit code 0)" in text
 
 
+@pytest.mark.slow
 def test_dds_env_prints_the_profile_for_a_camera_driver():
     out = subprocess.run(CROPROW + ["dds", "env"], capture_output=True, text=True, timeout=60, check=True).stdout
     exports = dict(line.removeprefix("export ").split("=", 1) for line in out.strip().splitlines())

@@ -137,6 +137,7 @@ def test_train_one_epoch_exports_a_model_that_detect_loads(fixtures, tmp_path):
     assert model.config.input_size == 64 and extra["train_config"]["label_thin"] == 1
 
 
+@pytest.mark.slow
 def test_keep_final_exports_the_last_epoch_not_the_one_chosen_on_validation(fixtures, tmp_path):
     field = fixtures / "field"
     res = _train_tiny(field, tmp_path / "run", "--keep", "final", "--export", tmp_path / "m.pt", epochs=2)
@@ -253,6 +254,7 @@ def test_strided_stem_starts_from_a_full_resolution_models_lower_levels():
         UNetConfig(stem_stride=4)
 
 
+@pytest.mark.slow
 def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_path):
     from croprow_perception.model_io import load_checkpoint, save_checkpoint
 
@@ -270,6 +272,7 @@ def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_pa
     assert bad.returncode == 2 and "has architecture" in bad.stderr and "Traceback" not in bad.stderr
 
 
+@pytest.mark.slow
 def test_a_non_square_input_is_trained_and_detected_in_the_camera_frames_pixels(fixtures, tmp_path):
     from croprow_perception.detector import CropRowDetector
     from croprow_perception.model_io import load_checkpoint, save_checkpoint
@@ -332,6 +335,7 @@ def test_a_flipped_teacher_is_the_mean_with_its_mirror_image():
     assert torch.allclose(_targets([t], x, y, 0.5, flip=True), _targets([t, mirror], x, y, 0.5), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_bad_init_or_teacher_fails_before_the_data_is_read(fixtures, tmp_path):
     for flag in ("--init", "--teacher"):
         res = _train_tiny(fixtures / "field", tmp_path / "run", flag, tmp_path / "none.pt", "--distill", 0.5)
