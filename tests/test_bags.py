@@ -22,6 +22,8 @@ from croprow_msgs_py.line_msg import line_from_msg, line_to_msg
 from croprow_msgs_py.probe import Probe
 from croprow_msgs_py.session import GraphSession, node
 
+pytestmark = [pytest.mark.unit]
+
 CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
 STORAGES = ["mcap", "sqlite3"]
 
@@ -67,6 +69,7 @@ def perception():
 
 
 @pytest.mark.parametrize("storage", STORAGES)
+@pytest.mark.graph
 def test_record_info_replay_into_live_perception(tmp_path, fixtures, storage, perception):
     probe, lines = perception
     frames = field_frames(fixtures, 6)
@@ -106,6 +109,7 @@ def test_record_info_replay_into_live_perception(tmp_path, fixtures, storage, pe
 
 
 @pytest.mark.parametrize("storage", STORAGES)
+@pytest.mark.graph
 def test_bag_detect_equals_live_replay(tmp_path, fixtures, storage, perception):
     probe, lines = perception
     frames = field_frames(fixtures, 5)
@@ -137,6 +141,7 @@ def test_bag_detect_equals_live_replay(tmp_path, fixtures, storage, perception):
     assert verdicts[0] == "started" and set(verdicts[1:]) <= {"accepted", "gated", "reset", "missed"}
 
 
+@pytest.mark.slow
 def test_bad_bags_give_clear_errors(tmp_path, fixtures):
     run = lambda *a: subprocess.run(CROPROW + list(a), capture_output=True, text=True, timeout=120)  # noqa: E731
     # not a bag / missing
@@ -178,6 +183,7 @@ def test_bad_bags_give_clear_errors(tmp_path, fixtures):
     assert res.returncode == 2
 
 
+@pytest.mark.graph
 def test_unknown_message_type_is_skipped_with_a_warning(tmp_path, fixtures):
     bag = tmp_path / "mixed"
     msgdef = "int32 answer\n"
@@ -230,6 +236,7 @@ def test_bag_detect_takes_the_ground_geometry_from_the_bags_camera_info(tmp_path
     assert all(r["found"] and r["row_offset_m"] is not None for r in rows)  # the curve columns are filled
 
 
+@pytest.mark.slow
 def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
     """A mono camera's frames (mono8) are read, flagged in the .jsonl and counted with a warning: the
     network finds rows by colour and a user should not have to guess why none is found. A pale colour
@@ -273,6 +280,7 @@ def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
     assert len((tmp_path / "det.csv").read_text().splitlines()) == 5  # the CSV keeps its columns
 
 
+@pytest.mark.slow
 def test_bag_detect_says_which_frames_took_the_mirror_pass(tmp_path, fixtures):
     """network.flip_below (0 by default: no mirror pass): at 0.8 a frame whose line is unsure is found again
     with its mirror image; the .jsonl marks it and the summary counts it — of the five fixture frames the
@@ -374,6 +382,7 @@ def test_choose_image_topic_takes_the_colour_stream_and_its_jpeg_first():
 
 
 @pytest.mark.parametrize("name", ["sqlite3", "sqlite3+zstd", "mcap", "mcap+zstd", "mcap+lz4"])
+@pytest.mark.slow
 def test_bag_info_lists_every_topic_of_a_real_bag(tmp_path, name):
     storage, _, compression = name.partition("+")
     bag = HUSKY if name == "mcap+zstd" else convert(HUSKY, tmp_path / "b", storage, compression or "none")
@@ -389,6 +398,7 @@ def test_bag_info_lists_every_topic_of_a_real_bag(tmp_path, name):
     assert {t: len(m) for t, m in bag_messages(bag).items()} == HUSKY_COUNTS  # every chunk or message decoded
 
 
+@pytest.mark.slow
 def test_bag_detect_runs_on_the_colour_stream_or_the_chosen_topic(tmp_path, husky_bag):
     base = CROPROW + ["bag", "detect", str(husky_bag), "--threads", "1"]
     runs = {"default": [], "raw": ["--image-topic", "/camera/camera/color/image_raw"],
@@ -410,6 +420,7 @@ def test_bag_detect_runs_on_the_colour_stream_or_the_chosen_topic(tmp_path, husk
     assert summaries["infra1"]["colourless_frames"] == 12  # mono8: said, not guessed at
 
 
+@pytest.mark.graph
 def test_replay_plays_the_image_and_the_sensors_on_the_bags_clock(husky_bag):
     """``croprow bag replay --image-topic auto --clock`` (what ``launch replay`` starts) in its own process:
     the colour JPEG, its camera_info, odometry, IMU, TF and /clock reach a subscriber here, each topic
@@ -484,6 +495,7 @@ def test_replay_plays_the_image_and_the_sensors_on_the_bags_clock(husky_bag):
         assert abs(arrived - in_bag) <= 40, (arrived, in_bag)
 
 
+@pytest.mark.graph
 def test_replay_clock_goes_on_between_sparse_messages(tmp_path, fixtures):
     """Nodes on use_sim_time run timers (the controller's watchdog) on /clock: it must not stand still
     for the 100 ms between two frames of a 10 Hz bag."""

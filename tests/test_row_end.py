@@ -10,6 +10,8 @@ from croprow_sim.field import generate_field
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation
 
+pytestmark = [pytest.mark.unit]
+
 FIELD = ["field.row_extension=0", "field.row_length=6", "field.row_count=7"]
 
 
@@ -56,6 +58,7 @@ def row_end_views(detector):
     return views
 
 
+@pytest.mark.slow
 def test_the_end_of_a_row_is_found_on_every_field_within_a_plant_and_a_mask_row(row_end_views):
     """An estimate is off by whole mask rows (up to 0.14 m at 4.5 m with the default's 112 of them, 0.09 m
     with 160) and whole plants (0.16 m apart: a far one missed or one more seen)."""
@@ -66,12 +69,14 @@ def test_the_end_of_a_row_is_found_on_every_field_within_a_plant_and_a_mask_row(
 
 
 @pytest.mark.parametrize("ahead", AHEAD)
+@pytest.mark.slow
 def test_over_four_fields_the_end_is_placed_within_a_tenth_of_a_metre(row_end_views, ahead):
     errors = [abs(row_end_views[seed, ahead].row_end_m - ahead) for seed in FIELD_SEEDS]
     assert np.mean(errors) <= 0.10, errors  # measured: 0.044 / 0.089 / 0.070 m at 2.4 / 3.5 / 4.5 m
     # (the 224x160 network: 0.066 / 0.084 / 0.048)
 
 
+@pytest.mark.sim
 def test_a_one_metre_gap_in_the_row_is_never_an_end(detector):
     sc = load_scenario("default", ["field.row_count=7"])
     sim = Simulation(sc)
@@ -85,6 +90,7 @@ def test_a_one_metre_gap_in_the_row_is_never_an_end(detector):
         sim.close()
 
 
+@pytest.mark.sim
 def test_grass_in_the_headland_is_not_more_row(detector):
     sc = load_scenario("default", FIELD + ["field.headland_weeds=12", "field.seed=4"])
     fld = generate_field(sc.field)
@@ -98,6 +104,7 @@ def test_grass_in_the_headland_is_not_more_row(detector):
         sim.close()
 
 
+@pytest.mark.sim
 def test_the_steering_part_alone_is_what_the_whole_detection_steers_by(detector):
     """``row_curve`` (what `croprow bench perception` times as 'TSM + curve') is the first part of
     ``locate``: the same line and ground row, without the row end and the spacing."""

@@ -13,6 +13,8 @@ import pytest
 from croprow_perception import splits
 from croprow_perception.dataset import list_pairs
 
+pytestmark = [pytest.mark.unit]
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -124,6 +126,7 @@ def _croprow(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_training_refuses_a_test_image_wherever_it_is(root, manifest, tmp_path):
     # a copy of a test image under another name in a training folder without a manifest, and the test split
     # given as --val
@@ -141,6 +144,7 @@ def test_training_refuses_a_test_image_wherever_it_is(root, manifest, tmp_path):
     assert not (tmp_path / "run" / "best.pt").exists()
 
 
+@pytest.mark.slow
 def test_eval_scores_validation_by_default_and_test_only_when_asked(root, manifest, tmp_path):
     r = _croprow("eval", "--data", str(root), "--out", str(tmp_path / "val"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
