@@ -44,8 +44,6 @@ def test_licence_is_apache_2():
         assert "<license>Apache-2.0</license>" in (ROOT / pkg / "package.xml").read_text(), pkg
 
 
-@pytest.mark.xfail(strict=False, reason="code comments and tests still say 'session N'; they are rewritten once "
-                                        "the branches editing that code have merged (issue 36)")
 def test_no_history_words_in_tracked_text():
     pattern = re.compile(r"session [0-9]", re.I)
     hits = []

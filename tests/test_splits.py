@@ -145,6 +145,23 @@ def test_training_refuses_a_test_image_wherever_it_is(root, manifest, tmp_path):
 
 
 @pytest.mark.slow
+def test_adapting_refuses_a_test_image_among_its_frames(root, manifest, tmp_path):
+    # croprow adapt fine-tunes on the frames it is given: the test split itself, or a folder beside it holding a
+    # copy of one of its images under another name
+    data = tmp_path / "data"
+    shutil.copytree(root, data)
+    frames = data / "frames"
+    frames.mkdir()
+    shutil.copy(root / "train" / "image" / "0.jpg", frames / "a.jpg")
+    shutil.copy(root / "test" / "image" / "1.jpg", frames / "b.jpg")
+    for source in (root / "test", frames):
+        r = _croprow("adapt", str(source), "--out", str(tmp_path / "adapted.pt"), cwd=tmp_path)
+        lines = [ln for ln in r.stderr.splitlines() if ln.startswith("croprow: ")]
+        assert r.returncode == 2 and len(lines) == 1 and "test split" in lines[0], r.stderr
+    assert not (tmp_path / "adapted.pt").exists()
+
+
+@pytest.mark.slow
 def test_eval_scores_validation_by_default_and_test_only_when_asked(root, manifest, tmp_path):
     r = _croprow("eval", "--data", str(root), "--out", str(tmp_path / "val"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr

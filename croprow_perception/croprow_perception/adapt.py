@@ -27,6 +27,7 @@ from croprow_msgs_py.errors import ConfigError, DataError
 from .dataset import IMAGE_SUFFIXES, Augmenter, Sample, read_rgb
 from .metrics import REFERENCE_WIDTH
 from .model_io import DEFAULT_MODEL, MODELS, load_checkpoint, save_checkpoint
+from .splits import known_test_hashes, refuse_test_images
 from .train import _batch, _loss
 from .train_config import TrainConfig
 from .tsm import RowLine
@@ -141,8 +142,11 @@ def read_frames(source: Path, size: tuple[int, int], most: int = 0, image_topic:
     paths = sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
     if not paths:
         raise DataError(f"{folder} holds no image files ({', '.join(IMAGE_SUFFIXES)})")
-    for i in tqdm(_spread(len(paths), most), desc="reading frames", unit="frame", disable=not progress,
-                  file=sys.stderr):
+    chosen = _spread(len(paths), most)
+    # fine-tuning is training: a test image among the frames would make the model's test score no result
+    refuse_test_images([paths[i] for i in chosen], known_test_hashes(folder.parent, folder.parent.parent),
+                       "croprow adapt")
+    for i in tqdm(chosen, desc="reading frames", unit="frame", disable=not progress, file=sys.stderr):
         try:
             rgb = read_rgb(paths[i])
         except DataError:
