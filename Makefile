@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 # PyTorch's CPU index; TORCH_REQ= (empty) keeps a torch installed beforehand (docs/user/install.md)
 TORCH_REQ ?= torch==2.13.0
 TORCH_INDEX ?=
-export GLIBC_TUNABLES ?= $(shell cat croprow_msgs_py/croprow_msgs_py/config/malloc.tunables)
+export GLIBC_TUNABLES ?= $(shell cat croprow_bringup/croprow_bringup/config/malloc.tunables)
 export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE = 1
 
@@ -34,7 +34,7 @@ $(VENV)/.installed: pyproject.toml requirements.txt
 	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
 	@# each ROS package folder holds a same-named Python package; put the folders on sys.path so that
 	@# running from the repository root imports them instead of namespace stand-ins
-	$(BIN)/python -c "import sysconfig, pathlib; root = pathlib.Path.cwd(); pathlib.Path(sysconfig.get_paths()['purelib'], 'croprow_src.pth').write_text(''.join(f'{root / p}\n' for p in ('croprow_perception', 'croprow_control', 'croprow_sim', 'croprow_msgs_py')))"
+	$(BIN)/python -c "import sysconfig, pathlib; root = pathlib.Path.cwd(); pathlib.Path(sysconfig.get_paths()['purelib'], 'croprow_src.pth').write_text(''.join(f'{root / p}\n' for p in ('croprow_perception', 'croprow_control', 'croprow_sim', 'croprow_msgs_py', 'croprow_bringup')))"
 	@touch $@
 
 lint: setup

@@ -1,4 +1,4 @@
-"""Shared colcon (ament_python) setup of the four ROS packages; each package's setup.py calls it.
+"""Shared colcon (ament_python) setup of the five ROS packages; each package's setup.py calls it.
 
 pip users install everything with ../pyproject.toml instead; this is for robots with ROS 2 from apt.
 """

@@ -51,10 +51,10 @@ def sim_bag(out: Path = HERE / "sim_run", seconds: float = 10.0) -> None:
     """The simulated graph (sim + perception + controller) recorded for ``seconds`` of wall time."""
     import os
 
+    from croprow_bringup.bag_tools import record
+    from croprow_bringup.dds import graph_environment
+    from croprow_bringup.launcher import Graph, NodeSpec
     from croprow_msgs_py import names
-    from croprow_msgs_py.bags import record
-    from croprow_msgs_py.dds import graph_environment
-    from croprow_msgs_py.launcher import Graph, NodeSpec
 
     env = graph_environment("loopback", 97)
     os.environ.update(env)

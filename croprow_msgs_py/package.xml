@@ -3,26 +3,19 @@
 <package format="3">
   <name>croprow_msgs_py</name>
   <version>0.1.0</version>
-  <description>croprow graph contract (topics, QoS, line message, image conversion, parameters, errors, node runner) and the generic graph tools (launcher, topic, bag)</description>
+  <description>croprow graph contract: topic names, QoS, the line model and message, image conversion, stamps, diagnostics keys, errors, the parameter mechanism, the node runner, the verb and node plug-in interface, bag files</description>
   <maintainer email="maintainers@croprow.invalid">croprow maintainers</maintainer>
   <license>Apache-2.0</license>
   <!-- every dependency the code imports (tests/test_architecture.py checks this list) -->
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <!-- pip: rosbags (no rosdep key: pip install rosbags) -->
-  <!-- pip: foxglove-sdk (croprow view; no rosdep key: pip install foxglove-sdk) -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -5,7 +5,5 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from ament_setup import setup_package  # noqa: E402
 
-setup_package("croprow_msgs_py", "croprow graph contract, launcher, topic and bag tools",
-              {"croprow": "croprow_msgs_py.cli:main", "croprow_bag_replay": "croprow_msgs_py.bag_replay:main"},
-              {"croprow.verbs": ["graph = croprow_msgs_py.commands:register"],
-               "croprow.nodes": ["replay = croprow_msgs_py.bag_replay"]})
+setup_package("croprow_msgs_py", "croprow graph contract: topics, QoS, line message, image conversion, parameters, "
+              "errors, node runner, bag files", {})

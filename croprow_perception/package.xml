@@ -3,7 +3,7 @@
 <package format="3">
   <name>croprow_perception</name>
   <version>0.1.0</version>
-  <description>U-Net + Triangle Scan Method crop-row detection, its ROS 2 node, offline bag detection and the graph benchmark</description>
+  <description>U-Net + Triangle Scan Method crop-row detection, its ROS 2 node and offline bag detection</description>
   <maintainer email="maintainers@croprow.invalid">croprow maintainers</maintainer>
   <license>Apache-2.0</license>
   <!-- every dependency the code imports (tests/test_architecture.py checks this list) -->

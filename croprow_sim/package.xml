@@ -3,7 +3,7 @@
 <package format="3">
   <name>croprow_sim</name>
   <version>0.1.0</version>
-  <description>MuJoCo sugar-beet field simulator, its node and the closed-loop experiments</description>
+  <description>MuJoCo sugar-beet field simulator, its node and the closed-loop experiments' metrics</description>
   <maintainer email="maintainers@croprow.invalid">croprow maintainers</maintainer>
   <license>Apache-2.0</license>
   <!-- every dependency the code imports (tests/test_architecture.py checks this list) -->
@@ -14,13 +14,9 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
-  <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip: mujoco (no rosdep key: pip install mujoco) -->

@@ -1,5 +1,5 @@
 """Run many ``croprow`` invocations fast: import the command and every package's verbs once, then run each
-argv in a forked child, as ``python -m croprow_msgs_py.cli ARGV`` would (its own process, its exit code and
+argv in a forked child, as ``python -m croprow_bringup.cli ARGV`` would (its own process, its exit code and
 stderr). JSON list of argv lists on stdin → JSON list of [exit code, stderr] on stdout. A fresh process per
 invocation costs a few seconds of imports (torch); a fork of this one costs milliseconds."""
 import json
@@ -11,7 +11,7 @@ import traceback
 
 os.environ["CROPROW_NO_REEXEC"] = "1"  # the malloc tunables are a speed matter; the errors are the same
 
-from croprow_msgs_py.cli import build_parser, main  # noqa: E402
+from croprow_bringup.cli import build_parser, main  # noqa: E402
 
 CHILD_TIMEOUT = 120  # s: a busy machine
 

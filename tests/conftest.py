@@ -8,7 +8,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
-from croprow_msgs_py.dds import graph_environment  # noqa: E402
+from croprow_bringup.dds import graph_environment  # noqa: E402
 
 _domain = int(os.environ.get("ROS_DOMAIN_ID") or 100 + os.getpid() % 100)
 os.environ.update(graph_environment("loopback", _domain))

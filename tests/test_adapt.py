@@ -20,7 +20,7 @@ from croprow_perception.model_io import DEFAULT_MODEL, load_checkpoint
 
 pytestmark = [pytest.mark.unit]
 
-CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+CROPROW = [sys.executable, "-m", "croprow_bringup.cli"]
 TIMEOUT = 1800  # s: a loaded machine
 
 

@@ -10,24 +10,40 @@ import pytest
 pytestmark = [pytest.mark.unit]
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim")
-# which croprow packages each package may import: the contract depends on none of ours
-ALLOWED = {
-    "croprow_msgs_py": set(),
-    "croprow_perception": {"croprow_msgs_py"},
-    "croprow_control": {"croprow_msgs_py"},
-    "croprow_sim": {"croprow_msgs_py"},
+# The package layout: what each package holds, and which croprow packages it may import. The contract
+# depends on none of ours; the packages of one domain each depend on the contract only; the tools built
+# on every package (the command, launcher, live view, DDS profiles, bag tools, the closed-loop
+# experiments and graph benchmarks) are croprow_bringup's, and nothing imports them.
+LAYOUT = {
+    # package: (what it holds, the croprow packages it may import)
+    "croprow_msgs_py": ("the graph contract: topic names, QoS, the line model and message, image conversion, stamps, "
+                        "diagnostics keys, errors, the parameter mechanism, the node runner, the verb and node "
+                        "plug-in interface, bag files, the in-process probe", set()),
+    "croprow_perception": ("row detection (network, TSM, ground geometry), training, evaluation, its node",
+                           {"croprow_msgs_py"}),
+    "croprow_control": ("the steering law, the row-end mission, its node", {"croprow_msgs_py"}),
+    "croprow_sim": ("the MuJoCo field simulator, its node, the experiments' metrics", {"croprow_msgs_py"}),
+    "croprow_bringup": ("the croprow command, launcher, live view, DDS profiles, topic, parameter and bag tools, "
+                        "closed-loop experiments, graph benchmarks",
+                        {"croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim"}),
 }
+PACKAGES = tuple(LAYOUT)
+ALLOWED = {pkg: allowed for pkg, (_, allowed) in LAYOUT.items()}
 ROS_MODULES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "geometry_msgs", "nav_msgs",
                "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs", "visualization_msgs"}
 # the thin adapters and graph tools: the only modules that may import ROS
 ROS_ADAPTERS = {
-    "croprow_msgs_py": {"bag_replay", "bags", "cli", "commands", "diagnostics", "image_conv", "line_msg", "msgtypes",
-                        "node_main", "param_tool", "params", "probe", "qos", "session", "stamps", "topic_tool", "view"},
-    "croprow_perception": {"node", "bag_detect", "bag_bench", "graph_bench", "camera_standin", "calibrate_io"},
+    "croprow_msgs_py": {"bags", "diagnostics", "image_conv", "line_msg", "node_main", "params", "probe", "qos",
+                        "stamps"},
+    "croprow_perception": {"node", "bag_detect", "bag_bench", "calibrate_io"},
     "croprow_control": {"node"},
-    "croprow_sim": {"node", "experiment", "field_experiment", "soak"},
+    "croprow_sim": {"node"},
+    "croprow_bringup": {"bag_replay", "bag_tools", "camera_standin", "cli", "commands", "experiment",
+                        "field_experiment", "graph_bench", "graph_commands", "msgtypes", "param_tool", "session",
+                        "soak", "topic_tool", "view"},
 }
+# packages whose nodes a package starts by name (entry points) without importing them
+STARTS_NODES_OF = {"croprow_bringup": {"croprow_control"}}
 # python modules → rosdep key ("pip:NAME" for dependencies without a rosdep key)
 PYTHON_DEPS = {"numpy": "python3-numpy", "cv2": "python3-opencv", "yaml": "python3-yaml",
                "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm", "PIL": "python3-pil",
@@ -51,6 +67,11 @@ def modules(pkg: str):
         yield f, imports_of(f)
 
 
+def test_every_package_folder_is_in_the_layout():
+    folders = {p.parent.name for p in ROOT.glob("croprow_*/package.xml")}
+    assert folders == set(LAYOUT), f"package folders {sorted(folders)} but LAYOUT names {sorted(LAYOUT)}"
+
+
 @pytest.mark.parametrize("pkg", PACKAGES)
 def test_dependencies_point_one_way(pkg):
     for f, imps in modules(pkg):
@@ -71,7 +92,7 @@ def test_package_xml_lists_what_the_code_imports(pkg):
     xml = (ROOT / pkg / "package.xml").read_text()
     declared = set(re.findall(r"<exec_depend>([^<]+)</exec_depend>", xml))
     declared |= {f"pip:{name}" for name in re.findall(r"<!-- pip: (\S+)", xml)}
-    used = set()
+    used = set(STARTS_NODES_OF.get(pkg, ()))
     for _, imps in modules(pkg):
         for m in imps:
             if m in sys.stdlib_module_names or m == "__future__" or m == pkg:
@@ -88,7 +109,7 @@ def test_entry_points_name_every_verb_and_node_module():
 
     nodes = {ep.name: ep.value for ep in entry_points(group=NODE_GROUP)}
     assert nodes == {"perception": "croprow_perception.node", "controller": "croprow_control.node",
-                     "sim": "croprow_sim.node", "replay": "croprow_msgs_py.bag_replay"}
+                     "sim": "croprow_sim.node", "replay": "croprow_bringup.bag_replay"}
     verbs = {ep.name: ep.value for ep in entry_points(group=VERB_GROUP)}
     setups = "".join((ROOT / pkg / "setup.py").read_text() for pkg in PACKAGES)
     for name, value in {**nodes, **verbs}.items():

@@ -160,10 +160,10 @@ def test_bag_detect_of_jpeg_frames_equals_the_live_node(tmp_path, fixtures):
     import cv2
     from geometry_msgs.msg import PolygonStamped
 
+    from croprow_bringup.bag_replay import replay
+    from croprow_bringup.session import GraphSession, node
     from croprow_msgs_py import qos
-    from croprow_msgs_py.bag_replay import replay
     from croprow_msgs_py.line_msg import line_from_msg
-    from croprow_msgs_py.session import GraphSession, node
 
     frames = [cv2.resize(rgb, (1280, 720), interpolation=cv2.INTER_AREA) for rgb in field_frames(fixtures, 5)]
     bag = tmp_path / "jpeg"

@@ -13,18 +13,19 @@ from geometry_msgs.msg import PolygonStamped
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 
+from croprow_bringup.bag_replay import replay
+from croprow_bringup.bag_tools import record
+from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.bag_replay import replay
-from croprow_msgs_py.bags import BagWriter, bag_info, record
+from croprow_msgs_py.bags import BagWriter, bag_info
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
 from croprow_msgs_py.line import CropRowLine
 from croprow_msgs_py.line_msg import line_from_msg, line_to_msg
 from croprow_msgs_py.probe import Probe
-from croprow_msgs_py.session import GraphSession, node
 
 pytestmark = [pytest.mark.unit]
 
-CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+CROPROW = [sys.executable, "-m", "croprow_bringup.cli"]
 STORAGES = ["mcap", "sqlite3"]
 
 

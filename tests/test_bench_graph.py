@@ -6,7 +6,7 @@ import subprocess
 
 import pytest
 
-from croprow_perception.graph_bench import bench_graph, latency_figures
+from croprow_bringup.graph_bench import bench_graph, latency_figures
 
 pytestmark = [pytest.mark.unit]
 
@@ -46,7 +46,7 @@ def test_bench_graph_outside_publisher_is_a_process_on_stock_dds_settings(compre
 
 
 def test_cpu_shares_from_two_proc_stat_readings():
-    from croprow_msgs_py.cpu import machine_shares, parse_proc_stat
+    from croprow_perception.cpu import machine_shares, parse_proc_stat
 
     before = parse_proc_stat("cpu  100 0 50 800 50 0 0 0 0 0\ncpu0 1 2 3 4\n")
     after = parse_proc_stat("cpu  160 0 70 850 50 0 0 70 0 0\nintr 5\n")
@@ -57,7 +57,7 @@ def test_cpu_shares_from_two_proc_stat_readings():
 
 
 def test_the_host_is_named_with_its_widest_vector_instructions():
-    from croprow_msgs_py.cpu import describe, parse_cpuinfo
+    from croprow_perception.cpu import describe, parse_cpuinfo
 
     two = ("processor\t: 0\nmodel name\t: AMD EPYC  7B13\nflags\t\t: fpu sse4_2 avx fma avx2\n\n"
            "processor\t: 1\nmodel name\t: AMD EPYC  7B13\nflags\t\t: fpu\n")
@@ -74,7 +74,7 @@ def test_the_host_is_named_with_its_widest_vector_instructions():
 
 
 def test_the_meter_times_the_machine_at_both_ends():
-    from croprow_msgs_py.cpu import CpuMeter
+    from croprow_perception.cpu import CpuMeter
 
     start, end = CpuMeter({"me": os.getpid()}).read()["reference_ms"]
     assert 0 < start < 1000 and 0 < end < 1000
@@ -83,7 +83,7 @@ def test_the_meter_times_the_machine_at_both_ends():
 @pytest.mark.parametrize("deserialize", [False, True], ids=["raw", "messages"])
 @pytest.mark.graph
 def test_bench_transport_counts_what_reaches_a_bare_subscriber(deserialize):
-    from croprow_perception.graph_bench import bench_transport
+    from croprow_bringup.graph_bench import bench_transport
 
     r = bench_transport(seconds=1.5, rate=10.0, width=320, height=180, compressed=True, publisher="outside",
                         deserialize=deserialize, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
@@ -93,7 +93,7 @@ def test_bench_transport_counts_what_reaches_a_bare_subscriber(deserialize):
 
 
 def test_stand_in_driver_runs_without_croprows_dds_settings():
-    from croprow_perception.camera_standin import stock_environment
+    from croprow_bringup.camera_standin import stock_environment
 
     env = stock_environment(dict(os.environ, ROS_DOMAIN_ID="7"))
     assert not {"FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
@@ -103,7 +103,7 @@ def test_stand_in_driver_runs_without_croprows_dds_settings():
 
 @pytest.mark.graph
 def test_bench_graph_cli_prints_json(python):
-    out = subprocess.run([python, "-m", "croprow_msgs_py.cli", "bench", "graph", "--seconds", "1", "--rate", "10",
+    out = subprocess.run([python, "-m", "croprow_bringup.cli", "bench", "graph", "--seconds", "1", "--rate", "10",
                           "--json"], capture_output=True, text=True, timeout=120, check=True).stdout
     result = json.loads(out.strip().splitlines()[-1])
     assert {"latency_ms_median", "output_hz", "backlog", "line_gap_ms_max"} <= set(result)

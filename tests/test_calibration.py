@@ -12,11 +12,11 @@ from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 
+from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names
 from croprow_msgs_py.bags import BagWriter
 from croprow_msgs_py.errors import CalibrationError, GroundNotVisibleError, RobotMovingError
 from croprow_msgs_py.image_conv import numpy_to_image
-from croprow_msgs_py.session import GraphSession, node
 from croprow_perception.calibration import Intrinsics, attitude_from_up, calibrate
 from croprow_sim.d435i import up_in_optical
 from croprow_sim.node import camera_info, imu_message
@@ -25,7 +25,7 @@ from croprow_sim.simulation import Simulation
 
 pytestmark = [pytest.mark.unit]
 
-CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+CROPROW = [sys.executable, "-m", "croprow_bringup.cli"]
 IMU_DT = 0.01
 
 
@@ -226,7 +226,7 @@ def test_calibrate_live_from_the_sim_node_and_the_perception_node_takes_the_file
     params = yaml.safe_load(out.read_text())[names.PERCEPTION_NODE]["ros__parameters"]
     assert abs(params["camera.height"] - 0.75) < 0.02 and abs(params["camera.pitch_deg"] + 35.0) < 0.5
 
-    from croprow_msgs_py.param_tool import param_get
+    from croprow_bringup.param_tool import param_get
 
     with GraphSession([node("perception", ["--params-file", str(out), "-p", "threads:=1"])]) as session:
         values = {}

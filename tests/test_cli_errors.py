@@ -109,9 +109,9 @@ def test_careless_arguments_get_one_clear_line(answers, argv, message):
 
 
 def test_the_command_itself_gives_the_one_line(python):
-    """The fork runner above stands for ``python -m croprow_msgs_py.cli``; one case through the real thing."""
+    """The fork runner above stands for ``python -m croprow_bringup.cli``; one case through the real thing."""
     env = {k: v for k, v in os.environ.items() if k != "CROPROW_DATA"}
-    proc = subprocess.run([python, "-m", "croprow_msgs_py.cli", "detect", IMAGES, "--threads", "0"],
+    proc = subprocess.run([python, "-m", "croprow_bringup.cli", "detect", IMAGES, "--threads", "0"],
                           capture_output=True, text=True, timeout=120, cwd=ROOT, env=env)
     assert proc.returncode == 2 and proc.stderr.strip().splitlines()[-1] == "croprow: --threads must be >= 1", \
         proc.stderr
@@ -125,7 +125,7 @@ def test_view_on_a_busy_port_says_so(python):
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        proc = subprocess.run([python, "-m", "croprow_msgs_py.cli", "view", "--port", str(port), "--duration", "5"],
+        proc = subprocess.run([python, "-m", "croprow_bringup.cli", "view", "--port", str(port), "--duration", "5"],
                               capture_output=True, text=True, timeout=60, cwd=ROOT)
     errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("croprow:")]
     assert proc.returncode == 2 and len(errors) == 1 and f"cannot serve on 127.0.0.1:{port}" in errors[0], proc.stderr

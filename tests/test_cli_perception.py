@@ -10,7 +10,7 @@ import pytest
 
 pytestmark = [pytest.mark.unit]
 
-CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+CROPROW = [sys.executable, "-m", "croprow_bringup.cli"]
 
 
 def run(*args, timeout=300):

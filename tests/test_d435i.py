@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import CameraInfo, Image, Imu
 
+from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.image_conv import image_to_numpy
-from croprow_msgs_py.session import GraphSession, node
 from croprow_sim.d435i import GRAVITY, DepthParams, ImuParams, depth_image, depth_rms_m, up_in_optical
 from croprow_sim.d435i import Imu as ImuModel
 from croprow_sim.scenario import load_scenario

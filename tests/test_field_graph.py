@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from croprow_sim.field_experiment import run_field, trial_overrides
+from croprow_bringup.field_experiment import run_field, trial_overrides
 
 pytestmark = [pytest.mark.unit]
 
@@ -19,8 +19,8 @@ def test_trial_overrides_cycle_through_the_grid_with_a_new_seed_each():
 
 
 def test_the_first_trials_seed_is_the_scenario_files_unless_seed_is_given(tmp_path):
-    from croprow_msgs_py.cli import build_parser
-    from croprow_sim.field_experiment import first_seed
+    from croprow_bringup.cli import build_parser
+    from croprow_bringup.field_experiment import first_seed
 
     scenario = tmp_path / "mine.yaml"
     scenario.write_text("field:\n  seed: 42\n  row_extension: 0\n")

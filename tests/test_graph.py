@@ -7,10 +7,10 @@ import pytest
 from geometry_msgs.msg import PolygonStamped, TwistStamped
 from sensor_msgs.msg import Image
 
+from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.image_conv import numpy_to_image
 from croprow_msgs_py.line_msg import line_from_msg
-from croprow_msgs_py.session import GraphSession, node
 
 pytestmark = [pytest.mark.graph]
 

@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from croprow_msgs_py.latest import LatestSlot
+from croprow_perception.latest import LatestSlot
 
 pytestmark = [pytest.mark.unit]
 

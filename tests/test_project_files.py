@@ -11,7 +11,7 @@ import pytest
 pytestmark = [pytest.mark.unit]
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim")
+PACKAGES = ("croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim", "croprow_bringup")
 TEXT_SUFFIXES = {".py", ".md", ".txt", ".toml", ".cfg", ".xml", ".yaml", ".yml", ".json", ".sh", ".tunables", ""}
 
 
@@ -82,7 +82,7 @@ def test_relative_links_resolve():
 
 
 def test_parameter_reference_is_current():
-    from croprow_msgs_py import param_doc
+    from croprow_bringup import param_doc
 
     committed = (ROOT / "docs/user/parameters.md").read_text()
     assert committed == param_doc.render(), f"docs/user/parameters.md is stale; refresh it with: {param_doc.COMMAND}"
@@ -91,10 +91,10 @@ def test_parameter_reference_is_current():
 def test_parameter_reference_check_names_the_command(tmp_path):
     stale = tmp_path / "parameters.md"
     stale.write_text("# an old reference\n")
-    run = subprocess.run([sys.executable, "-m", "croprow_msgs_py.param_doc", "--check", str(stale)], cwd=ROOT,
+    run = subprocess.run([sys.executable, "-m", "croprow_bringup.param_doc", "--check", str(stale)], cwd=ROOT,
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 1
-    assert "python -m croprow_msgs_py.param_doc --out docs/user/parameters.md" in run.stderr
+    assert "python -m croprow_bringup.param_doc --out docs/user/parameters.md" in run.stderr
 
 
 KINDS = {"unit", "graph", "sim", "slow"}

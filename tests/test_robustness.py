@@ -11,10 +11,10 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 
+from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.line import CropRowLine
 from croprow_msgs_py.line_msg import line_to_msg
-from croprow_msgs_py.session import GraphSession, node
 
 pytestmark = [pytest.mark.graph]
 
@@ -137,10 +137,10 @@ def test_croprow_param_sets_gets_and_reports_a_refusal(controller, python):
     """The same from the command line, for users without ros2cli."""
     import subprocess
 
-    from croprow_msgs_py.dds import graph_environment
+    from croprow_bringup.dds import graph_environment
 
     def croprow(*argv):
-        return subprocess.run([python, "-m", "croprow_msgs_py.cli", "param", *argv], capture_output=True, text=True,
+        return subprocess.run([python, "-m", "croprow_bringup.cli", "param", *argv], capture_output=True, text=True,
                               timeout=60, env=graph_environment())
 
     assert croprow("set", names.CONTROLLER_NODE, "k_offset", "2").returncode == 0  # 2 means 2.0 for a double

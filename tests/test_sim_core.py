@@ -123,7 +123,7 @@ def test_render_matches_labels(tmp_path):
 
 
 def test_gif_writer(tmp_path):
-    from croprow_sim.experiment import write_gif
+    from croprow_bringup.experiment import write_gif
 
     frames = [np.full((36, 64, 3), i * 20, np.uint8) for i in range(9)]
     write_gif(tmp_path / "a.gif", frames, every=3, width=32)

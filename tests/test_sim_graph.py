@@ -6,9 +6,9 @@ import time
 import pytest
 from geometry_msgs.msg import TwistStamped
 
+from croprow_bringup.experiment import run_servoing
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.probe import Probe
-from croprow_sim.experiment import run_servoing
 
 pytestmark = [pytest.mark.graph, pytest.mark.sim]
 

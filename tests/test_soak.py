@@ -9,7 +9,7 @@ from croprow_sim.soak_metrics import SoakLimits, growth, parse_status, process_r
 
 pytestmark = [pytest.mark.unit]
 
-CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+CROPROW = [sys.executable, "-m", "croprow_bringup.cli"]
 
 
 def _samples(rss, threads=None, fds=None, every_min=0.1):

@@ -13,11 +13,11 @@ from geometry_msgs.msg import PolygonStamped, TwistStamped
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool
 
+from croprow_bringup.dds import graph_environment
+from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.dds import graph_environment
 from croprow_msgs_py.line import CropRowLine
 from croprow_msgs_py.line_msg import line_to_msg
-from croprow_msgs_py.session import GraphSession, node
 
 pytestmark = [pytest.mark.graph]
 
@@ -79,7 +79,7 @@ def _drive(session, probe, pub, cmds, seconds: float = 1.0) -> None:
 
 
 def _croprow(*argv) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "croprow_msgs_py.cli", *argv], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "croprow_bringup.cli", *argv], capture_output=True, text=True,
                           timeout=60, env=graph_environment())
 
 

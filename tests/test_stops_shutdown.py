@@ -12,10 +12,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
 from test_stops import _drive, _moving, _status, _stream, _twist, _zero
 
+from croprow_bringup.dds import graph_environment
+from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.dds import graph_environment
 from croprow_msgs_py.probe import Probe
-from croprow_msgs_py.session import GraphSession, node
 
 pytestmark = [pytest.mark.graph]
 
@@ -52,7 +52,7 @@ def test_an_interrupted_launcher_stops_each_controller_with_a_zero(tmp_path):
     """`croprow launch robot --armed` interrupted (Ctrl-C reaches the launcher only: its nodes run in
     their own sessions): it passes the signal on, and the controller's zero reaches another process."""
     env = graph_environment()
-    launch = subprocess.Popen([sys.executable, "-m", "croprow_msgs_py.cli", "launch", "robot", "--armed"], env=env,
+    launch = subprocess.Popen([sys.executable, "-m", "croprow_bringup.cli", "launch", "robot", "--armed"], env=env,
                               stdout=open(tmp_path / "launch.log", "w"), stderr=subprocess.STDOUT)
     try:
         with Probe("croprow_test_launch") as probe:

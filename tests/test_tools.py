@@ -9,18 +9,18 @@ from pathlib import Path
 import pytest
 from geometry_msgs.msg import PolygonStamped, TwistStamped
 
+from croprow_bringup.dds import graph_environment
+from croprow_bringup.launcher import Graph, param_file_args
+from croprow_bringup.session import LogSink, node
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.dds import graph_environment
 from croprow_msgs_py.errors import ConfigError
-from croprow_msgs_py.launcher import Graph, param_file_args
 from croprow_msgs_py.line import RECORD_FIELDS, CropRowLine
 from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.probe import Probe
-from croprow_msgs_py.session import LogSink, node
 
 pytestmark = [pytest.mark.unit]
 
-CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+CROPROW = [sys.executable, "-m", "croprow_bringup.cli"]
 
 
 @pytest.mark.graph

@@ -24,7 +24,7 @@ from croprow_perception.unet import (
 
 pytestmark = [pytest.mark.unit]
 
-CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+CROPROW = [sys.executable, "-m", "croprow_bringup.cli"]
 
 
 def test_thin_label_shortens_each_run_about_its_centre_and_never_removes_one():

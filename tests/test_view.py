@@ -11,13 +11,13 @@ from conftest import ROOT
 from geometry_msgs.msg import PolygonStamped
 from sensor_msgs.msg import Image
 
+from croprow_bringup.launcher import NodeSpec
+from croprow_bringup.session import GraphSession
+from croprow_bringup.view import CH_ANNOTATIONS, CH_CAMERA, CH_LINE, CH_OVERLAY, CHANNELS, layout_json, layout_topics
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.image_conv import numpy_to_image
-from croprow_msgs_py.launcher import NodeSpec
 from croprow_msgs_py.line import CropRowLine
 from croprow_msgs_py.line_msg import line_to_msg
-from croprow_msgs_py.session import GraphSession
-from croprow_msgs_py.view import CH_ANNOTATIONS, CH_CAMERA, CH_LINE, CH_OVERLAY, CHANNELS, layout_json, layout_topics
 
 pytestmark = [pytest.mark.graph]
 
@@ -65,7 +65,7 @@ async def _client(port: int, want: tuple[str, ...], timeout: float) -> tuple[dic
 
 def test_view_serves_channels_a_websocket_client_receives_image_and_line():
     port = _free_port()
-    view = NodeSpec("view", "croprow_msgs_py.cli", args=["view", "--port", str(port), "--image-rate", "30"])
+    view = NodeSpec("view", "croprow_bringup.cli", args=["view", "--port", str(port), "--image-rate", "30"])
     with GraphSession([view]) as session:
         probe = session.probe("croprow_test_view")
         cam = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)

@@ -11,8 +11,8 @@ import numpy as np
 import torch
 
 from croprow_msgs_py import names
-from croprow_msgs_py.cpu import CpuMeter, describe, process_cpu_seconds
 from croprow_msgs_py.errors import ConfigError
+from croprow_perception.cpu import CpuMeter, describe, process_cpu_seconds
 
 from .bag_detect import OfflineParams, bag_detect
 from .bench import stream_jpegs

@@ -11,8 +11,8 @@ import numpy as np
 import torch
 
 from croprow_msgs_py.codec import decode_compressed
-from croprow_msgs_py.cpu import CpuMeter, describe
 from croprow_msgs_py.errors import DataError
+from croprow_perception.cpu import CpuMeter, describe
 
 from .detector import CropRowDetector, NetworkParams
 from .synthetic import field_image

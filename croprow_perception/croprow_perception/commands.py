@@ -1,4 +1,5 @@
-"""User-facing verbs of the perception core: train, adapt, detect, eval, calibrate, bench, bag detect."""
+"""User-facing verbs of the perception core: train, adapt, detect, eval, calibrate, bench perception|bag-detect, bag
+detect (bench graph|transport, which run the node graph, are croprow_bringup's)."""
 from __future__ import annotations
 
 import argparse
@@ -189,39 +190,6 @@ def register(verbs: Verbs) -> None:
                    help="also time the path over these frames (a CRDLD folder's test split, or a folder of images), "
                         "each sent as a 1280x720 JPEG: median, p90, mean and the frames that took the mirror pass")
     p.set_defaults(func=cmd_bench_perception)
-
-    b = bench.add_parser("graph", help="camera stamp → cmd_vel latency and rate at 30 Hz over DDS",
-                         description="Everything after --ros-args goes to the perception node "
-                                     "(e.g. --ros-args -p threads:=1 -p publish_overlay:=true).")
-    b.add_argument("--seconds", type=float, default=10.0)
-    b.add_argument("--rate", type=float, default=30.0, help="camera frames per second")
-    b.add_argument("--width", type=int, default=640, help="camera image width (rgb8)")
-    b.add_argument("--height", type=int, default=360, help="camera image height")
-    b.add_argument("--compressed", action="store_true", help="feed JPEG CompressedImage frames instead of rgb8")
-    b.add_argument("--publisher", choices=("inside", "outside", "outside-profile"), default="inside",
-                   help="inside: this process publishes with croprow's DDS profile; outside: a stand-in camera "
-                        "driver in its own process on stock DDS settings, as on a robot; outside-profile: that "
-                        "driver with croprow's profile (croprow dds env)")
-    b.add_argument("--dds", choices=("loopback", "network", "system"), default="loopback",
-                   help="the croprow nodes' DDS profile, as 'croprow launch --dds'")
-    b.add_argument("--matrix", action="store_true",
-                   help="every combination of publisher × rgb8/JPEG × 640x360/1280x720, one table")
-    b.add_argument("--json", action="store_true")
-    b.set_defaults(func=cmd_bench_graph)
-
-    b = bench.add_parser("transport", help="camera frames that reach a subscriber with nothing behind it "
-                                           "(what DDS alone loses)")
-    b.add_argument("--seconds", type=float, default=10.0)
-    b.add_argument("--rate", type=float, default=30.0)
-    b.add_argument("--width", type=int, default=1280)
-    b.add_argument("--height", type=int, default=720)
-    b.add_argument("--compressed", action="store_true", help="JPEG on <topic>/compressed")
-    b.add_argument("--publisher", choices=("inside", "outside", "outside-profile"), default="outside")
-    b.add_argument("--dds", choices=("loopback", "network", "system"), default="loopback",
-                   help="the subscriber's DDS profile")
-    b.add_argument("--deserialize", action="store_true", help="take messages (rclpy conversion), not bytes")
-    b.add_argument("--json", action="store_true")
-    b.set_defaults(func=cmd_bench_transport)
 
     b = bench.add_parser("bag-detect", help="frames/s of 'croprow bag detect' on a bag: one frame at a time against "
                                             "the batched defaults (or a sweep), interleaved, medians")
@@ -487,46 +455,10 @@ def cmd_bench_perception(args: argparse.Namespace) -> int:
                                           stream=stream), args.json)
 
 
-def _check_stream(args: argparse.Namespace, verb: str) -> None:
-    """The camera stream a graph/transport bench publishes must be one."""
-    if args.seconds <= 0 or args.rate <= 0 or min(args.width, args.height) < 16:
-        raise ConfigError(f"bench {verb} needs --seconds > 0, --rate > 0 and an image of at least 16x16 px")
-
-
 def _print_result(result: dict, as_json: bool) -> int:
     table = result.pop("table")
     print(json.dumps(result) if as_json else table)
     return 0
-
-
-def cmd_bench_graph(args: argparse.Namespace) -> int:
-    from .graph_bench import bench_graph
-
-    _check_stream(args, "graph")
-    ros_args = getattr(args, "ros_args", [])
-    if args.matrix:
-        from tqdm import tqdm
-
-        from .graph_bench import MATRIX, matrix_table
-
-        rows = [bench_graph(seconds=args.seconds, rate=args.rate, width=w, height=h, perception_args=ros_args,
-                            compressed=c, publisher=p, dds=args.dds)
-                for p, c, (w, h) in tqdm(MATRIX, desc="bench graph")]
-        for r in rows:
-            r.pop("table")
-        print("\n".join(json.dumps(r) for r in rows) if args.json else matrix_table(rows))
-        return 0
-    return _print_result(bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
-                                     perception_args=ros_args, compressed=args.compressed,
-                                     publisher=args.publisher, dds=args.dds), args.json)
-
-
-def cmd_bench_transport(args: argparse.Namespace) -> int:
-    from .graph_bench import bench_transport
-
-    _check_stream(args, "transport")
-    return _print_result(bench_transport(args.seconds, args.rate, args.width, args.height, args.compressed,
-                                         args.publisher, args.dds, args.deserialize), args.json)
 
 
 def cmd_bench_bag_detect(args: argparse.Namespace) -> int:

@@ -29,10 +29,10 @@ from croprow_msgs_py.image_conv import (
     image_to_rgb,
     numpy_to_image,
 )
-from croprow_msgs_py.latest import LatestSlot
 from croprow_msgs_py.line_msg import line_to_msg
 from croprow_msgs_py.node_main import StartupError, run_node
 from croprow_msgs_py.params import ParameterHandler
+from croprow_perception.latest import LatestSlot
 
 from .colour import ColourParams
 from .curve import CurveParams, RowMemory

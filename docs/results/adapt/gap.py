@@ -27,7 +27,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 LOOK = "field.leaf_color=[0.45,0.28,0.18]"
 RENDER = ["--vary", "--set", "field.row_extension=0"]
-CROPROW = [sys.executable, "-m", "croprow_msgs_py.cli"]
+CROPROW = [sys.executable, "-m", "croprow_bringup.cli"]
 
 
 def croprow(*args, log: Path) -> None:

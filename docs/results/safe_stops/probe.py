@@ -16,11 +16,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from croprow_bringup.dds import graph_environment
+from croprow_bringup.session import GraphSession, node, private_domain
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.dds import graph_environment
 from croprow_msgs_py.line import CropRowLine
 from croprow_msgs_py.line_msg import line_to_msg
-from croprow_msgs_py.session import GraphSession, node, private_domain
 
 os.environ.update(graph_environment("loopback", private_domain(170, 20)))
 
@@ -117,7 +117,7 @@ def lone_controller(sig: signal.Signals) -> None:
 def launcher(sig: signal.Signals) -> None:
     with tempfile.TemporaryDirectory() as tmp, Probe("croprow_safe_stops_launch") as probe:
         log = Path(tmp) / "launch.log"
-        proc = subprocess.Popen([sys.executable, "-m", "croprow_msgs_py.cli", "launch", "robot", "--armed"],
+        proc = subprocess.Popen([sys.executable, "-m", "croprow_bringup.cli", "launch", "robot", "--armed"],
                                 env=dict(os.environ), stdout=open(log, "w"), stderr=subprocess.STDOUT)
         try:
             bench = Bench(probe)

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from .bags import IMAGE_TOPIC_RULE, BagError, open_reader, select_connections
+from croprow_msgs_py.bags import IMAGE_TOPIC_RULE, BagError, open_reader, select_connections
 
 DISCOVERY_SETTLE = 0.5  # s after the publisher sees its subscribers, before the first message
 
@@ -44,7 +44,7 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
            remap: dict[str, str] | None = None, start_delay: float = 2.0, log=sys.stderr,
            wait_for: list[str] | None = None, image_topic: str | None = None) -> int:
     """Publish every message of ``bag`` (optionally only ``topics``) in bag time order; returns the number
-    published. ``image_topic``: play what ``croprow launch replay`` plays (bags.replay_plan: that image
+    published. ``image_topic``: play what ``croprow launch replay`` plays (bag_tools.replay_plan: that image
     and the sensors); "auto" chooses the image as bags.choose_image_topic does.
 
     ``clock``: /clock carries the bag time (receive stamps) of each message, and the time in between
@@ -58,10 +58,12 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
     from rclpy.executors import ExternalShutdownException
     from rosgraph_msgs.msg import Clock
 
-    from . import names, qos
-    from .bags import bag_info, replay_plan
+    from croprow_msgs_py import names, qos
+    from croprow_msgs_py.bags import bag_info
+    from croprow_msgs_py.probe import Probe
+
+    from .bag_tools import replay_plan
     from .msgtypes import UnknownTypeError, get_message
-    from .probe import Probe
 
     if rate <= 0:
         raise BagError("--rate must be > 0")

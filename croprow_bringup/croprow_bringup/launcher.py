@@ -10,8 +10,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from croprow_msgs_py.errors import ConfigError
+
 from .dds import graph_environment
-from .errors import ConfigError
 
 RESPAWN_DELAY = 1.0  # s between a node's death and its restart
 

@@ -10,8 +10,8 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from std_srvs.srv import SetBool
 
-from .errors import ConfigError, GraphError, RefusedError
-from .probe import Probe
+from croprow_msgs_py.errors import ConfigError, GraphError, RefusedError
+from croprow_msgs_py.probe import Probe
 
 _FIELDS = {ParameterType.PARAMETER_BOOL: "bool_value", ParameterType.PARAMETER_INTEGER: "integer_value",
            ParameterType.PARAMETER_DOUBLE: "double_value", ParameterType.PARAMETER_STRING: "string_value"}

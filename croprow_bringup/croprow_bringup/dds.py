@@ -5,7 +5,7 @@ import os
 import shlex
 from pathlib import Path
 
-from .errors import ConfigError
+from croprow_msgs_py.errors import ConfigError
 
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
 PROFILES = {"loopback": CONFIG_DIR / "fastdds_loopback.xml", "network": CONFIG_DIR / "fastdds_network.xml"}

@@ -1,4 +1,5 @@
-"""Verbs of the graph tools: launch, topic list|echo|hz, bag record|info|replay."""
+"""Verbs of the graph tools: launch, view, dds, topic list|echo|hz, param, bag record|info|replay; the verbs that
+run the whole graph are in graph_commands."""
 from __future__ import annotations
 
 import argparse
@@ -6,9 +7,9 @@ import json
 import sys
 from pathlib import Path
 
-from .bags import COMPRESSIONS, IMAGE_TOPIC_HELP
-from .errors import ConfigError
-from .plugins import Verbs
+from croprow_msgs_py.bags import COMPRESSIONS, IMAGE_TOPIC_HELP
+from croprow_msgs_py.errors import ConfigError
+from croprow_msgs_py.plugins import Verbs
 
 
 def register(verbs: Verbs) -> None:
@@ -135,6 +136,10 @@ def register(verbs: Verbs) -> None:
     add_replay_args(q)
     q.set_defaults(func=run_replay)
 
+    from . import graph_commands
+
+    graph_commands.register(verbs)
+
 
 def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
     """The NodeSpecs of a launch mode."""
@@ -159,7 +164,9 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
     if args.mode == "replay":
         if args.bag is None:
             raise ConfigError("croprow launch replay needs a BAG")
-        from .bags import bag_info, replay_plan
+        from croprow_msgs_py.bags import bag_info
+
+        from .bag_tools import replay_plan
 
         plan = replay_plan(bag_info(args.bag)["topics"], args.image_topic, args.bag)
         replay = node("replay", required=False, ends_graph=not args.loop)
@@ -198,7 +205,7 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
         nodes.append(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
                           + latch + mission + odom + common, respawn=args.respawn))
     if args.view:
-        nodes.append(NodeSpec("view", "croprow_msgs_py.cli", args=["view"], ros_args=sim_time, required=False))
+        nodes.append(NodeSpec("view", "croprow_bringup.cli", args=["view"], ros_args=sim_time, required=False))
     return nodes
 
 
@@ -213,7 +220,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
 def cmd_view(args: argparse.Namespace) -> int:
     import os
 
-    from . import names
+    from croprow_msgs_py import names
+
     from .dds import graph_environment
     try:
         import foxglove  # noqa: F401
@@ -264,14 +272,16 @@ def cmd_topic_hz(args: argparse.Namespace) -> int:
 
 
 def cmd_bag_record(args: argparse.Namespace) -> int:
-    from .bags import record
+    from .bag_tools import record
 
     record(args.out, args.topics, args.storage, args.duration, compression=args.compression)
     return 0
 
 
 def cmd_bag_info(args: argparse.Namespace) -> int:
-    from .bags import bag_info, format_info
+    from croprow_msgs_py.bags import bag_info
+
+    from .bag_tools import format_info
 
     info = bag_info(args.bag)
     print(json.dumps(info, indent=1) if args.json else format_info(info))

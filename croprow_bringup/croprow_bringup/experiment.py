@@ -15,8 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from croprow_msgs_py.errors import GraphError
-
-from .servo_metrics import TrialTrace, summarise_trials, trial_headings
+from croprow_sim.servo_metrics import TrialTrace, summarise_trials, trial_headings
 
 
 def _plots(out: Path, traces: list[TrialTrace], fps: float) -> None:
@@ -56,7 +55,7 @@ class SimHarness:
     def __init__(self, out: Path, scenario: str | None, overrides: list[str] | None,
                  controller_args: list[str] | None, perception_args: list[str] | None, video: bool,
                  sim_settings: dict | None = None) -> None:
-        from croprow_msgs_py.session import GraphSession, LogSink, node
+        from croprow_bringup.session import GraphSession, LogSink, node
 
         sim_time = ["-p", "use_sim_time:=true"]
         overlay = ["-p", "publish_overlay:=true"] if video else []
@@ -78,8 +77,7 @@ class SimHarness:
         from rclpy.executors import SingleThreadedExecutor
 
         from croprow_msgs_py import names
-
-        from .node import SimNode
+        from croprow_sim.node import SimNode
 
         self.session.start()
         self.ctx = Context()

@@ -21,9 +21,9 @@ from functools import partial
 import cv2
 import numpy as np
 
-from . import names
-from .errors import ConfigError, ImageConversionError
-from .line import CropRowLine
+from croprow_msgs_py import names
+from croprow_msgs_py.errors import ConfigError, ImageConversionError
+from croprow_msgs_py.line import CropRowLine
 
 # Foxglove channel topics (what the layout file refers to)
 CH_CAMERA = "/croprow/view/camera"  # foxglove.CompressedImage
@@ -183,7 +183,7 @@ class ViewNode:
         from std_msgs.msg import String
         from visualization_msgs.msg import MarkerArray
 
-        from . import qos
+        from croprow_msgs_py import qos
 
         self.s = settings
         self.node = rclpy.create_node("croprow_view")
@@ -241,7 +241,7 @@ class ViewNode:
         from foxglove.messages import CompressedImage as FgImage
         from rclpy.serialization import deserialize_message
 
-        from .image_conv import image_to_rgb
+        from croprow_msgs_py.image_conv import image_to_rgb
 
         if not self._due(channel):
             return
@@ -261,7 +261,7 @@ class ViewNode:
             self._scale = scale
 
     def _on_line(self, msg) -> None:
-        from .line_msg import LineMessageError, line_from_msg
+        from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
 
         try:
             line = line_from_msg(msg)

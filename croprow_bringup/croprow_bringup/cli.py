@@ -5,9 +5,10 @@ import argparse
 import os
 import sys
 
+from croprow_msgs_py.errors import CroprowError
+from croprow_msgs_py.plugins import Verbs, register_verbs
+
 from .dds import MALLOC_TUNABLES  # glibc's default malloc slowed torch up to 9x here
-from .errors import CroprowError
-from .plugins import Verbs, register_verbs
 
 
 def _reexec_with_tuned_malloc(argv: list[str]) -> None:
@@ -15,7 +16,7 @@ def _reexec_with_tuned_malloc(argv: list[str]) -> None:
     if sys.platform.startswith("linux") and "GLIBC_TUNABLES" not in os.environ \
             and not os.environ.get("CROPROW_NO_REEXEC"):
         env = dict(os.environ, GLIBC_TUNABLES=MALLOC_TUNABLES)
-        os.execve(sys.executable, [sys.executable, "-m", "croprow_msgs_py.cli", *argv], env)
+        os.execve(sys.executable, [sys.executable, "-m", "croprow_bringup.cli", *argv], env)
 
 
 class _Parser(argparse.ArgumentParser):

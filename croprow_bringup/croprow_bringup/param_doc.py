@@ -1,7 +1,7 @@
 """The parameter reference (docs/user/parameters.md), written from the nodes' parameter dataclasses.
 
-    python -m croprow_msgs_py.param_doc --out docs/user/parameters.md   # write it
-    python -m croprow_msgs_py.param_doc --check docs/user/parameters.md # exit 1 when it is stale
+    python -m croprow_bringup.param_doc --out docs/user/parameters.md   # write it
+    python -m croprow_bringup.param_doc --check docs/user/parameters.md # exit 1 when it is stale
 
 The contract imports nothing of the packages built on it, so the nodes are found as the launcher
 finds them (entry points, ``plugins.node_modules``). Each node module hands its dataclasses to one
@@ -18,10 +18,10 @@ import math
 import sys
 from pathlib import Path
 
-from .config import Setting, describe
-from .plugins import node_modules
+from croprow_msgs_py.config import Setting, describe
+from croprow_msgs_py.plugins import node_modules
 
-COMMAND = "python -m croprow_msgs_py.param_doc --out docs/user/parameters.md"
+COMMAND = "python -m croprow_bringup.param_doc --out docs/user/parameters.md"
 
 
 def _groups(module) -> tuple[str, list[tuple[str, type]]]:
@@ -119,7 +119,7 @@ def render(modules: dict[str, str] | None = None) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m croprow_msgs_py.param_doc", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m croprow_bringup.param_doc", description=__doc__.split("\n")[0])
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--out", type=Path, help="write the reference to this file")
     what.add_argument("--check", type=Path, help="exit 1 when this file differs from the reference")

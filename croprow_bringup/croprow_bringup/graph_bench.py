@@ -10,15 +10,15 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from croprow_bringup.session import GraphSession, LogSink, node, private_domain
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.cpu import CpuMeter, describe
 from croprow_msgs_py.errors import GraphError
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
 from croprow_msgs_py.line import STALE_AFTER_S
-from croprow_msgs_py.session import GraphSession, LogSink, node, private_domain
+from croprow_perception.cpu import CpuMeter, describe
+from croprow_perception.synthetic import field_image
 
 from .camera_standin import JPEG_QUALITY, stock_environment
-from .synthetic import field_image
 
 # inside: this process, croprow's profile; outside: the stand-in driver, its own process, stock DDS
 # settings; outside-profile: the same driver after `eval "$(croprow dds env)"`
@@ -53,7 +53,7 @@ def _stream_outside(env: dict, width: int, height: int, compressed: bool, second
                     rate: float, stock: bool = True) -> tuple[int, float, float, float]:
     """Run the stand-in camera driver as its own process on stock DDS settings (or croprow's with
     ``stock=False``); (frames sent, seconds, mean message bytes, the driver's CPU seconds streaming)."""
-    cmd = [sys.executable, "-m", "croprow_perception.camera_standin", "--width", str(width), "--height", str(height),
+    cmd = [sys.executable, "-m", "croprow_bringup.camera_standin", "--width", str(width), "--height", str(height),
            "--rate", str(rate), "--seconds", str(seconds), "--encoding", "jpeg" if compressed else "rgb8",
            "--settle", "0.5", "--wait", "30"]
     proc = subprocess.run(cmd, env=stock_environment(env) if stock else env, capture_output=True, text=True,

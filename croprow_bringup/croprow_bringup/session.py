@@ -12,10 +12,11 @@ from collections import deque
 from pathlib import Path
 from typing import Callable
 
+from croprow_msgs_py.errors import GraphError
+from croprow_msgs_py.plugins import node_module
+
 from .dds import CROPROW_DDS_VARIABLES, graph_environment
-from .errors import GraphError
 from .launcher import Graph, NodeSpec
-from .plugins import node_module
 
 # what in-process participants (probes, an embedded sim node) must share with the node processes
 _SHARED_ENV = (*CROPROW_DDS_VARIABLES, "ROS_DOMAIN_ID")
@@ -81,7 +82,7 @@ class GraphSession:
 
     def probe(self, name: str):
         """A side participant on the session's domain, closed by ``stop``."""
-        from .probe import Probe
+        from croprow_msgs_py.probe import Probe
 
         p = Probe(name)
         self._probes.append(p)

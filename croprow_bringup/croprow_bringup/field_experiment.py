@@ -13,9 +13,8 @@ import time
 from pathlib import Path
 
 from croprow_msgs_py.errors import ConfigError, GraphError
-
-from .field_metrics import Frame, summarise, trial_metrics
-from .scenario import load_scenario
+from croprow_sim.field_metrics import Frame, summarise, trial_metrics
+from croprow_sim.scenario import load_scenario
 
 TERMINAL_WAIT = 1.5  # s of sim time the robot must stand still in a stopped state before a trial ends
 
@@ -163,8 +162,9 @@ def run_field(rows: int, trials: int, out: Path, scenario: str | None = None, ov
     field.seed is ``seed`` + k; ``seed`` None: the scenario's own field.seed (with ``overrides``) + k."""
     from tqdm import tqdm
 
+    from croprow_sim.field import generate_field
+
     from .experiment import SimHarness, write_gif
-    from .field import generate_field
 
     out.mkdir(parents=True, exist_ok=True)
     per_trial_sets = trial_overrides(overrides or [], vary or [], trials, first_seed(scenario, overrides, seed))

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from .errors import DataError  # noqa: E402
+from croprow_msgs_py.errors import DataError  # noqa: E402
 
 
 class UnknownTypeError(DataError, LookupError):

@@ -16,8 +16,7 @@ import time
 from pathlib import Path
 
 from croprow_msgs_py.errors import ConfigError, GraphError
-
-from .soak_metrics import Minute, SoakLimits, fmt, load_average, markdown, process_resources, verdict
+from croprow_sim.soak_metrics import Minute, SoakLimits, fmt, load_average, markdown, process_resources, verdict
 
 SAMPLE_S = 5.0  # seconds between readings of the processes' resources
 
@@ -75,7 +74,7 @@ class _Recorder:
 
 
 def _check_scenario(scenario: str | None, overrides: list[str]):
-    from .scenario import load_scenario
+    from croprow_sim.scenario import load_scenario
 
     sc = load_scenario(scenario, list(overrides))
     if sc.field.row_extension <= 0:

@@ -11,8 +11,9 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from . import names
-from .errors import GraphError
+from croprow_msgs_py import names
+from croprow_msgs_py.errors import GraphError
+
 from .msgtypes import flatten, get_message, to_data
 
 _SENSORISH = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -22,7 +23,7 @@ _SENSORISH = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=R
 def summarise(topic: str, type_str: str, msg):
     """What echo prints: croprow lines decoded, images as one line, other messages as data."""
     if type_str == "geometry_msgs/msg/PolygonStamped":
-        from .line_msg import LineMessageError, line_from_msg
+        from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
 
         try:
             return line_from_msg(msg).record()

@@ -1,6 +1,6 @@
 """A stand-in for an outside camera driver (realsense2_camera): its own process, its own DDS settings.
 
-``python -m croprow_perception.camera_standin --width 1280 --height 720 --rate 30 --seconds 10``
+``python -m croprow_bringup.camera_standin --width 1280 --height 720 --rate 30 --seconds 10``
 publishes field frames the way a driver does — each frame stamped when it is taken, rgb8 on the
 image topic or JPEG (encoded per frame, in this process, as image_transport's compressed plugin
 does) on ``<topic>/compressed`` — and prints one JSON line with what it sent. ``croprow bench graph
@@ -16,11 +16,10 @@ import time
 
 import numpy as np
 
+from croprow_bringup.dds import CROPROW_DDS_VARIABLES
 from croprow_msgs_py import names
-from croprow_msgs_py.dds import CROPROW_DDS_VARIABLES
 from croprow_msgs_py.errors import GraphError
-
-from .synthetic import field_image
+from croprow_perception.synthetic import field_image
 
 JPEG_QUALITY = 80  # at 95 a synthetic 1280x720 frame is 640 KB, over stock FastDDS's 512 KB segment
 

@@ -1,0 +1,240 @@
+"""Verbs that run the whole graph (perception, controller and the simulator or a stand-in camera as
+processes): experiment servoing|sweep|field, bench graph|transport|soak, demo."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from croprow_msgs_py.config import add_flags, from_flags
+from croprow_msgs_py.errors import ConfigError
+from croprow_msgs_py.plugins import Verbs
+
+
+def register(verbs: Verbs) -> None:
+    e = verbs.group("experiment", help="closed-loop experiments")
+    p = e.add_parser("servoing", help="the paper's visual-servoing trials in the sim, full node graph",
+                     description="Everything after --ros-args goes to the perception and controller nodes "
+                                 "(e.g. --ros-args -p tsm.near_strip_start:=0.0 -p ki:=0.5).")
+    p.add_argument("--trials", type=int, default=20)
+    p.add_argument("--scenario", default=None)
+    p.add_argument("--out", type=Path, default=Path("servoing_out"))
+    p.add_argument("--max-heading", type=float, default=20.0, help="largest initial heading (deg)")
+    p.add_argument("--video-trial", type=int, default=None, help="write camera.gif of this trial (0-based)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
+    p.set_defaults(func=cmd_servoing)
+
+    p = e.add_parser("sweep", help="servoing trials over a grid of field conditions → table + plot",
+                     description="Everything after --ros-args goes to the perception and controller nodes.")
+    p.add_argument("--trials", type=int, default=4, help="trials per point")
+    p.add_argument("--scenario", default=None, help="base scenario (default: default)")
+    p.add_argument("--point", action="append", default=None, metavar="'LABEL: SECTION.KEY=VALUE; …'",
+                   help="a grid point (repeat); default: curvature ±0.05, spacing 0.45/0.75 m, plants 2/15 cm, "
+                        "weeds 20/m², gaps 20 %%")
+    p.add_argument("--out", type=Path, default=Path("sweep_out"))
+    p.set_defaults(func=cmd_sweep)
+
+    p = e.add_parser("field", help="whole fields: row ends, headland turns, next rows (full node graph)",
+                     description="Each trial is a new field (field.seed = the first trial's seed + trial, and the next "
+                                 "combination of --vary). Everything after --ros-args goes to the perception "
+                                 "and controller nodes (e.g. --ros-args -p mission.end_offset:=0.2).")
+    p.add_argument("--rows", type=int, default=4, help="rows to drive per trial (serpentine)")
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--at-row-end", default="serpentine", choices=("stop", "serpentine", "turn_left", "turn_right"))
+    p.add_argument("--scenario", default="field", help="scenario YAML or name (default: field)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
+    p.add_argument("--vary", action="append", default=[], metavar="SECTION.KEY=V1,V2,…",
+                   help="values the trials cycle through (repeat for a grid), e.g. field.row_spacing=0.5,0.75")
+    p.add_argument("--start-x", type=float, default=None,
+                   help="start position along the first row (m; default 0.3, or 3.5 m before the end for stop)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="field seed of the first trial (default: the scenario's field.seed; the field scenario's is 1)")
+    p.add_argument("--gif-trial", type=int, default=0, help="write field.gif of this trial (0-based; -1 = none)")
+    p.add_argument("--out", type=Path, default=Path("field_out"))
+    p.set_defaults(func=cmd_field)
+
+    bench = verbs.group("bench", help="benchmarks that print figures")
+    b = bench.add_parser("graph", help="camera stamp → cmd_vel latency and rate at 30 Hz over DDS",
+                         description="Everything after --ros-args goes to the perception node "
+                                     "(e.g. --ros-args -p threads:=1 -p publish_overlay:=true).")
+    b.add_argument("--seconds", type=float, default=10.0)
+    b.add_argument("--rate", type=float, default=30.0, help="camera frames per second")
+    b.add_argument("--width", type=int, default=640, help="camera image width (rgb8)")
+    b.add_argument("--height", type=int, default=360, help="camera image height")
+    b.add_argument("--compressed", action="store_true", help="feed JPEG CompressedImage frames instead of rgb8")
+    b.add_argument("--publisher", choices=("inside", "outside", "outside-profile"), default="inside",
+                   help="inside: this process publishes with croprow's DDS profile; outside: a stand-in camera "
+                        "driver in its own process on stock DDS settings, as on a robot; outside-profile: that "
+                        "driver with croprow's profile (croprow dds env)")
+    b.add_argument("--dds", choices=("loopback", "network", "system"), default="loopback",
+                   help="the croprow nodes' DDS profile, as 'croprow launch --dds'")
+    b.add_argument("--matrix", action="store_true",
+                   help="every combination of publisher × rgb8/JPEG × 640x360/1280x720, one table")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bench_graph)
+
+    b = bench.add_parser("transport", help="camera frames that reach a subscriber with nothing behind it "
+                                           "(what DDS alone loses)")
+    b.add_argument("--seconds", type=float, default=10.0)
+    b.add_argument("--rate", type=float, default=30.0)
+    b.add_argument("--width", type=int, default=1280)
+    b.add_argument("--height", type=int, default=720)
+    b.add_argument("--compressed", action="store_true", help="JPEG on <topic>/compressed")
+    b.add_argument("--publisher", choices=("inside", "outside", "outside-profile"), default="outside")
+    b.add_argument("--dds", choices=("loopback", "network", "system"), default="loopback",
+                   help="the subscriber's DDS profile")
+    b.add_argument("--deserialize", action="store_true", help="take messages (rclpy conversion), not bytes")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bench_transport)
+
+    from croprow_sim.soak_metrics import SoakLimits
+
+    p = bench.add_parser(
+        "soak", help="the armed graph driving in the simulator for N minutes: per-minute rate, latency, the "
+                     "nodes' RSS, threads and open fds, stops; fails on growth, a falling rate or a stop",
+        description="The default field's rows are looped (the robot is moved back to the row start at "
+                    "row_length, odometry and clock going on). Everything after --ros-args goes to the "
+                    "perception and controller nodes. Exit code 1 when the verdict fails.")
+    p.add_argument("--minutes", type=float, default=30.0, help="minutes of driving measured (default 30)")
+    p.add_argument("--out", type=Path, default=Path("soak_out"), help="folder for soak.md, soak.json, graph.log")
+    p.add_argument("--scenario", default=None, help="scenario YAML or name whose rows run on (default: default)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
+    p.add_argument("--realtime", action="store_true",
+                   help="the simulator publishes at the camera's rate whether or not perception keeps up "
+                        "(default: lockstep, each frame waits for its answer)")
+    add_flags(p, SoakLimits, "limit", "what the soak may show and still pass")
+    p.set_defaults(func=cmd_soak)
+
+    p = verbs.verb("demo", help="one headless sim-in-the-loop trial: errors, plot and GIF")
+    p.add_argument("--out", type=Path, default=Path("demo_out"))
+    p.add_argument("--heading", type=float, default=15.0, help="initial heading (deg)")
+    p.add_argument("--row-length", type=float, default=3.0, help="m of row each trial follows")
+    p.add_argument("--scenario", default=None)
+    p.set_defaults(func=cmd_demo)
+
+
+
+def _scenario(name, overrides=()):
+    from croprow_sim.scenario import load_scenario
+
+    return load_scenario(name, list(overrides))
+
+
+def _check_stream(args: argparse.Namespace, verb: str) -> None:
+    """The camera stream a graph/transport bench publishes must be one."""
+    if args.seconds <= 0 or args.rate <= 0 or min(args.width, args.height) < 16:
+        raise ConfigError(f"bench {verb} needs --seconds > 0, --rate > 0 and an image of at least 16x16 px")
+
+
+def _print_result(result: dict, as_json: bool) -> int:
+    table = result.pop("table")
+    print(json.dumps(result) if as_json else table)
+    return 0
+
+
+def cmd_bench_graph(args: argparse.Namespace) -> int:
+    from .graph_bench import bench_graph
+
+    _check_stream(args, "graph")
+    ros_args = getattr(args, "ros_args", [])
+    if args.matrix:
+        from tqdm import tqdm
+
+        from .graph_bench import MATRIX, matrix_table
+
+        rows = [bench_graph(seconds=args.seconds, rate=args.rate, width=w, height=h, perception_args=ros_args,
+                            compressed=c, publisher=p, dds=args.dds)
+                for p, c, (w, h) in tqdm(MATRIX, desc="bench graph")]
+        for r in rows:
+            r.pop("table")
+        print("\n".join(json.dumps(r) for r in rows) if args.json else matrix_table(rows))
+        return 0
+    return _print_result(bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
+                                     perception_args=ros_args, compressed=args.compressed,
+                                     publisher=args.publisher, dds=args.dds), args.json)
+
+
+def cmd_bench_transport(args: argparse.Namespace) -> int:
+    from .graph_bench import bench_transport
+
+    _check_stream(args, "transport")
+    return _print_result(bench_transport(args.seconds, args.rate, args.width, args.height, args.compressed,
+                                         args.publisher, args.dds, args.deserialize), args.json)
+
+
+def cmd_servoing(args: argparse.Namespace) -> int:
+    from .experiment import run_servoing
+
+    _scenario(args.scenario, args.set)  # validate before starting processes
+    if args.trials < 1:
+        raise ConfigError("--trials must be at least 1")
+    ros_args = getattr(args, "ros_args", [])
+    summary = run_servoing(args.trials, args.scenario, args.out, args.max_heading, controller_args=ros_args,
+                           perception_args=ros_args, video_trial=args.video_trial, overrides=args.set)
+    print(json.dumps(summary, indent=1))
+    print(f"written: {args.out}/summary.json, trials.json, servoing.png", file=sys.stderr)
+    return 0
+
+
+def cmd_field(args: argparse.Namespace) -> int:
+    from .field_experiment import run_field
+
+    if args.trials < 1 or args.rows < 1:
+        raise ConfigError("--trials and --rows must be at least 1")
+    summary = run_field(args.rows, args.trials, args.out, args.scenario, args.set, args.vary, args.at_row_end,
+                        args.start_x, args.seed, None if args.gif_trial < 0 else args.gif_trial,
+                        getattr(args, "ros_args", []))
+    print(json.dumps(summary, indent=1))
+    print(f"written: {args.out}/summary.json, trials.json, paths.png, field.gif", file=sys.stderr)
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import DEFAULT_GRID, parse_point, run_sweep
+
+    if args.trials < 1:
+        raise ConfigError("--trials must be at least 1")
+    points = [parse_point(p) for p in args.point] if args.point else DEFAULT_GRID
+    for _, overrides in points:  # validate every point before starting processes
+        _scenario(args.scenario, overrides)
+    rows = run_sweep(points, args.trials, args.out, args.scenario, getattr(args, "ros_args", []))
+    from .sweep import markdown
+
+    print(markdown(rows, args.trials))
+    print(f"written: {args.out}/sweep.md, sweep.json, sweep.png", file=sys.stderr)
+    return 0
+
+
+def cmd_soak(args: argparse.Namespace) -> int:
+    from croprow_sim.soak_metrics import SoakLimits
+
+    from .soak import run_soak
+
+    limits = from_flags(args, SoakLimits, "limit")
+    result = run_soak(args.minutes, args.out, args.scenario, args.set, limits, args.realtime,
+                      getattr(args, "ros_args", []), getattr(args, "ros_args", []))
+    v = result["verdict"]
+    print((args.out / "soak.md").read_text())
+    print(f"written: {args.out}/soak.md, soak.json, graph.log", file=sys.stderr)
+    if not v["passed"]:
+        print(f"croprow bench soak: FAIL: {'; '.join(v['failures'])}", file=sys.stderr)
+        return 1
+    print(f"croprow bench soak: PASS ({args.minutes:g} min)", file=sys.stderr)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .experiment import run_servoing
+
+    out = args.out
+    summary = run_servoing(2, args.scenario, out, max_heading=args.heading, video_trial=0,
+                           overrides=[f"field.row_length={args.row_length}"])
+    print("\ncroprow demo — headless sim-in-the-loop visual servoing (2 trials, ±%.0f°, %.0f m row)"
+          % (args.heading, args.row_length))
+    print(f"  mean |Δθ|     {summary['mean_abs_dtheta_deg']:.2f}°")
+    print(f"  mean |ΔL|     {summary['mean_abs_lateral_cm']:.2f} cm")
+    print(f"  settling      {summary['mean_settling_frames']} frames")
+    print(f"  departures    {summary['departures']}")
+    print(f"  written: {out}/servoing.png (traces), {out}/camera.gif (camera view + overlay), {out}/summary.json")
+    return 0
