@@ -120,8 +120,10 @@ def test_a_broken_manifest_is_one_clear_error(tmp_path):
 
 
 def _croprow(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        str(ROOT / p) for p in ("croprow_perception", "croprow_control", "croprow_sim", "croprow_msgs_py")))
+    folders = [str(ROOT / p) for p in ("croprow_perception", "croprow_control", "croprow_sim", "croprow_msgs_py",
+                                        "croprow_bringup")]
+    inherited = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(folders + inherited))
     return subprocess.run([sys.executable, "-m", "croprow_bringup.cli", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
 
