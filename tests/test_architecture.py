@@ -33,14 +33,12 @@ ROS_MODULES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "
                "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs", "visualization_msgs"}
 # the thin adapters and graph tools: the only modules that may import ROS
 ROS_ADAPTERS = {
-    "croprow_msgs_py": {"bags", "diagnostics", "image_conv", "line_msg", "node_main", "params", "probe", "qos",
-                        "stamps"},
+    "croprow_msgs_py": {"diagnostics", "image_conv", "line_msg", "node_main", "params", "probe", "qos", "stamps"},
     "croprow_perception": {"node", "bag_detect", "bag_bench", "calibrate_io"},
     "croprow_control": {"node"},
     "croprow_sim": {"node"},
-    "croprow_bringup": {"bag_replay", "bag_tools", "camera_standin", "cli", "commands", "experiment",
-                        "field_experiment", "graph_bench", "graph_commands", "msgtypes", "param_tool", "session",
-                        "soak", "topic_tool", "view"},
+    "croprow_bringup": {"bag_replay", "bag_tools", "camera_standin", "experiment", "field_experiment", "graph_bench",
+                        "param_tool", "soak", "topic_tool", "view"},
 }
 # packages whose nodes a package starts by name (entry points) without importing them
 STARTS_NODES_OF = {"croprow_bringup": {"croprow_control"}}
