@@ -14,7 +14,7 @@ from croprow_msgs_py.dds import graph_environment
 from croprow_msgs_py.errors import ConfigError
 from croprow_msgs_py.launcher import Graph, param_file_args
 from croprow_msgs_py.line import RECORD_FIELDS, CropRowLine
-from croprow_msgs_py.line_msg import line_to_msg
+from croprow_msgs_py.line_msg import line_from_msg, line_to_msg
 from croprow_msgs_py.probe import Probe
 from croprow_msgs_py.session import LogSink, node
 
@@ -192,6 +192,8 @@ def test_launch_replay_of_a_real_bag_wires_the_graph_to_its_topics(image_topic):
             "-p odom_topic:=/a200_0000/platform/odom/filtered") in started["perception"]
     assert "use_sim_time:=true" in started["perception"] and "use_sim_time:=true" in started["controller"]
     assert "/croprow/line + /a200_0000/platform/odom/filtered → /cmd_vel" in proc.stdout  # the controller's topics
+    # the ground geometry is the bag's camera_info (the sim's D435i-like colour stream), not the fov defaults
+    assert "ground geometry from camera_info: 320x180, fx 232.8, fy 234.5" in proc.stdout, proc.stdout[-3000:]
     assert "published 624 messages" in proc.stdout  # 12 frames + 12 camera_info + 2 × 100 odometry + 400 IMU
     stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in lines}
     reader, store = open_reader(bag), typestore()
@@ -200,4 +202,5 @@ def test_launch_replay_of_a_real_bag_wires_the_graph_to_its_topics(image_topic):
     reader.close()
     assert len(frames) == 12
     assert stamps <= frames and len(stamps) == len(lines) >= 10, sorted(stamps)
+    assert sum(line_from_msg(m).found for _, m in lines) >= len(lines) - 1  # a drive along a row
     assert all(m.twist.linear.x == 0 for _, m in cmds), "replay starts the controller disarmed"
