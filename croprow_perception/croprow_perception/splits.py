@@ -156,8 +156,9 @@ def _pair_geometry(fa, fb, matcher) -> tuple[int, int, int, float]:
 def view_kinds(paths: list[Path], groups: np.ndarray, is_test: np.ndarray, progress: bool = True) -> list[str]:
     """Which view each image is (VIEWS), from how it matches the other images of its group: a squeezed whole
     frame meets its crops once stretched back to 16:9. In a group where one is found so, the others are its
-    crops; a group without one (a user's plain frames, neighbours of one drive) is of whole frames. Test
-    images are whole frames."""
+    crops. In a group without one, images at a camera's own aspect (a user's frames, neighbours of one drive)
+    are whole frames; square ones (CRDLD's views) cannot be told apart, and a crop scored as the robot's view
+    would measure a side row, so they count as crops. Test images are whole frames."""
     from tqdm import tqdm
 
     sift = cv2.SIFT_create(nfeatures=FEATURES)
@@ -180,6 +181,11 @@ def view_kinds(paths: list[Path], groups: np.ndarray, is_test: np.ndarray, progr
         if wholes:
             for i in idx:
                 kinds[i] = "whole" if i in wholes else "crop"
+        else:
+            for i in idx:
+                h, w = cv2.imread(str(paths[i]), cv2.IMREAD_REDUCED_GRAYSCALE_8).shape[:2]
+                if abs(w - h) <= 1:
+                    kinds[i] = "crop"
     return kinds
 
 
