@@ -8,7 +8,9 @@
   <license>Apache-2.0</license>
   <!-- every dependency the code imports (tests/test_architecture.py checks this list) -->
   <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>croprow_control</exec_depend>
   <exec_depend>croprow_msgs_py</exec_depend>
+  <exec_depend>croprow_perception</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>

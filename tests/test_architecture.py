@@ -18,6 +18,10 @@ ALLOWED = {
     "croprow_control": {"croprow_msgs_py"},
     "croprow_sim": {"croprow_msgs_py"},
 }
+# the one module that may compose the packages: the in-process closed loop runs perception's and the
+# controller's per-frame code on the simulator's frames without DDS (croprow_sim/fastloop.py, no ROS);
+# croprow_sim's other modules reach the two only through the graph
+COMPOSERS = {("croprow_sim", "fastloop"): {"croprow_perception", "croprow_control"}}
 ROS_MODULES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "geometry_msgs", "nav_msgs",
                "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs", "visualization_msgs"}
 # the thin adapters and graph tools: the only modules that may import ROS
@@ -55,7 +59,8 @@ def modules(pkg: str):
 def test_dependencies_point_one_way(pkg):
     for f, imps in modules(pkg):
         ours = {m for m in imps if m.startswith("croprow_")} - {pkg}
-        assert ours <= ALLOWED[pkg], f"{f.relative_to(ROOT)} imports {sorted(ours - ALLOWED[pkg])}"
+        allowed = ALLOWED[pkg] | COMPOSERS.get((pkg, f.stem), set())
+        assert ours <= allowed, f"{f.relative_to(ROOT)} imports {sorted(ours - allowed)}"
 
 
 @pytest.mark.parametrize("pkg", PACKAGES)

@@ -23,8 +23,9 @@ from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
 from croprow_msgs_py.node_main import run_node
 from croprow_msgs_py.params import ParameterHandler
 
-from .law import DISARMING, Arming, ControlParams, RowController, SafetyMonitor, SafetyParams, Stop, StopReason, usable
-from .mission import Mission, MissionParams, Pose
+from .follower import LineFollower
+from .law import DISARMING, Arming, ControlParams, SafetyMonitor, SafetyParams, Stop, StopReason
+from .mission import MissionParams, Pose
 
 
 @dataclass(frozen=True)
@@ -69,14 +70,12 @@ class ControllerNode(Node):
                                               "safety": (SafetyParams, ""), "mission": (MissionParams, "mission.")},
                                        self._on_params)
         s: ControllerSettings = self.params["node"]
-        self.law = RowController(self.params["control"])
-        self.safety = SafetyMonitor(self.params["safety"])
-        self.mission = Mission(self.params["mission"], self.law)
+        self.follower = LineFollower(self.params["control"], self.params["safety"], self.params["mission"])
+        self.law, self.mission = self.follower.law, self.follower.mission
         self.pose: Pose | None = None
         self._published_state: tuple | None = None
         self.arming = Arming(s.armed_on_start)
         self.stop: Stop | None = None if self.armed else Stop(StopReason.DISARMED)
-        self._last_cmd_time: float | None = None
         self._last_cmd = (0.0, 0.0)  # what was last published, repeated by the watchdog between lines
         # the watchdog ticks every 1/watchdog_rate: repeat at the tick that keeps min_publish_rate, with
         # half a tick of slack for timer jitter (at exactly 1/min_publish_rate a late tick waits one more)
@@ -115,17 +114,16 @@ class ControllerNode(Node):
         if group == "control":
             self.law.p = value
         elif group == "safety":
-            self.safety.p = value
+            self.follower.safety.p = value
         elif group == "mission":
             self.mission.p = value
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _dt(self, now: float) -> float:
-        dt = 0.0 if self._last_cmd_time is None else now - self._last_cmd_time
-        self._last_cmd_time = now
-        return min(max(dt, 0.0), 0.5)
+    @property
+    def safety(self) -> SafetyMonitor:
+        return self.follower.safety
 
     def _publish(self, v: float, w: float) -> None:
         if self.cmd_pub.msg_type is TwistStamped:
@@ -146,8 +144,7 @@ class ControllerNode(Node):
         if self.stop is None or stop.reason != self.stop.reason:
             self.get_logger().warning(f"stopping: {stop}")
         self.stop = stop
-        self.law.reset()
-        self._last_cmd_time = None
+        self.follower.halt()
         self._publish(0.0, 0.0)
 
     def stop_and_disarm(self, stop: Stop) -> None:
@@ -182,10 +179,6 @@ class ControllerNode(Node):
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self.pose = Pose(p.x, p.y, yaw, stamp if stamp > 0 else self._now())
 
-    def _safety_stop(self, now: float) -> Stop | None:
-        """The safety monitor's reason to stop, less a lost row where the mission drives blind."""
-        return self.safety.reason_to_stop(now, blind=not self.mission.expects_row)
-
     def _on_line(self, msg: PolygonStamped) -> None:
         try:
             line = line_from_msg(msg)
@@ -196,14 +189,11 @@ class ControllerNode(Node):
             return
         if not self.armed:
             return
-        now = self._now()
-        good = self.safety.observe(now, line, usable(line, self.law.p))
-        stop = self._safety_stop(now)
+        stop, cmd = self.follower.step(self._now(), line, self.pose)
         if stop:
             self._stop_for(stop)
             self._publish_mission()
             return
-        cmd = self.mission.step(now, line, good, self.pose, self._dt(now))
         self._publish_mission()
         if cmd.stop:
             self._halt(cmd.stop)
@@ -217,7 +207,7 @@ class ControllerNode(Node):
         if not self.armed:
             return
         now = self._now()
-        stop = self._safety_stop(now)
+        stop = self.follower.safety_stop(now)
         if stop is None and self.mission.needs_odometry and (
                 self.pose is None or now - self.pose.stamp > self.mission.p.odom_timeout):
             stop = Stop(StopReason.ODOM_LOST, f"needed in {self.mission.state.value}")
@@ -257,8 +247,7 @@ class ControllerNode(Node):
             self.get_logger().warning(f"arming {refused}")
             response.success, response.message = False, refused
             return response
-        self.safety = SafetyMonitor(self.safety.p)
-        self.mission.reset()
+        self.follower.rearm()
         self.stop = Stop(StopReason.NO_LINE, "armed")
         self.get_logger().info("armed")
         self._publish_mission()

@@ -35,14 +35,15 @@ from croprow_msgs_py.node_main import StartupError, run_node
 from croprow_msgs_py.params import ParameterHandler
 
 from .colour import ColourParams
-from .curve import CurveParams, RowMemory
+from .curve import CurveParams
 from .detector import BadImageError, CropRowDetector, NetworkParams, colour_notes
 from .ground import GroundCamera, MountParams
 from .model_io import ModelLoadError
 from .overlay import draw_detection
 from .row_end import RowEndParams
-from .tracking import RowTracker, TrackParams, Verdict
-from .tsm import ScanWindow, TSMParams, WindowParams
+from .stream import RowStream
+from .tracking import TrackParams, Verdict
+from .tsm import TSMParams, WindowParams
 
 COLOURLESS_MESSAGE = ("camera frames carry no colour (a mono stream or a grey image): the network finds rows by "
                       "their colour and reports none, so the robot stays stopped — publish the colour stream")
@@ -91,7 +92,6 @@ class _Prepared:
 
 
 POSE_MATCH_S = 0.2  # an odometry pose this close to the image stamp is the robot's pose for that frame
-MEMORY_MIN_CONFIDENCE = 0.5  # only confident fits leave their points for later frames
 
 
 class PerceptionNode(Node):
@@ -123,9 +123,8 @@ class PerceptionNode(Node):
         self.create_subscription(msg_type, self.image_topic, self.slot.put, qos.CAMERA_SUB)
         self.create_subscription(CameraInfo, s.camera_info_topic, self._on_camera_info, qos.CAMERA_SUB)
         self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)
-        self.memory = RowMemory(self.params["curve"].memory)
-        self.window = ScanWindow(self.params["window"])
-        self.tracker = RowTracker(self.params["track"])
+        self.stream = RowStream(self.detector, self.params["curve"], self.params["window"], self.params["track"])
+        self.memory, self.window, self.tracker = self.stream.memory, self.stream.window, self.stream.tracker
         self._poses: deque[tuple[float, float, float, float, float]] = deque(maxlen=90)  # stamp, x, y, yaw, odometer
         self._poses_lock = threading.Lock()
         self._stats = {"frames": 0, "bad": 0, "found": 0, "fallback": 0, "errors": 0, "colourless": 0, "pale": 0,
@@ -301,18 +300,9 @@ class PerceptionNode(Node):
     def _publish_detection(self, frame: _Prepared) -> None:
         header, rgb = frame.header, frame.rgb
         pose = self._pose_at(header.stamp.sec + header.stamp.nanosec * 1e-9)
-        if pose is None:
-            self.memory.reset()  # without odometry remembered points cannot be moved
-        det = self.detector.find(frame.x, frame.size, self.memory.points_in(pose) if pose is not None else None,
-                                 self.window.params_for(self.detector.tsm))
-        det.latency_ms = (time.perf_counter() - frame.t0) * 1000  # decoding and the wait between stages included
         stamp = header.stamp
-        line, verdict = self.tracker.update(det.to_line(stamp.sec, stamp.nanosec,
-                                                        header.frame_id or names.CAMERA_OPTICAL_FRAME))
-        if verdict not in (Verdict.GATED, Verdict.PENDING):  # an ungated row alone guides the window and the memory
-            self.window.update(det.line)
-            if pose is not None and det.ground is not None and det.ground.confidence >= MEMORY_MIN_CONFIDENCE:
-                self.memory.add(pose, det.ground.inliers)
+        det, line, verdict = self.stream.step(frame.x, frame.size, pose, stamp.sec, stamp.nanosec,
+                                              header.frame_id or names.CAMERA_OPTICAL_FRAME, frame.t0)
         self.line_pub.publish(line_to_msg(line))
         self._stats["frames"] += 1
         self._stats["found"] += det.line is not None

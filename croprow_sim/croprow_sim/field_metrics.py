@@ -50,6 +50,9 @@ def trial_metrics(fld: Field, frames: list[Frame], side_first: int = 1) -> dict:
     lo, hi = float(np.nanmin(ends[:, 0])), float(np.nanmax(ends[:, 1]))
     headland = 0.0
     pending_entry: dict | None = None
+    passes: list[dict] = []
+    lat_pass: list[float] = []  # the current pass's errors while following, inside the row's extent
+    head_pass: list[float] = []
     for prev, f in zip(frames, frames[1:]):
         r, d, he, lat = fld.errors(f.x, f.y, f.yaw)
         reach = HALF_LENGTH * abs(math.cos(f.yaw)) + HALF_WIDTH * abs(math.sin(f.yaw))  # the body along x
@@ -57,6 +60,8 @@ def trial_metrics(fld: Field, frames: list[Frame], side_first: int = 1) -> dict:
         if f.rows_done > prev.rows_done:  # stopped at a row end
             first, last = ends[row]
             stops.append(float(f.x - last) if direction > 0 else float(first - f.x))
+            passes.append(_pass(row, lat_pass, head_pass))
+            lat_pass, head_pass = [], []
         if f.state == "enter" and prev.state != "enter":  # a turn ended: which row is it in?
             pending_entry = {"row": r, "direction": d, "expected": expected_row + _next(side_first, len(entries),
                                                                                           direction)}
@@ -73,9 +78,24 @@ def trial_metrics(fld: Field, frames: list[Frame], side_first: int = 1) -> dict:
                 pending_entry = None
         elif f.state in ("follow", "end_approach") and inside and (abs(lat) > limit or r != row):
             departed = True
-    return {"rows_completed": len(stops), "row_end_stop_errors_m": stops, "entries": entries,
+        if f.state in ("follow", "end_approach") and inside and r == row and pending_entry is None:
+            lat_pass.append(lat)
+            head_pass.append(he)
+    if lat_pass:  # a pass that did not reach its row end (a departure, the frame limit)
+        passes.append(_pass(row, lat_pass, head_pass))
+    return {"rows_completed": len(stops), "row_end_stop_errors_m": stops, "entries": entries, "passes": passes,
             "departed": departed, "max_headland_m": float(headland), "duration_s": frames[-1].t - frames[0].t,
             "final_state": frames[-1].state}
+
+
+def _pass(row: int, lat: list[float], head: list[float]) -> dict:
+    """Cross-track error RMS and maximum of one pass along a row (the form of ISO 12188-2's tests), and its
+    heading error RMS: the frames spent following the row inside its extent."""
+    a, h = np.abs(np.array(lat, float)), np.degrees(np.abs(np.array(head, float)))
+    return {"row": int(row), "frames": int(a.size),
+            "xte_rms_cm": float(np.sqrt(np.mean(a ** 2)) * 100) if a.size else None,
+            "xte_max_cm": float(a.max() * 100) if a.size else None,
+            "heading_rms_deg": float(np.sqrt(np.mean(h ** 2))) if h.size else None}
 
 
 def _next(side_first: int, turn: int, direction: int) -> int:
@@ -87,6 +107,7 @@ def _next(side_first: int, turn: int, direction: int) -> int:
 def summarise(per_trial: list[dict], headland_width: float) -> dict:
     stops = [e for m in per_trial for e in m["row_end_stop_errors_m"]]
     entries = [e for m in per_trial for e in m["entries"]]
+    passes = [x for m in per_trial for x in m.get("passes", []) if x["frames"]]
 
     def stat(values, fn):
         return float(fn(values)) if len(values) else None
@@ -105,6 +126,8 @@ def summarise(per_trial: list[dict], headland_width: float) -> dict:
         "reentry_heading_deg": {"mean": stat([e["heading_deg"] for e in entries], np.mean),
                                 "max": stat([e["heading_deg"] for e in entries], np.max)},
         "departures": int(sum(m["departed"] for m in per_trial)),
+        "xte_rms_cm": stat([x["xte_rms_cm"] for x in passes], lambda v: np.sqrt(np.mean(np.square(v)))),
+        "xte_max_cm": stat([x["xte_max_cm"] for x in passes], np.max),
         "max_headland_m": stat([m["max_headland_m"] for m in per_trial], np.max),
         "headland_width_m": headland_width,
         "turns_inside_headland": all(m["max_headland_m"] <= headland_width for m in per_trial),
