@@ -67,7 +67,29 @@ def register(verbs: Verbs) -> None:
                    help="field seed of the first trial (default: the scenario's field.seed; the field scenario's is 1)")
     p.add_argument("--gif-trial", type=int, default=0, help="write field.gif of this trial (0-based; -1 = none)")
     p.add_argument("--out", type=Path, default=Path("field_out"))
+    p.add_argument("--fast", action="store_true",
+                   help="the same trials in one process per worker without DDS (croprow_sim/fastloop.py): "
+                        "summary.json and trials.json, no plots; --ros-args are refused")
+    p.add_argument("--workers", type=int, default=0, help="--fast: worker processes (0 = one per core)")
     p.set_defaults(func=cmd_field)
+
+    p = e.add_parser("endurance", help="fields drawn from a distribution, driven serpentine in the fast loop until "
+                                        "--km: interventions, km per intervention, cross-track error",
+                     description="Each field is drawn from --fields (a YAML of ranges; shipped: default, hard in "
+                                 "croprow_sim/scenarios/endurance) and driven in the in-process loop "
+                                 "(croprow_sim/fastloop.py) by the nodes' default parameters; after each "
+                                 "intervention the robot is put back on its row (croprow_sim/endurance.py).")
+    p.add_argument("--km", type=float, required=True, help="distance to drive (the last field is driven whole)")
+    p.add_argument("--fields", default="default", help="distribution YAML or a shipped name (default, hard)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run: field k is drawn from (seed, k)")
+    p.add_argument("--workers", type=int, default=0, help="worker processes (0 = one per core)")
+    p.add_argument("--rate", type=float, default=10.0, help="camera frames per second (the graph's is 30)")
+    p.add_argument("--size", default="320x180", help="rendered camera frame, WIDTHxHEIGHT")
+    p.add_argument("--cluster", default=None, metavar="ADDRESS",
+                   help="run the fields on a Ray cluster (ray.init(address=ADDRESS); 'local' starts one here)")
+    p.add_argument("--max-fields", type=int, default=100000, help="stop after this many fields whatever --km says")
+    p.add_argument("--out", type=Path, default=Path("endurance_out"))
+    p.set_defaults(func=cmd_endurance)
 
     p = verbs.group("bench", help="benchmarks that print figures").add_parser(
         "sim", help="rendered frames/s at the scenario's resolution")
@@ -144,12 +166,46 @@ def cmd_field(args: argparse.Namespace) -> int:
 
     if args.trials < 1 or args.rows < 1:
         raise ConfigError("--trials and --rows must be at least 1")
+    if args.fast:
+        from .fast_field import run_field_fast
+
+        if getattr(args, "ros_args", []):
+            raise ConfigError("--fast runs the nodes' default parameters: --ros-args are not supported with it")
+        if args.workers < 0:
+            raise ConfigError("--workers must be 0 (one per core) or more")
+        summary = run_field_fast(args.rows, args.trials, args.out, args.scenario, args.set, args.vary,
+                                 args.at_row_end, args.start_x, args.seed, args.workers)
+        print(json.dumps(summary, indent=1))
+        print(f"written: {args.out}/summary.json, trials.json", file=sys.stderr)
+        return 0
     summary = run_field(args.rows, args.trials, args.out, args.scenario, args.set, args.vary, args.at_row_end,
                         args.start_x, args.seed, None if args.gif_trial < 0 else args.gif_trial,
                         getattr(args, "ros_args", []))
     print(json.dumps(summary, indent=1))
     print(f"written: {args.out}/summary.json, trials.json, paths.png, field.gif", file=sys.stderr)
     return 0
+
+
+def camera_size(text: str) -> tuple[int, int]:
+    w, sep, h = text.lower().partition("x")
+    if not sep or not w.isdigit() or not h.isdigit() or int(w) < 16 or int(h) < 16:
+        raise ConfigError(f"--size must look like 320x180 (16 px or more each), got {text!r}")
+    return int(w), int(h)
+
+
+def cmd_endurance(args: argparse.Namespace) -> int:
+    from .endurance import run_endurance
+
+    width, height = camera_size(args.size)
+    if not args.rate > 0 or args.workers < 0 or args.max_fields < 1:
+        raise ConfigError("--rate must be > 0, --workers 0 or more and --max-fields at least 1")
+    command = "croprow experiment endurance " + " ".join(sys.argv[3:]) if len(sys.argv) > 3 else ""
+    summary = run_endurance(args.km, args.fields, args.out, args.seed, args.workers,
+                            {"rate": args.rate, "width": width, "height": height}, args.cluster, args.max_fields,
+                            command)
+    print((args.out / "endurance.md").read_text())
+    print(f"written: {args.out}/endurance.md, endurance.json", file=sys.stderr)
+    return 0 if summary["fields"] else 1
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 from croprow_control.follower import LineFollower
 from croprow_control.law import ControlParams, SafetyParams, Stop, StopReason
-from croprow_control.mission import MissionParams, Pose, State
+from croprow_control.mission import MissionParams, Pose
 from croprow_msgs_py.line import CropRowLine
 from croprow_perception.detector import CropRowDetector
 from croprow_perception.ground import GroundCamera
@@ -130,7 +130,7 @@ class Trial:
             self._odo = (ox, oy, 0.0)
         else:
             self._odo = (ox, oy, self._odo[2] + math.hypot(ox - self._odo[0], oy - self._odo[1]))
-        rgb = sim.render()
+        rgb = self.last_rgb = sim.render()
         det = self.loop.detector
         x = det.prepare(rgb)
         _, line, _ = self.stream.step(x, (rgb.shape[1], rgb.shape[0]), (ox, oy, oyaw, self._odo[2]), sec, nsec,
@@ -195,5 +195,7 @@ def drive_field(loop: FastLoop, scenario: Scenario, rows: int, start_x: float = 
     return frames
 
 
-def done(mission) -> bool:
-    return mission.state is State.DONE
+def mission_params(rows: int, headland_width: float, side: int = 1) -> MissionParams:
+    """A serpentine of ``rows`` rows, its first turn to the left (``side`` +1) or right."""
+    return MissionParams(at_row_end="serpentine", rows=rows, headland_width=headland_width,
+                         first_turn="left" if side > 0 else "right")
