@@ -26,6 +26,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip: mujoco (no rosdep key: pip install mujoco) -->
+  <!-- pip: ray (optional, croprow experiment endurance --cluster: pip install ray) -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -36,7 +36,7 @@ ROS_ADAPTERS = {
 PYTHON_DEPS = {"numpy": "python3-numpy", "cv2": "python3-opencv", "yaml": "python3-yaml",
                "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm", "PIL": "python3-pil",
                "torch": "pip:torch", "mujoco": "pip:mujoco", "rosbags": "pip:rosbags",
-               "foxglove": "pip:foxglove-sdk", "numba": "python3-numba"}
+               "foxglove": "pip:foxglove-sdk", "numba": "python3-numba", "ray": "pip:ray"}
 
 
 def imports_of(path: Path) -> set[str]:
