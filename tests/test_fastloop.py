@@ -136,3 +136,23 @@ def test_the_fast_loop_agrees_with_the_dds_graph_on_two_fields(tmp_path):
         assert all(abs(x - y) <= STOP_BOUND_M for x, y in zip(a["row_end_stop_errors_m"], b["row_end_stop_errors_m"]))
         assert all(abs(x["lateral_cm"] - y["lateral_cm"]) <= ENTRY_BOUND_CM for x, y in zip(a["entries"], b["entries"]))
         assert all(abs(x["xte_rms_cm"] - y["xte_rms_cm"]) <= XTE_BOUND_CM for x, y in zip(a["passes"], b["passes"]))
+
+
+def _results(out):
+    data = json.loads((out / "endurance.json").read_text())
+    return [{k: v for k, v in f.items() if k not in ("wall_s", "cpu_s")} for f in data["fields"]]
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+def test_an_endurance_run_on_a_local_ray_cluster_of_two_workers_gives_the_same_fields(tmp_path):
+    pytest.importorskip("ray")
+    dist = tmp_path / "short.yaml"
+    dist.write_text("base: field\nrows_per_field: 1\nfield:\n  row_length: 2.5\n  curvature: [-0.01, 0.01]\n"
+                    "  row_spacing: [0.55, 0.7]\n")
+    camera = {"rate": 10.0, "width": 320, "height": 180}
+    en.run_endurance(1.0, str(dist), tmp_path / "here", seed=5, workers=1, camera=camera, max_fields=2)
+    s = en.run_endurance(1.0, str(dist), tmp_path / "ray", seed=5, workers=2, camera=camera, cluster="local",
+                         max_fields=2)
+    assert s["fields"] == 2 and s["cluster"] == "local"
+    assert _results(tmp_path / "here") == _results(tmp_path / "ray")

@@ -275,7 +275,7 @@ def drive_endurance_field(loop, task: dict) -> dict:
     sc = from_dict(task["scenario"])
     rows = int(task["rows"])
     fld = generate_field(sc.field)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     trial = loop.trial(sc, 0.0, mission_params(rows, sc.field.headland_width))
     w = _Watch(fld, rows, trial.sim.row)
     x0 = w.row_start(w.row, 1)
@@ -373,7 +373,8 @@ def drive_endurance_field(loop, task: dict) -> dict:
         trial.close()
     p = sc.field
     return {"index": task["index"], "seed": p.seed, "rows": rows, "rows_done": w.rows_done, "km": km,
-            "sim_s": sim_s, "wall_s": time.perf_counter() - t0, "end": end_reason,
+            "sim_s": sim_s, "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
+            "end": end_reason,
             "interventions": interventions, "passes": passes,
             "conditions": {"row_spacing": p.row_spacing, "curvature": p.curvature, "plant_height": p.plant_height,
                            "gap_probability": p.gap_probability, "weed_density": p.weed_density,
@@ -413,7 +414,7 @@ def summarise(fields: list[dict], km_target: float) -> dict:
             "xte_max_cm": max([p["xte_max_cm"] for p in full], default=None),
             "xte_rms_cm_per_pass_p95": float(np.percentile([p["xte_rms_cm"] for p in full], 95)) if full else None,
             "heading_rms_deg": rms([p["heading_rms_deg"] for p in full]),
-            "sim_s": sum(f["sim_s"] for f in fields),
+            "sim_s": sum(f["sim_s"] for f in fields), "cpu_s": sum(f["cpu_s"] for f in fields),
             "worst_fields": [{"index": f["index"], "seed": f["seed"], "interventions": len(f["interventions"]),
                               "xte_max_cm": max([p["xte_max_cm"] for p in f["passes"]] or [math.nan]),
                               "conditions": f["conditions"]} for f in worst]}
@@ -433,7 +434,7 @@ def markdown(summary: dict, fields: list[dict], command: str) -> str:
     lines = [f"# Endurance: {s['distribution']}", "", f"`{command}`", "",
              f"- driven: **{s['km']:.3f} km** over {s['fields']} fields, {s['rows']} rows "
              f"({s['sim_s'] / 3600:.2f} h simulated; {s['wall_s'] / 60:.1f} min wall on {s['workers']} workers, "
-             f"real-time factor {s['real_time_factor']:.2f}, "
+             f"real-time factor {s['real_time_factor']:.2f}, {s['sim_s'] / max(s['cpu_s'], 1e-9):.2f} per busy core, "
              f"{s['wall_s'] / 60 / max(s['km'], 1e-9):.0f} min wall per km; "
              f"load average {s['load_before']} before, {s['load_after']} after)",
              f"- interventions: **{s['interventions']}** — " + ", ".join(f"{n} {kind}" for kind, n in

@@ -19,11 +19,11 @@ def _trial(loop, task: dict) -> dict:
     from .field import generate_field
 
     sc = from_dict(task["scenario"])
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     frames = drive_field(loop, sc, task["rows"], task["start_x"], task["at_row_end"])
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     m = trial_metrics(generate_field(sc.field), frames)
-    m.update(sim_s=frames[-1].t - frames[0].t, wall_s=wall, frames=len(frames))
+    m.update(sim_s=frames[-1].t - frames[0].t, wall_s=wall, cpu_s=cpu, frames=len(frames))
     return m
 
 
@@ -51,7 +51,9 @@ def run_field_fast(rows: int, trials: int, out: Path, scenario: str | None = Non
     wall = time.perf_counter() - t0
     summary = summarise(per_trial, scenarios[0].field.headland_width)
     sim_s = sum(m["sim_s"] for m in per_trial)
-    summary.update(at_row_end=at_row_end, rows_per_trial=rows, scenario=scenarios[0].name, vary=vary or [],
+    cpu_s = sum(m["cpu_s"] for m in per_trial)
+    summary.update(cpu_s=cpu_s, real_time_factor_per_core=sim_s / cpu_s,
+                   at_row_end=at_row_end, rows_per_trial=rows, scenario=scenarios[0].name, vary=vary or [],
                    loop="fast", wall_s=wall, sim_s=sim_s, real_time_factor=sim_s / wall)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     (out / "trials.json").write_text(json.dumps(per_trial, indent=1))
