@@ -16,8 +16,9 @@ After each the robot is put back on the row it should be in, heading along it, a
 along the row from where it was (with at least ``PUT_BACK_AHEAD`` m of row left, else where that
 much is left), or at the start of the next row when the row it was on is done (a bad row-end stop,
 an incident in the headland); its controller is armed afresh for the rows left, turning to the side
-the serpentine goes next. Distance is the simulator's odometer (the robot's own wheels); carrying it
-back adds none.
+the serpentine goes next. The third intervention on one row is its last: the person drives the rest
+of that row by hand and puts the robot at the start of the next. Distance is the simulator's odometer
+(the robot's own wheels); carrying it back, or driving it by hand, adds none.
 """
 from __future__ import annotations
 
@@ -46,6 +47,7 @@ NO_PROGRESS_S = 10.0
 PUT_BACK_BEHIND = 1.0  # m back along the row from where the robot was
 PUT_BACK_AHEAD = 3.0  # m of row at least left ahead of the robot put back (it must see the end come)
 ENTRY_INTO_ROW = 0.3  # m into the next row where a robot is put at its start
+MAX_ON_ROW = 3  # interventions on one row after which the person drives the rest of it by hand
 GIF_FRAMES = 40  # camera frames before an intervention kept for its GIF (4 s at 10 Hz)
 SECTIONS = ("field", "camera", "robot")
 
@@ -286,6 +288,7 @@ def drive_endurance_field(loop, task: dict) -> dict:
     recent: deque = deque(maxlen=GIF_FRAMES)
     history: deque = deque()  # (t, x, y, yaw) of the last NO_PROGRESS_S seconds
     mission_rows = 0  # the mission's own count since it was armed
+    on_row = [0]  # interventions on the row now driven
     gif_dir = Path(task["out"]) / "interventions" if task.get("out") else None
     limit = int(task.get("max_frames") or (rows * (sc.field.row_length / 0.2 + 60) + 60) * sc.camera.rate)
     end_reason = "frame limit"
@@ -309,7 +312,13 @@ def drive_endurance_field(loop, task: dict) -> dict:
             item["gif"] = _gif(gif_dir / f"field{task['index']:04d}_{len(interventions)}_{kind}.gif", list(recent))
         interventions.append(item)
         end_pass(True)
+        on_row[0] += 1
+        if where != "next" and on_row[0] >= MAX_ON_ROW:  # the same row again: the person drives it out
+            item["detail"] += f"; the {MAX_ON_ROW}th on this row: the person drives the rest of it"
+            w.rows_done += 1
+            where = "next"
         if where == "next":
+            on_row[0] = 0
             if w.rows_done >= rows:
                 return False
             w.next_row()
@@ -333,6 +342,7 @@ def drive_endurance_field(loop, task: dict) -> dict:
                 mission_rows = m.rows_done
                 err = w.stop_error(x)
                 w.rows_done += 1
+                on_row[0] = 0
                 end_pass(False)
                 if not STOP_WINDOW[0] <= err <= STOP_WINDOW[1]:
                     if not intervene("row_end_stop", f"stopped {err:+.2f} m past the last plant of row {w.row}",
@@ -358,7 +368,9 @@ def drive_endurance_field(loop, task: dict) -> dict:
             if hit is not None:
                 # in the headland or at the start of the next row, the row the robot was on is done
                 headland = f.state in ("turn", "at_end") or (f.state == "enter" and not w.inside(w.row, x, 0.5))
-                intervene(*hit, f.t, s, "start" if headland or hit[0] == "wrong_row" else "along")
+                if not intervene(*hit, f.t, s, "start" if headland or hit[0] == "wrong_row" else "along"):
+                    end_reason = "rows done"
+                    break
                 mission_rows = 0
                 continue
             if f.state in ("follow", "end_approach") and w.inside(w.row, x):
