@@ -358,8 +358,8 @@ def drive_endurance_field(loop, task: dict) -> dict:
                 continue
             hit = check(w, f.state, x, y, yaw, track, spacing)
             history.append((f.t, x, y, yaw))
-            while history and f.t - history[0][0] > NO_PROGRESS_S:
-                history.popleft()
+            while len(history) > 1 and f.t - history[1][0] >= NO_PROGRESS_S - 1e-6:
+                history.popleft()  # the oldest kept is the newest at least NO_PROGRESS_S old (sums of periods)
             if hit is None and history and f.t - history[0][0] >= NO_PROGRESS_S - 1e-6:
                 t_, x_, y_, yaw_ = history[0]
                 if math.hypot(x - x_, y - y_) < 0.05 and abs(math.remainder(yaw - yaw_, 2 * math.pi)) < math.radians(5):
@@ -446,9 +446,9 @@ def markdown(summary: dict, fields: list[dict], command: str) -> str:
     lines = [f"# Endurance: {s['distribution']}", "", f"`{command}`", "",
              f"- driven: **{s['km']:.3f} km** over {s['fields']} fields, {s['rows']} rows "
              f"({s['sim_s'] / 3600:.2f} h simulated; {s['wall_s'] / 60:.1f} min wall on {s['workers']} workers, "
-             f"real-time factor {s['real_time_factor']:.2f}, {s['sim_s'] / max(s['cpu_s'], 1e-9):.2f} per busy core, "
-             f"{s['wall_s'] / 60 / max(s['km'], 1e-9):.0f} min wall per km; "
-             f"load average {s['load_before']} before, {s['load_after']} after)",
+             f"real-time factor {s['real_time_factor']:.2f}, {s['sim_s'] / max(s['cpu_s'], 1e-9):.2f} per busy core"
+             + (f", {s['wall_s'] / 60 / s['km']:.0f} min wall per km" if s["km"] > 0 else "")
+             + f"; load average {s['load_before']} before, {s['load_after']} after)",
              f"- interventions: **{s['interventions']}** — " + ", ".join(f"{n} {kind}" for kind, n in
                                                                         s["by_kind"].items()),
              f"- km per intervention: **{_fmt(k['estimate'])}** (95 % interval {_fmt(k['low'])} … "

@@ -1,7 +1,9 @@
 """Agreement of the fast loop with the DDS graph on the same field trials: two trials.json of `croprow
 experiment field` (one run with --fast) → agreement.md and agreement.json beside this script.
 
-    python docs/results/fastloop/compare.py DDS_DIR FAST_DIR "COMMAND OF THE RUNS"
+    python docs/results/fastloop/compare.py DDS_DIR FAST_DIR "COMMAND OF THE RUNS" [NAME]
+
+NAME (default agreement) names the files; the columns say DDS and fast, whatever the two runs were.
 """
 import json
 import sys
@@ -26,9 +28,11 @@ def per_trial(m: dict) -> dict:
             "departed": int(m["departed"])}
 
 
-def main(dds_dir: str, fast_dir: str, command: str) -> None:
+def main(dds_dir: str, fast_dir: str, command: str, name: str = "agreement") -> None:
     dds = [per_trial(m) for m in json.loads((Path(dds_dir) / "trials.json").read_text())]
     fast_trials = json.loads((Path(fast_dir) / "trials.json").read_text())
+    n = min(len(dds), len(fast_trials))  # the trials both runs drove (the same seeds)
+    dds, fast_trials = dds[:n], fast_trials[:n]
     fast = [per_trial(m) for m in fast_trials]
     seeds = [m["overrides"][-1].split("=")[1] for m in fast_trials]
     keys = ["stop1_cm", "stop2_cm", "entry_lat_cm", "entry_head_deg", "xte_rms_cm", "xte_max_cm", "heading_rms_deg"]
@@ -60,14 +64,16 @@ def main(dds_dir: str, fast_dir: str, command: str) -> None:
               f"| {v['max_abs_diff']:.2f} |" for k, v in stats.items() if k in keys]
     lines += ["", "Totals over the trials, DDS / fast: " + "; ".join(f"{k} {stats[k]['dds']} / {stats[k]['fast']}"
                                                                       for k in counts)]
-    fs = json.loads((Path(fast_dir) / "summary.json").read_text())
-    lines += ["", f"Fast loop: {fs['sim_s']:.0f} s simulated in {fs['wall_s']:.0f} s wall "
-                  f"(real-time factor {fs['real_time_factor']:.2f})."]
-    (HERE / "agreement.md").write_text("\n".join(lines) + "\n")
-    (HERE / "agreement.json").write_text(json.dumps({"command": command, "seeds": seeds, "dds": dds, "fast": fast,
+    for label, d in (("first", dds_dir), ("second", fast_dir)):
+        fs = json.loads((Path(d) / "summary.json").read_text())
+        if "wall_s" in fs:  # the fast loop's runs time themselves (all their trials)
+            lines += ["", f"The {label} run: {fs['sim_s']:.0f} s simulated in {fs['wall_s']:.0f} s wall on "
+                          f"{fs.get('workers', 2)} workers (real-time factor {fs['real_time_factor']:.2f})."]
+    (HERE / f"{name}.md").write_text("\n".join(lines) + "\n")
+    (HERE / f"{name}.json").write_text(json.dumps({"command": command, "seeds": seeds, "dds": dds, "fast": fast,
                                                      "stats": stats}, indent=1))
     print("\n".join(lines))
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:4])
+    main(*sys.argv[1:5])
