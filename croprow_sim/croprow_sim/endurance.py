@@ -505,6 +505,9 @@ def run_endurance(km: float, fields_file: str, out: Path, seed: int = 0, workers
             break
     stream.close()
     wall = time.perf_counter() - t0
+    for gif in (out / "interventions").glob("field*.gif"):  # fields in flight when the distance was reached
+        if int(gif.name[5:9]) >= len(results):
+            gif.unlink()
     summary = summarise(results, km)
     summary.update(distribution=dist.name, fields_file=str(fields_file), seed=seed, wall_s=wall,
                    workers=workers or default_workers(), cluster=cluster or "",
