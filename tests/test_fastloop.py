@@ -96,6 +96,19 @@ def test_the_serpentine_alternates_sides_and_the_robot_is_put_back_a_metre_behin
     assert en.put_back_x(w, first + 0.2) == pytest.approx(first + en.ENTRY_INTO_ROW)
 
 
+@pytest.mark.parametrize("period", [0.1, 1 / 30, 1 / 15])
+def test_no_progress_after_ten_seconds_still_whatever_the_frame_period(period):
+    still, t = en.Stillness(), 0.0
+    first = None
+    for _ in range(int(12 / period)):
+        if still.add(t, 1.0, 2.0, 0.3) and first is None:
+            first = t
+        t += period
+    assert first == pytest.approx(en.NO_PROGRESS_S, abs=period)
+    still.clear()
+    assert not any(still.add(k * period, 0.02 * k * period, 0.0, 0.0) for k in range(int(12 / period)))  # creeping
+
+
 @pytest.mark.sim
 @pytest.mark.slow
 def test_an_endurance_run_of_one_short_field_in_this_process(tmp_path):

@@ -249,6 +249,26 @@ def check(w: _Watch, state: str, x: float, y: float, yaw: float, track: float, s
     return None
 
 
+class Stillness:
+    """Whether the robot has neither moved 5 cm nor turned 5° over the last ``NO_PROGRESS_S`` seconds."""
+
+    def __init__(self) -> None:
+        self._poses: deque = deque()  # (t, x, y, yaw), the oldest the newest at least NO_PROGRESS_S old
+
+    def clear(self) -> None:
+        self._poses.clear()
+
+    def add(self, t: float, x: float, y: float, yaw: float) -> bool:
+        p = self._poses
+        p.append((t, x, y, yaw))
+        # times are sums of camera periods: compared with a margin, or a window of exactly 10 s never fills
+        while len(p) > 1 and t - p[1][0] >= NO_PROGRESS_S - 1e-6:
+            p.popleft()
+        t0, x0, y0, yaw0 = p[0]
+        return t - t0 >= NO_PROGRESS_S - 1e-6 and math.hypot(x - x0, y - y0) < 0.05 \
+            and abs(math.remainder(yaw - yaw0, 2 * math.pi)) < math.radians(5)
+
+
 def put_back_x(w: _Watch, x: float) -> float:
     """Where along its row the robot is put back (``PUT_BACK_BEHIND``, ``PUT_BACK_AHEAD``)."""
     first, last = w.ends[w.row]
@@ -286,7 +306,7 @@ def drive_endurance_field(loop, task: dict) -> dict:
     interventions, passes = [], []
     lat_pass, head_pass = [], []
     recent: deque = deque(maxlen=GIF_FRAMES)
-    history: deque = deque()  # (t, x, y, yaw) of the last NO_PROGRESS_S seconds
+    still = Stillness()
     mission_rows = 0  # the mission's own count since it was armed
     on_row = [0]  # interventions on the row now driven
     gif_dir = Path(task["out"]) / "interventions" if task.get("out") else None
@@ -327,7 +347,7 @@ def drive_endurance_field(loop, task: dict) -> dict:
         trial.place(x_put, float(fld.row_y(w.row, x_put)), yaw)
         trial.arm(mission_params(rows - w.rows_done, sc.field.headland_width, w.side()))
         trial.stream.reset()
-        history.clear()
+        still.clear()
         recent.clear()
         return True
 
@@ -357,14 +377,9 @@ def drive_endurance_field(loop, task: dict) -> dict:
                 w.next_row()
                 continue
             hit = check(w, f.state, x, y, yaw, track, spacing)
-            history.append((f.t, x, y, yaw))
-            while len(history) > 1 and f.t - history[1][0] >= NO_PROGRESS_S - 1e-6:
-                history.popleft()  # the oldest kept is the newest at least NO_PROGRESS_S old (sums of periods)
-            if hit is None and history and f.t - history[0][0] >= NO_PROGRESS_S - 1e-6:
-                t_, x_, y_, yaw_ = history[0]
-                if math.hypot(x - x_, y - y_) < 0.05 and abs(math.remainder(yaw - yaw_, 2 * math.pi)) < math.radians(5):
-                    hit = ("no_progress", f"still for {NO_PROGRESS_S:g} s in {f.state}"
-                                          + (f" ({st.stop})" if st.stop else ""))
+            if still.add(f.t, x, y, yaw) and hit is None:
+                hit = ("no_progress", f"still for {NO_PROGRESS_S:g} s in {f.state}"
+                                      + (f" ({st.stop})" if st.stop else ""))
             if hit is not None:
                 # in the headland or at the start of the next row, the row the robot was on is done
                 headland = f.state in ("turn", "at_end") or (f.state == "enter" and not w.inside(w.row, x, 0.5))
