@@ -69,6 +69,12 @@ def _watch():
     return en._Watch(fld, 3, fld.central_row), fld
 
 
+def test_a_row_without_plants_has_its_sown_extent():
+    fld = generate_field(FieldParams(row_length=3.0, row_extension=0.0, row_count=5, gap_probability=1.0, seed=1))
+    w = en._Watch(fld, 2, fld.central_row)
+    assert tuple(w.ends[w.row]) == (0.0, 3.0) and w.row_start(w.row, 1) == pytest.approx(en.ENTRY_INTO_ROW)
+
+
 def test_interventions_from_the_pose_a_wheel_on_a_row_and_a_wrong_row():
     w, fld = _watch()
     y0 = float(fld.row_y(w.row, 2.0))

@@ -193,6 +193,9 @@ class _Watch:
     def __init__(self, fld, rows: int, start_row: int) -> None:
         self.fld = fld
         self.ends = np.array([fld.row_extent(i) for i in range(len(fld.row_offsets))])
+        # a row whose every seed fell in a gap has no plants: its sown extent stands in (0 … row_length)
+        empty = np.isnan(self.ends[:, 0])
+        self.ends[empty] = (0.0, fld.params.row_length)
         self.rows = rows
         self.row, self.direction = start_row, 1
         self.rows_done = 0  # rows finished in this field (the mission's count restarts at each re-arm)
