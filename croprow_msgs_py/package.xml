@@ -15,6 +15,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <!-- pip: rosbags (no rosdep key: pip install rosbags) -->
   <test_depend>python3-pytest</test_depend>
   <export>

@@ -8,10 +8,10 @@ import math
 
 import pytest
 
-from croprow_msgs_py.errors import ConfigError
-from croprow_msgs_py.line import CropRowLine
 from croprow_bringup import endurance as en
 from croprow_bringup.fastloop import as_sent, stamp_of
+from croprow_msgs_py.errors import ConfigError
+from croprow_msgs_py.line import CropRowLine
 from croprow_sim.field import FieldParams, generate_field
 
 pytestmark = [pytest.mark.unit]

@@ -32,10 +32,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from croprow_msgs_py.config import read_mapping
 from croprow_msgs_py.errors import ConfigError
-
 from croprow_sim.field_metrics import HALF_LENGTH
 from croprow_sim.scenario import SCENARIO_DIR, ScenarioError, from_dict, load_scenario
 
@@ -107,17 +106,7 @@ def _check_spec(spec, where: str) -> None:
 def load_distribution(path: str | Path) -> Distribution:
     """Read an endurance YAML (a bare name: croprow_sim/scenarios/endurance/NAME.yaml); every field it
     can draw is checked on two draws of its ranges' ends."""
-    p = Path(path)
-    if not p.exists() and (ENDURANCE_DIR / f"{p}.yaml").exists():
-        p = ENDURANCE_DIR / f"{p}.yaml"
-    if not p.is_file():
-        raise ConfigError(f"endurance fields file not found: {path}")
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{p}: expected a mapping (base, rows_per_field, {', '.join(SECTIONS)})")
+    p, data = read_mapping(path, ENDURANCE_DIR, "endurance fields file", "base, rows_per_field, " + ", ".join(SECTIONS))
     unknown = set(data) - {"name", "base", "rows_per_field", *SECTIONS}
     if unknown:
         raise ConfigError(f"{p}: unknown key(s) {', '.join(sorted(unknown))} "
@@ -294,8 +283,9 @@ def _gif(path: Path, frames: list) -> str:
 def drive_endurance_field(loop, task: dict) -> dict:
     """One field of an endurance run (``task``: index, scenario, rows, out): its km, interventions and
     passes. A module-level function: the pool's workers run it."""
-    from .fastloop import mission_params
     from croprow_sim.field import generate_field
+
+    from .fastloop import mission_params
 
     sc = from_dict(task["scenario"])
     rows = int(task["rows"])

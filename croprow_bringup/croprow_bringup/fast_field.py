@@ -8,15 +8,16 @@ import time
 from pathlib import Path
 
 from croprow_msgs_py.errors import ConfigError
-
-from .field_experiment import first_seed, trial_overrides
 from croprow_sim.field_metrics import summarise, trial_metrics
 from croprow_sim.scenario import from_dict, load_scenario
 
+from .field_experiment import first_seed, trial_overrides
+
 
 def _trial(loop, task: dict) -> dict:
-    from .fastloop import drive_field
     from croprow_sim.field import generate_field
+
+    from .fastloop import drive_field
 
     sc = from_dict(task["scenario"])
     t0, c0 = time.perf_counter(), time.process_time()

@@ -29,7 +29,6 @@ from croprow_msgs_py.line import CropRowLine
 from croprow_perception.detector import CropRowDetector
 from croprow_perception.ground import GroundCamera
 from croprow_perception.stream import RowStream
-
 from croprow_sim.field_metrics import Frame
 from croprow_sim.scenario import Scenario
 from croprow_sim.simulation import Simulation

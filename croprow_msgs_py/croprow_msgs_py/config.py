@@ -12,9 +12,30 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
+
+
+def read_mapping(path: str | Path, folder: Path, what: str, keys: str,
+                 error: type[ConfigError] = ConfigError) -> tuple[Path, dict]:
+    """A YAML file's top-level mapping: ``path``, or where it does not exist, ``folder/PATH.yaml`` (a shipped
+    file by bare name). ``what`` names the file in errors ("scenario file"); ``keys`` the expected sections."""
+    import yaml
+
+    p = Path(path)
+    if not p.exists() and (folder / f"{p}.yaml").exists():
+        p = folder / f"{p}.yaml"
+    if not p.is_file():
+        raise error(f"{what} not found: {path}")
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise error(f"{p}: not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise error(f"{p}: expected a mapping ({keys})")
+    return p, data
 
 
 def setting(default: Any, doc: str, low: float | None = None, high: float | None = None, live: bool = True):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import yaml
 
-from croprow_msgs_py.config import build
+from croprow_msgs_py.config import build, read_mapping
 from croprow_msgs_py.errors import ConfigError
 
 from .camera import CameraParams
@@ -63,17 +63,7 @@ def load_scenario(path: str | Path | None = None, overrides: list[str] | None = 
     """Read a scenario YAML (None/'' = default.yaml; a bare name = a file in croprow_sim/scenarios)."""
     if not path:
         path = SCENARIO_DIR / "default.yaml"
-    path = Path(path)
-    if not path.exists() and (SCENARIO_DIR / f"{path}.yaml").exists():
-        path = SCENARIO_DIR / f"{path}.yaml"
-    if not path.is_file():
-        raise ScenarioError(f"scenario file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path}: expected a mapping of sections ({', '.join(SECTIONS)})")
+    path, data = read_mapping(path, SCENARIO_DIR, "scenario file", "sections " + ", ".join(SECTIONS), ScenarioError)
     for item in overrides or []:
         key, sep, raw = item.partition("=")
         sec, dot, name = key.partition(".")
