@@ -7,6 +7,8 @@ BIN := $(VENV)/bin
 # PyTorch's CPU index; TORCH_REQ= (empty) keeps a torch installed beforehand (docs/user/install.md)
 TORCH_REQ ?= torch==2.13.0
 TORCH_INDEX ?=
+# optional extras of pyproject.toml to install too, e.g. EXTRAS=cluster (Ray, for `experiment endurance --cluster`)
+EXTRAS ?=
 export GLIBC_TUNABLES ?= $(shell cat croprow_bringup/croprow_bringup/config/malloc.tunables)
 export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE = 1
@@ -32,6 +34,7 @@ $(VENV)/.installed: pyproject.toml requirements.txt
 	$(if $(strip $(TORCH_REQ)),$(BIN)/pip install --quiet "$(TORCH_REQ)" $(if $(strip $(TORCH_INDEX)),--index-url $(TORCH_INDEX)))
 	$(BIN)/pip install --quiet -r requirements.txt
 	$(BIN)/pip install --quiet --no-deps --no-build-isolation -e .
+	$(if $(strip $(EXTRAS)),$(BIN)/pip install --quiet --no-build-isolation -e ".[$(EXTRAS)]")
 	@# each ROS package folder holds a same-named Python package; put the folders on sys.path so that
 	@# running from the repository root imports them instead of namespace stand-ins
 	$(BIN)/python -c "import sysconfig, pathlib; root = pathlib.Path.cwd(); pathlib.Path(sysconfig.get_paths()['purelib'], 'croprow_src.pth').write_text(''.join(f'{root / p}\n' for p in ('croprow_perception', 'croprow_control', 'croprow_sim', 'croprow_msgs_py', 'croprow_bringup')))"
