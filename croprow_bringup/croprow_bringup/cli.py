@@ -6,7 +6,7 @@ import os
 import sys
 
 from croprow_msgs_py.errors import CroprowError
-from croprow_msgs_py.plugins import Verbs, register_verbs
+from croprow_msgs_py.plugins import HelpFormatter, Verbs, examples, register_verbs
 
 from .dds import MALLOC_TUNABLES  # glibc's default malloc slowed torch up to 9x here
 
@@ -20,7 +20,12 @@ def _reexec_with_tuned_malloc(argv: list[str]) -> None:
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse whose usage errors are one ``croprow: …`` line too (sub-command parsers inherit it)."""
+    """argparse whose usage errors are one ``croprow: …`` line too (sub-command parsers inherit it, and the
+    formatter that keeps their example lines)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         print(f"croprow: {message} (see '{self.prog} --help')", file=sys.stderr)
@@ -28,7 +33,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="croprow", description="Camera-only crop-row following for ROS 2 Jazzy.")
+    parser = _Parser(prog="croprow", description="Camera-only crop-row following for ROS 2 Jazzy. "
+                                                 "'croprow VERB --help' shows a verb's flags and examples.",
+                     epilog=examples("croprow demo", "croprow launch sim --view", "croprow launch robot --armed"))
     verbs = Verbs(parser.add_subparsers(dest="verb", required=True, metavar="VERB"))
     if not register_verbs(verbs):
         raise CroprowError("no croprow verbs are installed: run 'make setup' (or pip install -e .) first")

@@ -7,6 +7,7 @@ The contract package imports nothing from the packages built on it: each package
 from __future__ import annotations
 
 import argparse
+import textwrap
 from importlib.metadata import entry_points
 
 from .errors import GraphError
@@ -31,6 +32,41 @@ class Verbs:
             parser = self._sub.add_parser(name, help=help)
             self._groups[name] = parser.add_subparsers(dest=f"{name}_verb", required=True, metavar="WHAT")
         return self._groups[name]
+
+
+def examples(*commands: str) -> str:
+    """A verb's epilog: ``examples:`` and one ``croprow …`` command a line (``tests/test_cli_style.py`` parses them)."""
+    return "examples:\n" + "\n".join(f"  {c}" for c in commands)
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """argparse's formatter, but indented lines of a description or epilog (examples) are kept as written."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        out = []
+        for line in text.splitlines() or [""]:
+            out.append(indent + line if line.startswith("  ") else
+                       textwrap.fill(" ".join(line.split()), width, initial_indent=indent,
+                                     subsequent_indent=indent))
+        return "\n".join(out)
+
+
+class _Renamed(argparse.Action):
+    def __init__(self, option_strings, dest, new: str = "", **kwargs) -> None:
+        super().__init__(option_strings, dest, nargs="?", **kwargs)
+        self.new = new
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.error(f"{option_string} is now {self.new}")
+
+
+def renamed(parser: argparse.ArgumentParser, old: str, new: str) -> None:
+    """Refuse a flag's old spelling with a message naming the new one (hidden from --help).
+
+    Defining it also keeps argparse from taking ``--out`` as an abbreviation of ``--out-file``.
+    """
+    parser.add_argument(old, action=_Renamed, new=new, dest=f"renamed_{old.lstrip('-').replace('-', '_')}",
+                        default=argparse.SUPPRESS, help=argparse.SUPPRESS)
 
 
 def register_verbs(verbs: Verbs) -> list[str]:
