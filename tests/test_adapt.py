@@ -1,5 +1,5 @@
 """``croprow adapt`` as a user runs it: self-training on rendered frames (their labels only to score the
-result), in a folder and in a bag; frames with no rows and an --out naming a shipped model refused."""
+result), in a folder and in a bag; frames with no rows and an --out-file naming a shipped model refused."""
 import hashlib
 import json
 import subprocess
@@ -32,7 +32,7 @@ def run(*args, timeout=TIMEOUT):
 def rendered(tmp_path_factory) -> Path:
     """Twelve rendered frames with their labels (CRDLD layout)."""
     out = tmp_path_factory.mktemp("adapt") / "sim"
-    r = run("sim", "dataset", "--n", 12, "--out", out, "--seed", 5)
+    r = run("sim", "dataset", "--frames", 12, "--out", out, "--seed", 5)
     assert r.returncode == 0, r.stderr
     return out
 
@@ -44,7 +44,7 @@ def _report(model: Path) -> dict:
 @pytest.mark.sim
 def test_adapt_on_rendered_frames_writes_a_model_that_loads_and_still_finds_their_rows(rendered, tmp_path):
     out = tmp_path / "field.pt"
-    r = run("adapt", rendered / "image", "--out", out, "--epochs", 1, "--threads", 2)
+    r = run("adapt", rendered / "image", "--out-file", out, "--epochs", 1, "--threads", 2)
     assert r.returncode == 0, r.stderr
     model, extra = load_checkpoint(out)
     default, _ = load_checkpoint(DEFAULT_MODEL)
@@ -81,7 +81,7 @@ def test_adapt_on_a_bag_also_asks_consecutive_frames_to_agree(rendered, tmp_path
         w.write(names.CAMERA_IMAGE, "sensor_msgs/msg/Image", t, serialize_message(msg))
     w.close()
     out = tmp_path / "drive.pt"
-    r = run("adapt", bag, "--out", out, "--epochs", 1, "--frames", 0, "--threads", 2)
+    r = run("adapt", bag, "--out-file", out, "--epochs", 1, "--frames", 0, "--threads", 2)
     assert r.returncode == 0, r.stderr
     rep = _report(out)
     assert rep["kind"] == "bag" and rep["image_topic"] == names.CAMERA_IMAGE and rep["frames_seen"] == 24
@@ -109,7 +109,7 @@ def test_frames_without_rows_are_refused_in_one_line_and_nothing_is_written(tmp_
     for i in range(12):
         cv2.imwrite(str(folder / f"{i}.jpg"), cv2.cvtColor(_soil(rng), cv2.COLOR_RGB2BGR))
     out = tmp_path / "soil.pt"
-    r = run("adapt", folder, "--out", out, "--threads", 2)
+    r = run("adapt", folder, "--out-file", out, "--threads", 2)
     assert r.returncode == 2, r.stderr
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("croprow: the frames show no crop rows the model can find"), r.stderr
@@ -120,22 +120,22 @@ def test_frames_without_rows_are_refused_in_one_line_and_nothing_is_written(tmp_
 @pytest.mark.sim
 def test_an_out_naming_a_shipped_model_is_refused_and_the_model_untouched(rendered, tmp_path):
     before = hashlib.sha256(DEFAULT_MODEL.read_bytes()).hexdigest()
-    r = run("adapt", rendered / "image", "--out", DEFAULT_MODEL, "--epochs", 1)
-    assert r.returncode == 2 and r.stderr.strip().startswith("croprow: --out"), r.stderr
+    r = run("adapt", rendered / "image", "--out-file", DEFAULT_MODEL, "--epochs", 1)
+    assert r.returncode == 2 and r.stderr.strip().startswith("croprow: --out-file"), r.stderr
     assert "shipped" in r.stderr
     assert hashlib.sha256(DEFAULT_MODEL.read_bytes()).hexdigest() == before
     assert not list(DEFAULT_MODEL.parent.glob("*.adapt.*"))
     # and the model it adapts, given as a file of its own
     mine = tmp_path / "mine.pt"
     mine.write_bytes(DEFAULT_MODEL.read_bytes())
-    r = run("adapt", rendered / "image", "--model", mine, "--out", mine)
+    r = run("adapt", rendered / "image", "--model", mine, "--out-file", mine)
     assert r.returncode == 2 and "is the model adapted from" in r.stderr, r.stderr
 
 
 @pytest.mark.sim
 def test_bad_settings_are_refused_before_any_work(rendered, tmp_path):
-    r = run("adapt", rendered / "image", "--out", tmp_path / "x.pt", "--min-confidence", 1.5)
+    r = run("adapt", rendered / "image", "--out-file", tmp_path / "x.pt", "--min-confidence", 1.5)
     assert r.returncode == 2 and r.stderr.startswith("croprow: ") and "min_confidence" in r.stderr, r.stderr
-    r = run("adapt", tmp_path / "nothing_here", "--out", tmp_path / "x.pt")
+    r = run("adapt", tmp_path / "nothing_here", "--out-file", tmp_path / "x.pt")
     assert r.returncode == 2 and "neither a folder of images nor a rosbag2 bag" in r.stderr, r.stderr
     assert not (tmp_path / "x.pt").exists()

@@ -452,7 +452,7 @@ def test_replay_plays_the_image_and_the_sensors_on_the_bags_clock(husky_bag):
         clock = probe.record(Clock, names.CLOCK, deep)
         static = probe.record(TFMessage, "/tf_static", qos.LATCHED) if TFMessage is not None else None
         proc = subprocess.Popen(CROPROW + ["bag", "replay", str(husky_bag), "--image-topic", "auto", "--clock",
-                                           "--rate", "0.5", "--start-delay", "30"],
+                                           "--speed", "0.5", "--start-delay", "30"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             _, err = proc.communicate(timeout=180)

@@ -103,7 +103,7 @@ def test_stand_in_driver_runs_without_croprows_dds_settings():
 
 @pytest.mark.graph
 def test_bench_graph_cli_prints_json(python):
-    out = subprocess.run([python, "-m", "croprow_bringup.cli", "bench", "graph", "--seconds", "1", "--rate", "10",
+    out = subprocess.run([python, "-m", "croprow_bringup.cli", "bench", "graph", "--duration", "1", "--rate", "10",
                           "--json"], capture_output=True, text=True, timeout=120, check=True).stdout
     result = json.loads(out.strip().splitlines()[-1])
     assert {"latency_ms_median", "output_hz", "backlog", "line_gap_ms_max"} <= set(result)

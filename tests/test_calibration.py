@@ -183,12 +183,12 @@ def test_calibrate_a_bag_writes_the_parameter_file(tmp_path):
     finally:
         sim.close()
     out = tmp_path / "camera.yaml"
-    r = run("calibrate", "--bag", bag, "--out", out)
+    r = run("calibrate", "--bag", bag, "--out-file", out)
     assert r.returncode == 0, r.stderr
     params = yaml.safe_load(out.read_text())[names.PERCEPTION_NODE]["ros__parameters"]
     assert abs(params["camera.height"] - 1.05) < 0.02 and abs(params["camera.pitch_deg"] + 31.0) < 0.5
     assert "camera height" in r.stdout and "roll" in r.stdout and str(out) in r.stdout
-    r = run("calibrate", "--bag", bag, "--out", out, "--pitch-from", "ground", "--seconds", "1")
+    r = run("calibrate", "--bag", bag, "--out-file", out, "--pitch-from", "ground", "--duration", "1")
     assert r.returncode == 0, r.stderr
     assert abs(yaml.safe_load(out.read_text())[names.PERCEPTION_NODE]["ros__parameters"]["camera.pitch_deg"]
                + 31.0) < 0.5
@@ -202,11 +202,11 @@ def test_calibrate_refuses_a_bag_of_a_moving_robot_in_one_line(tmp_path):
     finally:
         sim.close()
     out = tmp_path / "camera.yaml"
-    r = run("calibrate", "--bag", bag, "--out", out)
+    r = run("calibrate", "--bag", bag, "--out-file", out)
     assert r.returncode == 2 and not out.exists()
     assert r.stderr.strip().startswith("croprow: the robot moved") and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
-    r = run("calibrate", "--bag", tmp_path / "nothing", "--out", out)
+    r = run("calibrate", "--bag", tmp_path / "nothing", "--out-file", out)
     assert r.returncode == 2 and r.stderr.startswith("croprow: bag not found")
 
 
@@ -219,7 +219,7 @@ def test_calibrate_live_from_the_sim_node_and_the_perception_node_takes_the_file
     out = tmp_path / "camera.yaml"
     with GraphSession([sim]) as session:
         env = dict(os.environ)
-        r = run("calibrate", "--seconds", "3", "--wait", "120", "--out", out, timeout=300, env=env)
+        r = run("calibrate", "--duration", "3", "--wait", "120", "--out-file", out, timeout=300, env=env)
         session.check()
     assert r.returncode == 0, r.stderr
     assert "calibrate: 1/3 s" in r.stderr  # progress while it listens

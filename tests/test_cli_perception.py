@@ -30,7 +30,7 @@ def image_dir(tmp_path_factory, fixtures):
 
 def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tmp_path):
     out = tmp_path / "results.jsonl"
-    res = run("detect", image_dir, "--out", out, "--overlays", tmp_path / "ov")
+    res = run("detect", image_dir, "--out-file", out, "--overlays", tmp_path / "ov")
     assert res.returncode == 0, res.stderr
     recs = {r["image"].split("/")[-1]: r for r in map(json.loads, out.read_text().splitlines())}
     assert len(recs) == 8
@@ -56,7 +56,7 @@ def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path, model,
 
     out = tmp_path / "r.jsonl"
     # a bare file name not in the working folder names a shipped model
-    assert run("detect", fixtures / "field" / "image", "--out", out, *model).returncode == 0
+    assert run("detect", fixtures / "field" / "image", "--out-file", out, *model).returncode == 0
     errs = []
     for r in map(json.loads, out.read_text().splitlines()):
         stem = r["image"].split("/")[-1].split(".")[0]

@@ -113,7 +113,7 @@ def test_a_two_minute_soak_keeps_driving_answering_and_steady(tmp_path):
     minutes: every minute has answered frames, the controller never stops, nothing grows beyond limits
     generous enough for a busy machine, and the report says so."""
     out = tmp_path / "soak"
-    res = subprocess.run(CROPROW + ["bench", "soak", "--minutes", "2", "--out", str(out),
+    res = subprocess.run(CROPROW + ["bench", "soak", "--duration", "120", "--out", str(out),
                                     "--set", "field.row_length=1.5", "--limit-rss-mb-per-min", "30",
                                     "--limit-threads-per-min", "3", "--limit-fds-per-min", "3",
                                     "--limit-rate-drop", "0.9"],

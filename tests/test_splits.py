@@ -157,7 +157,7 @@ def test_adapting_refuses_a_test_image_among_its_frames(root, manifest, tmp_path
     shutil.copy(root / "train" / "image" / "0.jpg", frames / "a.jpg")
     shutil.copy(root / "test" / "image" / "1.jpg", frames / "b.jpg")
     for source in (root / "test", frames):
-        r = _croprow("adapt", str(source), "--out", str(tmp_path / "adapted.pt"), cwd=tmp_path)
+        r = _croprow("adapt", str(source), "--out-file", str(tmp_path / "adapted.pt"), cwd=tmp_path)
         lines = [ln for ln in r.stderr.splitlines() if ln.startswith("croprow: ")]
         assert r.returncode == 2 and len(lines) == 1 and "test split" in lines[0], r.stderr
     assert not (tmp_path / "adapted.pt").exists()

@@ -138,7 +138,7 @@ def test_topic_list_and_echo_decode_the_line():
             rec = json.loads(echoed.stdout.strip().splitlines()[-1])
             assert rec["found"] and rec["lx1"] == 300.0 and rec["confidence"] == 0.9
             assert rec["theta_deg"] == pytest.approx(6.34, abs=0.01)
-            as_csv = subprocess.run(CROPROW + ["topic", "echo", names.LINE, "--count", "2", "--csv"],
+            as_csv = subprocess.run(CROPROW + ["topic", "echo", names.LINE, "--messages", "2", "--csv"],
                                     capture_output=True, text=True, timeout=60, env=graph_environment())
             rows = as_csv.stdout.strip().splitlines()
             assert rows[0] == ",".join(RECORD_FIELDS) and len(rows) == 3  # the one record format
@@ -164,7 +164,7 @@ def test_launch_replay_answers_every_frame_of_a_compressed_bag():
         cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
         # a third of the bag's 30 Hz: perception drops the oldest frame by design when a busy machine
         # cannot keep up, and this test is about the path, not the speed
-        proc = subprocess.run(CROPROW + ["launch", "replay", str(bag), "--rate", "0.3"], capture_output=True,
+        proc = subprocess.run(CROPROW + ["launch", "replay", str(bag), "--speed", "0.3"], capture_output=True,
                               text=True, timeout=240, env=graph_environment())
         time.sleep(0.5)
     assert proc.returncode == 0, proc.stdout[-3000:]
@@ -193,7 +193,7 @@ def test_launch_replay_of_a_real_bag_wires_the_graph_to_its_topics(image_topic):
     with Probe("croprow_test_launch_real_replay") as probe:
         lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
         cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
-        proc = subprocess.run(CROPROW + ["launch", "replay", str(bag), "--rate", "0.5", *flags], capture_output=True,
+        proc = subprocess.run(CROPROW + ["launch", "replay", str(bag), "--speed", "0.5", *flags], capture_output=True,
                               text=True, timeout=240, env=graph_environment())
         time.sleep(0.5)
     assert proc.returncode == 0, proc.stdout[-3000:]

@@ -397,7 +397,8 @@ def test_croprow_soup_writes_a_model_detect_loads_and_refuses_a_mix_in_one_line(
         save_checkpoint(tmp_path / f"s{s}.pt", _trained_looking(UNetConfig(3, 4, 2, 64), s), {"epoch": s})
     save_checkpoint(tmp_path / "other.pt", _trained_looking(UNetConfig(3, 4, 2, 96), 3))
     res = subprocess.run(CROPROW + ["soup", str(tmp_path / "s1.pt"), str(tmp_path / "s2.pt"),
-                                    "--out", str(tmp_path / "soup.pt")], capture_output=True, text=True, timeout=120)
+                                    "--out-file", str(tmp_path / "soup.pt")],
+                         capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     model, extra = load_checkpoint(tmp_path / "soup.pt")
     assert extra == {"epoch": 1, "soup_of": [str(tmp_path / "s1.pt"), str(tmp_path / "s2.pt")]}
@@ -408,7 +409,7 @@ def test_croprow_soup_writes_a_model_detect_loads_and_refuses_a_mix_in_one_line(
     assert det.returncode == 0, det.stderr
     for bad, message in (([tmp_path / "s1.pt", tmp_path / "other.pt"], "different architectures"),
                          ([tmp_path / "s1.pt", tmp_path / "none.pt"], "model file not found")):
-        res = subprocess.run(CROPROW + ["soup", *map(str, bad), "--out", str(tmp_path / "bad.pt")],
+        res = subprocess.run(CROPROW + ["soup", *map(str, bad), "--out-file", str(tmp_path / "bad.pt")],
                              capture_output=True, text=True, timeout=120)
         assert res.returncode == 2 and message in res.stderr and "Traceback" not in res.stderr, res.stderr
         assert res.stderr.strip().startswith("croprow:") and not (tmp_path / "bad.pt").exists()

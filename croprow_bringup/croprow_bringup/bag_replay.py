@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from croprow_msgs_py.bags import IMAGE_TOPIC_RULE, BagError, open_reader, select_connections
+from croprow_msgs_py.plugins import renamed
 
 DISCOVERY_SETTLE = 0.5  # s after the publisher sees its subscribers, before the first message
 
@@ -66,7 +67,7 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
     from .msgtypes import UnknownTypeError, get_message
 
     if rate <= 0:
-        raise BagError("--rate must be > 0")
+        raise BagError("--speed must be > 0")
     remap = remap or {}
     skipped: list[str] = []
     if image_topic:
@@ -147,8 +148,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def add_replay_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("bag", type=Path)
-    ap.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
-    ap.add_argument("--loop", action="store_true")
+    ap.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1: as recorded)")
+    renamed(ap, "--rate", "--speed")
+    ap.add_argument("--loop", action="store_true", help="play the bag again and again (else stop at its end)")
     ap.add_argument("--clock", action="store_true",
                     help="publish /clock from the bag's time, also between messages (for nodes on use_sim_time)")
     ap.add_argument("--topics", nargs="+", default=None, help="only these topics (default: every topic)")
@@ -164,7 +166,7 @@ def add_replay_args(ap: argparse.ArgumentParser) -> None:
 def run_replay(args: argparse.Namespace) -> int:
     if args.start_delay < 0:
         raise BagError("--start-delay must be >= 0")
-    n = replay(args.bag, args.rate, args.loop, args.clock, args.topics, parse_remaps(args.remap), args.start_delay,
+    n = replay(args.bag, args.speed, args.loop, args.clock, args.topics, parse_remaps(args.remap), args.start_delay,
                wait_for=args.wait_for, image_topic=args.image_topic)
     print(f"published {n} messages from {args.bag}", file=sys.stderr)
     return 0

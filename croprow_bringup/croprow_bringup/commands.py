@@ -9,12 +9,16 @@ from pathlib import Path
 
 from croprow_msgs_py.bags import COMPRESSIONS, IMAGE_TOPIC_HELP
 from croprow_msgs_py.errors import ConfigError
-from croprow_msgs_py.plugins import Verbs
+from croprow_msgs_py.plugins import Verbs, examples, renamed
 
 
 def register(verbs: Verbs) -> None:
     p = verbs.verb("launch", help="start the node graph (robot, sim or replay), one process per node",
-                   description="Everything after --ros-args is passed to every node.")
+                   description="Everything after --ros-args is passed to every node.",
+                   epilog=examples("croprow launch sim --view",
+                                   "croprow launch robot --armed --params my_robot.yaml --dds network",
+                                   "croprow launch replay bags/sim_run --no-controller --speed 0.5",
+                                   "croprow launch sim --duration 60 --ros-args -p linear_speed:=0.3"))
     p.add_argument("mode", choices=["robot", "sim", "replay"])
     p.add_argument("bag", nargs="?", type=Path, help="bag to replay (mode replay)")
     p.add_argument("--params", type=Path, default=None, help="ROS parameter YAML (/**: ros__parameters: …)")
@@ -24,13 +28,15 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for all nodes")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--armed", action="store_true", help="start the controller armed (robot/replay)")
-    p.add_argument("--no-controller", action="store_true", help="replay: perception only")
+    p.add_argument("--controller", action=argparse.BooleanOptionalAction, default=True,
+                   help="replay: start the controller too (--no-controller: perception only)")
     p.add_argument("--image-topic", default=None, metavar="TOPIC",
                    help=f"replay: {IMAGE_TOPIC_HELP}; it is played with the bag's camera_info, IMU, TF and "
                         "odometry topics on the bag's /clock")
     p.add_argument("--loop", action="store_true", help="replay: play the bag again and again (else stop at its end)")
-    p.add_argument("--rate", type=float, default=1.0,
+    p.add_argument("--speed", type=float, default=1.0,
                    help="replay: playback speed factor (below 1 lets a slow machine answer every frame)")
+    renamed(p, "--rate", "--speed")
     p.add_argument("--scenario", default=None, help="sim: scenario YAML, or a name (default, hard, field)")
     p.add_argument("--at-row-end", default=None, choices=("stop", "turn_left", "turn_right", "serpentine"),
                    help="controller: what to do at a row's end (default stop; sim: serpentine on the field scenario)")
@@ -48,9 +54,11 @@ def register(verbs: Verbs) -> None:
                                 "mission, diagnostics, top-down)",
                    description="Open https://app.foxglove.dev (or Foxglove desktop) → Open connection → "
                                "ws://127.0.0.1:8765, then import docs/foxglove/croprow_layout.json. It only "
-                               "listens: the graph runs the same without it.")
+                               "listens: the graph runs the same without it.",
+                   epilog=examples("croprow view", "croprow view --host 0.0.0.0 --dds network",
+                                   "croprow view --write-layout my_layout.json"))
     v.add_argument("--host", default="127.0.0.1", help="interface to serve on (0.0.0.0: the robot's network)")
-    v.add_argument("--port", type=int, default=8765)
+    v.add_argument("--port", type=int, default=8765, help="TCP port (default 8765)")
     v.add_argument("--camera-topic", default=None, help="camera image topic (default realsense's colour topic)")
     v.add_argument("--compressed", action="store_true", help="show <camera-topic>/compressed (no re-encoding)")
     v.add_argument("--image-rate", type=float, default=10.0, help="Hz at most per image channel")
@@ -66,42 +74,52 @@ def register(verbs: Verbs) -> None:
     q = d.add_parser("env", help="print the shell lines that give another process croprow's FastDDS profile",
                      description="eval \"$(croprow dds env)\" before 'ros2 launch realsense2_camera …' so that the "
                                  "driver shares croprow's 8 MB shared-memory transport (raw 1280x720 frames "
-                                 "arrive whole only then).")
+                                 "arrive whole only then).",
+                     epilog=examples("croprow dds env", "croprow dds env --profile network --shell fish"))
     q.add_argument("--profile", choices=["loopback", "network"], default="loopback")
     q.add_argument("--shell", choices=["sh", "fish"], default="sh")
     q.set_defaults(func=cmd_dds_env)
 
     t = verbs.group("topic", help="inspect topics: list, echo, hz")
-    q = t.add_parser("list", help="topics and types in the graph")
+    q = t.add_parser("list", help="topics and types in the graph",
+                     epilog=examples("croprow topic list", "croprow topic list --wait 5"))
     q.add_argument("--wait", type=float, default=1.5, help="seconds of discovery")
     q.set_defaults(func=cmd_topic_list)
-    q = t.add_parser("echo", help="print messages (croprow lines decoded, images summarised)")
+    q = t.add_parser("echo", help="print messages (croprow lines decoded, images summarised)",
+                     epilog=examples("croprow topic echo /croprow/line --messages 3",
+                                     "croprow topic echo /croprow/line --csv --messages 100"))
     q.add_argument("topic")
     q.add_argument("type", nargs="?", default=None,
                    help="message type, e.g. sensor_msgs/msg/Image (default: discovered)")
-    q.add_argument("--once", action="store_true")
-    q.add_argument("--count", type=int, default=None)
+    q.add_argument("--once", action="store_true", help="one message (as --messages 1)")
+    q.add_argument("--messages", type=int, default=None, help="stop after this many messages (default: Ctrl-C)")
+    renamed(q, "--count", "--messages")
     q.add_argument("--csv", action="store_true", help="CSV with a header line instead of JSON lines")
     q.add_argument("--wait", type=float, default=5.0, help="seconds to wait for the topic to appear")
     q.add_argument("--reliable", action="store_true", help="subscribe reliable (default best effort)")
     q.set_defaults(func=cmd_topic_echo)
-    q = t.add_parser("hz", help="receive rate of a topic")
+    q = t.add_parser("hz", help="receive rate of a topic (Hz)",
+                     epilog=examples("croprow topic hz /croprow/line", "croprow topic hz /croprow/line --duration 10"))
     q.add_argument("topic")
     q.add_argument("type", nargs="?", default=None)
-    q.add_argument("--window", type=int, default=100)
+    q.add_argument("--window", type=int, default=100, help="messages the rate is measured over (default 100)")
     q.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
-    q.add_argument("--wait", type=float, default=5.0)
+    q.add_argument("--wait", type=float, default=5.0, help="seconds to wait for the topic to appear")
     q.set_defaults(func=cmd_topic_hz)
 
     pm = verbs.group("param", help="node parameters: list, get, set (applied live or refused)")
-    q = pm.add_parser("list", help="every parameter of a node with its value")
+    q = pm.add_parser("list", help="every parameter of a node with its value",
+                      epilog=examples("croprow param list croprow_controller"))
     q.add_argument("node", help="e.g. croprow_controller")
     q.set_defaults(func=cmd_param_list)
-    q = pm.add_parser("get", help="one parameter's value")
+    q = pm.add_parser("get", help="one parameter's value",
+                      epilog=examples("croprow param get croprow_controller linear_speed"))
     q.add_argument("node")
     q.add_argument("name")
     q.set_defaults(func=cmd_param_get)
-    q = pm.add_parser("set", help="set one parameter (the node validates and applies it, or says why not)")
+    q = pm.add_parser("set", help="set one parameter (the node validates and applies it, or says why not)",
+                      epilog=examples("croprow param set croprow_controller linear_speed 0.3",
+                                      "croprow param set croprow_perception publish_overlay true"))
     q.add_argument("node")
     q.add_argument("name")
     q.add_argument("value", help="as ros2 param set takes it: 2.0, true, text")
@@ -112,27 +130,34 @@ def register(verbs: Verbs) -> None:
                               ("disarm", False, "disarm the controller: one zero cmd_vel, then it stays silent "
                                                 "(the base's twist_mux hands over to the joystick)")):
         q = verbs.verb(verb, help=text, description="Calls the controller's ~/enable service (std_srvs/SetBool), "
-                                                    "as 'ros2 service call /croprow_controller/enable' does.")
+                                                    "as 'ros2 service call /croprow_controller/enable' does.",
+                           epilog=examples(f"croprow {verb}", f"croprow {verb} --node /a200_0000/croprow_controller"))
         q.add_argument("--node", default="croprow_controller",
                        help="the controller's node name, with its namespace if it has one (default croprow_controller)")
         q.set_defaults(func=cmd_arm, armed=armed)
 
     bg = verbs.group("bag", help="rosbag2 tools: record, info, replay, detect")
-    q = bg.add_parser("record", help="record live topics into a rosbag2 bag")
-    q.add_argument("out", type=Path)
+    q = bg.add_parser("record", help="record live topics into a rosbag2 bag",
+                      epilog=examples("croprow bag record field_run --duration 60",
+                                      "croprow bag record field_run --topics /camera/camera/color/image_raw/compressed "
+                                      "/odom --compression zstd"))
+    q.add_argument("out", type=Path, metavar="BAG", help="the bag folder to write")
     q.add_argument("--topics", nargs="+", default=None, help="default: every topic discovered")
     q.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
     q.add_argument("--compression", choices=COMPRESSIONS, default="none",
                    help="zstd: mcap's chunks (as ros2 bag's zstd presets), sqlite3's messages")
     q.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
     q.set_defaults(func=cmd_bag_record)
-    q = bg.add_parser("info", help="topics, types, counts and duration of a bag")
+    q = bg.add_parser("info", help="topics, types, counts and duration of a bag",
+                      epilog=examples("croprow bag info bags/sim_run", "croprow bag info bags/sim_run --json"))
     q.add_argument("bag", type=Path)
     q.add_argument("--json", action="store_true")
     q.set_defaults(func=cmd_bag_info)
     from .bag_replay import add_replay_args, run_replay
 
-    q = bg.add_parser("replay", help="publish a bag into the live graph with its original timing")
+    q = bg.add_parser("replay", help="publish a bag into the live graph with its original timing",
+                      epilog=examples("croprow bag replay bags/sim_run --clock",
+                                      "croprow bag replay bags/husky_d435i --speed 0.5 --loop"))
     add_replay_args(q)
     q.set_defaults(func=run_replay)
 
@@ -148,8 +173,8 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
 
     if args.respawn < 0:
         raise ConfigError("--respawn must be >= 0")
-    if args.rate <= 0:
-        raise ConfigError("--rate must be > 0")
+    if args.speed <= 0:
+        raise ConfigError("--speed must be > 0")
     common = param_file_args(args.params) + list(extra_ros)
     sim_time = ["-p", "use_sim_time:=true"] if args.mode == "sim" else []
     perception_input: list[str] = []
@@ -173,7 +198,8 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
         # the image and the robot's sensors on the bag's clock, not the bag's own lines and cmd_vel (they must
         # not mix with the live nodes' outputs); perception loads its model for a few seconds: wait for it
         replay.args = [str(args.bag), "--clock", "--image-topic", plan.image["topic"], "--start-delay", "60",
-                       "--wait-for", plan.image["topic"], "--rate", str(args.rate)] + (["--loop"] if args.loop else [])
+                       "--wait-for", plan.image["topic"], "--speed", str(args.speed)] \
+            + (["--loop"] if args.loop else [])
         nodes.append(replay)
         sim_time = ["-p", "use_sim_time:=true"]
         perception_input = ["-p", f"image_topic:={plan.image['topic']}",
@@ -192,7 +218,7 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
     if args.view:
         perception_input += ["-p", "publish_overlay:=true"]  # the view shows it beside the camera
     nodes.append(node("perception", sim_time + perception_input + common, respawn=args.respawn))
-    if not (args.mode == "replay" and args.no_controller):
+    if not (args.mode == "replay" and not args.controller):
         armed = args.mode == "sim" or (args.armed and args.mode != "replay")
         mission = []
         if args.at_row_end:
@@ -259,7 +285,7 @@ def cmd_topic_list(args: argparse.Namespace) -> int:
 def cmd_topic_echo(args: argparse.Namespace) -> int:
     from .topic_tool import echo
 
-    count = 1 if args.once else args.count
+    count = 1 if args.once else args.messages
     echo(args.topic, args.type, count, args.csv, args.wait, reliable=args.reliable)
     return 0
 

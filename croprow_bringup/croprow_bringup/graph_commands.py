@@ -9,39 +9,51 @@ from pathlib import Path
 
 from croprow_msgs_py.config import add_flags, from_flags
 from croprow_msgs_py.errors import ConfigError
-from croprow_msgs_py.plugins import Verbs
+from croprow_msgs_py.plugins import Verbs, examples, renamed
 
 
 def register(verbs: Verbs) -> None:
     e = verbs.group("experiment", help="closed-loop experiments")
     p = e.add_parser("servoing", help="the paper's visual-servoing trials in the sim, full node graph",
                      description="Everything after --ros-args goes to the perception and controller nodes "
-                                 "(e.g. --ros-args -p tsm.near_strip_start:=0.0 -p ki:=0.5).")
-    p.add_argument("--trials", type=int, default=20)
-    p.add_argument("--scenario", default=None)
-    p.add_argument("--out", type=Path, default=Path("servoing_out"))
+                                 "(e.g. --ros-args -p tsm.near_strip_start:=0.0 -p ki:=0.5).",
+                     epilog=examples("croprow experiment servoing --trials 10 --scenario hard --out servoing_hard",
+                                     "croprow experiment servoing --trials 4 --gif-trial 0 --ros-args -p ki:=0.5"))
+    p.add_argument("--trials", type=int, default=20, help="trials (default 20)")
+    p.add_argument("--scenario", default=None, help="scenario YAML or name (default, hard, field)")
+    p.add_argument("--out", type=Path, default=Path("servoing_out"), metavar="DIR",
+                   help="folder for summary.json, trials.json, servoing.png (default servoing_out)")
     p.add_argument("--max-heading", type=float, default=20.0, help="largest initial heading (deg)")
-    p.add_argument("--video-trial", type=int, default=None, help="write camera.gif of this trial (0-based)")
+    p.add_argument("--gif-trial", type=int, default=None, help="write camera.gif of this trial (0-based; default none)")
+    renamed(p, "--video-trial", "--gif-trial")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
     p.set_defaults(func=cmd_servoing)
 
     p = e.add_parser("sweep", help="servoing trials over a grid of field conditions → table + plot",
-                     description="Everything after --ros-args goes to the perception and controller nodes.")
+                     description="Everything after --ros-args goes to the perception and controller nodes.",
+                     epilog=examples("croprow experiment sweep --trials 2 --out sweep_out",
+                                     "croprow experiment sweep --point 'wide: field.row_spacing=0.75' "
+                                     "--point 'narrow: field.row_spacing=0.45' --out sweep_spacing"))
     p.add_argument("--trials", type=int, default=4, help="trials per point")
     p.add_argument("--scenario", default=None, help="base scenario (default: default)")
     p.add_argument("--point", action="append", default=None, metavar="'LABEL: SECTION.KEY=VALUE; …'",
                    help="a grid point (repeat); default: curvature ±0.05, spacing 0.45/0.75 m, plants 2/15 cm, "
                         "weeds 20/m², gaps 20 %%")
-    p.add_argument("--out", type=Path, default=Path("sweep_out"))
+    p.add_argument("--out", type=Path, default=Path("sweep_out"), metavar="DIR",
+                   help="folder for sweep.md, sweep.json, sweep.png (default sweep_out)")
     p.set_defaults(func=cmd_sweep)
 
     p = e.add_parser("field", help="whole fields: row ends, headland turns, next rows (full node graph)",
                      description="Each trial is a new field (field.seed = the first trial's seed + trial, and the next "
                                  "combination of --vary). Everything after --ros-args goes to the perception "
-                                 "and controller nodes (e.g. --ros-args -p mission.end_offset:=0.2).")
+                                 "and controller nodes (e.g. --ros-args -p mission.end_offset:=0.2).",
+                     epilog=examples("croprow experiment field --rows 4 --trials 10 --out field_out",
+                                     "croprow experiment field --at-row-end stop --trials 6 "
+                                     "--vary field.curvature=0,0.05 --out stops"))
     p.add_argument("--rows", type=int, default=4, help="rows to drive per trial (serpentine)")
-    p.add_argument("--trials", type=int, default=10)
-    p.add_argument("--at-row-end", default="serpentine", choices=("stop", "serpentine", "turn_left", "turn_right"))
+    p.add_argument("--trials", type=int, default=10, help="trials, each a new field (default 10)")
+    p.add_argument("--at-row-end", default="serpentine", choices=("stop", "serpentine", "turn_left", "turn_right"),
+                   help="what the controller does at a row's end (default serpentine)")
     p.add_argument("--scenario", default="field", help="scenario YAML or name (default: field)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
     p.add_argument("--vary", action="append", default=[], metavar="SECTION.KEY=V1,V2,…",
@@ -51,15 +63,19 @@ def register(verbs: Verbs) -> None:
     p.add_argument("--seed", type=int, default=None,
                    help="field seed of the first trial (default: the scenario's field.seed; the field scenario's is 1)")
     p.add_argument("--gif-trial", type=int, default=0, help="write field.gif of this trial (0-based; -1 = none)")
-    p.add_argument("--out", type=Path, default=Path("field_out"))
+    p.add_argument("--out", type=Path, default=Path("field_out"), metavar="DIR",
+                   help="folder for summary.json, trials.json, paths.png, field.gif (default field_out)")
     p.set_defaults(func=cmd_field)
 
     bench = verbs.group("bench", help="benchmarks that print figures")
     b = bench.add_parser("graph", help="camera stamp → cmd_vel latency and rate at 30 Hz over DDS",
                          description="Everything after --ros-args goes to the perception node "
-                                     "(e.g. --ros-args -p threads:=1 -p publish_overlay:=true).")
-    b.add_argument("--seconds", type=float, default=10.0)
-    b.add_argument("--rate", type=float, default=30.0, help="camera frames per second")
+                                     "(e.g. --ros-args -p threads:=1 -p publish_overlay:=true).",
+                         epilog=examples("croprow bench graph", "croprow bench graph --duration 20 --publisher outside",
+                                         "croprow bench graph --matrix --json"))
+    b.add_argument("--duration", type=float, default=10.0, help="seconds of camera frames measured (default 10)")
+    renamed(b, "--seconds", "--duration")
+    b.add_argument("--rate", type=float, default=30.0, help="camera frame rate, Hz (default 30)")
     b.add_argument("--width", type=int, default=640, help="camera image width (rgb8)")
     b.add_argument("--height", type=int, default=360, help="camera image height")
     b.add_argument("--compressed", action="store_true", help="feed JPEG CompressedImage frames instead of rgb8")
@@ -75,11 +91,14 @@ def register(verbs: Verbs) -> None:
     b.set_defaults(func=cmd_bench_graph)
 
     b = bench.add_parser("transport", help="camera frames that reach a subscriber with nothing behind it "
-                                           "(what DDS alone loses)")
-    b.add_argument("--seconds", type=float, default=10.0)
-    b.add_argument("--rate", type=float, default=30.0)
-    b.add_argument("--width", type=int, default=1280)
-    b.add_argument("--height", type=int, default=720)
+                                           "(what DDS alone loses)",
+                         epilog=examples("croprow bench transport",
+                                         "croprow bench transport --publisher outside-profile --duration 20"))
+    b.add_argument("--duration", type=float, default=10.0, help="seconds of camera frames measured (default 10)")
+    renamed(b, "--seconds", "--duration")
+    b.add_argument("--rate", type=float, default=30.0, help="camera frame rate, Hz (default 30)")
+    b.add_argument("--width", type=int, default=1280, help="camera image width (default 1280)")
+    b.add_argument("--height", type=int, default=720, help="camera image height (default 720)")
     b.add_argument("--compressed", action="store_true", help="JPEG on <topic>/compressed")
     b.add_argument("--publisher", choices=("inside", "outside", "outside-profile"), default="outside")
     b.add_argument("--dds", choices=("loopback", "network", "system"), default="loopback",
@@ -91,13 +110,18 @@ def register(verbs: Verbs) -> None:
     from croprow_sim.soak_metrics import SoakLimits
 
     p = bench.add_parser(
-        "soak", help="the armed graph driving in the simulator for N minutes: per-minute rate, latency, the "
+        "soak", help="the armed graph driving in the simulator for a while: per-minute rate, latency, the "
                      "nodes' RSS, threads and open fds, stops; fails on growth, a falling rate or a stop",
         description="The default field's rows are looped (the robot is moved back to the row start at "
                     "row_length, odometry and clock going on). Everything after --ros-args goes to the "
-                    "perception and controller nodes. Exit code 1 when the verdict fails.")
-    p.add_argument("--minutes", type=float, default=30.0, help="minutes of driving measured (default 30)")
-    p.add_argument("--out", type=Path, default=Path("soak_out"), help="folder for soak.md, soak.json, graph.log")
+                    "perception and controller nodes. Exit code 1 when the verdict fails.",
+        epilog=examples("croprow bench soak --duration 1800 --out soak_30min",
+                        "croprow bench soak --duration 180 --set field.row_length=2 --out soak_3min"))
+    p.add_argument("--duration", type=float, default=1800.0,
+                   help="seconds of driving measured, in whole minutes of figures (default 1800 s: 30 min)")
+    renamed(p, "--minutes", "--duration")
+    p.add_argument("--out", type=Path, default=Path("soak_out"), metavar="DIR",
+                   help="folder for soak.md, soak.json, graph.log (default soak_out)")
     p.add_argument("--scenario", default=None, help="scenario YAML or name whose rows run on (default: default)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
     p.add_argument("--realtime", action="store_true",
@@ -106,11 +130,13 @@ def register(verbs: Verbs) -> None:
     add_flags(p, SoakLimits, "limit", "what the soak may show and still pass")
     p.set_defaults(func=cmd_soak)
 
-    p = verbs.verb("demo", help="one headless sim-in-the-loop trial: errors, plot and GIF")
-    p.add_argument("--out", type=Path, default=Path("demo_out"))
+    p = verbs.verb("demo", help="one headless sim-in-the-loop trial: errors, plot and GIF",
+                   epilog=examples("croprow demo", "croprow demo --heading 10 --out demo_out"))
+    p.add_argument("--out", type=Path, default=Path("demo_out"), metavar="DIR",
+                   help="folder for summary.json, servoing.png, camera.gif (default demo_out)")
     p.add_argument("--heading", type=float, default=15.0, help="initial heading (deg)")
     p.add_argument("--row-length", type=float, default=3.0, help="m of row each trial follows")
-    p.add_argument("--scenario", default=None)
+    p.add_argument("--scenario", default=None, help="scenario YAML or name (default, hard, field)")
     p.set_defaults(func=cmd_demo)
 
 
@@ -123,8 +149,8 @@ def _scenario(name, overrides=()):
 
 def _check_stream(args: argparse.Namespace, verb: str) -> None:
     """The camera stream a graph/transport bench publishes must be one."""
-    if args.seconds <= 0 or args.rate <= 0 or min(args.width, args.height) < 16:
-        raise ConfigError(f"bench {verb} needs --seconds > 0, --rate > 0 and an image of at least 16x16 px")
+    if args.duration <= 0 or args.rate <= 0 or min(args.width, args.height) < 16:
+        raise ConfigError(f"bench {verb} needs --duration > 0, --rate > 0 and an image of at least 16x16 px")
 
 
 def _print_result(result: dict, as_json: bool) -> int:
@@ -143,14 +169,14 @@ def cmd_bench_graph(args: argparse.Namespace) -> int:
 
         from .graph_bench import MATRIX, matrix_table
 
-        rows = [bench_graph(seconds=args.seconds, rate=args.rate, width=w, height=h, perception_args=ros_args,
+        rows = [bench_graph(seconds=args.duration, rate=args.rate, width=w, height=h, perception_args=ros_args,
                             compressed=c, publisher=p, dds=args.dds)
                 for p, c, (w, h) in tqdm(MATRIX, desc="bench graph")]
         for r in rows:
             r.pop("table")
         print("\n".join(json.dumps(r) for r in rows) if args.json else matrix_table(rows))
         return 0
-    return _print_result(bench_graph(seconds=args.seconds, rate=args.rate, width=args.width, height=args.height,
+    return _print_result(bench_graph(seconds=args.duration, rate=args.rate, width=args.width, height=args.height,
                                      perception_args=ros_args, compressed=args.compressed,
                                      publisher=args.publisher, dds=args.dds), args.json)
 
@@ -159,7 +185,7 @@ def cmd_bench_transport(args: argparse.Namespace) -> int:
     from .graph_bench import bench_transport
 
     _check_stream(args, "transport")
-    return _print_result(bench_transport(args.seconds, args.rate, args.width, args.height, args.compressed,
+    return _print_result(bench_transport(args.duration, args.rate, args.width, args.height, args.compressed,
                                          args.publisher, args.dds, args.deserialize), args.json)
 
 
@@ -171,7 +197,7 @@ def cmd_servoing(args: argparse.Namespace) -> int:
         raise ConfigError("--trials must be at least 1")
     ros_args = getattr(args, "ros_args", [])
     summary = run_servoing(args.trials, args.scenario, args.out, args.max_heading, controller_args=ros_args,
-                           perception_args=ros_args, video_trial=args.video_trial, overrides=args.set)
+                           perception_args=ros_args, video_trial=args.gif_trial, overrides=args.set)
     print(json.dumps(summary, indent=1))
     print(f"written: {args.out}/summary.json, trials.json, servoing.png", file=sys.stderr)
     return 0
@@ -212,7 +238,9 @@ def cmd_soak(args: argparse.Namespace) -> int:
     from .soak import run_soak
 
     limits = from_flags(args, SoakLimits, "limit")
-    result = run_soak(args.minutes, args.out, args.scenario, args.set, limits, args.realtime,
+    if not args.duration > 0:
+        raise ConfigError("--duration must be > 0")
+    result = run_soak(args.duration / 60, args.out, args.scenario, args.set, limits, args.realtime,
                       getattr(args, "ros_args", []), getattr(args, "ros_args", []))
     v = result["verdict"]
     print((args.out / "soak.md").read_text())
@@ -220,7 +248,7 @@ def cmd_soak(args: argparse.Namespace) -> int:
     if not v["passed"]:
         print(f"croprow bench soak: FAIL: {'; '.join(v['failures'])}", file=sys.stderr)
         return 1
-    print(f"croprow bench soak: PASS ({args.minutes:g} min)", file=sys.stderr)
+    print(f"croprow bench soak: PASS ({args.duration / 60:g} min)", file=sys.stderr)
     return 0
 
 

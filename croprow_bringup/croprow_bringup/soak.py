@@ -97,7 +97,7 @@ def run_soak(minutes: float, out: Path, scenario: str | None = None, overrides: 
     from .experiment import SimHarness
 
     if not minutes > 0:
-        raise ConfigError("--minutes must be > 0")
+        raise ConfigError("--duration must be > 0")
     sc = _check_scenario(scenario, overrides or [])
     out.mkdir(parents=True, exist_ok=True)
     rec = _Recorder()

@@ -81,16 +81,16 @@ REASONS = ("no_line", "unsure", "mirror_disagrees", "previous_disagrees")
 
 
 def check_out(out: Path, model: str | Path | None) -> None:
-    """ConfigError for an --out that is a shipped model (or in their folder) or the model adapted from."""
+    """ConfigError for an --out-file that is a shipped model (or in their folder) or the model adapted from."""
     target = Path(out).resolve()
     if target.parent == MODELS.resolve() or target.is_dir():
-        raise ConfigError(f"--out {out} is {'a folder' if target.is_dir() else 'in the shipped models folder'}: "
-                          "give a new model file elsewhere, e.g. --out my_field.pt")
+        raise ConfigError(f"--out-file {out} is {'a folder' if target.is_dir() else 'in the shipped models folder'}: "
+                          "give a new model file elsewhere, e.g. --out-file my_field.pt")
     source = Path(model) if model else DEFAULT_MODEL
     if not source.is_file() and source.parent == Path(".") and (MODELS / source).is_file():
         source = MODELS / source
     if source.exists() and source.resolve() == target:
-        raise ConfigError(f"--out {out} is the model adapted from: give a new model file")
+        raise ConfigError(f"--out-file {out} is the model adapted from: give a new model file")
 
 
 def is_bag(path: Path) -> bool:

@@ -14,6 +14,7 @@ import numpy as np
 from croprow_msgs_py import names
 from croprow_msgs_py.config import add_flags, from_flags
 from croprow_msgs_py.errors import CalibrationError, ConfigError, DataError, GraphError
+from croprow_msgs_py.plugins import renamed
 
 from .calibration import CalibrationParams, Intrinsics, calibrate, mount_params, params_yaml, report
 
@@ -208,12 +209,14 @@ def window_live(topics: Topics, seconds: float, wait_s: float = 15.0, log=sys.st
 
 def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bag", type=Path, default=None, help="calibrate from this bag (default: the live topics)")
-    p.add_argument("--seconds", type=float, default=None,
-                   help="window length (live: default 5 s; bag: default to the bag's end)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="window length in s (live: default 5 s; bag: default to the bag's end)")
+    renamed(p, "--seconds", "--duration")
     p.add_argument("--skip", type=float, default=0.0, help="bag: start the window this many seconds in")
     p.add_argument("--wait", type=float, default=15.0, help="live: seconds to wait for the first messages")
-    p.add_argument("--out", type=Path, default=Path("camera_calibration.yaml"),
+    p.add_argument("--out-file", type=Path, default=Path("camera_calibration.yaml"), metavar="FILE",
                    help="the ROS 2 parameter file to write (default camera_calibration.yaml)")
+    renamed(p, "--out", "--out-file")
     p.add_argument("--node", default=names.PERCEPTION_NODE, help="the node the parameter file is for")
     p.add_argument("--pitch-from", choices=("imu", "ground"), default="imu",
                    help="write the pitch from gravity (imu, default) or from the ground plane's normal (ground)")
@@ -228,15 +231,15 @@ def add_args(p: argparse.ArgumentParser) -> None:
 def cmd_calibrate(args: argparse.Namespace, log=sys.stderr) -> int:
     params = from_flags(args, CalibrationParams, "calibrate")
     topics = Topics(args.depth_topic, args.depth_info_topic, args.info_topic, args.imu_topic, args.odom_topic)
-    if args.seconds is not None and not args.seconds > 0:
-        raise ConfigError("--seconds must be > 0")
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError("--duration must be > 0")
     if args.skip < 0:
         raise ConfigError("--skip must be >= 0")
     if args.bag is not None:
-        win = window_from_bag(args.bag, topics, args.skip, args.seconds, log)
+        win = window_from_bag(args.bag, topics, args.skip, args.duration, log)
         source = str(args.bag)
     else:
-        win = window_live(topics, args.seconds or 5.0, args.wait, log)
+        win = window_live(topics, args.duration or 5.0, args.wait, log)
         source = "live topics"
     cal = win.solve(topics, params)
     text = params_yaml(cal, args.node, args.pitch_from, f"croprow calibrate from {source}")
@@ -245,8 +248,8 @@ def cmd_calibrate(args: argparse.Namespace, log=sys.stderr) -> int:
     if abs(cal.attitude(args.pitch_from).roll_deg) > 1.0:
         print("warning: the camera is rolled over 1°; the ground geometry assumes a level camera: level the mount",
               file=log)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
-    print(f"wrote {args.out}: camera.height {mount.height} m, camera.pitch_deg {mount.pitch_deg}; use it with "
-          f"'croprow launch robot --params {args.out}' (or --ros-args --params-file {args.out})")
+    args.out_file.parent.mkdir(parents=True, exist_ok=True)
+    args.out_file.write_text(text)
+    print(f"wrote {args.out_file}: camera.height {mount.height} m, camera.pitch_deg {mount.pitch_deg}; use it with "
+          f"'croprow launch robot --params {args.out_file}' (or --ros-args --params-file {args.out_file})")
     return 0

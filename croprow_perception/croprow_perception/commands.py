@@ -11,7 +11,7 @@ from pathlib import Path
 from croprow_msgs_py.bags import IMAGE_TOPIC_HELP
 from croprow_msgs_py.config import add_flags, from_flags
 from croprow_msgs_py.errors import ConfigError
-from croprow_msgs_py.plugins import Verbs
+from croprow_msgs_py.plugins import Verbs, examples, renamed
 
 from .bag_detect import OfflineParams
 from .colour import ColourParams
@@ -80,14 +80,18 @@ def register(verbs: Verbs) -> None:
     from .train_config import COLOUR_AUGMENTATIONS, TrainConfig
 
     defaults = {f.name: f.default for f in fields(TrainConfig)}
-    p = verbs.verb("train", help="train the crop-row U-Net on a CRDLD-style folder")
+    p = verbs.verb("train", help="train the crop-row U-Net on a CRDLD-style folder",
+                   epilog=examples("croprow train --data ../shared/data/crdld_v1 --epochs 30 --out runs/mine "
+                                   "--export my_model.pt",
+                                   "croprow train --data my_field --init croprow_unet.pt --epochs 10 --out runs/ft"))
     p.add_argument("--data", type=Path, action="append", default=None,
                    help="folder with image/ and label/ (or with train/ and test/); repeat to mix data sets "
                         "(e.g. real + sim); default $CROPROW_DATA")
     p.add_argument("--val", type=Path, default=None,
                    help="validation folder (default: the validation part of DATA's split manifest, 'croprow split'); "
                         "images of a test split are refused")
-    p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (checkpoints, history)")
+    p.add_argument("--out", type=Path, default=Path("runs/train"), metavar="DIR",
+                   help="run folder (checkpoints, history; default runs/train)")
     for name, kind in (("epochs", int), ("batch_size", int), ("lr", float), ("base_channels", int),
                        ("depth", int), ("input_size", int), ("input_height", int), ("stem_stride", int),
                        ("seed", int), ("threads", int),
@@ -100,7 +104,8 @@ def register(verbs: Verbs) -> None:
                         "tenth of the images grey, a third re-compressed as JPEG at quality 20–95)")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
-    p.add_argument("--export", type=Path, default=None, help="copy the --keep checkpoint here when done")
+    p.add_argument("--export", type=Path, default=None, metavar="FILE",
+                   help="copy the --keep checkpoint here when done")
     p.add_argument("--keep", choices=("best", "final"), default="best",
                    help="which epoch --export copies: the best on the validation set (best.pt) or the last "
                         "(final.pt: no choice made on the validation set)")
@@ -114,32 +119,46 @@ def register(verbs: Verbs) -> None:
     p.set_defaults(func=cmd_train)
 
     p = verbs.verb("split", help="group a labelled data root's images into base frames by their content and write "
-                                 "its split manifest (train / val / test / excluded)")
+                                 "its split manifest (train / val / test / excluded)",
+                   epilog=examples("croprow split --data ../shared/data/crdld_v1",
+                                   "croprow split --data my_data --val-fraction 0.2 --out-file my_data/split.csv"))
     p.add_argument("--data", type=Path, default=None, help="data root with train/image (and test/image); default "
                                                            "$CROPROW_DATA")
-    p.add_argument("--out", type=Path, default=None, help="manifest file (default: DATA/split.csv)")
+    p.add_argument("--out-file", type=Path, default=None, metavar="FILE",
+                   help="the manifest (default: DATA/split.csv, where the other verbs look for it)")
+    renamed(p, "--out", "--out-file")
     p.add_argument("--val-fraction", type=float, default=0.25,
                    help="share of the training images (whole groups) held out for validation (default 0.25)")
     p.add_argument("--seed", type=int, default=0, help="which groups go to validation (default 0)")
     p.set_defaults(func=cmd_split)
 
     p = verbs.verb("soup", help="average the weights of networks fine-tuned from one checkpoint (e.g. several "
-                                "--seed runs) into one model")
+                                "--seed runs) into one model",
+                   epilog=examples("croprow soup runs/a/final.pt runs/b/final.pt --out-file my_field_soup.pt"))
     p.add_argument("models", nargs="+", type=Path, help="checkpoints of one architecture")
-    p.add_argument("--out", type=Path, required=True, help="the averaged checkpoint")
+    p.add_argument("--out-file", type=Path, required=True, metavar="FILE", help="the averaged checkpoint")
+    renamed(p, "--out", "--out-file")
     p.set_defaults(func=cmd_soup)
 
-    p = verbs.verb("detect", help="detect the central crop row in images")
+    p = verbs.verb("detect", help="detect the central crop row in images",
+                   epilog=examples("croprow detect tests/fixtures/field/image",
+                                   "croprow detect tests/fixtures/field/image --out-file results.jsonl "
+                                   "--overlays overlays"))
     p.add_argument("paths", nargs="+", type=Path, help="image files or folders")
-    p.add_argument("--out", default="-", help="JSON-lines output file (default: stdout)")
-    p.add_argument("--overlays", type=Path, default=None, help="write overlay PNGs to this folder")
+    p.add_argument("--out-file", default="-", metavar="FILE", help="JSON-lines output file (default: stdout)")
+    renamed(p, "--out", "--out-file")
+    p.add_argument("--overlays", type=Path, default=None, metavar="DIR", help="write overlay PNGs to this folder")
     _model_args(p)
     p.set_defaults(func=cmd_detect)
 
-    p = verbs.verb("eval", help="score detections against CRDLD label masks (paper metrics)")
+    p = verbs.verb("eval", help="score detections against CRDLD label masks (paper metrics)",
+                   epilog=examples("croprow eval --data tests/fixtures/field --out eval_out",
+                                   "croprow eval --data ../shared/data/crdld_v1 --model my_model.pt "
+                                   "--baseline eval_out --out eval_mine"))
     _labelled_data_arg(p)
     p.add_argument("--pred", type=Path, default=None, help="results.jsonl from 'croprow detect' (default: run it)")
-    p.add_argument("--out", type=Path, default=Path("eval_out"), help="folder for eval.md, eval.json, eval.png")
+    p.add_argument("--out", type=Path, default=Path("eval_out"), metavar="DIR",
+                   help="folder for eval.md, eval.json, eval.png (default eval_out)")
     p.add_argument("--categories", type=Path, default=None, help="CSV name,category… (paper letters a–k allowed)")
     p.add_argument("--overlays", action="store_true", help="also write OUT/overlays/*.png (prediction red, truth blue)")
     p.add_argument("--baseline", type=Path, default=None,
@@ -153,9 +172,12 @@ def register(verbs: Verbs) -> None:
     p.set_defaults(func=cmd_eval)
 
     p = verbs.verb("robustness", help="the paper's metrics under image corruptions (blur, JPEG, noise, dusk, white "
-                                      "balance …), each paired with the clean frames")
+                                      "balance …), each paired with the clean frames",
+                   epilog=examples("croprow robustness --data ../shared/data/crdld_v1 --out robustness_out",
+                                   "croprow robustness --data tests/fixtures/field --corruption jpeg:20 "
+                                   "--corruption motion-blur:9 --out robustness_jpeg"))
     _labelled_data_arg(p)
-    p.add_argument("--out", type=Path, default=Path("robustness_out"),
+    p.add_argument("--out", type=Path, default=Path("robustness_out"), metavar="DIR",
                    help="folder for robustness.md, robustness.json, robustness.png, examples.jpg")
     p.add_argument("--corruption", action="append", default=None, metavar="KIND:P[/P2/P3]",
                    help="a condition, repeat for several (default: a standard set); kinds: motion-blur:PX, "
@@ -166,10 +188,14 @@ def register(verbs: Verbs) -> None:
     p.set_defaults(func=cmd_robustness)
 
     p = verbs.verb("adapt", help="fine-tune the network on unlabelled frames of your field (a folder of images or a "
-                                 "bag) by self-training on its own confident, mirror-consistent lines")
+                                 "bag) by self-training on its own confident, mirror-consistent lines",
+                   epilog=examples("croprow adapt my_field_frames --out-file my_field.pt",
+                                   "croprow adapt field_run --image-topic /camera/camera/color/image_raw/compressed "
+                                   "--out-file my_field.pt"))
     p.add_argument("frames", type=Path, help="a folder of images (a CRDLD-style folder: its image/) or a rosbag2 bag")
-    p.add_argument("--out", type=Path, required=True,
+    p.add_argument("--out-file", type=Path, required=True, metavar="FILE",
                    help="the adapted model file (a report .adapt.json/.adapt.md beside it); never a shipped model")
+    renamed(p, "--out", "--out-file")
     p.add_argument("--model", default=None, help="the model adapted (default: the shipped default model); its input "
                                                  "size is kept")
     p.add_argument("--image-topic", default=None, help="a bag's colour image topic (default: its only image topic)")
@@ -179,8 +205,10 @@ def register(verbs: Verbs) -> None:
     p.set_defaults(func=cmd_adapt)
 
     bench = verbs.group("bench", help="benchmarks that print figures")
-    p = bench.add_parser("perception", help="ms/frame of decode+resize+U-Net+TSM on a 1280x720 frame")
-    p.add_argument("--frames", type=int, default=60)
+    p = bench.add_parser("perception", help="ms/frame of decode+resize+U-Net+TSM on a 1280x720 frame",
+                         epilog=examples("croprow bench perception",
+                                         "croprow bench perception --frames 100 --model a.pt --model b.pt --json"))
+    p.add_argument("--frames", type=int, default=60, help="frames timed (default 60)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--model", action="append", default=None,
                    help="checkpoint (default: the shipped one); repeat to compare models, timed interleaved")
@@ -192,8 +220,10 @@ def register(verbs: Verbs) -> None:
     p.set_defaults(func=cmd_bench_perception)
 
     b = bench.add_parser("bag-detect", help="frames/s of 'croprow bag detect' on a bag: one frame at a time against "
-                                            "the batched defaults (or a sweep), interleaved, medians")
-    b.add_argument("bag", type=Path, help="the bag (made first with --make-from)")
+                                            "the batched defaults (or a sweep), interleaved, medians",
+                         epilog=examples("croprow bench bag-detect stream_bag --make-from tests/fixtures/field/image",
+                                         "croprow bench bag-detect stream_bag --runs 3 --sweep 1,16/1,2/1x2"))
+    b.add_argument("bag", type=Path, help="the bag (written first with --make-from)")
     b.add_argument("--make-from", type=Path, default=None, metavar="IMAGES",
                    help="first write BAG from this folder of images (a CRDLD split's, cycled), each as a 1280x720 "
                         "JPEG q80, as 'bench perception --stream' sends them")
@@ -209,21 +239,26 @@ def register(verbs: Verbs) -> None:
 
     c = verbs.verb("calibrate", help="measure the camera's height and pitch with its IMU and aligned depth (robot "
                                      "standing on level ground) and write the camera.* parameter file",
-                   description="From the live topics (--seconds of them) or a bag (--bag). Pitch and roll from "
+                   description="From the live topics (--duration of them) or a bag (--bag). Pitch and roll from "
                                "gravity in the IMU, height from the ground plane in the aligned depth; refuses when "
-                               "the robot moves or the ground is not in view. See docs/user/calibration.md.")
+                               "the robot moves or the ground is not in view. See docs/user/calibration.md.",
+                   epilog=examples("croprow calibrate --odom-topic /a200_0000/platform/odom "
+                                   "--out-file camera_calibration.yaml",
+                                   "croprow calibrate --bag standing_bag --skip 2 --duration 3"))
     add_calibrate_args(c)
     c.set_defaults(func=cmd_calibrate)
 
     q = verbs.group("bag", help="rosbag2 tools: record, info, replay, detect").add_parser(
-        "detect", help="offline perception on every image of a bag → new bag + summary")
+        "detect", help="offline perception on every image of a bag → new bag + summary",
+        epilog=examples("croprow bag detect bags/husky_d435i --out husky_lines",
+                        "croprow bag detect my_bags --out my_lines --track --overlays"))
     q.add_argument("bag", type=Path, help="a bag, or a folder of bags (each bag in it is run)")
-    q.add_argument("--out", type=Path, required=True,
+    q.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="output bag folder (for a folder of bags: the folder that gets one output bag each)")
     q.add_argument("--image-topic", "--topic", dest="topic", default=None, metavar="TOPIC", help=IMAGE_TOPIC_HELP)
     q.add_argument("--overlays", action="store_true", help="also write the debug overlay topic")
     q.add_argument("--storage", choices=["mcap", "sqlite3"], default=None, help="default: as the input")
-    q.add_argument("--model", default=None)
+    q.add_argument("--model", default=None, help="checkpoint (default: the shipped default model)")
     _thread_args(q)
     q.add_argument("--track", action="store_true",
                    help="gate each frame's row against the last frames' row, as the live node does (track.* "
@@ -292,7 +327,7 @@ def cmd_split(args: argparse.Namespace) -> int:
     if not (data / "train" / "image").is_dir():
         raise ConfigError(f"{data}: a data root needs train/image (and test/image for the test split)")
     entries = build_manifest(data, args.val_fraction, args.seed)
-    out = args.out or data / "split.csv"
+    out = args.out_file or data / "split.csv"
     write_manifest(entries, out)
     for split, c in counts(entries).items():
         print(f"{split:9s} {c['images']:5d} images in {c['groups']:4d} groups")
@@ -306,8 +341,8 @@ def cmd_soup(args: argparse.Namespace) -> int:
 
     loaded = [load_checkpoint(p) for p in args.models]
     extra = dict(loaded[0][1], soup_of=[str(p) for p in args.models])
-    save_checkpoint(args.out, soup([m for m, _ in loaded]), extra)
-    print(f"the mean of {len(loaded)} models written to {args.out}", file=sys.stderr)
+    save_checkpoint(args.out_file, soup([m for m, _ in loaded]), extra)
+    print(f"the mean of {len(loaded)} models written to {args.out_file}", file=sys.stderr)
     return 0
 
 
@@ -361,10 +396,10 @@ def detect_files(detector, files, overlays: Path | None = None, progress: bool =
 
 def cmd_detect(args: argparse.Namespace) -> int:
     # refused before the model loads; a mistyped folder is not created behind the user's back
-    if args.out != "-" and not Path(args.out).parent.is_dir():
-        raise ConfigError(f"--out {args.out}: folder {Path(args.out).parent} does not exist")
+    if args.out_file != "-" and not Path(args.out_file).parent.is_dir():
+        raise ConfigError(f"--out-file {args.out_file}: folder {Path(args.out_file).parent} does not exist")
     detector = _load_detector(args)
-    out = sys.stdout if args.out == "-" else open(args.out, "w")
+    out = sys.stdout if args.out_file == "-" else open(args.out_file, "w")
     n = bad = 0
     try:
         for rec in detect_files(detector, iter_images(args.paths), args.overlays):
@@ -374,7 +409,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
     finally:
         if out is not sys.stdout:
             out.close()
-    print(f"{n} images, {bad} unreadable" + ("" if args.out == "-" else f" → {args.out}"), file=sys.stderr)
+    print(f"{n} images, {bad} unreadable" + ("" if args.out_file == "-" else f" → {args.out_file}"), file=sys.stderr)
     return 0
 
 
@@ -431,15 +466,15 @@ def cmd_adapt(args: argparse.Namespace) -> int:
     from .adapt import AdaptParams, adapt, report_paths
 
     params = from_flags(args, AdaptParams, "adapt")
-    report = adapt(args.frames, args.out, args.model, params, args.image_topic, args.device,
+    report = adapt(args.frames, args.out_file, args.model, params, args.image_topic, args.device,
                    _checked_threads(args))
     b, a = report["before"], report["after"]
     print(json.dumps({k: report[k] for k in ("frames_seen", "frames_read")} |
                      {"pseudo_labels": [r["pseudo_labels"] for r in report["rounds"]], "refused": b["refused"],
                       "mean_confidence": [b["mean_confidence"], a["mean_confidence"]],
                       "mirror_agreement": [b["mirror_agreement"], a["mirror_agreement"]]}))
-    js, md = report_paths(args.out)
-    print(f"written: {args.out}, {js}, {md}", file=sys.stderr)
+    js, md = report_paths(args.out_file)
+    print(f"written: {args.out_file}, {js}, {md}", file=sys.stderr)
     return 0
 
 

@@ -7,30 +7,37 @@ import sys
 from pathlib import Path
 
 from croprow_msgs_py.errors import ConfigError
-from croprow_msgs_py.plugins import Verbs
+from croprow_msgs_py.plugins import Verbs, examples, renamed
 
 
 def register(verbs: Verbs) -> None:
     s = verbs.group("sim", help="simulator tools")
-    p = s.add_parser("dataset", help="render image/label pairs in the CRDLD layout")
-    p.add_argument("--n", type=int, default=200, help="number of pairs")
-    p.add_argument("--out", type=Path, required=True)
+    p = s.add_parser("dataset", help="render image/label pairs in the CRDLD layout",
+                     epilog=examples("croprow sim dataset --frames 600 --vary --seed 1 --out sim_data",
+                                     "croprow sim dataset --frames 400 --vary --seed 7 --set field.row_extension=0 "
+                                     "--out simheld7"))
+    p.add_argument("--frames", type=int, default=200, help="image/label pairs to render (default 200)")
+    renamed(p, "--n", "--frames")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for image/ and label/")
     p.add_argument("--scenario", default=None, help="scenario YAML or name (default, hard)")
     p.add_argument("--vary", action="store_true", help="randomise field, light and soil per image (for training)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="the first image's field seed (default 0)")
     p.add_argument("--size", type=int, default=512, help="square output side, as CRDLD (0 = camera size)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
     p.set_defaults(func=cmd_dataset)
 
-    p = s.add_parser("check", help="validate a scenario file and print it")
-    p.add_argument("scenario")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    p = s.add_parser("check", help="validate a scenario file and print it",
+                     epilog=examples("croprow sim check hard",
+                                     "croprow sim check my_field.yaml --set field.curvature=0.05"))
+    p.add_argument("scenario", help="scenario YAML or name (default, hard, field)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="scenario override")
     p.set_defaults(func=cmd_check)
 
     p = verbs.group("bench", help="benchmarks that print figures").add_parser(
-        "sim", help="rendered frames/s at the scenario's resolution")
-    p.add_argument("--scenario", default=None)
-    p.add_argument("--frames", type=int, default=90)
+        "sim", help="rendered frames/s at the scenario's resolution",
+        epilog=examples("croprow bench sim", "croprow bench sim --scenario hard --frames 200 --json"))
+    p.add_argument("--scenario", default=None, help="scenario YAML or name (default, hard, field)")
+    p.add_argument("--frames", type=int, default=90, help="frames timed (default 90)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_bench_sim)
 
@@ -52,9 +59,9 @@ def cmd_check(args: argparse.Namespace) -> int:
 def cmd_dataset(args: argparse.Namespace) -> int:
     from .dataset import write_dataset
 
-    if args.n < 1 or args.size < 0:
-        raise ConfigError("sim dataset needs --n >= 1 and --size >= 0")
-    n = write_dataset(_scenario(args.scenario, args.set), args.out, args.n, args.seed, args.vary, args.size)
+    if args.frames < 1 or args.size < 0:
+        raise ConfigError("sim dataset needs --frames >= 1 and --size >= 0")
+    n = write_dataset(_scenario(args.scenario, args.set), args.out, args.frames, args.seed, args.vary, args.size)
     print(f"wrote {n} image/label pairs to {args.out}", file=sys.stderr)
     return 0
 

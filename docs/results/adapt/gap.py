@@ -75,11 +75,11 @@ def main() -> int:
             "look_scored": (302, args.n, [LOOK]), "ordinary_scored": (302, args.n, [])}
     for name, (seed, n, looks) in sets.items():
         if not (w / name / "image").is_dir():
-            croprow("sim", "dataset", "--n", n, "--seed", seed, *RENDER,
+            croprow("sim", "dataset", "--frames", n, "--seed", seed, *RENDER,
                     *[a for s in looks for a in ("--set", s)], "--out", w / name, log=log)
     for name, flags in MODELS.items():
         if not (w / f"{name}.pt").is_file():
-            croprow("adapt", w / "adapt_frames" / "image", "--out", w / f"{name}.pt", *flags,
+            croprow("adapt", w / "adapt_frames" / "image", "--out-file", w / f"{name}.pt", *flags,
                     "--threads", args.threads, log=log)
     evals = {}
     for data in SCORED:
@@ -114,7 +114,7 @@ def markdown(res: dict) -> str:
     lines = [
         "# croprow adapt on a crop unlike the training frames", "",
         "Made by `python docs/results/adapt/gap.py --work WORK` ([gap.py](gap.py); figures in [gap.json](gap.json)). "
-        f"Renders: `croprow sim dataset --n N {render} --set {res['look']} --seed S`, a reddish-brown crop on the "
+        f"Renders: `croprow sim dataset --frames N {render} --set {res['look']} --seed S`, a reddish-brown crop on the "
         f"ordinary soil. Adapted on the images of seed 301 (N = {n}, their labels unused); the number of rounds "
         "chosen on seed 201 (N = 60); scored on seed 302 (N = "
         f"{n}). \"Ordinary\" is seed 302 without the look (the same poses and fields, green leaves).", "",

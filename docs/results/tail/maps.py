@@ -6,7 +6,7 @@ decided on, so that every line-finding variant is scored on the same maps.
 
 Sets: ``val`` — the split manifest's validation frames of CRDLD train (whole frames), never the test split;
 ``valcrops`` — the upright crops among the validation views;
-``sim`` — rendered frames with labels that no model was trained on (``croprow sim dataset --n 400 --vary
+``sim`` — rendered frames with labels that no model was trained on (``croprow sim dataset --frames 400 --vary
 --seed 7 --set field.row_extension=0 --out runs/simheld``); ``v2`` — CRDLD v2's unlabelled frames (no
 truth: what the lines look like; every fourth frame).
 """
