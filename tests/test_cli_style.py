@@ -32,8 +32,17 @@ def _leaves(parser=PARSER, path=()):
         yield from _leaves(sub, path + (name,))
 
 
+def _groups(parser=PARSER, path=()):
+    """(verb words, parser) of every verb group: ``bag``, ``bench``, ``topic``…"""
+    for name, sub in _subcommands(parser).items():
+        if _subcommands(sub):
+            yield path + (name,), sub
+            yield from _groups(sub, path + (name,))
+
+
 LEAVES = dict(_leaves())
 IDS = [" ".join(path) for path in LEAVES]
+GROUPS = dict(_groups())
 
 
 def _parameter_flags(parser: argparse.ArgumentParser) -> set[argparse.Action]:
@@ -71,6 +80,16 @@ def test_the_walk_finds_every_package_s_verbs():
 def test_the_command_s_own_help_has_examples_that_parse():
     assert _examples(PARSER)
     for line in _examples(PARSER):
+        _parse(shlex.split(line)[1:])
+
+
+@pytest.mark.parametrize("path", GROUPS, ids=[" ".join(p) for p in GROUPS])
+def test_a_verb_group_s_help_shows_an_example_of_each_of_its_verbs(path):
+    lines = _examples(GROUPS[path])
+    for verb in _subcommands(GROUPS[path]):
+        assert any(shlex.split(line)[1:len(path) + 2] == [*path, verb] for line in lines), \
+            f"'croprow {' '.join(path)} --help' shows no example of {verb}"
+    for line in lines:
         _parse(shlex.split(line)[1:])
 
 

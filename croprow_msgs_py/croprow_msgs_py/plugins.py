@@ -22,6 +22,7 @@ class Verbs:
     def __init__(self, sub: argparse._SubParsersAction) -> None:
         self._sub = sub
         self._groups: dict[str, argparse._SubParsersAction] = {}
+        self._group_parsers: dict[str, argparse.ArgumentParser] = {}
 
     def verb(self, name: str, **kwargs) -> argparse.ArgumentParser:
         return self._sub.add_parser(name, **kwargs)
@@ -30,8 +31,19 @@ class Verbs:
         """The sub-commands of verb ``name`` (created by the first package that asks)."""
         if name not in self._groups:
             parser = self._sub.add_parser(name, help=help)
+            self._group_parsers[name] = parser
             self._groups[name] = parser.add_subparsers(dest=f"{name}_verb", required=True, metavar="WHAT")
         return self._groups[name]
+
+    def gather_examples(self) -> None:
+        """Each verb group's --help shows the first example of each of its verbs (the packages add them)."""
+        for name, parser in self._group_parsers.items():
+            first = [_example_lines(sub)[:1] for sub in self._groups[name].choices.values()]
+            parser.epilog = examples(*(line for lines in first for line in lines))
+
+
+def _example_lines(parser: argparse.ArgumentParser) -> list[str]:
+    return [line.strip() for line in (parser.epilog or "").splitlines() if line.strip().startswith("croprow ")]
 
 
 def examples(*commands: str) -> str:
@@ -74,6 +86,7 @@ def register_verbs(verbs: Verbs) -> list[str]:
     found = sorted(entry_points(group=VERB_GROUP), key=lambda ep: ep.name)
     for ep in found:
         ep.load()(verbs)
+    verbs.gather_examples()
     return [ep.name for ep in found]
 
 
