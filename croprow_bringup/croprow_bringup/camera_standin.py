@@ -1,6 +1,6 @@
 """A stand-in for an outside camera driver (realsense2_camera): its own process, its own DDS settings.
 
-``python -m croprow_bringup.camera_standin --width 1280 --height 720 --rate 30 --seconds 10``
+``python -m croprow_bringup.camera_standin --width 1280 --height 720 --rate 30 --duration 10``
 publishes field frames the way a driver does — each frame stamped when it is taken, rgb8 on the
 image topic or JPEG (encoded per frame, in this process, as image_transport's compressed plugin
 does) on ``<topic>/compressed`` — and prints one JSON line with what it sent. ``croprow bench graph
@@ -77,7 +77,7 @@ def publish(args: argparse.Namespace) -> dict:
     time.sleep(args.settle)
     sent, stamps, nbytes = 0, [], 0
     t0, cpu0 = time.perf_counter(), time.process_time()
-    while time.perf_counter() - t0 < args.seconds:
+    while time.perf_counter() - t0 < args.duration:
         stamp = node.get_clock().now().to_msg()
         msg = frames.message(sent, stamp, names.CAMERA_OPTICAL_FRAME)
         pub.publish(msg)
@@ -98,8 +98,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--topic", default=names.CAMERA_IMAGE, help="raw image topic; JPEG goes to <topic>/compressed")
     p.add_argument("--width", type=int, default=1280)
     p.add_argument("--height", type=int, default=720)
-    p.add_argument("--rate", type=float, default=30.0)
-    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--rate", type=float, default=30.0, help="frames per second, Hz")
+    p.add_argument("--duration", type=float, default=10.0, help="seconds of frames")
     p.add_argument("--encoding", choices=("rgb8", "jpeg"), default="rgb8")
     p.add_argument("--jpeg-quality", type=int, default=JPEG_QUALITY)
     p.add_argument("--reliable", action="store_true", help="reliable QoS (realsense default) instead of best effort")

@@ -54,7 +54,7 @@ def _stream_outside(env: dict, width: int, height: int, compressed: bool, second
     """Run the stand-in camera driver as its own process on stock DDS settings (or croprow's with
     ``stock=False``); (frames sent, seconds, mean message bytes, the driver's CPU seconds streaming)."""
     cmd = [sys.executable, "-m", "croprow_bringup.camera_standin", "--width", str(width), "--height", str(height),
-           "--rate", str(rate), "--seconds", str(seconds), "--encoding", "jpeg" if compressed else "rgb8",
+           "--rate", str(rate), "--duration", str(seconds), "--encoding", "jpeg" if compressed else "rgb8",
            "--settle", "0.5", "--wait", "30"]
     proc = subprocess.run(cmd, env=stock_environment(env) if stock else env, capture_output=True, text=True,
                           timeout=seconds + 120)
