@@ -4,13 +4,18 @@ pip users install everything with ../pyproject.toml instead; this is for robots 
 """
 from __future__ import annotations
 
+from glob import glob
+
 from setuptools import find_packages, setup
 
 
 def setup_package(name: str, description: str, scripts: dict[str, str], plugins: dict[str, list[str]] | None = None,
-                  ) -> None:
-    """setup() for package folder ``name`` with console ``scripts`` (script name → module:function) and
-    croprow ``plugins`` (entry-point group → ["name = target", …], see croprow_msgs_py/plugins.py)."""
+                  data_files: dict[str, str] | None = None) -> None:
+    """setup() for package folder ``name`` with console ``scripts`` (script name → module:function, what
+    ``ros2 run`` finds), croprow ``plugins`` (entry-point group → ["name = target", …], see
+    croprow_msgs_py/plugins.py) and ``data_files`` (folder under share/NAME → glob of files, relative
+    to the package folder: launch and parameter files, as ``ros2 launch`` finds them)."""
+    extra = [(f"share/{name}/{folder}", sorted(glob(pattern))) for folder, pattern in (data_files or {}).items()]
     setup(
         name=name,
         version="0.1.0",
@@ -19,6 +24,7 @@ def setup_package(name: str, description: str, scripts: dict[str, str], plugins:
         data_files=[
             ("share/ament_index/resource_index/packages", ["resource/" + name]),
             ("share/" + name, ["package.xml"]),
+            *extra,
         ],
         package_data={name: ["models/*.pt", "models/*.md", "config/*.xml", "config/*.tunables", "scenarios/*.yaml"]},
         include_package_data=True,

@@ -6,8 +6,8 @@
   <description>the croprow command, launcher, live view, DDS profiles, topic, parameter and bag tools, the closed-loop experiments and the graph benchmarks</description>
   <maintainer email="maintainers@croprow.invalid">croprow maintainers</maintainer>
   <license>Apache-2.0</license>
-  <!-- every dependency the code imports (tests/test_architecture.py checks this list); croprow_control: its
-       node is started by name (croprow.nodes entry point), not imported -->
+  <!-- every dependency the code and the launch files import (tests/test_architecture.py checks this list);
+       croprow_control: its node is started by name (croprow.nodes entry point), not imported -->
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>croprow_control</exec_depend>
   <exec_depend>croprow_msgs_py</exec_depend>
@@ -15,6 +15,8 @@
   <exec_depend>croprow_sim</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>

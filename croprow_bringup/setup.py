@@ -7,6 +7,8 @@ from ament_setup import setup_package  # noqa: E402
 
 setup_package("croprow_bringup", "the croprow command, launcher, live view, DDS profiles, topic, parameter and bag "
               "tools, and the closed-loop experiments and graph benchmarks",
-              {"croprow": "croprow_bringup.cli:main", "croprow_bag_replay": "croprow_bringup.bag_replay:main"},
+              {"croprow": "croprow_bringup.cli:main", "croprow_bag_replay": "croprow_bringup.bag_replay:main",
+               "replay_node": "croprow_bringup.bag_replay:main"},
               {"croprow.verbs": ["bringup = croprow_bringup.commands:register"],
-               "croprow.nodes": ["replay = croprow_bringup.bag_replay"]})
+               "croprow.nodes": ["replay = croprow_bringup.bag_replay"]},
+              {"launch": "launch/*.launch.py", "params": "params/*.yaml"})

@@ -6,5 +6,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from ament_setup import setup_package  # noqa: E402
 
 setup_package("croprow_control", "Visual-servoing row-following controller and its ROS 2 node",
-              {"croprow_controller_node": "croprow_control.node:main"},
+              {"controller_node": "croprow_control.node:main",
+               "croprow_controller_node": "croprow_control.node:main"},
               {"croprow.nodes": ["controller = croprow_control.node"]})

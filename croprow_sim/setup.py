@@ -6,6 +6,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from ament_setup import setup_package  # noqa: E402
 
 setup_package("croprow_sim", "MuJoCo sugar-beet field simulator node",
-              {"croprow_sim_node": "croprow_sim.node:main"},
+              {"sim_node": "croprow_sim.node:main", "croprow_sim_node": "croprow_sim.node:main"},
               {"croprow.verbs": ["sim = croprow_sim.commands:register"],
                "croprow.nodes": ["sim = croprow_sim.node"]})

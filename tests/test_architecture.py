@@ -38,7 +38,7 @@ ROS_ADAPTERS = {
     "croprow_control": {"node"},
     "croprow_sim": {"node"},
     "croprow_bringup": {"bag_replay", "bag_tools", "camera_standin", "experiment", "field_experiment", "graph_bench",
-                        "param_tool", "soak", "topic_tool", "view"},
+                        "param_files", "param_tool", "soak", "topic_tool", "view"},
 }
 # packages whose nodes a package starts by name (entry points) without importing them
 STARTS_NODES_OF = {"croprow_bringup": {"croprow_control"}}
@@ -91,7 +91,9 @@ def test_package_xml_lists_what_the_code_imports(pkg):
     declared = set(re.findall(r"<exec_depend>([^<]+)</exec_depend>", xml))
     declared |= {f"pip:{name}" for name in re.findall(r"<!-- pip: (\S+)", xml)}
     used = set(STARTS_NODES_OF.get(pkg, ()))
-    for _, imps in modules(pkg):
+    # the launch files (share/<pkg>/launch) run under ros2 launch: launch, launch_ros
+    launch_files = [(f, imports_of(f)) for f in sorted((ROOT / pkg / "launch").glob("*.py"))]
+    for _, imps in [*modules(pkg), *launch_files]:
         for m in imps:
             if m in sys.stdlib_module_names or m == "__future__" or m == pkg:
                 continue

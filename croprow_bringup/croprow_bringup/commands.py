@@ -93,7 +93,7 @@ def register(verbs: Verbs) -> None:
     q.add_argument("--wait", type=float, default=5.0)
     q.set_defaults(func=cmd_topic_hz)
 
-    pm = verbs.group("param", help="node parameters: list, get, set (applied live or refused)")
+    pm = verbs.group("param", help="node parameters: list, get, set (applied live or refused), check files")
     q = pm.add_parser("list", help="every parameter of a node with its value")
     q.add_argument("node", help="e.g. croprow_controller")
     q.set_defaults(func=cmd_param_list)
@@ -106,6 +106,9 @@ def register(verbs: Verbs) -> None:
     q.add_argument("name")
     q.add_argument("value", help="as ros2 param set takes it: 2.0, true, text")
     q.set_defaults(func=cmd_param_set)
+    q = pm.add_parser("check", help="check parameter files against the nodes' parameters (names, types, ranges)")
+    q.add_argument("files", nargs="+", type=Path, metavar="FILE")
+    q.set_defaults(func=cmd_param_check)
 
     for verb, armed, text in (("arm", True, "arm the controller: it drives when it sees the row (refused while the "
                                              "emergency stop is pressed)"),
@@ -308,6 +311,17 @@ def cmd_param_set(args: argparse.Namespace) -> int:
     param_set(args.node, args.name, args.value)
     print(f"{args.name} = {args.value}: set and applied", file=sys.stderr)
     return 0
+
+
+def cmd_param_check(args: argparse.Namespace) -> int:
+    from .param_files import check
+
+    problems = [line for path in args.files for line in check(path)]
+    for line in problems:
+        print(f"croprow: {line}", file=sys.stderr)
+    if not problems:
+        print(f"{len(args.files)} parameter file(s): every name declared, every value valid", file=sys.stderr)
+    return 1 if problems else 0
 
 
 def cmd_arm(args: argparse.Namespace) -> int:

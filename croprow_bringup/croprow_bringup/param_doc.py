@@ -43,6 +43,17 @@ def _groups(module) -> tuple[str, list[tuple[str, type]]]:
     return node_name, groups
 
 
+def node_groups(modules: dict[str, str] | None = None) -> dict[str, list[tuple[str, type]]]:
+    """ROS node name → [(prefix, dataclass), …] of every installed node that declares parameters."""
+    modules = node_modules() if modules is None else modules
+    out = {}
+    for short in sorted(modules):
+        node_name, groups = _groups(importlib.import_module(modules[short]))
+        if groups:
+            out[node_name] = groups
+    return out
+
+
 def _value(module, expr: ast.expr):
     """A constant, a module-level name or ``module.NAME`` as the node module sees it."""
     if isinstance(expr, ast.Constant):
@@ -92,7 +103,9 @@ def render(modules: dict[str, str] | None = None) -> str:
     out = ["# Parameter reference", "",
            f"Generated from the nodes' parameter dataclasses by `{COMMAND}`; do not edit by hand",
            "(`tests/test_project_files.py` fails when this file is stale).", "",
-           "Set them in a parameter file (`croprow launch … --params FILE`), as `--ros-args -p NAME:=VALUE`, "
+           "Set them in a parameter file (`croprow launch … --params FILE`, `ros2 launch croprow_bringup "
+           "robot.launch.py params_file:=FILE`; examples in `croprow_bringup/params/`, checked by "
+           "`croprow param check FILE`), as `--ros-args -p NAME:=VALUE`, "
            "or on a running node with `croprow param set NODE NAME VALUE`. *live*: a running node applies a new "
            "value at once (or refuses it with the reason); *fixed*: declared read-only, set at start-up only.", ""]
     for short in sorted(modules):
