@@ -2,7 +2,12 @@
 input, safety stops and the whole-field mission (row end, headland turn, next row: ``mission.py``).
 
 Every stop publishes zero velocity at once, says why in one log line and in /diagnostics; the stops
-users meet are described in docs/user/stopping.md."""
+users meet are described in docs/user/stopping.md.
+
+A managed (lifecycle) node: configure creates its topics, services and timers, activate lets it be
+armed (and arms it when ``armed_on_start``), deactivate disarms it with a zero command, cleanup drops
+it all. With ``managed`` false (the default) it configures and activates itself at start, so that
+``croprow launch`` and ``ros2 run`` need no lifecycle manager."""
 from __future__ import annotations
 
 import json
@@ -13,14 +18,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool
 
 from croprow_msgs_py import diagnostics, names, qos
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
-from croprow_msgs_py.node_main import run_node
+from croprow_msgs_py.node_main import bring_up, run_node, transition
 from croprow_msgs_py.params import ParameterHandler
 
 from .law import DISARMING, Arming, ControlParams, RowController, SafetyMonitor, SafetyParams, Stop, StopReason, usable
@@ -43,8 +48,10 @@ class ControllerSettings:
                      "/a200_XXXX/platform/emergency_stop); empty = no e-stop input", live=False)
     stamped: bool = setting(True, "publish geometry_msgs/TwistStamped (Clearpath Jazzy); false = Twist", live=False)
     frame_id: str = setting(names.BASE_FRAME, "frame_id of TwistStamped commands")
-    armed_on_start: bool = setting(False, "start armed; otherwise call ~/enable (std_srvs/SetBool) first",
-                                   live=False)
+    armed_on_start: bool = setting(False, "start armed (managed: arm on each activate); otherwise call ~/enable "
+                                          "(std_srvs/SetBool) first", live=False)
+    managed: bool = setting(False, "wait unconfigured for a lifecycle manager (lifecycle_msgs ChangeState on "
+                                   "~/change_state); false: configure and activate at start", live=False)
     watchdog_rate: float = setting(20.0, "Hz of the stale-line check that publishes zero velocity", 1.0, 200.0,
                                    live=False)
     min_publish_rate: float = setting(
@@ -60,7 +67,7 @@ class ControllerSettings:
                              f"got {self.min_publish_rate}")
 
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
     """Follows the crop row at constant speed; stops when the line is stale, lost, weak or implausible."""
 
     def __init__(self) -> None:
@@ -68,44 +75,109 @@ class ControllerNode(Node):
         self.params = ParameterHandler(self, {"node": (ControllerSettings, ""), "control": (ControlParams, ""),
                                               "safety": (SafetyParams, ""), "mission": (MissionParams, "mission.")},
                                        self._on_params)
-        s: ControllerSettings = self.params["node"]
+        self.active = False  # lifecycle state active: only then may it be armed
+        self.cmd_pub = None  # the topics, services and timers exist between configure and cleanup
+        self._entities: list = []
+        self._reset()
+        if not self.params["node"].managed:
+            bring_up(self)
+
+    def _reset(self) -> None:
+        """The controller's state as at start: disarmed, nothing seen."""
         self.law = RowController(self.params["control"])
         self.safety = SafetyMonitor(self.params["safety"])
         self.mission = Mission(self.params["mission"], self.law)
         self.pose: Pose | None = None
         self._published_state: tuple | None = None
-        self.arming = Arming(s.armed_on_start)
-        self.stop: Stop | None = None if self.armed else Stop(StopReason.DISARMED)
+        self.arming = Arming(False)
+        self.stop: Stop | None = Stop(StopReason.DISARMED)
         self._last_cmd_time: float | None = None
         self._last_cmd = (0.0, 0.0)  # what was last published, repeated by the watchdog between lines
+        self._last_publish = -1e9  # node clock (sim time in the simulator: a lockstep frame gets no repeat)
+
+    def _configure(self) -> None:
+        s: ControllerSettings = self.params["node"]
         # the watchdog ticks every 1/watchdog_rate: repeat at the tick that keeps min_publish_rate, with
         # half a tick of slack for timer jitter (at exactly 1/min_publish_rate a late tick waits one more)
         self._hold_after = 1.0 / s.min_publish_rate - 0.5 / s.watchdog_rate
-        self._last_publish = -1e9  # node clock (sim time in the simulator: a lockstep frame gets no repeat)
         msg_type = TwistStamped if s.stamped else Twist
         self.cmd_pub = self.create_publisher(msg_type, s.cmd_vel_topic, qos.CMD_VEL)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
         self.mission_pub = self.create_publisher(String, s.mission_topic, qos.LATCHED)
-        self.create_subscription(PolygonStamped, s.line_topic, self._on_line, qos.RESULT)
-        self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)
+        self._entities = [self.cmd_pub, self.diag_pub, self.mission_pub,
+                          self.create_subscription(PolygonStamped, s.line_topic, self._on_line, qos.RESULT),
+                          self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)]
         if s.estop_topic:
             # Clearpath's platform driver publishes platform/emergency_stop with SensorDataQoS (best effort,
             # volatile) at its MCU rate: a reliable or transient-local subscription would never match it.
             # Best effort + volatile matches every publisher (reliable and latched ones too); a lost sample is
             # replaced by the next. A one-shot latched publisher started before this node is not seen.
-            self.create_subscription(Bool, s.estop_topic, self._on_estop, qos.ESTOP)
-        self.create_service(SetBool, "~/enable", self._on_enable)
-        self.create_timer(1.0 / s.watchdog_rate, self._watchdog)
-        self.create_timer(1.0, self._publish_diagnostics)
+            self._entities.append(self.create_subscription(Bool, s.estop_topic, self._on_estop, qos.ESTOP))
+        self._entities += [self.create_service(SetBool, "~/enable", self._on_enable),
+                           self.create_timer(1.0 / s.watchdog_rate, self._watchdog),
+                           self.create_timer(1.0, self._publish_diagnostics)]
         c, m = self.law.p, self.mission.p
         self.get_logger().info(
-            f"{'ARMED' if self.armed else 'disarmed (call ~/enable)'}; {s.line_topic} + {s.odom_topic} → "
+            f"configured: {s.line_topic} + {s.odom_topic} → "
             f"{s.cmd_vel_topic} ({msg_type.__name__}), law {c.law}, V* = {c.linear_speed} m/s, α = {c.alpha}, "
             f"w1 = {c.w1}, w2 = {c.w2}; at the row end: {m.at_row_end}; e-stop input "
             f"{self.resolve_topic_name(s.estop_topic) if s.estop_topic else 'none'}; " + (
                 f"outages over {self.safety.p.rearm_after_s:g} s disarm" if self.safety.p.rearm_after_s > 0
                 else "outages never disarm"))
         self._publish_mission()
+
+    def _activate(self) -> None:
+        self.active = True
+        if self.params["node"].armed_on_start:
+            refused = self.arming.arm()
+            if refused:
+                self.get_logger().warning(f"active; arming on start {refused}")
+            else:
+                self.stop = None
+        self.get_logger().info("active: ARMED" if self.armed else "active: disarmed (call ~/enable)")
+        self._publish_mission()
+
+    def _deactivate(self) -> None:
+        """Zero velocity, disarmed, and the zero acknowledged before the transition ends."""
+        self.active = False
+        self.stop_and_disarm(Stop(StopReason.DISARMED, "deactivated"))
+        self.cmd_pub.wait_for_all_acked(Duration(seconds=1.0))
+
+    def _drop(self) -> None:
+        """Destroy the topics, services and timers of ``_configure``; the state as at start."""
+        for entity in self._entities:
+            for destroy in (self.destroy_publisher, self.destroy_subscription, self.destroy_service,
+                            self.destroy_timer):
+                if destroy(entity):
+                    break
+        self._entities, self.cmd_pub, self.active = [], None, False
+        self._reset()
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return transition(self, "configure", self._configure)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return transition(self, "activate", self._activate)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return transition(self, "deactivate", self._deactivate)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return transition(self, "cleanup", self._drop)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        def step() -> None:
+            if self.cmd_pub is not None:
+                self.before_shutdown("lifecycle shutdown")
+            self._drop()
+        return transition(self, "shutdown", step)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        def step() -> None:  # a failed transition: zero velocity if it can, then unconfigured
+            if self.cmd_pub is not None:
+                self.stop_and_disarm(Stop(StopReason.DISARMED, "lifecycle error"))
+            self._drop()
+        return transition(self, "error processing", step)
 
     @property
     def armed(self) -> bool:
@@ -153,8 +225,12 @@ class ControllerNode(Node):
     def stop_and_disarm(self, stop: Stop) -> None:
         """Disarm, command zero velocity and say why: what disarm, the e-stop, a latched outage and
         shutdown do (a lifecycle node's on_deactivate would call this). Publishes one zero: a disarmed
-        controller stays silent after it, so that twist_mux hands the base to the joystick."""
+        controller stays silent after it, so that twist_mux hands the base to the joystick. Unconfigured
+        (no topics yet) it only disarms."""
         self.arming.disarm(stop)
+        if self.cmd_pub is None:
+            self.stop = stop
+            return
         self._halt(stop)
         self._publish_mission()
 
@@ -162,6 +238,8 @@ class ControllerNode(Node):
         """Called by node_main before rclpy shuts down: zero velocity, then wait until the subscribers have
         acknowledged it (a process that exits at once can take its last sample with it)."""
         self.stop_and_disarm(Stop(StopReason.SHUTDOWN, why))
+        if self.cmd_pub is None:
+            return
         self._publish_diagnostics()
         for pub in (self.cmd_pub, self.mission_pub, self.diag_pub):
             pub.wait_for_all_acked(Duration(seconds=1.0))
@@ -252,7 +330,7 @@ class ControllerNode(Node):
         if self.armed:
             response.success, response.message = True, "armed (already)"
             return response
-        refused = self.arming.arm()
+        refused = self.arming.arm() if self.active else "refused: inactive (lifecycle): activate it first"
         if refused:
             self.get_logger().warning(f"arming {refused}")
             response.success, response.message = False, refused

@@ -10,6 +10,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import traceback
 from typing import Callable
 
 import rclpy
@@ -44,6 +45,31 @@ class ShutdownRequest:
         if self._installed:
             for sig in self.SIGNALS:
                 signal.signal(sig, signal.SIG_DFL if sig == signal.SIGTERM else signal.default_int_handler)
+
+
+def transition(node, name: str, step: Callable[[], object]):
+    """Run lifecycle transition ``name`` of ``node``: SUCCESS, FAILURE when ``step`` returns a reason to
+    refuse (str), ERROR with the traceback in the log when it raises (rclpy would drop it unseen)."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    try:
+        refused = step()
+    except Exception as exc:
+        node.get_logger().error(f"{name} failed: {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+        return TransitionCallbackReturn.ERROR
+    if isinstance(refused, str):
+        node.get_logger().warning(f"{name} refused: {refused}")
+        return TransitionCallbackReturn.FAILURE
+    return TransitionCallbackReturn.SUCCESS
+
+
+def bring_up(node) -> None:
+    """An unmanaged start of a lifecycle node: configure and activate it now (StartupError if refused)."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    for name, trigger in (("configure", node.trigger_configure), ("activate", node.trigger_activate)):
+        if trigger() != TransitionCallbackReturn.SUCCESS:
+            raise StartupError(f"{node.get_name()}: {name} failed (see the log above)")
 
 
 def shut_down(node, why: str) -> None:

@@ -1,0 +1,120 @@
+"""The managed controller driven as a lifecycle manager drives it: the controller in its own process with
+``managed:=true``, this process calling lifecycle_msgs ChangeState and GetState, sending lines and
+recording cmd_vel."""
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+from geometry_msgs.msg import PolygonStamped, TwistStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from std_msgs.msg import String
+from std_srvs.srv import SetBool
+from test_stops import _drive, _first_zero, _moving, _stream, _zero
+
+from croprow_bringup.session import GraphSession, node
+from croprow_msgs_py import names, qos
+
+pytestmark = [pytest.mark.graph]
+
+NODE = f"/{names.CONTROLLER_NODE}"
+
+
+def _service(probe, srv_type, name: str, request, timeout: float = 30.0):
+    client = probe.node.create_client(srv_type, name)
+    assert client.wait_for_service(timeout_sec=timeout), f"{name} not available"
+    future = client.call_async(request)
+    probe.wait_for(future.done, timeout, f"an answer from {name}")
+    return future.result()
+
+
+def _state(probe) -> str:
+    return _service(probe, GetState, f"{NODE}/get_state", GetState.Request()).current_state.label
+
+
+def _change(probe, transition: int) -> bool:
+    request = ChangeState.Request(transition=Transition(id=transition))
+    return _service(probe, ChangeState, f"{NODE}/change_state", request).success
+
+
+def _enable(probe, data: bool) -> SetBool.Response:
+    return _service(probe, SetBool, f"{NODE}/enable", SetBool.Request(data=data))
+
+
+def _graph(*ros_args: str):
+    session = GraphSession([node("controller", ["-p", "managed:=true", *ros_args])]).start()
+    probe = session.probe("croprow_test_lifecycle")
+    cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
+    mission = probe.record(String, names.MISSION, qos.LATCHED)
+    lines = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+    return session, probe, cmds, mission, lines
+
+
+def _armed(mission) -> bool:
+    return bool(mission) and json.loads(mission[-1][1].data)["armed"]
+
+
+def test_configure_activate_deactivate_cleanup_shutdown():
+    session, probe, cmds, mission, lines = _graph()
+    try:
+        assert _state(probe) == "unconfigured"
+        # unconfigured: no topics and no arming service yet
+        services = dict(probe.node.get_service_names_and_types_by_node(names.CONTROLLER_NODE, "/"))
+        assert f"{NODE}/get_state" in services and f"{NODE}/enable" not in services
+        assert _change(probe, Transition.TRANSITION_CONFIGURE) and _state(probe) == "inactive"
+        refused = _enable(probe, True)
+        assert not refused.success and "inactive" in refused.message, refused
+
+        assert _change(probe, Transition.TRANSITION_ACTIVATE) and _state(probe) == "active"
+        probe.wait_for(lambda: mission, 10, "the mission state")
+        _stream(probe, lines, 1.0)
+        assert not _armed(mission) and not _moving(cmds, 0.0), "activate armed without armed_on_start"
+        assert _enable(probe, True).success
+        session.wait_until(lambda: lines.get_subscription_count() > 0, 30, "the controller's line subscription")
+        _drive(session, probe, lines, cmds)
+
+        asked = time.monotonic()
+        assert _change(probe, Transition.TRANSITION_DEACTIVATE) and _state(probe) == "inactive"
+        probe.wait_for(lambda: any(t > asked and _zero(m) for t, m in list(cmds)), 10, "a zero on deactivate")
+        _stream(probe, lines, 1.0)
+        assert not _moving(cmds, _first_zero(cmds, asked)), "an inactive controller drove"
+        probe.wait_for(lambda: not _armed(mission), 10, "disarmed in the mission state")
+        assert json.loads(mission[-1][1].data)["stop_reason"] == "DISARMED"
+        assert not _enable(probe, True).success
+
+        # active again: armed only by a new ~/enable
+        assert _change(probe, Transition.TRANSITION_ACTIVATE)
+        again = time.monotonic()
+        _stream(probe, lines, 1.0)
+        assert not _moving(cmds, again), "re-activation armed the controller"
+        assert _change(probe, Transition.TRANSITION_DEACTIVATE)
+
+        assert _change(probe, Transition.TRANSITION_CLEANUP) and _state(probe) == "unconfigured"
+        assert _change(probe, Transition.TRANSITION_CONFIGURE) and _state(probe) == "inactive"
+        assert _change(probe, Transition.TRANSITION_INACTIVE_SHUTDOWN) and _state(probe) == "finalized"
+        session.check()
+        assert "deactivate failed" not in session.log.text() and "Traceback" not in session.log.text()
+    finally:
+        session.stop()
+
+
+def test_armed_on_start_arms_on_activate_and_shutdown_from_active_stops():
+    session, probe, cmds, mission, lines = _graph("-p", "armed_on_start:=true")
+    try:
+        assert _change(probe, Transition.TRANSITION_CONFIGURE)
+        _stream(probe, lines, 0.5)
+        assert not _armed(mission) and not _moving(cmds, 0.0), "an inactive controller armed"
+        assert _change(probe, Transition.TRANSITION_ACTIVATE)
+        probe.wait_for(lambda: _armed(mission), 10, "armed on activate")
+        session.wait_until(lambda: lines.get_subscription_count() > 0, 30, "the controller's line subscription")
+        _drive(session, probe, lines, cmds)
+        asked = time.monotonic()
+        assert _change(probe, Transition.TRANSITION_ACTIVE_SHUTDOWN) and _state(probe) == "finalized"
+        probe.wait_for(lambda: any(t > asked and _zero(m) for t, m in list(cmds)), 10, "a zero on shutdown")
+        _stream(probe, lines, 1.0)
+        assert not _moving(cmds, _first_zero(cmds, asked)), "a finalized controller drove"
+        session.check()
+    finally:
+        session.stop()
