@@ -2,7 +2,8 @@
 names parameter files that exist and are installed, and every parameter file holds only names the
 nodes declare, with values they accept.
 
-The launch files import launch / launch_ros, which the venv lacks, so they are read as source (ast).
+The launch files import launch / launch_ros, which the venv lacks, so they are read as source (ast). The
+parameter check declares the nodes' parameters on in-process rclpy nodes (marked graph).
 """
 import ast
 import fnmatch
@@ -124,6 +125,7 @@ def test_launch_files_are_installed():
     assert all(fnmatch.fnmatch(f"launch/{p.name}", pattern) for p in LAUNCH_FILES)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("path", PARAM_FILES, ids=lambda p: p.name)
 def test_parameter_file_names_declared_parameters_with_valid_values(path):
     assert check(path) == []
@@ -142,6 +144,7 @@ def test_husky_file_uses_the_robots_topics():
     assert '"a200_0000"' in robot and "husky_a200_d435i.yaml" in robot
 
 
+@pytest.mark.graph
 def test_check_refuses_unknown_names_wrong_types_ranges_and_invalid_combinations(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("""
@@ -170,6 +173,7 @@ croprow_nobody:
         check(tmp_path / "missing.yaml")
 
 
+@pytest.mark.graph
 def test_param_check_command(tmp_path):
     good = subprocess.run([sys.executable, "-m", "croprow_bringup.cli", "param", "check", *map(str, PARAM_FILES)],
                           capture_output=True, text=True, timeout=300)

@@ -1,6 +1,6 @@
-"""The managed controller driven as a lifecycle manager drives it: the controller in its own process with
-``managed:=true``, this process calling lifecycle_msgs ChangeState and GetState, sending lines and
-recording cmd_vel."""
+"""The managed nodes driven as a lifecycle manager drives them: the controller (or perception) in its own
+process with ``managed:=true``, this process calling lifecycle_msgs ChangeState and GetState, sending lines
+(or camera frames) and recording cmd_vel (or lines)."""
 from __future__ import annotations
 
 import json
@@ -10,8 +10,10 @@ import pytest
 from geometry_msgs.msg import PolygonStamped, TwistStamped
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
+from sensor_msgs.msg import Image
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
+from test_graph import _field_frame, _publish
 from test_stops import _drive, _first_zero, _moving, _stream, _zero
 
 from croprow_bringup.session import GraphSession, node
@@ -22,6 +24,9 @@ pytestmark = [pytest.mark.graph]
 NODE = f"/{names.CONTROLLER_NODE}"
 
 
+PERCEPTION = f"/{names.PERCEPTION_NODE}"
+
+
 def _service(probe, srv_type, name: str, request, timeout: float = 30.0):
     client = probe.node.create_client(srv_type, name)
     assert client.wait_for_service(timeout_sec=timeout), f"{name} not available"
@@ -30,13 +35,13 @@ def _service(probe, srv_type, name: str, request, timeout: float = 30.0):
     return future.result()
 
 
-def _state(probe) -> str:
-    return _service(probe, GetState, f"{NODE}/get_state", GetState.Request()).current_state.label
+def _state(probe, node_name: str = NODE) -> str:
+    return _service(probe, GetState, f"{node_name}/get_state", GetState.Request()).current_state.label
 
 
-def _change(probe, transition: int) -> bool:
+def _change(probe, transition: int, node_name: str = NODE) -> bool:
     request = ChangeState.Request(transition=Transition(id=transition))
-    return _service(probe, ChangeState, f"{NODE}/change_state", request).success
+    return _service(probe, ChangeState, f"{node_name}/change_state", request).success
 
 
 def _enable(probe, data: bool) -> SetBool.Response:
@@ -118,3 +123,43 @@ def test_armed_on_start_arms_on_activate_and_shutdown_from_active_stops():
         session.check()
     finally:
         session.stop()
+
+
+def test_perception_answers_frames_only_while_active(fixtures):
+    with GraphSession([node("perception", ["-p", "managed:=true", "-p", "threads:=1"])]) as session:
+        probe = session.probe("croprow_test_lifecycle_perception")
+        lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+        camera = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
+        frame = _field_frame(fixtures, 0)
+        assert _state(probe, PERCEPTION) == "unconfigured"
+        assert _change(probe, Transition.TRANSITION_CONFIGURE, PERCEPTION)  # loads the network
+        assert _state(probe, PERCEPTION) == "inactive"
+        session.wait_until(lambda: camera.get_subscription_count() > 0, 60, "perception's camera subscription")
+        _publish(probe, camera, frame, 2.0)
+        assert not lines, "an inactive perception node published lines"
+
+        assert _change(probe, Transition.TRANSITION_ACTIVATE, PERCEPTION)
+        end = time.monotonic() + 60
+        while not lines:
+            assert time.monotonic() < end, f"no line from active perception; it said:\n{session.log.tail()}"
+            _publish(probe, camera, frame, 0.5)
+
+        assert _change(probe, Transition.TRANSITION_DEACTIVATE, PERCEPTION)
+        asked = time.monotonic()
+        _publish(probe, camera, frame, 2.0)
+        assert not [m for t, m in list(lines) if t > asked + 0.5], "a deactivated perception node published lines"
+        assert _change(probe, Transition.TRANSITION_CLEANUP, PERCEPTION)
+        assert _state(probe, PERCEPTION) == "unconfigured"
+        session.check()
+        assert "Traceback" not in session.log.text()
+
+
+def test_a_configure_that_fails_leaves_perception_unconfigured_with_the_reason(tmp_path):
+    missing = tmp_path / "nope.pt"
+    with GraphSession([node("perception", ["-p", "managed:=true", "-p", f"model_path:={missing}"])]) as session:
+        probe = session.probe("croprow_test_lifecycle_failure")
+        assert not _change(probe, Transition.TRANSITION_CONFIGURE, PERCEPTION)
+        assert _state(probe, PERCEPTION) == "unconfigured"
+        session.wait_until(lambda: "configure failed" in session.log.text(), 10, "the reason in the log")
+        assert "model file not found" in session.log.text() and "Traceback" not in session.log.text()
+        session.check()  # the process lives on: a lifecycle manager may configure it again

@@ -4,6 +4,9 @@ rclpy's own signal handlers shut the context down inside the signal, after which
 a controller could not say "zero velocity" on its way out. So the handlers here only ask the spin loop
 to end; the node's ``before_shutdown(why)`` hook then runs with the context still valid (the controller
 publishes its zero and waits for it to be acknowledged), then ``close()``, then rclpy shuts down.
+
+Perception and the controller are lifecycle nodes: ``transition`` runs their transition steps,
+``bring_up`` configures and activates one that is not managed by a lifecycle manager.
 """
 from __future__ import annotations
 
@@ -47,29 +50,37 @@ class ShutdownRequest:
                 signal.signal(sig, signal.SIG_DFL if sig == signal.SIGTERM else signal.default_int_handler)
 
 
-def transition(node, name: str, step: Callable[[], object]):
-    """Run lifecycle transition ``name`` of ``node``: SUCCESS, FAILURE when ``step`` returns a reason to
-    refuse (str), ERROR with the traceback in the log when it raises (rclpy would drop it unseen)."""
+def transition(node, name: str, step: Callable[[], None]):
+    """Run lifecycle transition ``name`` of ``node``: SUCCESS; FAILURE when ``step`` raises StartupError
+    (a model that does not load: the node stays as it was); ERROR with the traceback in the log when it
+    raises anything else (rclpy would drop it unseen). ``node.transition_error`` keeps the last reason."""
     from rclpy.lifecycle import TransitionCallbackReturn
 
     try:
-        refused = step()
+        step()
+    except StartupError as exc:
+        node.transition_error = str(exc)
+        if not getattr(node, "bringing_up", False):  # bring_up's StartupError says it once, as [FATAL]
+            node.get_logger().error(f"{name} failed: {exc}")
+        return TransitionCallbackReturn.FAILURE
     except Exception as exc:
+        node.transition_error = f"{name}: {type(exc).__name__}: {exc}"
         node.get_logger().error(f"{name} failed: {type(exc).__name__}: {exc}\n{traceback.format_exc()}")
         return TransitionCallbackReturn.ERROR
-    if isinstance(refused, str):
-        node.get_logger().warning(f"{name} refused: {refused}")
-        return TransitionCallbackReturn.FAILURE
     return TransitionCallbackReturn.SUCCESS
 
 
 def bring_up(node) -> None:
-    """An unmanaged start of a lifecycle node: configure and activate it now (StartupError if refused)."""
+    """The unmanaged start of a lifecycle node: configure and activate it now (StartupError if refused)."""
     from rclpy.lifecycle import TransitionCallbackReturn
 
-    for name, trigger in (("configure", node.trigger_configure), ("activate", node.trigger_activate)):
-        if trigger() != TransitionCallbackReturn.SUCCESS:
-            raise StartupError(f"{node.get_name()}: {name} failed (see the log above)")
+    node.bringing_up = True
+    try:
+        for name, trigger in (("configure", node.trigger_configure), ("activate", node.trigger_activate)):
+            if trigger() != TransitionCallbackReturn.SUCCESS:
+                raise StartupError(getattr(node, "transition_error", "") or f"{node.get_name()}: {name} failed")
+    finally:
+        node.bringing_up = False
 
 
 def shut_down(node, why: str) -> None:

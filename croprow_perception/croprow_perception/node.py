@@ -2,6 +2,10 @@
 
 A thin adapter: message conversion, parameters and two drop-oldest worker stages (decoding; the
 network and what follows) around CropRowDetector.
+
+A managed (lifecycle) node: configure loads the network and creates the topics and the worker stages,
+activate lets camera frames in and lines out, deactivate stops them, cleanup frees it all. With
+``managed`` false (the default) it configures and activates itself at start.
 """
 from __future__ import annotations
 
@@ -17,7 +21,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from croprow_msgs_py import diagnostics, names, qos
@@ -30,7 +34,7 @@ from croprow_msgs_py.image_conv import (
     numpy_to_image,
 )
 from croprow_msgs_py.line_msg import line_to_msg
-from croprow_msgs_py.node_main import StartupError, run_node
+from croprow_msgs_py.node_main import StartupError, bring_up, run_node, transition
 from croprow_msgs_py.params import ParameterHandler
 from croprow_perception.latest import LatestSlot
 
@@ -73,6 +77,8 @@ class PerceptionSettings:
     diagnostics_period: float = setting(1.0, "seconds between /diagnostics messages", 0.05, 60.0, live=False)
     fallback_warn_rate: float = setting(
         0.5, "warn in diagnostics when this share of frames used the preset anchor", 0.0, 1.0)
+    managed: bool = setting(False, "wait unconfigured for a lifecycle manager (lifecycle_msgs ChangeState on "
+                                   "~/change_state); false: configure and activate at start", live=False)
 
     def __post_init__(self) -> None:
         if not (self.threads >= 1 and 0.05 <= self.diagnostics_period <= 60 and 0 <= self.fallback_warn_rate <= 1):
@@ -94,7 +100,7 @@ POSE_MATCH_S = 0.2  # an odometry pose this close to the image stamp is the robo
 MEMORY_MIN_CONFIDENCE = 0.5  # only confident fits leave their points for later frames
 
 
-class PerceptionNode(Node):
+class PerceptionNode(LifecycleNode):
     """Subscribes to the camera, publishes the central crop row of the newest frame."""
 
     def __init__(self) -> None:
@@ -107,6 +113,14 @@ class PerceptionNode(Node):
                                               "colour": (ColourParams, "colour."),
                                               "network": (NetworkParams, "network.")},
                                        self._on_params)
+        self.active = False  # lifecycle state active: frames in, lines out
+        self.detector = None  # the network, topics and worker stages exist between configure and cleanup
+        self._entities: list = []
+        self._stages: list[threading.Thread] = []
+        if not self.params["node"].managed:
+            bring_up(self)
+
+    def _configure(self) -> None:
         s: PerceptionSettings = self.params["node"]
         try:
             self.detector = CropRowDetector(s.model_path or None, s.device, self.params["tsm"], s.threads,
@@ -120,9 +134,11 @@ class PerceptionNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
         msg_type = CompressedImage if s.compressed else Image
         self.image_topic = names.transport_topic(s.image_topic, s.compressed)
-        self.create_subscription(msg_type, self.image_topic, self.slot.put, qos.CAMERA_SUB)
-        self.create_subscription(CameraInfo, s.camera_info_topic, self._on_camera_info, qos.CAMERA_SUB)
-        self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)
+        self._entities = [self.line_pub, self.diag_pub, *([self.overlay_pub] if self.overlay_pub else []),
+                          self.create_subscription(msg_type, self.image_topic, self._on_image, qos.CAMERA_SUB),
+                          self.create_subscription(CameraInfo, s.camera_info_topic, self._on_camera_info,
+                                                   qos.CAMERA_SUB),
+                          self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)]
         self.memory = RowMemory(self.params["curve"].memory)
         self.window = ScanWindow(self.params["window"])
         self.tracker = RowTracker(self.params["track"])
@@ -135,7 +151,7 @@ class PerceptionNode(Node):
         self._stamps: deque[float] = deque(maxlen=100)
         self._last_error = ""
         self._last_error_time = -1e9
-        self.create_timer(s.diagnostics_period, self._publish_diagnostics)
+        self._entities.append(self.create_timer(s.diagnostics_period, self._publish_diagnostics))
         # two stages, each on its own thread and each keeping only the newest item: decoding the next
         # frame (JPEG, resize, normalise: ≈ 16 of ≈ 50 ms of CPU a frame here) runs beside the network
         # on the last one, on a core the network leaves (1280x720 JPEG from an outside driver at 30 Hz:
@@ -153,8 +169,52 @@ class PerceptionNode(Node):
             f"listening on {self.image_topic} ({msg_type.__name__}), publishing {s.line_topic}; "
             f"model input {self.detector.size[0]}x{self.detector.size[1]} px, device {s.device}")
 
+    def _activate(self) -> None:
+        self.active = True
+        self.get_logger().info("active")
+
+    def _deactivate(self) -> None:
+        self.active = False  # a frame in the network now is dropped before its line is published
+        self.slot.take(timeout=0)  # the frames waiting go unread
+        self.ready.take(timeout=0)
+        self.get_logger().info("inactive: no frames taken, no lines published")
+
+    def _drop(self) -> None:
+        """Stop the worker stages, destroy the topics and timer of ``_configure``, free the network."""
+        self.active = False
+        self.close()
+        for entity in self._entities:
+            for destroy in (self.destroy_publisher, self.destroy_subscription, self.destroy_timer):
+                if destroy(entity):
+                    break
+        self._entities, self._stages, self.detector = [], [], None
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return transition(self, "configure", self._configure)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return transition(self, "activate", self._activate)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return transition(self, "deactivate", self._deactivate)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return transition(self, "cleanup", self._drop)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return transition(self, "shutdown", self._drop)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        return transition(self, "error processing", self._drop)
+
+    def _on_image(self, msg) -> None:
+        if self.active:
+            self.slot.put(msg)
+
     def _on_params(self, group: str, value) -> None:
-        # each is read once per frame by the worker
+        # each is read once per frame by the worker; unconfigured, configure reads them
+        if self.detector is None:
+            return
         if group == "tsm":
             self.detector.tsm = value
         elif group == "curve":
@@ -313,6 +373,8 @@ class PerceptionNode(Node):
             self.window.update(det.line)
             if pose is not None and det.ground is not None and det.ground.confidence >= MEMORY_MIN_CONFIDENCE:
                 self.memory.add(pose, det.ground.inliers)
+        if not self.active:
+            return
         self.line_pub.publish(line_to_msg(line))
         self._stats["frames"] += 1
         self._stats["found"] += det.line is not None
@@ -334,7 +396,9 @@ class PerceptionNode(Node):
         fallback_rate = s["fallback"] / s["found"] if s["found"] else 0.0
         level, message = diagnostics.OK, "detecting"
         grey = list(self._colourless)
-        if not recent:
+        if not self.active:
+            level, message = diagnostics.OK, "inactive (lifecycle): no frames taken"
+        elif not recent:
             level, message = diagnostics.WARN, "no camera frames in the last 2 s"
         elif grey and sum(grey) > len(grey) / 2:
             level, message = diagnostics.WARN, COLOURLESS_MESSAGE
@@ -363,6 +427,8 @@ class PerceptionNode(Node):
         return chooser.threads() if chooser is not None else self.params["node"].threads
 
     def close(self) -> None:
+        if not self._stages:
+            return
         self.slot.close()
         self.ready.close()
         for t in self._stages:
