@@ -10,6 +10,7 @@ import pytest
 from geometry_msgs.msg import PolygonStamped, TwistStamped
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.node import NodeNameNonExistentError
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
@@ -44,6 +45,21 @@ def _change(probe, transition: int, node_name: str = NODE) -> bool:
     return _service(probe, ChangeState, f"{node_name}/change_state", request).success
 
 
+def _services_of(probe, node_name: str) -> list[str]:
+    """The services of ``node_name`` once its lifecycle services are seen (the graph lags on a busy machine)."""
+    found: list[str] = []
+
+    def seen() -> bool:
+        try:
+            found[:] = [name for name, _ in probe.node.get_service_names_and_types_by_node(node_name, "/")]
+        except NodeNameNonExistentError:
+            return False
+        return f"/{node_name}/get_state" in found
+
+    probe.wait_for(seen, 30, f"the services of {node_name} in the graph")
+    return found
+
+
 def _enable(probe, data: bool) -> SetBool.Response:
     return _service(probe, SetBool, f"{NODE}/enable", SetBool.Request(data=data))
 
@@ -66,8 +82,8 @@ def test_configure_activate_deactivate_cleanup_shutdown():
     try:
         assert _state(probe) == "unconfigured"
         # unconfigured: no topics and no arming service yet
-        services = dict(probe.node.get_service_names_and_types_by_node(names.CONTROLLER_NODE, "/"))
-        assert f"{NODE}/get_state" in services and f"{NODE}/enable" not in services
+        services = _services_of(probe, names.CONTROLLER_NODE)
+        assert f"{NODE}/enable" not in services
         assert _change(probe, Transition.TRANSITION_CONFIGURE) and _state(probe) == "inactive"
         refused = _enable(probe, True)
         assert not refused.success and "inactive" in refused.message, refused

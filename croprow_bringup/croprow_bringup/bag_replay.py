@@ -134,10 +134,14 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The replay node of ``croprow launch replay``: one ``croprow: …`` line on a bad bag."""
+    """The replay node of ``croprow launch replay`` and ``ros2 run croprow_bringup replay_node``: one
+    ``croprow: …`` line on a bad bag."""
+    from rclpy.utilities import remove_ros_args
+
     ap = argparse.ArgumentParser(prog="croprow bag replay")
     add_replay_args(ap)
-    args = ap.parse_args(argv)
+    # ros2 launch / ros2 run may append --ros-args …; the replay's own participant takes no ROS arguments
+    args = ap.parse_args(remove_ros_args(sys.argv)[1:] if argv is None else argv)
     try:
         return run_replay(args)
     except BagError as exc:
