@@ -27,10 +27,15 @@ LAYOUT = {
                         "closed-loop experiments, graph benchmarks",
                         {"croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim"}),
 }
+# ROS interface packages (.msg/.action, ament_cmake): imported like sensor_msgs, by any package
+INTERFACE_PACKAGES = {
+    "croprow_interfaces": "the crop-row line with its ground curve and row end, the mission state, "
+                          "the FollowRow action",
+}
 PACKAGES = tuple(LAYOUT)
 ALLOWED = {pkg: allowed for pkg, (_, allowed) in LAYOUT.items()}
 ROS_MODULES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "geometry_msgs", "nav_msgs",
-               "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs", "visualization_msgs"}
+               "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs", "visualization_msgs", *INTERFACE_PACKAGES}
 # the thin adapters and graph tools: the only modules that may import ROS
 ROS_ADAPTERS = {
     "croprow_msgs_py": {"diagnostics", "image_conv", "line_msg", "node_main", "params", "probe", "qos", "stamps"},
@@ -67,13 +72,14 @@ def modules(pkg: str):
 
 def test_every_package_folder_is_in_the_layout():
     folders = {p.parent.name for p in ROOT.glob("croprow_*/package.xml")}
-    assert folders == set(LAYOUT), f"package folders {sorted(folders)} but LAYOUT names {sorted(LAYOUT)}"
+    named = set(LAYOUT) | set(INTERFACE_PACKAGES)
+    assert folders == named, f"package folders {sorted(folders)} but the layout names {sorted(named)}"
 
 
 @pytest.mark.parametrize("pkg", PACKAGES)
 def test_dependencies_point_one_way(pkg):
     for f, imps in modules(pkg):
-        ours = {m for m in imps if m.startswith("croprow_")} - {pkg}
+        ours = {m for m in imps if m.startswith("croprow_")} - {pkg} - set(INTERFACE_PACKAGES)
         assert ours <= ALLOWED[pkg], f"{f.relative_to(ROOT)} imports {sorted(ours - ALLOWED[pkg])}"
 
 
@@ -97,6 +103,29 @@ def test_package_xml_lists_what_the_code_imports(pkg):
                 continue
             used.add(PYTHON_DEPS.get(m, m))
     assert used == declared, f"{pkg}/package.xml: missing {sorted(used - declared)}, unused {sorted(declared - used)}"
+
+
+@pytest.mark.parametrize("pkg", sorted(INTERFACE_PACKAGES))
+def test_interface_package_declares_what_it_generates(pkg):
+    """Every .msg/.action file is generated, and the messages it uses are dependencies in both files."""
+    folder = ROOT / pkg
+    cmake, xml = (folder / "CMakeLists.txt").read_text(), (folder / "package.xml").read_text()
+    files = sorted(str(f.relative_to(folder)) for f in folder.glob("*/*") if f.suffix in (".msg", ".srv", ".action"))
+    generated = sorted(re.findall(r'"((?:msg|srv|action)/[^"]+)"', cmake))
+    assert files == generated, f"{pkg}: interface files {files} but rosidl_generate_interfaces lists {generated}"
+    used = set()
+    for f in files:
+        for line in (folder / f).read_text().splitlines():
+            m = re.match(r"\s*([a-z][a-z0-9_]*)/[A-Z]\w*(\[\d*\])?\s", line)
+            if m and m.group(1) != pkg:
+                used.add(m.group(1))
+    used |= {"action_msgs"} if any(f.endswith(".action") for f in files) else set()
+    depends = set(re.findall(r"<depend>([^<]+)</depend>", xml))
+    deps_line = re.search(r"DEPENDENCIES([^)]*)\)", cmake)
+    assert used == depends == set(deps_line.group(1).split() if deps_line else ()), \
+        f"{pkg}: messages use {sorted(used)}, package.xml depends on {sorted(depends)}, CMakeLists.txt on " \
+        f"{deps_line.group(1).split() if deps_line else []}"
+    assert "<member_of_group>rosidl_interface_packages</member_of_group>" in xml
 
 
 def test_entry_points_name_every_verb_and_node_module():
