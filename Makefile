@@ -21,7 +21,7 @@ VENV312 ?= .venv312
 
 .PHONY: setup test test-fast test-nograph test-py312 lint demo clean bench
 
-setup: $(VENV)/.installed
+setup: $(VENV)/.installed $(VENV)/.interfaces
 
 $(VENV)/.installed: pyproject.toml requirements.txt
 	@# headless MuJoCo rendering needs Mesa's EGL (present on these machines; installed when missing)
@@ -35,6 +35,14 @@ $(VENV)/.installed: pyproject.toml requirements.txt
 	@# each ROS package folder holds a same-named Python package; put the folders on sys.path so that
 	@# running from the repository root imports them instead of namespace stand-ins
 	$(BIN)/python -c "import sysconfig, pathlib; root = pathlib.Path.cwd(); pathlib.Path(sysconfig.get_paths()['purelib'], 'croprow_src.pth').write_text(''.join(f'{root / p}\n' for p in ('croprow_perception', 'croprow_control', 'croprow_sim', 'croprow_msgs_py', 'croprow_bringup')))"
+	@touch $@
+
+# croprow_interfaces (messages, the FollowRow action) built with CMake into the venv; needs cmake and a C/C++
+# compiler. On apt ROS, colcon builds it instead
+INTERFACE_SOURCES := $(wildcard croprow_interfaces/msg/*.msg croprow_interfaces/action/*.action) \
+	croprow_interfaces/CMakeLists.txt croprow_interfaces/package.xml croprow_interfaces/build_into_venv.py
+$(VENV)/.interfaces: $(VENV)/.installed $(INTERFACE_SOURCES)
+	$(BIN)/python croprow_interfaces/build_into_venv.py --build-dir build/croprow_interfaces/$(notdir $(VENV))
 	@touch $@
 
 lint: setup
@@ -66,4 +74,4 @@ bench: setup
 	$(BIN)/croprow bench perception
 
 clean:
-	rm -rf $(VENV) $(VENV312) demo_out eval_out .pytest_cache
+	rm -rf $(VENV) $(VENV312) build/croprow_interfaces demo_out eval_out .pytest_cache

@@ -69,8 +69,8 @@ def check(prefix: Path) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--build-dir", type=Path, default=HERE.parent / "build" / "croprow_interfaces",
-                    help="CMake build folder (default: build/croprow_interfaces, ignored by git)")
+    ap.add_argument("--build-dir", type=Path, help="CMake build folder (default: build/croprow_interfaces/VENV, "
+                                                   "ignored by git; one per venv, as CMake caches the interpreter)")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--fix-only", action="store_true", help="only fix the wheels' exported include paths")
     args = ap.parse_args()
@@ -82,7 +82,8 @@ def main() -> None:
         print(f"fixed include paths: {f.relative_to(prefix)}")
     if args.fix_only:
         return
-    build(prefix, args.build_dir.resolve(), args.jobs)
+    build_dir = args.build_dir or HERE.parent / "build" / "croprow_interfaces" / prefix.name
+    build(prefix, build_dir.resolve(), args.jobs)
     check(prefix)
     print(f"croprow_interfaces built into {prefix} in {time.monotonic() - t0:.1f} s")
 
