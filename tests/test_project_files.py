@@ -12,6 +12,7 @@ pytestmark = [pytest.mark.unit]
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim", "croprow_bringup")
+INTERFACE_PACKAGES = ("croprow_interfaces",)  # ament_cmake: a package.xml, no setup.py
 TEXT_SUFFIXES = {".py", ".md", ".txt", ".toml", ".cfg", ".xml", ".yaml", ".yml", ".json", ".sh", ".tunables", ""}
 
 
@@ -29,6 +30,9 @@ def test_one_version_everywhere():
         found[f"{pkg}/package.xml"] = re.search(r"<version>([^<]+)</version>", xml).group(1)
         # each colcon setup.py calls ament_setup.setup_package, which holds the version they share
         assert "setup_package(" in (ROOT / pkg / "setup.py").read_text(), f"{pkg}/setup.py does not use ament_setup"
+    for pkg in INTERFACE_PACKAGES:
+        xml = (ROOT / pkg / "package.xml").read_text()
+        found[f"{pkg}/package.xml"] = re.search(r"<version>([^<]+)</version>", xml).group(1)
     m = re.search(r"version\s*=\s*['\"]([^'\"]+)['\"]", (ROOT / "ament_setup.py").read_text())
     found["ament_setup.py (every setup.py)"] = m.group(1) if m else "(no version)"
     assert set(found.values()) == {version}, f"versions disagree: {found}"
@@ -40,7 +44,7 @@ def test_licence_is_apache_2():
     assert "Apache License" in text and "Version 2.0, January 2004" in text
     assert "TERMS AND CONDITIONS FOR USE, REPRODUCTION, AND DISTRIBUTION" in text
     assert 'license = { text = "Apache-2.0" }' in (ROOT / "pyproject.toml").read_text()
-    for pkg in PACKAGES:
+    for pkg in PACKAGES + INTERFACE_PACKAGES:
         assert "<license>Apache-2.0</license>" in (ROOT / pkg / "package.xml").read_text(), pkg
 
 

@@ -24,7 +24,7 @@ class ImageConversionError(DataError):
 
 
 class LineMessageError(DataError):
-    """A PolygonStamped that does not follow the crop-row line encoding."""
+    """A crop-row line message (PolygonStamped encoding or croprow_interfaces/CropRowLine) that cannot be decoded."""
 
 
 class BagError(CroprowError):

@@ -1,6 +1,12 @@
-"""The crop-row line (``line.CropRowLine``) on a standard message: ``geometry_msgs/msg/PolygonStamped``.
+"""The crop-row line (``line.CropRowLine``) on the wire: ``croprow_interfaces/msg/CropRowLine``, its own
+message with named fields (``line_to_interface_msg`` / ``line_from_interface_msg``), or the earlier encoding
+on ``geometry_msgs/msg/PolygonStamped`` (``line_to_msg`` / ``line_from_msg``). ``decode_line`` reads
+either, so bags recorded with the PolygonStamped encoding still replay and detect.
 
-Encoding (image pixels of the source frame, x right, y down; header = source image header):
+croprow_interfaces is imported only when its message is made: a graph of PolygonStamped lines runs where
+the interface package is not built.
+
+PolygonStamped encoding (image pixels of the source frame, x right, y down; header = source image header):
 
 * row found — three points:
   ``points[0] = (Lx1, 0, confidence)``  (top edge),
@@ -26,7 +32,12 @@ from geometry_msgs.msg import Point32, PolygonStamped
 from .errors import LineMessageError
 from .line import CropRowLine
 
-__all__ = ["CropRowLine", "LineMessageError", "line_to_msg", "line_from_msg"]
+__all__ = ["CropRowLine", "LineMessageError", "line_to_msg", "line_from_msg", "line_to_interface_msg",
+           "line_from_interface_msg", "decode_line", "LINE_TYPE", "POLYGON_LINE_TYPE", "LINE_TYPES"]
+
+LINE_TYPE = "croprow_interfaces/msg/CropRowLine"
+POLYGON_LINE_TYPE = "geometry_msgs/msg/PolygonStamped"  # the earlier encoding (old bags)
+LINE_TYPES = (LINE_TYPE, POLYGON_LINE_TYPE)
 
 
 def line_to_msg(line: CropRowLine) -> PolygonStamped:
@@ -80,3 +91,80 @@ def line_from_msg(msg: PolygonStamped) -> CropRowLine:
         confidence=pts[0].z if found else 0.0, anchor_fallback=found and pts[1].z > 0.5,
         latency_ms=pts[2].z, **curve,
     )
+
+
+def line_to_interface_msg(line: CropRowLine):
+    """``croprow_interfaces/msg/CropRowLine``: every field of ``line``, NaN where it holds none."""
+    from croprow_interfaces.msg import CropRowLine as CropRowLineMsg
+
+    msg = CropRowLineMsg()
+    msg.header.stamp.sec = int(line.stamp_sec)
+    msg.header.stamp.nanosec = int(line.stamp_nanosec)
+    msg.header.frame_id = line.frame_id
+    msg.image_width_px, msg.image_height_px = int(line.width), int(line.height)
+    found = bool(line.found)
+    msg.detected = found
+    msg.confidence = float(line.confidence) if found else 0.0
+    msg.x_top_px = float(line.lx1) if found else math.nan
+    msg.x_bottom_px = float(line.lx2) if found else math.nan
+    msg.anchor_fallback = bool(line.anchor_fallback) and found
+    msg.latency_ms = float(line.latency_ms)
+    c = msg.curve
+    c.fitted = line.has_curve
+    if c.fitted:
+        c.offset_m, c.heading_rad, c.curvature_1pm = (float(line.row_offset_m), float(line.row_heading_rad),
+                                                      float(line.row_curvature))
+        c.confidence, c.near_m, c.far_m = (float(line.curve_confidence), float(line.curve_near_m),
+                                           float(line.curve_far_m))
+        c.row_spacing_m = float(line.row_spacing_m)
+        c.image_u_px = [float(u) for u, _ in line.curve_px]
+        c.image_v_px = [float(v) for _, v in line.curve_px]
+    else:
+        c.offset_m = c.heading_rad = c.curvature_1pm = c.near_m = c.far_m = c.row_spacing_m = math.nan
+        c.confidence = 0.0
+    end = msg.row_end
+    end.seen = line.has_row_end
+    end.distance_m = float(line.row_end_m) if end.seen else math.nan
+    end.confidence = float(line.row_end_confidence) if end.seen else 0.0
+    return msg
+
+
+def line_from_interface_msg(msg) -> CropRowLine:
+    """Decode ``croprow_interfaces/msg/CropRowLine``; LineMessageError when its fields contradict one
+    another (see ``problem()`` for whether a decoded line is plausible)."""
+    if msg.image_width_px < 1 or msg.image_height_px < 1:
+        raise LineMessageError(f"crop-row line has a bad image size {msg.image_width_px}x{msg.image_height_px}")
+    found = bool(msg.detected)
+    c, end = msg.curve, msg.row_end
+    curve = {}
+    if c.fitted:
+        if not found:
+            raise LineMessageError("crop-row line has a fitted curve but no detected row")
+        if len(c.image_u_px) != len(c.image_v_px):
+            raise LineMessageError(f"crop-row curve has {len(c.image_u_px)} image u but {len(c.image_v_px)} v "
+                                   "samples")
+        if not math.isfinite(c.offset_m):
+            raise LineMessageError("crop-row line has a fitted curve without an offset (offset_m is not finite)")
+        curve = dict(row_offset_m=c.offset_m, row_heading_rad=c.heading_rad, row_curvature=c.curvature_1pm,
+                     curve_confidence=c.confidence, curve_near_m=c.near_m, curve_far_m=c.far_m,
+                     row_spacing_m=c.row_spacing_m, curve_px=tuple(zip(c.image_u_px, c.image_v_px)))
+        if end.seen:
+            curve.update(row_end_m=end.distance_m, row_end_confidence=end.confidence)
+    return CropRowLine(
+        stamp_sec=msg.header.stamp.sec, stamp_nanosec=msg.header.stamp.nanosec, frame_id=msg.header.frame_id,
+        width=int(msg.image_width_px), height=int(msg.image_height_px), found=found,
+        lx1=msg.x_top_px if found else math.nan, lx2=msg.x_bottom_px if found else math.nan,
+        confidence=msg.confidence if found else 0.0, anchor_fallback=found and bool(msg.anchor_fallback),
+        latency_ms=msg.latency_ms, **curve,
+    )
+
+
+def decode_line(msg) -> CropRowLine:
+    """A crop-row line from either message type (``LINE_TYPES``): the typed message or the PolygonStamped
+    encoding of older graphs and bags."""
+    if isinstance(msg, PolygonStamped) or hasattr(msg, "polygon"):
+        return line_from_msg(msg)
+    if hasattr(msg, "curve") and hasattr(msg, "detected"):
+        return line_from_interface_msg(msg)
+    raise LineMessageError(f"{type(msg).__module__}.{type(msg).__name__} is not a crop-row line message "
+                           f"({', '.join(LINE_TYPES)})")

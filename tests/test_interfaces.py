@@ -1,0 +1,237 @@
+"""croprow_interfaces: the package imports from the venv, the line converts field by field, a plain rclpy
+subscriber in another process reads its named fields, and lines in the PolygonStamped encoding (old bags)
+still decode. Skipped where the interface package is not built (``make setup`` builds it)."""
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+import threading
+
+import pytest
+
+msgs = pytest.importorskip("croprow_interfaces.msg", reason="croprow_interfaces is not built (make setup)")
+actions = pytest.importorskip("croprow_interfaces.action")
+
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+
+from croprow_msgs_py import names, qos  # noqa: E402
+from croprow_msgs_py.bags import BagWriter, decode, open_reader, typestore  # noqa: E402
+from croprow_msgs_py.line import CropRowLine  # noqa: E402
+from croprow_msgs_py.line_msg import (  # noqa: E402
+    LINE_TYPE,
+    POLYGON_LINE_TYPE,
+    LineMessageError,
+    decode_line,
+    line_from_interface_msg,
+    line_from_msg,
+    line_to_interface_msg,
+    line_to_msg,
+)
+
+pytestmark = [pytest.mark.unit]
+
+# every field different and exact in float32, so that a swapped or narrowed field shows
+FULL = CropRowLine(stamp_sec=1712, stamp_nanosec=250_000_000, frame_id="camera_color_optical_frame", width=640,
+                   height=360, found=True, lx1=301.25, lx2=330.5, confidence=0.875, anchor_fallback=True,
+                   latency_ms=12.75, row_offset_m=0.0625, row_heading_rad=-0.125, row_curvature=0.03125,
+                   curve_confidence=0.75, curve_near_m=1.25, curve_far_m=4.5,
+                   curve_px=((330.5, 359.0), (320.25, 250.0), (310.0, 120.5)), row_end_m=3.5,
+                   row_end_confidence=0.625, row_spacing_m=0.75)
+# the message's name for each field of the line model (the contract a C++ node or a tool reads)
+NAMES = {"stamp_sec": "header.stamp.sec", "stamp_nanosec": "header.stamp.nanosec", "frame_id": "header.frame_id",
+         "width": "image_width_px", "height": "image_height_px", "found": "detected", "lx1": "x_top_px",
+         "lx2": "x_bottom_px", "confidence": "confidence", "anchor_fallback": "anchor_fallback",
+         "latency_ms": "latency_ms", "row_offset_m": "curve.offset_m", "row_heading_rad": "curve.heading_rad",
+         "row_curvature": "curve.curvature_1pm", "curve_confidence": "curve.confidence",
+         "curve_near_m": "curve.near_m", "curve_far_m": "curve.far_m", "row_spacing_m": "curve.row_spacing_m",
+         "row_end_m": "row_end.distance_m", "row_end_confidence": "row_end.confidence"}
+
+
+def field(msg, dotted: str):
+    for part in dotted.split("."):
+        msg = getattr(msg, part)
+    return msg
+
+
+def same(a: CropRowLine, b: CropRowLine) -> list[str]:
+    """Fields that differ (NaN equals NaN)."""
+    out = []
+    for f in dataclasses.fields(CropRowLine):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if not (x == y or (isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y))):
+            out.append(f"{f.name}: {x!r} != {y!r}")
+    return out
+
+
+def test_the_package_imports_with_its_types_and_constants():
+    from croprow_bringup.msgtypes import get_message
+
+    assert get_message(LINE_TYPE) is msgs.CropRowLine
+    for cls in (msgs.CropRowLine, msgs.RowCurve, msgs.RowEnd, msgs.MissionState):
+        assert cls.get_fields_and_field_types(), cls
+    assert msgs.MissionState.STATE_END_APPROACH == "END_APPROACH"
+    goal, feedback, result = actions.FollowRow.Goal(), actions.FollowRow.Feedback(), actions.FollowRow.Result()
+    assert {"rows", "at_row_end"} <= set(goal.get_fields_and_field_types())
+    assert {"state", "row_index", "distance_m", "lateral_error_m", "heading_error_rad"} \
+        <= set(feedback.get_fields_and_field_types())
+    assert {"rows_completed", "distance_m", "code", "reason"} <= set(result.get_fields_and_field_types())
+    assert actions.FollowRow.Goal.AT_ROW_END_SERPENTINE == "serpentine" and actions.FollowRow.Result.CODE_DONE == 0
+
+
+def test_the_package_imports_in_a_fresh_interpreter_with_nothing_sourced(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("AMENT_", "COLCON_", "ROS_", "_ROS_WHEELS"))
+           and k not in ("PYTHONPATH", "LD_LIBRARY_PATH")}
+    code = ("import croprow_interfaces.msg as m, croprow_interfaces.action as a\n"
+            "from rclpy.serialization import serialize_message\n"
+            "print(len(serialize_message(m.CropRowLine())), a.FollowRow.Goal().rows)")
+    res = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 0, res.stderr
+
+
+def test_every_field_of_the_line_round_trips_by_name():
+    assert set(NAMES) | {"curve_px"} == {f.name for f in dataclasses.fields(CropRowLine)}
+    msg = line_to_interface_msg(FULL)
+    for name, dotted in NAMES.items():
+        assert field(msg, dotted) == getattr(FULL, name), name
+    assert msg.curve.fitted and msg.row_end.seen
+    assert tuple(zip(msg.curve.image_u_px, msg.curve.image_v_px)) == FULL.curve_px
+    wire = deserialize_message(serialize_message(msg), msgs.CropRowLine)
+    back = line_from_interface_msg(wire)
+    assert back == FULL and back.record() == FULL.record()
+
+
+@pytest.mark.parametrize("line", [
+    CropRowLine(3, 4, "cam", 640, 360, False, latency_ms=7.5),
+    CropRowLine(3, 4, "cam", 640, 360, True, 300.0, 310.0, 0.5, latency_ms=7.5),  # a row without a ground curve
+    dataclasses.replace(FULL, row_end_m=math.nan, row_end_confidence=0.0, row_spacing_m=math.nan),  # no end seen
+], ids=["no_row", "no_curve", "no_row_end"])
+def test_partial_lines_round_trip_with_nan_where_nothing_was_measured(line):
+    msg = deserialize_message(serialize_message(line_to_interface_msg(line)), msgs.CropRowLine)
+    assert not same(line_from_interface_msg(msg), line)
+    assert msg.detected == line.found and msg.curve.fitted == line.has_curve and msg.row_end.seen == line.has_row_end
+    if not line.found:
+        assert math.isnan(msg.x_top_px) and math.isnan(msg.x_bottom_px) and msg.confidence == 0.0
+    if not line.has_curve:
+        assert math.isnan(msg.curve.offset_m) and math.isnan(msg.curve.curvature_1pm) and not msg.curve.image_u_px
+    if not line.has_row_end:
+        assert math.isnan(msg.row_end.distance_m) and msg.row_end.confidence == 0.0
+
+
+def test_contradictory_messages_are_refused():
+    bad = line_to_interface_msg(FULL)
+    bad.curve.image_v_px = [1.0]
+    with pytest.raises(LineMessageError, match="1 v"):
+        line_from_interface_msg(bad)
+    bad = line_to_interface_msg(FULL)
+    bad.detected = False
+    with pytest.raises(LineMessageError, match="no detected row"):
+        line_from_interface_msg(bad)
+    bad = line_to_interface_msg(FULL)
+    bad.image_width_px = 0
+    with pytest.raises(LineMessageError, match="image size"):
+        line_from_interface_msg(bad)
+    with pytest.raises(LineMessageError, match="not a crop-row line"):
+        decode_line(msgs.RowEnd())
+    # decoded but implausible: problem() says so, as for the PolygonStamped encoding
+    far = line_to_interface_msg(dataclasses.replace(FULL, row_offset_m=50.0))
+    assert "implausible" in line_from_interface_msg(far).problem()
+
+
+def test_both_encodings_decode_to_the_same_line():
+    """decode_line reads the typed message and the PolygonStamped encoding alike."""
+    for line in (FULL, CropRowLine(3, 4, "cam", 640, 360, False, latency_ms=7.5)):
+        old = deserialize_message(serialize_message(line_to_msg(line)), line_to_msg(line).__class__)
+        new = deserialize_message(serialize_message(line_to_interface_msg(line)), msgs.CropRowLine)
+        assert not same(decode_line(old), line) and not same(decode_line(new), line)
+        assert not same(decode_line(old), line_from_msg(old))
+
+
+def test_a_bag_of_polygonstamped_lines_still_decodes(tmp_path):
+    """A bag recorded before the typed message: read back with rosbags and with rclpy, both decode."""
+    lines = [dataclasses.replace(FULL, stamp_sec=10 + i, lx1=300.0 + i) for i in range(3)]
+    lines.append(CropRowLine(13, 0, "cam", 640, 360, False, latency_ms=7.5))
+    w = BagWriter(tmp_path / "old", "mcap")
+    for ln in lines:
+        w.write(names.LINE, POLYGON_LINE_TYPE, ln.stamp_sec * 10**9, serialize_message(line_to_msg(ln)))
+    w.close()
+    store = typestore()
+    reader = open_reader(tmp_path / "old")
+    try:
+        raw = [(c.msgtype, data) for c, _, data in reader.messages()]
+    finally:
+        reader.close()
+    assert [t for t, _ in raw] == [POLYGON_LINE_TYPE] * len(lines)
+    from geometry_msgs.msg import PolygonStamped
+
+    for ln, (msgtype, data) in zip(lines, raw):
+        assert not same(decode_line(decode(store, data, msgtype)), ln)  # rosbags' message object
+        assert not same(decode_line(deserialize_message(data, PolygonStamped)), ln)
+
+
+SUBSCRIBER = r"""
+# another team's tool: plain rclpy and the interface package, nothing of croprow's
+import json, math, sys
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from croprow_interfaces.msg import CropRowLine
+
+def data(m):
+    if hasattr(m, "get_fields_and_field_types"):
+        return {k: data(getattr(m, k)) for k in m.get_fields_and_field_types()}
+    if hasattr(m, "tolist") or isinstance(m, (list, tuple)):
+        return [data(v) for v in m]
+    return None if isinstance(m, float) and math.isnan(m) else m
+
+rclpy.init()
+node = rclpy.create_node("plain_line_listener")
+got = []
+reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+node.create_subscription(CropRowLine, sys.argv[1], got.append, reliable)
+print("subscribed", flush=True)
+while rclpy.ok() and not got:
+    rclpy.spin_once(node, timeout_sec=0.1)
+print(json.dumps(data(got[0])), flush=True)
+node.destroy_node()
+rclpy.shutdown()
+"""
+
+
+@pytest.mark.graph
+def test_a_plain_rclpy_subscriber_in_another_process_reads_named_fields():
+    from croprow_msgs_py.probe import Probe
+
+    topic = "/croprow/test/typed_line"
+    proc = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, topic], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    stop = threading.Event()
+    try:
+        with Probe("typed_line_talker") as probe:
+            pub = probe.node.create_publisher(msgs.CropRowLine, topic, qos.RESULT)
+
+            def talk():
+                while not stop.is_set():
+                    pub.publish(line_to_interface_msg(FULL))
+                    stop.wait(0.1)
+
+            talker = threading.Thread(target=talk, daemon=True)
+            talker.start()
+            try:
+                out, err = proc.communicate(timeout=120)
+            finally:
+                stop.set()
+                talker.join(timeout=5)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    got = json.loads(out.splitlines()[-1])
+    assert got["header"] == {"stamp": {"sec": 1712, "nanosec": 250_000_000}, "frame_id": FULL.frame_id}
+    assert got["detected"] is True and got["x_top_px"] == 301.25 and got["x_bottom_px"] == 330.5
+    assert got["curve"] == {"fitted": True, "offset_m": 0.0625, "heading_rad": -0.125, "curvature_1pm": 0.03125,
+                            "confidence": 0.75, "near_m": 1.25, "far_m": 4.5, "row_spacing_m": 0.75,
+                            "image_u_px": [330.5, 320.25, 310.0], "image_v_px": [359.0, 250.0, 120.5]}
+    assert got["row_end"] == {"seen": True, "distance_m": 3.5, "confidence": 0.625}
