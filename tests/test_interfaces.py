@@ -1,6 +1,7 @@
 """croprow_interfaces: the package imports from the venv, the line converts field by field, a plain rclpy
 subscriber in another process reads its named fields, and lines in the PolygonStamped encoding (old bags)
 still decode. Skipped where the interface package is not built (``make setup`` builds it)."""
+import contextlib
 import dataclasses
 import json
 import math
@@ -199,30 +200,37 @@ rclpy.shutdown()
 """
 
 
-@pytest.mark.graph
-def test_a_plain_rclpy_subscriber_in_another_process_reads_named_fields():
+@contextlib.contextmanager
+def talking(topic: str, msg):
+    """Publish ``msg`` on ``topic`` every 0.1 s from this process until the block ends."""
     from croprow_msgs_py.probe import Probe
 
+    stop = threading.Event()
+    with Probe("typed_line_talker") as probe:
+        pub = probe.node.create_publisher(type(msg), topic, qos.RESULT)
+
+        def talk():
+            while not stop.is_set():
+                pub.publish(msg)
+                stop.wait(0.1)
+
+        talker = threading.Thread(target=talk, daemon=True)
+        talker.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            talker.join(timeout=5)
+
+
+@pytest.mark.graph
+def test_a_plain_rclpy_subscriber_in_another_process_reads_named_fields():
     topic = "/croprow/test/typed_line"
     proc = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, topic], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    stop = threading.Event()
     try:
-        with Probe("typed_line_talker") as probe:
-            pub = probe.node.create_publisher(msgs.CropRowLine, topic, qos.RESULT)
-
-            def talk():
-                while not stop.is_set():
-                    pub.publish(line_to_interface_msg(FULL))
-                    stop.wait(0.1)
-
-            talker = threading.Thread(target=talk, daemon=True)
-            talker.start()
-            try:
-                out, err = proc.communicate(timeout=120)
-            finally:
-                stop.set()
-                talker.join(timeout=5)
+        with talking(topic, line_to_interface_msg(FULL)):
+            out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -235,3 +243,19 @@ def test_a_plain_rclpy_subscriber_in_another_process_reads_named_fields():
                             "confidence": 0.75, "near_m": 1.25, "far_m": 4.5, "row_spacing_m": 0.75,
                             "image_u_px": [330.5, 320.25, 310.0], "image_v_px": [359.0, 250.0, 120.5]}
     assert got["row_end"] == {"seen": True, "distance_m": 3.5, "confidence": 0.625}
+
+
+@pytest.mark.graph
+def test_topic_list_and_echo_decode_the_typed_line():
+    from croprow_bringup.dds import graph_environment
+
+    croprow = [sys.executable, "-m", "croprow_bringup.cli"]
+    topic = "/croprow/test/echoed_line"
+    with talking(topic, line_to_interface_msg(FULL)):
+        listed = subprocess.run(croprow + ["topic", "list", "--wait", "5"], capture_output=True, text=True,
+                                timeout=60, env=graph_environment())
+        assert f"{topic} [{LINE_TYPE}]" in listed.stdout, listed.stderr
+        echoed = subprocess.run(croprow + ["topic", "echo", topic, "--once", "--reliable"], capture_output=True,
+                                text=True, timeout=60, env=graph_environment())
+    assert echoed.returncode == 0, echoed.stderr
+    assert json.loads(echoed.stdout.strip().splitlines()[-1]) == FULL.record()  # the one record, as for PolygonStamped

@@ -13,6 +13,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from croprow_msgs_py import names
 from croprow_msgs_py.errors import GraphError
+from croprow_msgs_py.line_msg import LINE_TYPES, LineMessageError, decode_line
 
 from .msgtypes import flatten, get_message, to_data
 
@@ -21,12 +22,11 @@ _SENSORISH = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=R
 
 
 def summarise(topic: str, type_str: str, msg):
-    """What echo prints: croprow lines decoded, images as one line, other messages as data."""
-    if type_str == "geometry_msgs/msg/PolygonStamped":
-        from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
-
+    """What echo prints: croprow lines decoded (either message type: the line record), images as one line,
+    other messages as data."""
+    if type_str in LINE_TYPES:
         try:
-            return line_from_msg(msg).record()
+            return decode_line(msg).record()
         except LineMessageError:
             pass
     if type_str == "std_msgs/msg/String" and topic == names.MISSION:
