@@ -38,7 +38,8 @@ ROS_MODULES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "
                "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs", "visualization_msgs", *INTERFACE_PACKAGES}
 # the thin adapters and graph tools: the only modules that may import ROS
 ROS_ADAPTERS = {
-    "croprow_msgs_py": {"diagnostics", "image_conv", "line_msg", "node_main", "params", "probe", "qos", "stamps"},
+    "croprow_msgs_py": {"diagnostics", "image_conv", "line_msg", "mission_msg", "node_main", "params", "probe", "qos",
+                        "stamps"},
     "croprow_perception": {"node", "bag_detect", "bag_bench", "calibrate_io"},
     "croprow_control": {"node"},
     "croprow_sim": {"node"},

@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import threading
+from pathlib import Path
 
 import pytest
 
@@ -172,6 +173,34 @@ def test_a_bag_of_polygonstamped_lines_still_decodes(tmp_path):
         assert not same(decode_line(deserialize_message(data, PolygonStamped)), ln)
 
 
+
+def test_a_bag_of_typed_lines_carries_the_definition_and_decodes(tmp_path):
+    """Bags written now: the connection holds the message definition and its type hash (what ros2 bag,
+    Foxglove and rosbags read the fields by), and rosbags decodes the lines by name."""
+    lines = [dataclasses.replace(FULL, stamp_sec=20 + i) for i in range(2)]
+    lines.append(CropRowLine(22, 0, "cam", 640, 360, False, latency_ms=7.5))
+    w = BagWriter(tmp_path / "typed", "mcap")
+    for ln in lines:
+        w.write(names.LINE, LINE_TYPE, ln.stamp_sec * 10**9, serialize_message(line_to_interface_msg(ln)))
+    w.close()
+    reader = open_reader(tmp_path / "typed")
+    try:
+        (conn,) = reader.connections
+        raw = [data for _, _, data in reader.messages()]
+    finally:
+        reader.close()
+    assert conn.msgtype == LINE_TYPE
+    assert "float64 offset_m" in conn.msgdef.data and "bool seen" in conn.msgdef.data
+    share = Path(msgs.__file__).resolve().parents[5] / "share" / "croprow_interfaces" / "msg" / "CropRowLine.json"
+    hashes = {h["type_name"]: h["hash_string"] for h in json.loads(share.read_text())["type_hashes"]}
+    assert conn.digest == hashes[LINE_TYPE]  # rosbags' hash of the definition is rosidl's
+    store = typestore()
+    for ln, data in zip(lines, raw):
+        decoded = decode(store, data, LINE_TYPE)
+        assert decoded.curve.offset_m == line_to_interface_msg(ln).curve.offset_m or not ln.has_curve
+        assert not same(decode_line(decoded), ln)
+
+
 SUBSCRIBER = r"""
 # another team's tool: plain rclpy and the interface package, nothing of croprow's
 import json, math, sys
@@ -259,3 +288,23 @@ def test_topic_list_and_echo_decode_the_typed_line():
                                 text=True, timeout=60, env=graph_environment())
     assert echoed.returncode == 0, echoed.stderr
     assert json.loads(echoed.stdout.strip().splitlines()[-1]) == FULL.record()  # the one record, as for PolygonStamped
+
+
+def test_the_mission_state_round_trips_and_names_every_mission_state():
+    from croprow_control.law import StopReason
+    from croprow_control.mission import AT_ROW_END, State
+    from croprow_msgs_py.mission_msg import MISSION_FIELDS, mission_from_msg, mission_to_msg
+
+    constants = {v for k, v in vars(msgs.MissionState).items() if k.startswith("STATE_") and isinstance(v, str)}
+    assert constants == {s.name for s in State}
+    goal_modes = {v for k, v in vars(actions.FollowRow.Goal).items() if k.startswith("AT_ROW_END_")}
+    assert goal_modes == set(AT_ROW_END)
+    record = {"armed": True, "state": State.END_APPROACH.name, "reason": "row end 2.1 m ahead", "rows_done": 2,
+              "turns": 1, "at_row_end": "serpentine", "along_row_m": 12.5, "to_row_end_m": None,
+              "row_spacing_m": 0.75, "stop_reason": StopReason.ROW_END.name}
+    assert set(record) == set(MISSION_FIELDS)
+    msg = deserialize_message(serialize_message(mission_to_msg(record)), msgs.MissionState)
+    assert math.isnan(msg.to_row_end_m) and msg.state == msgs.MissionState.STATE_END_APPROACH
+    assert mission_from_msg(msg) == record
+    with pytest.raises(KeyError, match="turns"):
+        mission_to_msg({k: v for k, v in record.items() if k != "turns"})

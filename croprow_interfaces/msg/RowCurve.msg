@@ -11,6 +11,8 @@ float64 near_m           # the ground range (m ahead of base_link) the curve was
 float64 far_m
 float64 row_spacing_m    # distance to the neighbouring rows; NaN: not measured
 
-# samples of the curve in the image, near to far (for overlays and viewers); equal lengths
-float64[] image_u_px
-float64[] image_v_px
+# samples of the curve in the image, near to far (for overlays and viewers); equal lengths. float32: exact to
+# 0.001 px in a 4K frame, and an empty sequence of 4-byte values is laid out alike by every CDR implementation
+# (Fast-CDR pads an empty float64 sequence to 8 bytes, which rosbags' reader rejects)
+float32[] image_u_px
+float32[] image_v_px

@@ -21,8 +21,32 @@ IMAGE_TOPIC_HELP = f"image topic to run on (default: {IMAGE_TOPIC_RULE})"
 from .errors import BagError, DataError  # noqa: E402  (BagError re-exported: the bag tools' error)
 
 
+def interface_definitions() -> dict[str, str]:
+    """croprow_interfaces' message definitions (type name → .msg text) from its installed share folder in
+    this environment's prefix or an AMENT_PREFIX_PATH entry; empty where the package is not installed."""
+    import os
+    import sys
+
+    prefixes = [sys.prefix, *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]
+    for prefix in filter(None, prefixes):
+        folder = Path(prefix, "share", "croprow_interfaces", "msg")
+        if folder.is_dir():
+            return {f"croprow_interfaces/msg/{f.stem}": f.read_text() for f in sorted(folder.glob("*.msg"))}
+    return {}
+
+
 def typestore():
-    return get_typestore(Stores.ROS2_JAZZY)
+    """ROS 2 Jazzy's types, and croprow_interfaces' where installed (bags of the typed line decode, and
+    bags written with it carry its definition)."""
+    from rosbags.typesys import get_types_from_msg
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for name, text in interface_definitions().items():
+        types.update(get_types_from_msg(text, name))
+    if types:
+        store.register(types)
+    return store
 
 
 def decode(store, data: bytes, msgtype: str):
