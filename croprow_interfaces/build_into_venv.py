@@ -28,6 +28,10 @@ def fix_python_exports(prefix: Path) -> list[Path]:
     import numpy
 
     here = [sysconfig.get_paths()["include"], numpy.get_include()]
+    if not Path(here[0], "Python.h").is_file():
+        v = f"{sys.version_info.major}.{sys.version_info.minor}"
+        sys.exit(f"croprow: this Python's headers are missing ({here[0]}/Python.h): install them "
+                 f"(apt install python{v}-dev)")
     changed = []
     for f in sorted(prefix.glob("share/*/cmake/*rosidl_generator_pyExport.cmake")):
         text = f.read_text()
