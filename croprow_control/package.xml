@@ -7,6 +7,7 @@
   <maintainer email="maintainers@croprow.invalid">croprow maintainers</maintainer>
   <license>Apache-2.0</license>
   <!-- every dependency the code imports (tests/test_architecture.py checks this list) -->
+  <exec_depend>croprow_interfaces</exec_depend>
   <exec_depend>croprow_msgs_py</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

@@ -23,11 +23,13 @@ class LineFollower:
         self.safety = SafetyMonitor(safety)
         self.mission = Mission(mission, self.law)
         self._last_cmd_time: float | None = None
+        self.last_line: CropRowLine | None = None  # the newest line stepped (the FollowRow action's feedback)
 
     def rearm(self) -> None:
         """A new mission with a fresh safety monitor (what arming does)."""
         self.safety = SafetyMonitor(self.safety.p)
         self.mission.reset()
+        self.last_line = None
 
     def halt(self) -> None:
         """The robot was stopped at once: the law starts afresh and the next command has no time step."""
@@ -45,6 +47,7 @@ class LineFollower:
 
     def step(self, now: float, line: CropRowLine, pose: Pose | None) -> tuple[Stop | None, Command | None]:
         """(a safety stop, None) or (None, the mission's command) for a line received at ``now``."""
+        self.last_line = line
         good = self.safety.observe(now, line, usable(line, self.law.p))
         stop = self.safety_stop(now)
         if stop:

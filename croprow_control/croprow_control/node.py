@@ -7,21 +7,30 @@ users meet are described in docs/user/stopping.md.
 A managed (lifecycle) node: configure creates its topics, services and timers, activate lets it be
 armed (and arms it when ``armed_on_start``), deactivate disarms it with a zero command, cleanup drops
 it all. With ``managed`` false (the default) it configures and activates itself at start, so that
-``croprow launch`` and ``ros2 run`` need no lifecycle manager."""
+``croprow launch`` and ``ros2 run`` need no lifecycle manager.
+
+It serves the FollowRow action (``names.FOLLOW_ROW``): a goal arms it and drives the mission for the
+goal's rows, feedback comes at ``FEEDBACK_HZ``, cancel commands zero at once, and a stop, disarm,
+deactivate or shutdown ends the goal with its code; ``goal.py`` decides, this node carries."""
 from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.action import ActionServer, CancelResponse
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.task import Future
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool
 
+from croprow_interfaces.action import FollowRow
 from croprow_msgs_py import diagnostics, names, qos
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
@@ -29,8 +38,21 @@ from croprow_msgs_py.node_main import bring_up, run_node, transition
 from croprow_msgs_py.params import ParameterHandler
 
 from .follower import LineFollower
+from .goal import Code, GoalRefused, GoalRun, Outcome, mission_for_goal, refused
 from .law import DISARMING, Arming, ControlParams, SafetyMonitor, SafetyParams, Stop, StopReason
 from .mission import MissionParams, Pose
+
+# Hz of FollowRow feedback, on the steady clock: a behaviour tree waits in wall time, also in the simulator
+FEEDBACK_HZ = 5.0
+
+
+@dataclass
+class ActiveGoal:
+    """The FollowRow goal being driven: its decisions, rclpy's handle, and the future its execution awaits."""
+
+    run: GoalRun
+    handle: object
+    done: Future
 
 
 @dataclass(frozen=True)
@@ -79,6 +101,9 @@ class ControllerNode(LifecycleNode):
         self.active = False  # lifecycle state active: only then may it be armed
         self.cmd_pub = None  # the topics, services and timers exist between configure and cleanup
         self._entities: list = []
+        self._action: ActionServer | None = None
+        self._goal: ActiveGoal | None = None
+        self._executing = 0  # goal executions not yet returned (shutdown spins until they have)
         self._reset()
         if not self.params["node"].managed:
             bring_up(self)
@@ -114,7 +139,12 @@ class ControllerNode(LifecycleNode):
             self._entities.append(self.create_subscription(Bool, s.estop_topic, self._on_estop, qos.ESTOP))
         self._entities += [self.create_service(SetBool, "~/enable", self._on_enable),
                            self.create_timer(1.0 / s.watchdog_rate, self._watchdog),
-                           self.create_timer(1.0, self._publish_diagnostics)]
+                           self.create_timer(1.0, self._publish_diagnostics),
+                           self.create_timer(1.0 / FEEDBACK_HZ, self._goal_tick,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))]
+        # an async execute callback awaits the goal's end: the single-threaded executor spins on meanwhile
+        self._action = ActionServer(self, FollowRow, names.FOLLOW_ROW, self._execute_goal,
+                                    cancel_callback=self._on_cancel)
         c, m = self.law.p, self.mission.p
         self.get_logger().info(
             f"configured: {s.line_topic} + {s.odom_topic} → "
@@ -139,11 +169,17 @@ class ControllerNode(LifecycleNode):
     def _deactivate(self) -> None:
         """Zero velocity, disarmed, and the zero acknowledged before the transition ends."""
         self.active = False
-        self.stop_and_disarm(Stop(StopReason.DISARMED, "deactivated"))
+        self.stop_and_disarm(Stop(StopReason.DISARMED, "deactivated"))  # ends a goal (CODE_DISARMED)
         self.cmd_pub.wait_for_all_acked(Duration(seconds=1.0))
 
     def _drop(self) -> None:
         """Destroy the topics, services and timers of ``_configure``; the state as at start."""
+        if self._goal is not None:
+            self._end_goal(Outcome(Code.DISARMED, "the controller was cleaned up", self.mission.rows_done,
+                                   self._goal.run.distance_m))
+        if self._action is not None:
+            self._action.destroy()
+            self._action = None
         for entity in self._entities:
             for destroy in (self.destroy_publisher, self.destroy_subscription, self.destroy_service,
                             self.destroy_timer):
@@ -167,7 +203,7 @@ class ControllerNode(LifecycleNode):
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         def step() -> None:
             if self.cmd_pub is not None:
-                self.before_shutdown("lifecycle shutdown")
+                self.before_shutdown("lifecycle shutdown", spin=False)  # inside a service callback
             self._drop()
         return transition(self, "shutdown", step)
 
@@ -188,7 +224,7 @@ class ControllerNode(LifecycleNode):
         elif group == "safety":
             self.follower.safety.p = value
         elif group == "mission":
-            self.mission.p = value
+            self.mission.p = value if self._goal is None else self._goal.run.over(value)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -218,6 +254,11 @@ class ControllerNode(LifecycleNode):
         self.stop = stop
         self.follower.halt()
         self._publish(0.0, 0.0)
+        if self._goal is not None:
+            outcome = self._goal.run.stopped(stop, self.mission.state, self.mission.rows_done, self.mission.reason,
+                                             self._odom_fresh())
+            if outcome is not None:
+                self._end_goal(outcome, stop)
 
     def stop_and_disarm(self, stop: Stop) -> None:
         """Disarm, command zero velocity and say why: what disarm, the e-stop, a latched outage and
@@ -231,12 +272,19 @@ class ControllerNode(LifecycleNode):
         self._halt(stop)
         self._publish_mission()
 
-    def before_shutdown(self, why: str) -> None:
+    def before_shutdown(self, why: str, spin: bool = True) -> None:
         """Called by node_main before rclpy shuts down: zero velocity, then wait until the subscribers have
-        acknowledged it (a process that exits at once can take its last sample with it)."""
+        acknowledged it (a process that exits at once can take its last sample with it). A FollowRow goal
+        is aborted; ``spin``: the executor is not spinning, spin it until the client has the result."""
         self.stop_and_disarm(Stop(StopReason.SHUTDOWN, why))
         if self.cmd_pub is None:
             return
+        if self._executing and spin and self.executor is not None:
+            end, settle = time.monotonic() + 1.0, None
+            while time.monotonic() < end and (settle is None or time.monotonic() < settle):
+                self.executor.spin_once(timeout_sec=0.02)  # the result to the client's get_result
+                if not self._executing and settle is None:
+                    settle = time.monotonic() + 0.2
         self._publish_diagnostics()
         for pub in (self.cmd_pub, self.mission_pub, self.diag_pub):
             pub.wait_for_all_acked(Duration(seconds=1.0))
@@ -256,6 +304,8 @@ class ControllerNode(LifecycleNode):
         yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self.pose = Pose(p.x, p.y, yaw, stamp if stamp > 0 else self._now())
+        if self._goal is not None:
+            self._goal.run.odometry(p.x, p.y)
 
     def _on_line(self, msg: PolygonStamped) -> None:
         try:
@@ -320,17 +370,103 @@ class ControllerNode(LifecycleNode):
         if self.armed:
             response.success, response.message = True, "armed (already)"
             return response
+        why = self._arm()
+        response.success, response.message = why is None, why or "armed"
+        return response
+
+    def _arm(self) -> str | None:
+        """Arm and start a new mission; returns why arming was refused, or None."""
         refused = self.arming.arm() if self.active else "refused: inactive (lifecycle): activate it first"
         if refused:
             self.get_logger().warning(f"arming {refused}")
-            response.success, response.message = False, refused
-            return response
+            return refused
         self.follower.rearm()
         self.stop = Stop(StopReason.NO_LINE, "armed")
         self.get_logger().info("armed")
         self._publish_mission()
-        response.success, response.message = True, "armed"
-        return response
+        return None
+
+    # --- the FollowRow action -------------------------------------------------------------
+    def _odom_fresh(self) -> bool:
+        return self.pose is not None and self._now() - self.pose.stamp <= self.mission.p.odom_timeout
+
+    def _start_goal(self, handle) -> Outcome | None:
+        """Arm and drive the mission for the goal; the outcome when it is refused. A second goal is refused
+        while one runs (a behaviour tree cancels the first: preempting would turn a half-driven row into
+        a new mission without the robot having stopped)."""
+        g = handle.request
+        if self._goal is not None:
+            return refused(f"a FollowRow goal is active ({self._goal.run.rows} row(s), "
+                           f"{self._goal.run.params.at_row_end}): cancel it first")
+        try:
+            params = mission_for_goal(self.params["mission"], int(g.rows), g.at_row_end, g.first_turn)
+        except GoalRefused as exc:
+            return refused(str(exc))
+        previous = self.mission.p
+        self.mission.p = params
+        why = self._arm()  # a controller already armed by ~/enable starts the goal's mission afresh
+        if why is not None:
+            self.mission.p = previous
+            return refused(why.removeprefix("refused: "))
+        self._goal = ActiveGoal(GoalRun(int(g.rows), params, self._now()), handle, Future())
+        self.get_logger().info(f"FollowRow goal: {g.rows} row(s), at the row end {params.at_row_end}"
+                               + (f" (first turn {params.first_turn})" if params.at_row_end == "serpentine" else ""))
+        return None
+
+    def _end_goal(self, outcome: Outcome, stop: Stop | None = None) -> None:
+        """The goal ended: disarmed with zero velocity (it stays stopped), the parameters' mission again,
+        the goal's final state now (cancel: once rclpy has it canceling, in ``_execute_goal``)."""
+        goal, self._goal = self._goal, None
+        self.mission.p = self.params["mission"]
+        self.get_logger().info(f"FollowRow goal {outcome.code.name}: {outcome.reason}")
+        if self.armed:
+            self.stop_and_disarm(stop if stop is not None and stop.reason is not StopReason.ROW_END
+                                 else Stop(StopReason.DISARMED, f"FollowRow goal {outcome.code.name.lower()}"))
+        if goal.handle.is_active and outcome.code is not Code.CANCELED:
+            goal.handle.succeed() if outcome.code is Code.DONE else goal.handle.abort()
+        goal.done.set_result(outcome)
+
+    async def _execute_goal(self, handle) -> FollowRow.Result:
+        self._executing += 1
+        try:
+            outcome = self._start_goal(handle)
+            if outcome is None:
+                outcome = await self._goal.done
+            else:
+                self.get_logger().warning(f"FollowRow goal {outcome.reason}")
+                handle.abort()
+            if outcome.code is Code.CANCELED and handle.is_active:
+                handle.canceled()
+        finally:
+            self._executing -= 1
+        return FollowRow.Result(rows_completed=outcome.rows_completed, distance_m=outcome.distance_m,
+                                code=int(outcome.code), reason=outcome.reason)
+
+    def _on_cancel(self, handle) -> CancelResponse:
+        goal = self._goal
+        if goal is None or goal.handle is not handle:
+            return CancelResponse.REJECT  # ended already
+        self._end_goal(goal.run.cancel(self.mission.rows_done))  # zero velocity at once
+        return CancelResponse.ACCEPT
+
+    def _goal_tick(self) -> None:
+        """FollowRow feedback while a goal runs, and its end when the mission got there between stops."""
+        goal = self._goal
+        if goal is None:
+            return
+        m = self.mission
+        outcome = goal.run.tick(self._now(), self.stop, m.state, m.rows_done, m.reason, self._odom_fresh())
+        if outcome is not None:
+            self._end_goal(outcome)
+            return
+        line = self.follower.last_line
+        if line is not None and self._now() - line.stamp > self.safety.p.stale_timeout:
+            line = None
+        to_end = m.to_end(self.pose if self._odom_fresh() else None)
+        f = goal.run.feedback(m.state, m.rows_done, line, to_end)
+        goal.handle.publish_feedback(FollowRow.Feedback(
+            state=f.state, row_index=f.row_index, distance_m=f.distance_m, lateral_error_m=f.lateral_error_m,
+            heading_error_rad=f.heading_error_rad, to_row_end_m=f.to_row_end_m))
 
     def _on_estop(self, msg: Bool) -> None:
         pressed = bool(msg.data)

@@ -25,6 +25,11 @@ SIM_READY = "/croprow/sim/ready"  # std_msgs/Header, lockstep hand-shake
 # in the controller's namespace, so a controller started with -r __ns:=/a200_0000 hears the robot's
 ESTOP = "platform/emergency_stop"
 
+# --- actions ---------------------------------------------------------------------------------
+# croprow_interfaces/action/FollowRow, served by the controller; relative as Nav2 names its actions
+# (navigate_to_pose): resolved in the controller's namespace (/follow_row, /a200_0000/follow_row)
+FOLLOW_ROW = "follow_row"
+
 # --- frames (REP-103/105) --------------------------------------------------------------------
 CAMERA_OPTICAL_FRAME = "camera_color_optical_frame"
 CAMERA_IMU_FRAME = "camera_imu_optical_frame"  # x right, y down, z forward (as the colour optical frame)
