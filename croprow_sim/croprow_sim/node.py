@@ -36,6 +36,8 @@ class SimSettings:
     scenario_set: str = setting("", "overrides 'section.key=value;…' applied to the scenario", live=False)
     lockstep: bool = setting(True, "publish the next frame only after perception and controller answered")
     lockstep_timeout: float = setting(0.4, "wall seconds to wait for an answer before going on", 0.01, 60.0)
+    camera: bool = setting(True, "publish camera frames; false: a camera outage (odometry and /clock go on, in "
+                                 "real time: no frame to wait for)")
     start_x: float = setting(0.0, "start position along the row (m)", live=False)
     start_lateral: float = setting(0.0, "start offset from the row, left positive (m)", live=False)
     start_heading_deg: float = setting(0.0, "start heading relative to the row, left positive (deg)", live=False)
@@ -226,14 +228,8 @@ class SimNode(Node):
         self._answered.clear()
         self._cmd_after_line.clear()
         self._line_found = False
-        rgb = sim.render()
-        self.image_pub.publish(numpy_to_image(rgb, "rgb8", stamp, names.CAMERA_OPTICAL_FRAME))
-        if self.on_published is not None:
-            self.on_published(self._frame_stamp)
-        if self.compressed_pub is not None:
-            self.compressed_pub.publish(rgb_to_compressed(rgb, "jpeg", 85, stamp, names.CAMERA_OPTICAL_FRAME))
-        self.info_pub.publish(camera_info(sim.cam, stamp))
-        self._publish_depth(stamp)
+        if self.settings["node"].camera:
+            self._publish_camera(stamp)
         s = sim.robot.state
         odom = Odometry()
         odom.header.stamp = stamp
@@ -251,6 +247,16 @@ class SimNode(Node):
         gt.vector.x, gt.vector.y, gt.vector.z = truth.heading_error, truth.lateral, truth.distance
         self.truth_pub.publish(gt)
         self.frames += 1
+
+    def _publish_camera(self, stamp: Time) -> None:
+        rgb = self.sim.render()
+        self.image_pub.publish(numpy_to_image(rgb, "rgb8", stamp, names.CAMERA_OPTICAL_FRAME))
+        if self.on_published is not None:
+            self.on_published(self._frame_stamp)
+        if self.compressed_pub is not None:
+            self.compressed_pub.publish(rgb_to_compressed(rgb, "jpeg", 85, stamp, names.CAMERA_OPTICAL_FRAME))
+        self.info_pub.publish(camera_info(self.sim.cam, stamp))
+        self._publish_depth(stamp)
 
     def _publish_depth(self, stamp: Time) -> None:
         rate = self.settings["node"].depth_rate
@@ -315,7 +321,7 @@ class SimNode(Node):
                 continue
             t_wall = time.monotonic()
             self.publish_frame()
-            lockstep = self.settings["node"].lockstep
+            lockstep = self.settings["node"].lockstep and self.settings["node"].camera
             if lockstep:
                 self.wait_for_answer()
             if self.on_frame is not None:
