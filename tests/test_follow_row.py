@@ -1,6 +1,7 @@
 """The FollowRow action called as a behaviour tree calls it: an rclpy ActionClient in this process, the
 simulator, perception and controller as processes over DDS on simulated time (``croprow launch sim``'s
-graph). A 3-row field driven to the last row's end; cancel; a camera outage that aborts the goal."""
+graph). A 3-row field driven to the last row's end; cancel; a camera outage that aborts the goal; and,
+with lines from this process instead of the simulator, deactivate and shutdown of the controller."""
 from __future__ import annotations
 
 import math
@@ -9,16 +10,18 @@ import time
 import pytest
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import TwistStamped
+from lifecycle_msgs.msg import Transition
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionClient
-from test_stops import _moving, _zero
+from test_lifecycle import _change
+from test_stops import _drive, _line, _moving, _zero
 
 from croprow_bringup.session import GraphSession, node
 from croprow_interfaces.action import FollowRow
 from croprow_msgs_py import names, qos
 
-pytestmark = [pytest.mark.graph, pytest.mark.sim]
+pytestmark = [pytest.mark.graph]
 
 ACTION = "/" + names.FOLLOW_ROW
 SIM_TIME = ["-p", "use_sim_time:=true"]
@@ -42,6 +45,7 @@ class BehaviourTree:
         assert self.client.wait_for_server(timeout_sec=90), f"{ACTION} not served; the nodes said:\n" \
             f"{session.log.tail()}"
         self.feedback: list[tuple[float, FollowRow.Feedback]] = []
+        self._results: dict[bytes, object] = {}
 
     def _done(self, future, timeout: float, what: str):
         self.session.wait_until(future.done, timeout, what)
@@ -54,10 +58,12 @@ class BehaviourTree:
             goal, feedback_callback=lambda m: self.feedback.append((time.monotonic(), m.feedback))),
             30, "the goal's acceptance")
         assert handle.accepted
+        # asked at once, as a behaviour tree asks: the result also comes from a server on its way out
+        self._results[bytes(handle.goal_id.uuid)] = handle.get_result_async()
         return handle
 
     def result(self, handle, timeout: float):
-        return self._done(handle.get_result_async(), timeout, "the goal's result")
+        return self._done(self._results[bytes(handle.goal_id.uuid)], timeout, "the goal's result")
 
     def wait_driving(self, since: float, metres: float = 0.3, timeout: float = 120) -> None:
         self.session.wait_until(lambda: self.feedback and self.feedback[-1][1].distance_m >= metres
@@ -69,6 +75,8 @@ def _rate_hz(feedback) -> float:
     return (len(times) - 1) / (times[-1] - times[0])
 
 
+@pytest.mark.sim
+@pytest.mark.slow
 def test_three_rows_done_with_feedback_at_2_hz_or_more():
     # start on the right-hand row of three: turn left into the middle one, then right into the last
     with _graph(["field.row_length=3.0", "field.row_count=3"], start_lateral=-SPACING_M) as session:
@@ -109,6 +117,7 @@ def long_row():
         yield BehaviourTree(session)
 
 
+@pytest.mark.sim
 def test_invalid_goals_and_a_second_goal_are_refused_with_their_reason_and_cancel_stops_at_once(long_row):
     bt = long_row
     r = bt.result(bt.send(3, "sideways"), 30).result
@@ -137,6 +146,7 @@ def test_invalid_goals_and_a_second_goal_are_refused_with_their_reason_and_cance
     bt.session.check()
 
 
+@pytest.mark.sim
 def test_a_camera_outage_aborts_the_goal_as_stale(long_row):
     bt = long_row
     start = time.monotonic()
@@ -155,3 +165,32 @@ def test_a_camera_outage_aborts_the_goal_as_stale(long_row):
     zero = min(t for t, m in list(bt.cmds) if t > cut and _zero(m))
     assert not _moving(bt.cmds, zero + 0.05), "the robot drove after the abort"
     bt.session.check()
+
+
+def test_deactivate_and_shutdown_abort_an_active_goal():
+    """A lifecycle manager's deactivate, then the process's SIGINT: each ends the goal (CODE_DISARMED), and the
+    client has the result (the controller spins until it is sent before it exits)."""
+    with GraphSession([node("controller", ["-p", "managed:=true"])]) as session:
+        assert _change(session.probe("croprow_test_manager"), Transition.TRANSITION_CONFIGURE)
+        bt = BehaviourTree(session)
+        pub = bt.probe.node.create_publisher(type(_line(0, 0)), names.LINE, qos.RESULT)
+        r = bt.result(bt.send(0, FollowRow.Goal.AT_ROW_END_SERPENTINE), 30).result
+        assert r.code == FollowRow.Result.CODE_REJECTED and "inactive" in r.reason, r
+        for leave in (Transition.TRANSITION_DEACTIVATE, None):
+            assert _change(bt.probe, Transition.TRANSITION_ACTIVATE)
+            handle = bt.send(0, FollowRow.Goal.AT_ROW_END_SERPENTINE)
+            _drive(session, bt.probe, pub, bt.cmds, 0.5)
+            left = time.monotonic()
+            if leave is not None:
+                assert _change(bt.probe, leave)
+                answer = bt.result(handle, 30)
+                assert answer.result.reason == "disarmed (deactivated)", answer.result
+            else:
+                session.graph.stop()
+                future = bt._results[bytes(handle.goal_id.uuid)]
+                bt.probe.wait_for(future.done, 10, "the result after the controller exited")
+                answer = future.result()
+                assert answer.result.reason.startswith("shutting down"), answer.result
+            assert answer.status == GoalStatus.STATUS_ABORTED
+            assert answer.result.code == FollowRow.Result.CODE_DISARMED
+            assert any(t > left and _zero(m) for t, m in list(bt.cmds)), "no zero on the way out"
