@@ -101,6 +101,35 @@ def test_three_rows_done_with_feedback_at_2_hz_or_more():
         session.check()
 
 
+def test_deactivate_and_shutdown_abort_an_active_goal():
+    """A lifecycle manager's deactivate, then the process's SIGINT: each ends the goal (CODE_DISARMED), and the
+    client has the result (the controller spins until it is sent before it exits)."""
+    with GraphSession([node("controller", ["-p", "managed:=true"])]) as session:
+        assert _change(session.probe("croprow_test_manager"), Transition.TRANSITION_CONFIGURE)
+        bt = BehaviourTree(session)
+        pub = bt.probe.node.create_publisher(type(_line(0, 0)), names.LINE, qos.RESULT)
+        r = bt.result(bt.send(0, FollowRow.Goal.AT_ROW_END_SERPENTINE), 30).result
+        assert r.code == FollowRow.Result.CODE_REJECTED and "inactive" in r.reason, r
+        for leave in (Transition.TRANSITION_DEACTIVATE, None):
+            assert _change(bt.probe, Transition.TRANSITION_ACTIVATE)
+            handle = bt.send(0, FollowRow.Goal.AT_ROW_END_SERPENTINE)
+            _drive(session, bt.probe, pub, bt.cmds, 0.5)
+            left = time.monotonic()
+            if leave is not None:
+                assert _change(bt.probe, leave)
+                answer = bt.result(handle, 30)
+                assert answer.result.reason == "disarmed (deactivated)", answer.result
+            else:
+                session.graph.stop()
+                future = bt._results[bytes(handle.goal_id.uuid)]
+                bt.probe.wait_for(future.done, 10, "the result after the controller exited")
+                answer = future.result()
+                assert answer.result.reason.startswith("shutting down"), answer.result
+            assert answer.status == GoalStatus.STATUS_ABORTED
+            assert answer.result.code == FollowRow.Result.CODE_DISARMED
+            assert any(t > left and _zero(m) for t, m in list(bt.cmds)), "no zero on the way out"
+
+
 def _set_camera(bt: BehaviourTree, on: bool) -> None:
     client = bt.probe.node.create_client(SetParameters, f"/{names.SIM_NODE}/set_parameters")
     assert client.wait_for_service(timeout_sec=30)
@@ -112,7 +141,8 @@ def _set_camera(bt: BehaviourTree, on: bool) -> None:
 
 @pytest.fixture(scope="module")
 def long_row():
-    """A field of long rows: goals that are cancelled or aborted part-way, one after the other."""
+    """A field of long rows: goals that are cancelled or aborted part-way, one after the other. Its graph
+    lives until the module's end: the tests that start their own graph come before its first use."""
     with _graph(["field.row_length=40.0", "field.row_count=3"]) as session:
         yield BehaviourTree(session)
 
@@ -166,31 +196,3 @@ def test_a_camera_outage_aborts_the_goal_as_stale(long_row):
     assert not _moving(bt.cmds, zero + 0.05), "the robot drove after the abort"
     bt.session.check()
 
-
-def test_deactivate_and_shutdown_abort_an_active_goal():
-    """A lifecycle manager's deactivate, then the process's SIGINT: each ends the goal (CODE_DISARMED), and the
-    client has the result (the controller spins until it is sent before it exits)."""
-    with GraphSession([node("controller", ["-p", "managed:=true"])]) as session:
-        assert _change(session.probe("croprow_test_manager"), Transition.TRANSITION_CONFIGURE)
-        bt = BehaviourTree(session)
-        pub = bt.probe.node.create_publisher(type(_line(0, 0)), names.LINE, qos.RESULT)
-        r = bt.result(bt.send(0, FollowRow.Goal.AT_ROW_END_SERPENTINE), 30).result
-        assert r.code == FollowRow.Result.CODE_REJECTED and "inactive" in r.reason, r
-        for leave in (Transition.TRANSITION_DEACTIVATE, None):
-            assert _change(bt.probe, Transition.TRANSITION_ACTIVATE)
-            handle = bt.send(0, FollowRow.Goal.AT_ROW_END_SERPENTINE)
-            _drive(session, bt.probe, pub, bt.cmds, 0.5)
-            left = time.monotonic()
-            if leave is not None:
-                assert _change(bt.probe, leave)
-                answer = bt.result(handle, 30)
-                assert answer.result.reason == "disarmed (deactivated)", answer.result
-            else:
-                session.graph.stop()
-                future = bt._results[bytes(handle.goal_id.uuid)]
-                bt.probe.wait_for(future.done, 10, "the result after the controller exited")
-                answer = future.result()
-                assert answer.result.reason.startswith("shutting down"), answer.result
-            assert answer.status == GoalStatus.STATUS_ABORTED
-            assert answer.result.code == FollowRow.Result.CODE_DISARMED
-            assert any(t > left and _zero(m) for t, m in list(bt.cmds)), "no zero on the way out"
