@@ -10,7 +10,6 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>croprow_msgs_py</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

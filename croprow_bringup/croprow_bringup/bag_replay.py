@@ -61,6 +61,7 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
 
     from croprow_msgs_py import names, qos
     from croprow_msgs_py.bags import bag_info
+    from croprow_msgs_py.line_msg import POLYGON_LINE_TYPE, LineMessageError, line_message_type, upgrade_line_data
     from croprow_msgs_py.probe import Probe
 
     from .bag_tools import replay_plan
@@ -81,9 +82,12 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
         conns = select_connections(reader, topics)
         pubs = {}
         missing_types: dict[str, str] = {}
+        # an old bag's lines (PolygonStamped) go out as the typed line, the type the live nodes hear
+        upgraded = {c.id for c in conns if c.topic == names.LINE and c.msgtype == POLYGON_LINE_TYPE}
+        bad_lines = 0
         for c in conns:
             try:
-                cls = get_message(c.msgtype)
+                cls = line_message_type() if c.id in upgraded else get_message(c.msgtype)
             except UnknownTypeError:
                 missing_types[c.topic] = c.msgtype
                 continue
@@ -121,10 +125,18 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
                         clock_pub.publish(Clock(clock=_stamp(min(now, stamp))))
                 if clock_pub is not None:
                     clock_pub.publish(Clock(clock=_stamp(stamp)))
+                if conn.id in upgraded:
+                    try:
+                        data = upgrade_line_data(data)
+                    except LineMessageError:
+                        bad_lines += 1
+                        continue
                 pubs[conn.id].publish(bytes(data))
                 published += 1
             if not loop:
                 break
+        if bad_lines:
+            print(f"replay: skipped {bad_lines} {names.LINE} message(s) that do not decode", file=log)
         time.sleep(0.5)  # let the last messages leave
         return published
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -133,8 +133,10 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
     profile; 'outside': a stand-in camera driver in its own process on stock settings (as on a robot).
     ``dds`` is the croprow nodes' profile (as ``croprow launch --dds``). A private DDS domain unless
     ``domain_id`` is given."""
-    from geometry_msgs.msg import PolygonStamped, TwistStamped
+    from geometry_msgs.msg import TwistStamped
     from sensor_msgs.msg import CompressedImage, Image
+
+    from croprow_msgs_py.line_msg import line_message_type
 
     if publisher not in PUBLISHERS:
         raise GraphError(f"publisher must be one of {', '.join(PUBLISHERS)}, not {publisher!r}")
@@ -145,7 +147,7 @@ def bench_graph(seconds: float = 10.0, rate: float = 30.0, width: int = 640, hei
                            domain_id if domain_id is not None else private_domain(), dds=dds)
     with session:
         probe = session.probe("croprow_bench_graph")
-        line_log = probe.record(PolygonStamped, names.LINE, qos.RESULT, clock="wall")
+        line_log = probe.record(line_message_type(), names.LINE, qos.RESULT, clock="wall")
         cmd_log = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL, clock="wall")
         pub = probe.node.create_publisher(CompressedImage if compressed else Image, topic, qos.CAMERA_PUB)
         template = _camera_message(width, height, compressed)

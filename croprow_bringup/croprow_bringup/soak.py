@@ -89,10 +89,10 @@ def run_soak(minutes: float, out: Path, scenario: str | None = None, overrides: 
     """Drive for ``minutes``; write OUT/soak.json, soak.md and graph.log; return the result (with its
     verdict). ``realtime``: the simulator publishes at the camera's rate whether or not perception keeps
     up (else lockstep: each frame waits for its answer)."""
-    from geometry_msgs.msg import PolygonStamped
     from std_msgs.msg import String
 
     from croprow_msgs_py import names, qos
+    from croprow_msgs_py.line_msg import line_message_type
 
     from .experiment import SimHarness
 
@@ -107,7 +107,7 @@ def run_soak(minutes: float, out: Path, scenario: str | None = None, overrides: 
     died = ""
     with SimHarness(out, scenario, overrides, controller_args, perception_args, False, sim_settings) as h:
         probe = h.session.probe("croprow_bench_soak")
-        probe.node.create_subscription(PolygonStamped, names.LINE, rec.on_line, qos.RESULT)
+        probe.node.create_subscription(line_message_type(), names.LINE, rec.on_line, qos.RESULT)
         probe.node.create_subscription(String, names.MISSION, rec.on_mission, qos.LATCHED)
         sim = h.sim
         sim.on_published, sim.on_frame = rec.on_published, rec.on_frame

@@ -177,13 +177,14 @@ class ViewNode:
             ImageAnnotationsChannel,
             SceneUpdateChannel,
         )
-        from geometry_msgs.msg import PolygonStamped, TwistStamped
+        from geometry_msgs.msg import TwistStamped
         from nav_msgs.msg import Odometry
         from sensor_msgs.msg import CompressedImage, Image
         from std_msgs.msg import String
         from visualization_msgs.msg import MarkerArray
 
         from croprow_msgs_py import qos
+        from croprow_msgs_py.line_msg import line_message_type
 
         self.s = settings
         self.node = rclpy.create_node("croprow_view")
@@ -213,7 +214,7 @@ class ViewNode:
                               partial(self._on_image, CH_CAMERA, camera_type), qos.CAMERA_SUB, raw=True)
         n.create_subscription(Image, names.OVERLAY, partial(self._on_image, CH_OVERLAY, Image), qos.CAMERA_SUB,
                               raw=True)
-        n.create_subscription(PolygonStamped, names.LINE, self._on_line, qos.RESULT)
+        n.create_subscription(line_message_type(), names.LINE, self._on_line, qos.RESULT)
         n.create_subscription(TwistStamped, names.CMD_VEL, self._on_cmd, qos.CMD_VEL)
         n.create_subscription(String, names.MISSION, self._on_mission, qos.LATCHED)
         n.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, qos.RESULT)
@@ -261,10 +262,10 @@ class ViewNode:
             self._scale = scale
 
     def _on_line(self, msg) -> None:
-        from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
+        from croprow_msgs_py.line_msg import LineMessageError, decode_line
 
         try:
-            line = line_from_msg(msg)
+            line = decode_line(msg)
         except LineMessageError as exc:
             self.node.get_logger().warning(f"line not shown: {exc}", throttle_duration_sec=5.0)
             return

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -24,7 +24,7 @@ from std_srvs.srv import SetBool
 
 from croprow_msgs_py import diagnostics, names, qos
 from croprow_msgs_py.config import setting
-from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
+from croprow_msgs_py.line_msg import LINE_TYPE, LineMessageError, decode_line, line_message_type
 from croprow_msgs_py.node_main import bring_up, run_node, transition
 from croprow_msgs_py.params import ParameterHandler
 
@@ -37,7 +37,7 @@ from .mission import MissionParams, Pose
 class ControllerSettings:
     """The node's own parameters (the law's and the safety monitor's are ControlParams and SafetyParams)."""
 
-    line_topic: str = setting(names.LINE, "input: crop-row line (geometry_msgs/PolygonStamped)", live=False)
+    line_topic: str = setting(names.LINE, f"input: crop-row line ({LINE_TYPE})", live=False)
     cmd_vel_topic: str = setting(names.CMD_VEL, "output velocity topic", live=False)
     odom_topic: str = setting(names.ODOM, "input: nav_msgs/Odometry that drives the row end and the headland turn; "
                                           "Clearpath Jazzy: /<namespace>/platform/odom (wheels) or "
@@ -104,7 +104,7 @@ class ControllerNode(LifecycleNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
         self.mission_pub = self.create_publisher(String, s.mission_topic, qos.LATCHED)
         self._entities = [self.cmd_pub, self.diag_pub, self.mission_pub,
-                          self.create_subscription(PolygonStamped, s.line_topic, self._on_line, qos.RESULT),
+                          self.create_subscription(line_message_type(), s.line_topic, self._on_line, qos.RESULT),
                           self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)]
         if s.estop_topic:
             # Clearpath's platform driver publishes platform/emergency_stop with SensorDataQoS (best effort,
@@ -257,9 +257,9 @@ class ControllerNode(LifecycleNode):
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self.pose = Pose(p.x, p.y, yaw, stamp if stamp > 0 else self._now())
 
-    def _on_line(self, msg: PolygonStamped) -> None:
+    def _on_line(self, msg) -> None:
         try:
-            line = line_from_msg(msg)
+            line = decode_line(msg)
         except LineMessageError as exc:
             self.get_logger().warning(f"ignored line message: {exc}", throttle_duration_sec=2.0)
             if self.armed:

@@ -1,10 +1,12 @@
 """The crop-row line (``line.CropRowLine``) on the wire: ``croprow_interfaces/msg/CropRowLine``, its own
 message with named fields (``line_to_interface_msg`` / ``line_from_interface_msg``), or the earlier encoding
 on ``geometry_msgs/msg/PolygonStamped`` (``line_to_msg`` / ``line_from_msg``). ``decode_line`` reads
-either, so bags recorded with the PolygonStamped encoding still replay and detect.
+either, so bags recorded with the PolygonStamped encoding still replay and detect (``upgrade_line_data``
+turns their lines into the typed message).
 
-croprow_interfaces is imported only when its message is made: a graph of PolygonStamped lines runs where
-the interface package is not built.
+The line topic (``names.LINE``) carries ``LINE_TYPE``: nodes and tools create its publishers and
+subscriptions with ``line_message_type()``, publish ``encode_line(line)`` and read with ``decode_line``,
+so that no one else names the type. croprow_interfaces is imported only when its message is made.
 
 PolygonStamped encoding (image pixels of the source frame, x right, y down; header = source image header):
 
@@ -33,11 +35,24 @@ from .errors import LineMessageError
 from .line import CropRowLine
 
 __all__ = ["CropRowLine", "LineMessageError", "line_to_msg", "line_from_msg", "line_to_interface_msg",
-           "line_from_interface_msg", "decode_line", "LINE_TYPE", "POLYGON_LINE_TYPE", "LINE_TYPES"]
+           "line_from_interface_msg", "decode_line", "encode_line", "line_message_type", "upgrade_line_data",
+           "LINE_TYPE", "POLYGON_LINE_TYPE", "LINE_TYPES"]
 
-LINE_TYPE = "croprow_interfaces/msg/CropRowLine"
+LINE_TYPE = "croprow_interfaces/msg/CropRowLine"  # the type of the line topic (names.LINE)
 POLYGON_LINE_TYPE = "geometry_msgs/msg/PolygonStamped"  # the earlier encoding (old bags)
 LINE_TYPES = (LINE_TYPE, POLYGON_LINE_TYPE)
+
+
+def line_message_type() -> type:
+    """The message class of ``LINE_TYPE``, for the line topic's publishers and subscriptions."""
+    from croprow_interfaces.msg import CropRowLine as CropRowLineMsg
+
+    return CropRowLineMsg
+
+
+def encode_line(line: CropRowLine):
+    """``line`` as the line topic's message (``LINE_TYPE``)."""
+    return line_to_interface_msg(line)
 
 
 def line_to_msg(line: CropRowLine) -> PolygonStamped:
@@ -95,9 +110,7 @@ def line_from_msg(msg: PolygonStamped) -> CropRowLine:
 
 def line_to_interface_msg(line: CropRowLine):
     """``croprow_interfaces/msg/CropRowLine``: every field of ``line``, NaN where it holds none."""
-    from croprow_interfaces.msg import CropRowLine as CropRowLineMsg
-
-    msg = CropRowLineMsg()
+    msg = line_message_type()()
     msg.header.stamp.sec = int(line.stamp_sec)
     msg.header.stamp.nanosec = int(line.stamp_nanosec)
     msg.header.frame_id = line.frame_id
@@ -168,3 +181,16 @@ def decode_line(msg) -> CropRowLine:
         return line_from_interface_msg(msg)
     raise LineMessageError(f"{type(msg).__module__}.{type(msg).__name__} is not a crop-row line message "
                            f"({', '.join(LINE_TYPES)})")
+
+
+def upgrade_line_data(data: bytes) -> bytes:
+    """A serialized PolygonStamped line (``POLYGON_LINE_TYPE``, old bags) serialized as ``LINE_TYPE``, so that
+    replays and detections of an old bag put one type on the line topic; LineMessageError when it does not
+    decode."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    try:
+        old = deserialize_message(bytes(data), PolygonStamped)
+    except Exception as exc:  # noqa: BLE001 — rclpy raises its own error types for bad CDR
+        raise LineMessageError(f"not a serialized {POLYGON_LINE_TYPE}: {exc}") from None
+    return serialize_message(encode_line(line_from_msg(old)))

@@ -129,15 +129,23 @@ def bag_images(bag: Path, topic: str | None = None, wanted: set[int] | None = No
 
 
 class _Copier:
-    """Copies every message to the output bag, with its definition when the type is not built in."""
+    """Copies every message to the output bag, with its definition when the type is not built in; an old
+    bag's lines (PolygonStamped) as the typed line, so that the line topic holds one type."""
 
     def __init__(self, writer: BagWriter, store, log) -> None:
         self.writer, self.store, self.log = writer, store, log
         self.skipped: set[str] = set()
 
     def copy(self, conn, stamp: int, data: bytes) -> None:
+        from croprow_msgs_py.line_msg import LINE_TYPE, POLYGON_LINE_TYPE, LineMessageError, upgrade_line_data
+
         msgdef = getattr(conn, "msgdef", None)
-        if conn.msgtype in self.store.fielddefs:
+        if conn.topic == names.LINE and conn.msgtype == POLYGON_LINE_TYPE:
+            try:
+                self.writer.write(conn.topic, LINE_TYPE, stamp, upgrade_line_data(data))
+            except LineMessageError as exc:
+                print(f"warning: {conn.topic}: a recorded line at {stamp / 1e9:.3f}s not copied: {exc}", file=self.log)
+        elif conn.msgtype in self.store.fielddefs:
             self.writer.write(conn.topic, conn.msgtype, stamp, data)
         elif msgdef is not None and getattr(msgdef, "data", None):
             self.writer.write(conn.topic, conn.msgtype, stamp, data, msgdef=msgdef.data,
@@ -199,7 +207,7 @@ def write_detection(detector: CropRowDetector, writer: BagWriter, frame: _Decode
     """Write one frame's line (gated by ``tracker`` when given; and overlay) at the image's bag time; its record."""
     from rclpy.serialization import serialize_message
 
-    from croprow_msgs_py.line_msg import line_to_msg
+    from croprow_msgs_py.line_msg import LINE_TYPE, encode_line
 
     hdr = frame.header
     det.latency_ms += frame.ms
@@ -207,7 +215,7 @@ def write_detection(detector: CropRowDetector, writer: BagWriter, frame: _Decode
     verdict = None
     if tracker is not None:
         line, verdict = tracker.update(line)
-    writer.write(names.LINE, "geometry_msgs/msg/PolygonStamped", stamp, serialize_message(line_to_msg(line)))
+    writer.write(names.LINE, LINE_TYPE, stamp, serialize_message(encode_line(line)))
     if overlays:
         from builtin_interfaces.msg import Time
 

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PolygonStamped
 from nav_msgs.msg import Odometry
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
@@ -33,7 +32,7 @@ from croprow_msgs_py.image_conv import (
     image_to_rgb,
     numpy_to_image,
 )
-from croprow_msgs_py.line_msg import line_to_msg
+from croprow_msgs_py.line_msg import LINE_TYPE, encode_line, line_message_type
 from croprow_msgs_py.node_main import StartupError, bring_up, run_node, transition
 from croprow_msgs_py.params import ParameterHandler
 from croprow_perception.latest import LatestSlot
@@ -72,7 +71,7 @@ class PerceptionSettings:
                                       "as image_transport names it", live=False)
     reduced_decode: bool = setting(True, "decode JPEG at the smallest 1/2, 1/4, 1/8 scale the network's input "
                                          "allows (the line stays in the camera's pixels)")
-    line_topic: str = setting(names.LINE, "output: geometry_msgs/PolygonStamped crop-row line", live=False)
+    line_topic: str = setting(names.LINE, f"output: {LINE_TYPE} crop-row line", live=False)
     publish_overlay: bool = setting(False, "publish the debug overlay image (mask, ROI, line)", live=False)
     overlay_topic: str = setting(names.OVERLAY, "output: debug overlay, sensor_msgs/Image rgb8", live=False)
     diagnostics_period: float = setting(1.0, "seconds between /diagnostics messages", 0.05, 60.0, live=False)
@@ -129,7 +128,7 @@ class PerceptionNode(LifecycleNode):
         except ModelLoadError as exc:
             raise StartupError(str(exc)) from None
         self.slot: LatestSlot = LatestSlot()
-        self.line_pub = self.create_publisher(PolygonStamped, s.line_topic, qos.RESULT)
+        self.line_pub = self.create_publisher(line_message_type(), s.line_topic, qos.RESULT)
         self.overlay_pub = self.create_publisher(Image, s.overlay_topic, qos.CAMERA_PUB) if s.publish_overlay else None
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
         msg_type = CompressedImage if s.compressed else Image
@@ -365,7 +364,7 @@ class PerceptionNode(LifecycleNode):
                                               header.frame_id or names.CAMERA_OPTICAL_FRAME, frame.t0)
         if not self.active:
             return
-        self.line_pub.publish(line_to_msg(line))
+        self.line_pub.publish(encode_line(line))
         self._stats["frames"] += 1
         self._stats["found"] += det.line is not None
         self._stats["fallback"] += bool(det.line and det.line.anchor_fallback)

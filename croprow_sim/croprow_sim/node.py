@@ -8,7 +8,7 @@ import time
 from dataclasses import dataclass
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, PolygonStamped, Twist, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import Point, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -19,7 +19,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
-from croprow_msgs_py.line_msg import LineMessageError, line_from_msg
+from croprow_msgs_py.line_msg import LineMessageError, decode_line, line_message_type
 from croprow_msgs_py.node_main import StartupError, run_node
 from croprow_msgs_py.params import ParameterHandler
 from croprow_msgs_py.stamps import to_time
@@ -137,7 +137,7 @@ class SimNode(Node):
         self.field_pub = self.create_publisher(MarkerArray, names.SIM_FIELD, qos.LATCHED)
         cmd_type = TwistStamped if p.cmd_vel_stamped else Twist
         self.create_subscription(cmd_type, names.CMD_VEL, self._on_cmd, qos.CMD_VEL)
-        self.create_subscription(PolygonStamped, names.LINE, self._on_line, qos.RESULT)
+        self.create_subscription(line_message_type(), names.LINE, self._on_line, qos.RESULT)
         self._answered = threading.Event()
         self._cmd_after_line = threading.Event()
         self._controller_answers = False  # an armed controller answered the last frame with a cmd_vel
@@ -171,10 +171,10 @@ class SimNode(Node):
             return
         self._cmd_after_line.set()  # any command after the frame went out answers it (callback order varies)
 
-    def _on_line(self, msg: PolygonStamped) -> None:
+    def _on_line(self, msg) -> None:
         if (msg.header.stamp.sec, msg.header.stamp.nanosec) == self._frame_stamp:
             try:
-                self._line_found = line_from_msg(msg).found
+                self._line_found = decode_line(msg).found
             except LineMessageError:
                 self._line_found = False
             self._answered.set()
