@@ -20,11 +20,11 @@ from croprow_bringup.dds import graph_environment
 from croprow_bringup.session import GraphSession, node, private_domain
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.line import CropRowLine
-from croprow_msgs_py.line_msg import line_to_msg
+from croprow_msgs_py.line_msg import encode_line, line_message_type
 
 os.environ.update(graph_environment("loopback", private_domain(170, 20)))
 
-from geometry_msgs.msg import PolygonStamped, TwistStamped  # noqa: E402
+from geometry_msgs.msg import TwistStamped  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
@@ -39,7 +39,7 @@ class Bench:
     def __init__(self, probe: Probe) -> None:
         self.probe = probe
         self.cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
-        self.lines = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+        self.lines = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
         self.estop = probe.node.create_publisher(Bool, "/" + names.ESTOP, qos.RESULT)
         self.enable = probe.node.create_client(SetBool, ENABLE)
 
@@ -47,7 +47,7 @@ class Bench:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             now = self.probe.node.get_clock().now().to_msg()
-            self.lines.publish(line_to_msg(CropRowLine(
+            self.lines.publish(encode_line(CropRowLine(
                 now.sec, now.nanosec, names.CAMERA_OPTICAL_FRAME, 640, 360, True, 300.0, 330.0, 0.8,
                 row_offset_m=0.05, row_heading_rad=0.02, row_curvature=0.01, curve_confidence=0.9,
                 curve_near_m=1.2, curve_far_m=7.0)))
