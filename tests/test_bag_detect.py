@@ -158,24 +158,23 @@ def test_bag_detect_of_jpeg_frames_equals_the_live_node(tmp_path, fixtures):
     """1280×720 JPEG frames replayed into a live perception node (compressed:=true; it decodes them at 1/4, its
     reduced_decode) and the same bag through ``bag detect`` in batches: the same lines, frame by frame."""
     import cv2
-    from geometry_msgs.msg import PolygonStamped
 
     from croprow_bringup.bag_replay import replay
     from croprow_bringup.session import GraphSession, node
     from croprow_msgs_py import qos
-    from croprow_msgs_py.line_msg import line_from_msg
+    from croprow_msgs_py.line_msg import decode_line, line_message_type
 
     frames = [cv2.resize(rgb, (1280, 720), interpolation=cv2.INTER_AREA) for rgb in field_frames(fixtures, 5)]
     bag = tmp_path / "jpeg"
     stamps = write_image_bag(bag, frames, "mcap", compressed=True, start_s=1_700_200_000)
     with GraphSession([node("perception", ["-p", "threads:=1", "-p", "compressed:=true"])]) as session:
         probe = session.probe("croprow_test_bag_detect")
-        lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+        lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
         session.wait_until(lambda: probe.node.count_publishers(names.LINE) > 0, 60, "the perception node")
         # slow enough that the node answers every frame on a busy machine (it drops the oldest)
         replay(bag, rate=0.25, start_delay=30, wait_for=[names.CAMERA_COMPRESSED])
         probe.wait_for(lambda: len(lines) >= len(frames), 60, f"live lines (got {len(lines)})")
-        live = {(m.header.stamp.sec, m.header.stamp.nanosec): line_from_msg(m) for _, m in lines}
+        live = {(m.header.stamp.sec, m.header.stamp.nanosec): decode_line(m) for _, m in lines}
     # --track: each frame gated against the last frames' row, as the live node does by default
     summary, _ = run_detect(bag, "--out", tmp_path / "det", "--offline-batch", "3", "--track")
     assert summary["decode"] == "reduced"

@@ -9,7 +9,6 @@ from pathlib import Path
 import cv2
 import pytest
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PolygonStamped
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 
@@ -17,10 +16,10 @@ from croprow_bringup.bag_replay import replay
 from croprow_bringup.bag_tools import record
 from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.bags import BagWriter, bag_info
+from croprow_msgs_py.bags import BagWriter, bag_info, decode, open_reader, typestore
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
 from croprow_msgs_py.line import CropRowLine
-from croprow_msgs_py.line_msg import line_from_msg, line_to_msg
+from croprow_msgs_py.line_msg import LINE_TYPE, POLYGON_LINE_TYPE, decode_line, line_message_type, line_to_msg
 from croprow_msgs_py.probe import Probe
 
 pytestmark = [pytest.mark.unit]
@@ -63,7 +62,7 @@ def write_image_bag(path: Path, frames, storage: str, compressed: bool = False, 
 def perception():
     with GraphSession([node("perception", ["-p", "threads:=1"])]) as session:
         probe = session.probe("croprow_test_bags")
-        lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+        lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
         session.wait_until(lambda: probe.node.count_publishers(names.LINE) > 0, 60, "the perception node")
         time.sleep(1.0)
         yield probe, lines
@@ -120,7 +119,7 @@ def test_bag_detect_equals_live_replay(tmp_path, fixtures, storage, perception):
     n0 = len(lines)
     replay(bag, rate=0.25, start_delay=30, wait_for=[names.CAMERA_IMAGE])
     probe.wait_for(lambda: len(lines) - n0 >= len(frames), 30, f"live lines (got {len(lines) - n0})")
-    live = {(m.header.stamp.sec, m.header.stamp.nanosec): line_from_msg(m) for _, m in lines[n0:]}
+    live = {(m.header.stamp.sec, m.header.stamp.nanosec): decode_line(m) for _, m in lines[n0:]}
     out = tmp_path / "detected"
     # --track: each frame gated against the last frames' row, as the live node does by default
     res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out), "--threads", "1", "--overlays",
@@ -166,7 +165,7 @@ def test_bad_bags_give_clear_errors(tmp_path, fixtures):
     assert res.returncode == 2 and "no Image or CompressedImage topic" in res.stderr
     noimg = tmp_path / "noimg"
     w = BagWriter(noimg, "sqlite3")
-    w.write(names.LINE, "geometry_msgs/msg/PolygonStamped", 1, serialize_message(
+    w.write(names.LINE, POLYGON_LINE_TYPE, 1, serialize_message(
         line_to_msg(CropRowLine(1, 0, "c", 640, 360, False))))
     w.close()
     res = run("bag", "detect", str(noimg), "--out", str(tmp_path / "o3"))
@@ -201,6 +200,47 @@ def test_unknown_message_type_is_skipped_with_a_warning(tmp_path, fixtures):
     assert res.returncode == 0, res.stderr
     topics = {t["topic"] for t in bag_info(out)["topics"]}
     assert "/custom" in topics and names.LINE in topics  # copied with its definition
+
+
+
+@pytest.mark.graph
+def test_an_old_bags_polygonstamped_lines_replay_and_detect_as_typed_lines(tmp_path, fixtures):
+    """A bag recorded before the typed line: replay publishes its lines as the line topic's type (what the live
+    controller and view hear), and bag detect copies them as typed lines beside its own, one type on the topic."""
+    start_s = 1_700_300_000
+    old = [CropRowLine(start_s, 50_000_000 + 100_000_000 * i, names.CAMERA_OPTICAL_FRAME, 640, 360, True, 300.0 + i,
+                       330.0, 0.75, row_offset_m=0.05, row_heading_rad=0.02, row_curvature=0.01, curve_confidence=0.9,
+                       curve_near_m=1.2, curve_far_m=7.0) for i in range(3)]
+    old.append(CropRowLine(start_s, 350_000_000, names.CAMERA_OPTICAL_FRAME, 640, 360, False))
+    bag = tmp_path / "old"
+    frames = write_image_bag(bag, field_frames(fixtures, 2), "mcap", compressed=True, start_s=start_s, extra=[
+        (names.LINE, POLYGON_LINE_TYPE, start_s * 10**9 + ln.stamp_nanosec, serialize_message(line_to_msg(ln)))
+        for ln in old])
+
+    def key(ln: CropRowLine) -> tuple:  # to float32's precision, the PolygonStamped encoding's
+        return ln.stamp_nanosec, ln.found, round(ln.lx1, 3) if ln.found else None, \
+            round(ln.row_offset_m, 6) if ln.found else None
+
+    expected = [key(ln) for ln in old]
+    with Probe("croprow_test_old_lines") as probe:
+        lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
+        assert replay(bag, topics=[names.LINE], start_delay=30, wait_for=[names.LINE]) == len(old)
+        probe.wait_for(lambda: len(lines) >= len(old), 30, f"the replayed lines (got {len(lines)})")
+    assert [key(decode_line(m)) for _, m in lines] == expected
+    out = tmp_path / "det"
+    res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out), "--threads", "1"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert [(t["msgtype"], t["count"]) for t in bag_info(out)["topics"] if t["topic"] == names.LINE] == \
+        [(LINE_TYPE, len(old) + len(frames))]
+    store = typestore()
+    reader = open_reader(out)
+    try:
+        copied = [decode_line(decode(store, d, c.msgtype)) for c, _, d in reader.messages() if c.topic == names.LINE]
+    finally:
+        reader.close()
+    # the recorded lines (bag detect's own are at the frames' stamps, 0 and 100 ms)
+    assert sorted(key(ln) for ln in copied if ln.stamp_nanosec % 100_000_000) == sorted(expected)
 
 
 def test_corrupt_image_message_is_reported_and_skipped(tmp_path, fixtures):

@@ -4,13 +4,13 @@ import time
 import cv2
 import numpy as np
 import pytest
-from geometry_msgs.msg import PolygonStamped, TwistStamped
+from geometry_msgs.msg import TwistStamped
 from sensor_msgs.msg import Image
 
 from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.image_conv import numpy_to_image
-from croprow_msgs_py.line_msg import line_from_msg
+from croprow_msgs_py.line_msg import decode_line, line_message_type
 
 pytestmark = [pytest.mark.graph]
 
@@ -41,7 +41,7 @@ def _publish(probe, pub, frame, seconds: float, rate: float = 10.0) -> list:
 
 def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtures):
     session, probe = graph
-    lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+    lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
     cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
     pub = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
     session.wait_until(lambda: pub.get_subscription_count() > 0, 60, "the perception node to subscribe")
@@ -54,7 +54,7 @@ def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtur
         published |= stamps
 
         def answered(stamps=stamps):
-            decoded = [(t, line_from_msg(m)) for t, m in list(lines)]
+            decoded = [(t, decode_line(m)) for t, m in list(lines)]
             return [(t, ln) for t, ln in decoded if (ln.stamp_sec, ln.stamp_nanosec) in stamps]
         # a line of the previous side may still arrive now (busy machine): lines are matched to the
         # images by stamp, not by arrival order
@@ -65,7 +65,7 @@ def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtur
         arrivals, new = zip(*answered())  # all of this side's lines by now
         # every line carries the stamp and frame of an image that was published
         assert all((ln.stamp_sec, ln.stamp_nanosec) in published
-                   for ln in (line_from_msg(m) for _, m in list(lines)))
+                   for ln in (decode_line(m) for _, m in list(lines)))
         assert all(ln.frame_id == names.CAMERA_OPTICAL_FRAME for ln in new)
         assert sum(ln.found for ln in new) >= len(new) * 0.8
         # the commands that answer this side's lines (the first lines turn the filter over); not those
@@ -95,13 +95,13 @@ def test_the_perception_node_gates_one_broken_frame(graph, fixtures):
     published with confidence 0 (the controller counts a bad frame and holds its command:
     ``test_tracking.py``); the row it knows is accepted again at once."""
     session, probe = graph
-    lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+    lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
     pub = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
     session.wait_until(lambda: pub.get_subscription_count() > 0, 60, "the perception node to subscribe")
     steady, broken = _field_frame(fixtures, 0), _field_frame(fixtures, 80)
 
     def line_of(stamps):
-        return [ln for ln in (line_from_msg(m) for _, m in list(lines)) if (ln.stamp_sec, ln.stamp_nanosec) in stamps]
+        return [ln for ln in (decode_line(m) for _, m in list(lines)) if (ln.stamp_sec, ln.stamp_nanosec) in stamps]
     first = set(_publish(probe, pub, steady, 2.0))
     session.wait_until(lambda: len(line_of(first)) >= 5, 30, "lines for the steady frames")
     (jump,) = _publish(probe, pub, broken, 0.05)

@@ -26,10 +26,13 @@ from croprow_msgs_py.line_msg import (  # noqa: E402
     POLYGON_LINE_TYPE,
     LineMessageError,
     decode_line,
+    encode_line,
     line_from_interface_msg,
     line_from_msg,
+    line_message_type,
     line_to_interface_msg,
     line_to_msg,
+    upgrade_line_data,
 )
 
 pytestmark = [pytest.mark.unit]
@@ -172,6 +175,24 @@ def test_a_bag_of_polygonstamped_lines_still_decodes(tmp_path):
         assert not same(decode_line(decode(store, data, msgtype)), ln)  # rosbags' message object
         assert not same(decode_line(deserialize_message(data, PolygonStamped)), ln)
 
+
+
+def test_the_line_topic_type_is_named_once_and_old_lines_upgrade_to_it():
+    """line_message_type() is LINE_TYPE's class; a serialized PolygonStamped line becomes the same line as
+    LINE_TYPE (what replay and bag detect do with old bags); data that is no line is a LineMessageError."""
+    from croprow_bringup.msgtypes import type_name
+
+    assert type_name(line_message_type()) == LINE_TYPE and type(encode_line(FULL)) is line_message_type()
+    for line in (FULL, CropRowLine(13, 0, "cam", 640, 360, False, latency_ms=7.5)):
+        data = serialize_message(line_to_msg(line))
+        typed = deserialize_message(upgrade_line_data(data), line_message_type())
+        assert not same(decode_line(typed), decode_line(deserialize_message(data, line_to_msg(line).__class__)))
+    with pytest.raises(LineMessageError):
+        upgrade_line_data(b"\x00\x01")
+    with pytest.raises(LineMessageError):  # decodes, but is no line: two points
+        msg = line_to_msg(FULL)
+        msg.polygon.points = msg.polygon.points[:2]
+        upgrade_line_data(serialize_message(msg))
 
 
 def test_a_bag_of_typed_lines_carries_the_definition_and_decodes(tmp_path):

@@ -7,7 +7,7 @@ import json
 import time
 
 import pytest
-from geometry_msgs.msg import PolygonStamped, TwistStamped
+from geometry_msgs.msg import TwistStamped
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.node import NodeNameNonExistentError
@@ -19,6 +19,7 @@ from test_stops import _drive, _first_zero, _moving, _stream, _zero
 
 from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
+from croprow_msgs_py.line_msg import line_message_type
 
 pytestmark = [pytest.mark.graph]
 
@@ -69,7 +70,7 @@ def _graph(*ros_args: str):
     probe = session.probe("croprow_test_lifecycle")
     cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
     mission = probe.record(String, names.MISSION, qos.LATCHED)
-    lines = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+    lines = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
     return session, probe, cmds, mission, lines
 
 
@@ -144,7 +145,7 @@ def test_armed_on_start_arms_on_activate_and_shutdown_from_active_stops():
 def test_perception_answers_frames_only_while_active(fixtures):
     with GraphSession([node("perception", ["-p", "managed:=true", "-p", "threads:=1"])]) as session:
         probe = session.probe("croprow_test_lifecycle_perception")
-        lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+        lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
         camera = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
         frame = _field_frame(fixtures, 0)
         assert _state(probe, PERCEPTION) == "unconfigured"

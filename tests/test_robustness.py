@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from geometry_msgs.msg import PolygonStamped, TwistStamped
+from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
@@ -14,7 +14,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.line import CropRowLine
-from croprow_msgs_py.line_msg import line_to_msg
+from croprow_msgs_py.line_msg import encode_line, line_message_type
 
 pytestmark = [pytest.mark.graph]
 
@@ -24,7 +24,7 @@ def controller():
     with GraphSession([node("controller", ["-p", "armed_on_start:=true"])]) as session:
         probe = session.probe("croprow_test_robustness")
         cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
-        pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+        pub = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
         session.wait_until(lambda: pub.get_subscription_count() > 0 and len(cmds) > 0, 60,
                            "the controller (it publishes zero velocity while waiting for a line)")
         yield session, probe, pub, cmds
@@ -40,9 +40,15 @@ def _stream(probe, pub, make_msg, seconds: float, rate: float = 20.0) -> None:
 
 def _line(sec, nsec, lx1=300.0, lx2=330.0, conf=0.8, offset=0.05):
     """A line as perception publishes it: image line and ground curve (the default law steers by the curve)."""
-    return line_to_msg(CropRowLine(sec, nsec, names.CAMERA_OPTICAL_FRAME, 640, 360, True, lx1, lx2, conf,
+    return encode_line(CropRowLine(sec, nsec, names.CAMERA_OPTICAL_FRAME, 640, 360, True, lx1, lx2, conf,
                                    row_offset_m=offset, row_heading_rad=0.02, row_curvature=0.01,
                                    curve_confidence=0.9, curve_near_m=1.2, curve_far_m=7.0))
+
+
+def _undetected(msg):
+    """Fields that contradict one another: a fitted curve on a line with no row detected."""
+    msg.detected = False
+    return msg
 
 
 HOSTILE = {
@@ -53,6 +59,7 @@ HOSTILE = {
     "confidence 7": lambda s, n: _line(s, n, conf=7.0),
     "stamped 1 h ahead": lambda s, n: _line(s + 3600, n),
     "row 50 m to the side": lambda s, n: _line(s, n, offset=50.0),
+    "a curve without a row": lambda s, n: _undetected(_line(s, n)),
 }
 
 

@@ -9,7 +9,7 @@ import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PolygonStamped, TwistStamped
+from geometry_msgs.msg import TwistStamped
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool
 
@@ -17,16 +17,16 @@ from croprow_bringup.dds import graph_environment
 from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.line import CropRowLine
-from croprow_msgs_py.line_msg import line_to_msg
+from croprow_msgs_py.line_msg import encode_line, line_message_type
 
 pytestmark = [pytest.mark.graph]
 
 ENABLE = f"/{names.CONTROLLER_NODE}/enable"
 
 
-def _line(sec: int, nsec: int) -> PolygonStamped:
+def _line(sec: int, nsec: int):
     """A plausible line as perception publishes it (image line and ground curve)."""
-    return line_to_msg(CropRowLine(sec, nsec, names.CAMERA_OPTICAL_FRAME, 640, 360, True, 300.0, 330.0, 0.8,
+    return encode_line(CropRowLine(sec, nsec, names.CAMERA_OPTICAL_FRAME, 640, 360, True, 300.0, 330.0, 0.8,
                                    row_offset_m=0.05, row_heading_rad=0.02, row_curvature=0.01,
                                    curve_confidence=0.9, curve_near_m=1.2, curve_far_m=7.0))
 
@@ -96,7 +96,7 @@ def controller():
         cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
         diags = probe.record(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
         mission = probe.record(String, names.MISSION, qos.LATCHED)
-        pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+        pub = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
         estop = probe.node.create_publisher(Bool, "/" + names.ESTOP, qos.RESULT)  # reliable, as a test bench's
         session.wait_until(lambda: pub.get_subscription_count() > 0 and estop.get_subscription_count() > 0
                            and len(cmds) > 0, 60, "the controller (zero velocity while it waits for a line)")

@@ -9,12 +9,13 @@ import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PolygonStamped, Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped
 from test_stops import _drive, _moving, _status, _stream, _twist, _zero
 
 from croprow_bringup.dds import graph_environment
 from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
+from croprow_msgs_py.line_msg import line_message_type
 from croprow_msgs_py.probe import Probe
 
 pytestmark = [pytest.mark.graph]
@@ -30,7 +31,7 @@ def test_zero_cmd_vel_after_a_signal(sig, stamped):
         probe = session.probe("croprow_test_signal")
         cmds = probe.record(msg_type, names.CMD_VEL, qos.CMD_VEL)
         diags = probe.record(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
-        pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+        pub = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
         session.wait_until(lambda: pub.get_subscription_count() > 0 and len(cmds) > 0, 60, "the controller")
         _drive(session, probe, pub, cmds)
         proc = session.graph.procs["controller"]
@@ -57,7 +58,7 @@ def test_an_interrupted_launcher_stops_each_controller_with_a_zero(tmp_path):
     try:
         with Probe("croprow_test_launch") as probe:
             cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
-            pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+            pub = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
             probe.wait_for(lambda: pub.get_subscription_count() >= 1 and len(cmds) > 0, 120,
                            "the launched controller")
             start = time.monotonic()

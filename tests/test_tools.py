@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 import pytest
-from geometry_msgs.msg import PolygonStamped, TwistStamped
+from geometry_msgs.msg import TwistStamped
 
 from croprow_bringup.dds import graph_environment
 from croprow_bringup.launcher import Graph, param_file_args
@@ -15,7 +15,7 @@ from croprow_bringup.session import LogSink, node
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.errors import ConfigError
 from croprow_msgs_py.line import RECORD_FIELDS, CropRowLine
-from croprow_msgs_py.line_msg import line_from_msg, line_to_msg
+from croprow_msgs_py.line_msg import LINE_TYPE, decode_line, encode_line, line_message_type
 from croprow_msgs_py.probe import Probe
 
 pytestmark = [pytest.mark.unit]
@@ -116,13 +116,13 @@ def test_dds_env_prints_the_profile_for_a_camera_driver():
 @pytest.mark.graph
 def test_topic_list_and_echo_decode_the_line():
     with Probe("croprow_test_talker") as probe:
-        pub = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+        pub = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
         line = CropRowLine(5, 6, "cam", 640, 360, True, 300.0, 340.0, 0.9, False, 12.0)
         stop = []
 
         def talk():
             while not stop:
-                pub.publish(line_to_msg(line))
+                pub.publish(encode_line(line))
                 time.sleep(0.05)
 
         import threading
@@ -132,7 +132,7 @@ def test_topic_list_and_echo_decode_the_line():
             # --wait 5: discovery on a loaded 2-core machine took longer than 2 s (+ up to 6 s settling)
             listed = subprocess.run(CROPROW + ["topic", "list", "--wait", "5"], capture_output=True, text=True,
                                     timeout=60, env=graph_environment())
-            assert f"{names.LINE} [geometry_msgs/msg/PolygonStamped]" in listed.stdout, listed.stderr
+            assert f"{names.LINE} [{LINE_TYPE}]" in listed.stdout, listed.stderr
             echoed = subprocess.run(CROPROW + ["topic", "echo", names.LINE, "--once", "--reliable"],
                                     capture_output=True, text=True, timeout=60, env=graph_environment())
             rec = json.loads(echoed.stdout.strip().splitlines()[-1])
@@ -160,7 +160,7 @@ def test_launch_replay_answers_every_frame_of_a_compressed_bag():
     replays the camera and odometry (bags/sim_run also holds recorded lines and cmd_vel)."""
     bag = Path(__file__).resolve().parents[1] / "bags" / "sim_run"
     with Probe("croprow_test_launch_replay") as probe:
-        lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+        lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
         cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
         # a third of the bag's 30 Hz: perception drops the oldest frame by design when a busy machine
         # cannot keep up, and this test is about the path, not the speed
@@ -191,7 +191,7 @@ def test_launch_replay_of_a_real_bag_wires_the_graph_to_its_topics(image_topic):
     bag = Path(__file__).resolve().parents[1] / "bags" / "husky_d435i"
     flags = ["--image-topic", image_topic] if image_topic else []
     with Probe("croprow_test_launch_real_replay") as probe:
-        lines = probe.record(PolygonStamped, names.LINE, qos.RESULT)
+        lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
         cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
         proc = subprocess.run(CROPROW + ["launch", "replay", str(bag), "--speed", "0.5", *flags], capture_output=True,
                               text=True, timeout=240, env=graph_environment())
@@ -214,5 +214,5 @@ def test_launch_replay_of_a_real_bag_wires_the_graph_to_its_topics(image_topic):
     reader.close()
     assert len(frames) == 12
     assert stamps <= frames and len(stamps) == len(lines) >= 10, sorted(stamps)
-    assert sum(line_from_msg(m).found for _, m in lines) >= len(lines) - 1  # a drive along a row
+    assert sum(decode_line(m).found for _, m in lines) >= len(lines) - 1  # a drive along a row
     assert all(m.twist.linear.x == 0 for _, m in cmds), "replay starts the controller disarmed"

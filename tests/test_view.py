@@ -8,7 +8,6 @@ import time
 import numpy as np
 import pytest
 from conftest import ROOT
-from geometry_msgs.msg import PolygonStamped
 from sensor_msgs.msg import Image
 
 from croprow_bringup.launcher import NodeSpec
@@ -17,7 +16,7 @@ from croprow_bringup.view import CH_ANNOTATIONS, CH_CAMERA, CH_LINE, CH_OVERLAY,
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.image_conv import numpy_to_image
 from croprow_msgs_py.line import CropRowLine
-from croprow_msgs_py.line_msg import line_to_msg
+from croprow_msgs_py.line_msg import encode_line, line_message_type
 
 pytestmark = [pytest.mark.graph]
 
@@ -70,7 +69,7 @@ def test_view_serves_channels_a_websocket_client_receives_image_and_line():
         probe = session.probe("croprow_test_view")
         cam = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
         overlay = probe.node.create_publisher(Image, names.OVERLAY, qos.CAMERA_PUB)
-        lines = probe.node.create_publisher(PolygonStamped, names.LINE, qos.RESULT)
+        lines = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
         session.wait_until(lambda: cam.get_subscription_count() > 0 and lines.get_subscription_count() > 0, 60,
                            "the view to subscribe")
         frame = np.zeros((360, 640, 3), np.uint8)
@@ -82,7 +81,7 @@ def test_view_serves_channels_a_websocket_client_receives_image_and_line():
                 now = probe.node.get_clock().now().to_msg()
                 cam.publish(numpy_to_image(frame, "rgb8", now, names.CAMERA_OPTICAL_FRAME))
                 overlay.publish(numpy_to_image(frame[::-1].copy(), "rgb8", now, names.CAMERA_OPTICAL_FRAME))
-                lines.publish(line_to_msg(_line(now.sec, now.nanosec)))
+                lines.publish(encode_line(_line(now.sec, now.nanosec)))
                 await asyncio.sleep(0.1)
 
         async def run():
