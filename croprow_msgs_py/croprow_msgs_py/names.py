@@ -11,7 +11,7 @@ CAMERA_DEPTH = "/camera/camera/aligned_depth_to_color/image_raw"
 CAMERA_DEPTH_INFO = "/camera/camera/aligned_depth_to_color/camera_info"
 # enable_accel:=true enable_gyro:=true unite_imu_method:=2 (linear interpolation): one sensor_msgs/Imu stream
 CAMERA_IMU = "/camera/camera/imu"
-LINE = "/croprow/line"  # croprow_interfaces/msg/CropRowLine (line_msg.LINE_TYPE; old bags: PolygonStamped)
+LINE = "/croprow/line"  # the crop-row line; its message type is line_msg.LINE_TYPE (old bags: PolygonStamped)
 OVERLAY = "/croprow/debug/overlay"  # sensor_msgs/Image rgb8
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
 CMD_VEL = "/cmd_vel"  # geometry_msgs/TwistStamped (Clearpath Jazzy) or Twist by parameter
