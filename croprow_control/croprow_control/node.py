@@ -25,7 +25,7 @@ from nav_msgs.msg import Odometry
 from rclpy.action import ActionServer, CancelResponse
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleNode
 from rclpy.task import Future
 from std_msgs.msg import Bool, String
 from std_srvs.srv import SetBool
@@ -34,7 +34,7 @@ from croprow_interfaces.action import FollowRow
 from croprow_msgs_py import diagnostics, names, qos
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.line_msg import LINE_TYPE, LineMessageError, decode_line, line_message_type
-from croprow_msgs_py.node_main import bring_up, run_node, transition
+from croprow_msgs_py.node_main import ManagedSteps, bring_up, run_node
 from croprow_msgs_py.params import ParameterHandler
 
 from .follower import LineFollower
@@ -90,7 +90,7 @@ class ControllerSettings:
                              f"got {self.min_publish_rate}")
 
 
-class ControllerNode(LifecycleNode):
+class ControllerNode(ManagedSteps, LifecycleNode):
     """Follows the crop row at constant speed; stops when the line is stale, lost, weak or implausible."""
 
     def __init__(self) -> None:
@@ -180,39 +180,20 @@ class ControllerNode(LifecycleNode):
         if self._action is not None:
             self._action.destroy()
             self._action = None
-        for entity in self._entities:
-            for destroy in (self.destroy_publisher, self.destroy_subscription, self.destroy_service,
-                            self.destroy_timer):
-                if destroy(entity):
-                    break
+        self.destroy_entities(self._entities)
         self._entities, self.cmd_pub, self.active = [], None, False
         self._reset()
 
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return transition(self, "configure", self._configure)
+    def _shut_down(self) -> None:
+        if self.cmd_pub is not None:
+            self.before_shutdown("lifecycle shutdown", spin=False)  # inside a service callback
+        self._drop()
 
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return transition(self, "activate", self._activate)
-
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return transition(self, "deactivate", self._deactivate)
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return transition(self, "cleanup", self._drop)
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        def step() -> None:
-            if self.cmd_pub is not None:
-                self.before_shutdown("lifecycle shutdown", spin=False)  # inside a service callback
-            self._drop()
-        return transition(self, "shutdown", step)
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        def step() -> None:  # a failed transition: zero velocity if it can, then unconfigured
-            if self.cmd_pub is not None:
-                self.stop_and_disarm(Stop(StopReason.DISARMED, "lifecycle error"))
-            self._drop()
-        return transition(self, "error processing", step)
+    def _recover(self) -> None:
+        """A failed transition: zero velocity if it can, then unconfigured."""
+        if self.cmd_pub is not None:
+            self.stop_and_disarm(Stop(StopReason.DISARMED, "lifecycle error"))
+        self._drop()
 
     @property
     def armed(self) -> bool:

@@ -70,6 +70,44 @@ def transition(node, name: str, step: Callable[[], None]):
     return TransitionCallbackReturn.SUCCESS
 
 
+class ManagedSteps:
+    """A croprow lifecycle node's callbacks as its own steps, each run through ``transition``: ``_configure``,
+    ``_activate``, ``_deactivate``, ``_drop`` (cleanup), ``_shut_down`` and ``_recover`` (after a failed
+    transition), the last two ``_drop`` unless the node says otherwise. Listed before LifecycleNode."""
+
+    def on_configure(self, state):
+        return transition(self, "configure", self._configure)
+
+    def on_activate(self, state):
+        return transition(self, "activate", self._activate)
+
+    def on_deactivate(self, state):
+        return transition(self, "deactivate", self._deactivate)
+
+    def on_cleanup(self, state):
+        return transition(self, "cleanup", self._drop)
+
+    def on_shutdown(self, state):
+        return transition(self, "shutdown", self._shut_down)
+
+    def on_error(self, state):
+        return transition(self, "error processing", self._recover)
+
+    def _shut_down(self) -> None:
+        self._drop()
+
+    def _recover(self) -> None:
+        self._drop()
+
+    def destroy_entities(self, entities: list) -> None:
+        """Destroy the publishers, subscriptions, services and timers a configure step created."""
+        for entity in entities:
+            for destroy in (self.destroy_publisher, self.destroy_subscription, self.destroy_service,
+                            self.destroy_timer):
+                if destroy(entity):
+                    break
+
+
 def bring_up(node) -> None:
     """The unmanaged start of a lifecycle node: configure and activate it now (StartupError if refused)."""
     from rclpy.lifecycle import TransitionCallbackReturn

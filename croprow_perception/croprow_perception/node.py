@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from croprow_msgs_py import diagnostics, names, qos
@@ -33,7 +33,7 @@ from croprow_msgs_py.image_conv import (
     numpy_to_image,
 )
 from croprow_msgs_py.line_msg import LINE_TYPE, encode_line, line_message_type
-from croprow_msgs_py.node_main import StartupError, bring_up, run_node, transition
+from croprow_msgs_py.node_main import ManagedSteps, StartupError, bring_up, run_node
 from croprow_msgs_py.params import ParameterHandler
 from croprow_perception.latest import LatestSlot
 
@@ -99,7 +99,7 @@ class _Prepared:
 POSE_MATCH_S = 0.2  # an odometry pose this close to the image stamp is the robot's pose for that frame
 
 
-class PerceptionNode(LifecycleNode):
+class PerceptionNode(ManagedSteps, LifecycleNode):
     """Subscribes to the camera, publishes the central crop row of the newest frame."""
 
     def __init__(self) -> None:
@@ -181,29 +181,8 @@ class PerceptionNode(LifecycleNode):
         """Stop the worker stages, destroy the topics and timer of ``_configure``, free the network."""
         self.active = False
         self.close()
-        for entity in self._entities:
-            for destroy in (self.destroy_publisher, self.destroy_subscription, self.destroy_timer):
-                if destroy(entity):
-                    break
+        self.destroy_entities(self._entities)
         self._entities, self._stages, self.detector = [], [], None
-
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return transition(self, "configure", self._configure)
-
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return transition(self, "activate", self._activate)
-
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return transition(self, "deactivate", self._deactivate)
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return transition(self, "cleanup", self._drop)
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return transition(self, "shutdown", self._drop)
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        return transition(self, "error processing", self._drop)
 
     def _on_image(self, msg) -> None:
         if self.active:
