@@ -12,7 +12,19 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from croprow_perception.dataset import Augmenter, Sample, erase_rows, read_label, read_rgb, thin_label
+from croprow_perception.dataset import (
+    Augmenter,
+    CameraPerturbation,
+    Sample,
+    camera_homography,
+    draw_perturbation,
+    erase_rows,
+    read_label,
+    read_rgb,
+    thin_label,
+    warp_ground,
+)
+from croprow_perception.ground import GroundCamera
 from croprow_perception.groundtruth import central_row_from_label
 from croprow_perception.unet import (
     InferenceUNet,
@@ -98,6 +110,89 @@ def test_wide_colour_augmentation_reaches_grey_and_strong_casts_that_mild_never_
         assert grey_share[0] <= np.mean(ratios < 0.3) <= grey_share[1], colour
     with pytest.raises(ValueError, match="mild or wide"):
         Augmenter(np.random.default_rng(0), colour="loud")
+
+
+def test_the_default_geometry_draws_what_the_shipped_models_were_trained_with(fixtures):
+    """Six augmentations of a fixture frame at 256x112 hash as they did before ``geometry`` existed, and
+    leave the random stream where they left it: the shipped recipe replays."""
+    import hashlib
+
+    from croprow_perception.dataset import list_pairs
+
+    img_p, lab_p = list_pairs(fixtures / "field")[0]
+    img = cv2.resize(read_rgb(img_p), (256, 112), interpolation=cv2.INTER_AREA)
+    lab = read_label(lab_p, (256, 112))
+    for aug in (Augmenter(np.random.default_rng(11)), Augmenter(np.random.default_rng(11), geometry="mild")):
+        digest = hashlib.sha256()
+        for _ in range(6):
+            a, b = aug(img, lab)
+            digest.update(a.tobytes())
+            digest.update(b.tobytes())
+        assert digest.hexdigest()[:16] == "0328b6b50ee4844c"
+        assert aug.rng.bit_generator.state["state"]["state"] == 139716252219467246516166692992196580328
+    camera = Augmenter(np.random.default_rng(11), geometry="camera")
+    assert any(not np.array_equal(camera(img, lab)[1], Augmenter(np.random.default_rng(11))(img, lab)[1])
+               for _ in range(3))
+    with pytest.raises(ValueError, match="mild or camera"):
+        Augmenter(np.random.default_rng(0), geometry="tilted")
+
+
+def test_the_unperturbed_camera_warps_nothing(fixtures):
+    img, lab = next(_fixture_pairs(fixtures))
+    h = camera_homography(lab.shape[1], lab.shape[0], CameraPerturbation())
+    assert np.allclose(h, np.eye(3), atol=1e-6)
+    out_img, out_lab = warp_ground(img, lab, h)
+    assert np.abs(out_img.astype(int) - img).max() <= 1 and np.array_equal(out_lab, lab)
+
+
+def test_looking_up_brings_the_horizon_down_into_the_frame():
+    """Pitched up, the ground moves down the frame and the rows above the new horizon (where the moved
+    camera's rays miss the ground, ``ground.GroundCamera.row_ground``) get no ground and no row; pitched down
+    it moves up."""
+    w, hgt = 256, 112
+    centre = np.array([(w - 1) / 2, (hgt - 1) / 2, 1.0])
+    moves = {}
+    for pitch in (-10.0, 10.0):
+        h = camera_homography(w, hgt, CameraPerturbation(pitch_deg=pitch))
+        p = h @ centre
+        moves[pitch] = p[1] / p[2] - centre[1]
+    assert moves[10.0] > 15 and moves[-10.0] < -15
+    h = camera_homography(w, hgt, CameraPerturbation(pitch_deg=10.0))
+    nominal = GroundCamera.from_fov(w, hgt)
+    up = GroundCamera.from_fov(w, hgt, type(nominal.mount)(pitch_deg=-15.0))
+    sky = np.isnan(up.row_ground(np.arange(hgt))[0])
+    assert 5 < sky.sum() < hgt / 2 and sky[0] and not sky[-1]  # the horizon is in the frame, near the top
+    lab = np.ones((hgt, w), np.uint8)
+    out_lab = warp_ground(np.zeros((hgt, w, 3), np.uint8), lab, h)[1]
+    assert not out_lab[sky].any() and out_lab[~sky].mean() > 0.5
+
+
+def test_a_warped_row_label_stays_a_thin_straight_line():
+    """A homography maps lines to lines: a 5 px straight row stays straight (its pixels within a few px of
+    the warped centre line) and no wider than a pixel more, however the camera was perturbed."""
+    w, hgt = 256, 112
+    lab = np.zeros((hgt, w), np.uint8)
+    v = np.arange(hgt)
+    centre = 128 + (v - hgt) * 0.4  # a row leaning left towards the top
+    for r, c in zip(v, centre):
+        lab[r, int(round(c)) - 2:int(round(c)) + 3] = 1
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        p = draw_perturbation(rng)
+        h = camera_homography(w, hgt, p)
+        out = warp_ground(np.zeros((hgt, w, 3), np.uint8), lab, h)[1]
+        ys, xs = np.nonzero(out)
+        assert ys.size > 40, p
+        # the true warped centre line, through two of its points
+        a, b = h @ [centre[-1], hgt - 1, 1], h @ [centre[hgt // 2], hgt // 2, 1]
+        a, b = a[:2] / a[2], b[:2] / b[2]
+        normal = np.array([b[1] - a[1], a[0] - b[0]]) / np.hypot(*(b - a))
+        dist = np.abs((np.stack([xs, ys], 1) - a) @ normal)
+        assert dist.max() < 4.5, p
+        padded = np.pad(out, ((0, 0), (1, 1))).astype(np.int8)
+        step = np.diff(padded, axis=1)
+        widths = np.nonzero(step == -1)[1] - np.nonzero(step == 1)[1]
+        assert np.median(widths) <= 6, p
 
 
 def test_the_teachers_see_each_training_image_before_its_rows_are_painted(fixtures):

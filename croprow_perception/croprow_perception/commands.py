@@ -77,7 +77,7 @@ def _scored_data(args: argparse.Namespace) -> tuple[Path, set[str] | None, bool]
 
 
 def register(verbs: Verbs) -> None:
-    from .train_config import COLOUR_AUGMENTATIONS, TrainConfig
+    from .train_config import COLOUR_AUGMENTATIONS, GEOMETRIES, TrainConfig
 
     defaults = {f.name: f.default for f in fields(TrainConfig)}
     p = verbs.verb("train", help="train the crop-row U-Net on a CRDLD-style folder")
@@ -98,6 +98,10 @@ def register(verbs: Verbs) -> None:
                    help="photometric augmentation: mild (white balance ±15 %%, saturation 0.6–1.4, as the shipped "
                         "models were trained) or wide (white balance ±25 %% in red and blue, saturation 0.25–1.5, a "
                         "tenth of the images grey, a third re-compressed as JPEG at quality 20–95)")
+    p.add_argument("--geometry", choices=GEOMETRIES, default=defaults["geometry"],
+                   help="geometric augmentation: mild (rotation ±8°, scale 0.9–1.15, shift in the image, as the "
+                        "shipped models were trained) or camera (the ground as another forward camera sees it: "
+                        "pitch ±10°, roll ±5°, height ±0.2 m, focal length ×0.8–1.25, heading ±8°, offset ±0.1 m)")
     p.add_argument("--device", default=defaults["device"], help="auto (CUDA when present), cpu, cuda")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     p.add_argument("--export", type=Path, default=None, help="copy the --keep checkpoint here when done")
@@ -269,7 +273,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         stem_stride=args.stem_stride, seed=args.seed, device=args.device,
         threads=args.threads, init=str(args.init) if args.init else None, label_thin=args.label_thin,
         teachers=[str(t) for t in args.teacher] if args.teacher else None, distill=args.distill,
-        teacher_flip=args.teacher_flip, row_erase=args.row_erase, colour=args.colour, val_split=val_split,
+        teacher_flip=args.teacher_flip, row_erase=args.row_erase, colour=args.colour, geometry=args.geometry,
+        val_split=val_split,
     )
     print(f"training on {', '.join(map(str, train_dirs))} (validation: {val_dir or 'none'}"
           f"{f', its {val_split} part' if val_split else ''}) → {args.out}", file=sys.stderr)

@@ -1,8 +1,9 @@
 """CRDLD-style data folders (``image/`` and ``label/``) and augmentation."""
 from __future__ import annotations
 
+import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -10,7 +11,8 @@ import numpy as np
 
 from croprow_msgs_py.errors import DataError
 
-from .train_config import COLOUR_AUGMENTATIONS
+from .ground import GroundCamera, MountParams
+from .train_config import COLOUR_AUGMENTATIONS, GEOMETRIES
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")  # what cv2.imread reads here
 DATA_ENV = "CROPROW_DATA"  # a CRDLD-style data root (with train/ and test/) when --data is not given
@@ -133,21 +135,120 @@ def erase_rows(img: np.ndarray, lab: np.ndarray, rng: np.random.Generator, patch
     return out
 
 
+@dataclass(frozen=True)
+class CameraPerturbation:
+    """How a training frame's camera differs from the nominal mount (``ground.MountParams``): the mount
+    (pitch, roll, height, focal length) and the robot's pose on the rows (heading, sideways offset)."""
+
+    pitch_deg: float = 0.0  # added to the mount's pitch: > 0 looks further up
+    roll_deg: float = 0.0  # about the optical axis: > 0 turns the image content clockwise
+    height_m: float = 0.0  # added to the camera's height above the ground
+    focal_scale: float = 1.0  # focal length × this (> 1: a narrower field of view)
+    yaw_deg: float = 0.0  # the robot turned left by this (rows lean the other way)
+    lateral_m: float = 0.0  # the robot moved left by this (rows move right)
+
+
+def _intrinsics(cam: GroundCamera) -> np.ndarray:
+    return np.array([[cam.fx, 0.0, cam.cx], [0.0, cam.fy, cam.cy], [0.0, 0.0, 1.0]])
+
+
+def camera_homography(width: int, height: int, p: CameraPerturbation,
+                      mount: MountParams = MountParams()) -> np.ndarray:
+    """3x3 homography from a frame of the nominal camera (``mount``, the field of view at ``width`` ×
+    ``height``: a squeezed 16:9 frame has non-square pixels, as CRDLD's) to the same ground seen by the
+    perturbed camera. Pitch, roll and focal length turn or zoom the camera about its centre: a homography
+    for the whole scene. A change of height and of the robot's pose moves the camera: only points on the
+    ground plane map right, and plants, which stand above it, are slightly misplaced (more the nearer
+    and taller they are)."""
+    nominal = GroundCamera.from_fov(width, height, mount)
+    moved = GroundCamera(width, height, nominal.fx * p.focal_scale, nominal.fy * p.focal_scale, nominal.cx,
+                         nominal.cy, replace(mount, height=mount.height + p.height_m,
+                                             pitch_deg=mount.pitch_deg + p.pitch_deg))
+    # four pixels that see the ground in the nominal frame (its lower half), their ground points in the moved
+    # robot's frame, and where the moved camera sees them: a plane's image is fixed by four points
+    u = np.array([0.0, width - 1.0, 0.0, width - 1.0])
+    v = np.array([height - 1.0, height - 1.0, (height - 1) / 2, (height - 1) / 2])
+    x, y = nominal.pixel_to_ground(u, v)
+    yaw = math.radians(p.yaw_deg)
+    y = y - p.lateral_m
+    x, y = math.cos(yaw) * x + math.sin(yaw) * y, -math.sin(yaw) * x + math.cos(yaw) * y
+    mu, mv = moved.ground_to_pixel(x, y)
+    if not np.all(np.isfinite(mu) & np.isfinite(mv)):
+        raise ValueError(f"camera perturbation {p} does not see the nominal frame's ground")
+    ground = cv2.getPerspectiveTransform(np.stack([u, v], 1).astype(np.float32),
+                                         np.stack([mu, mv], 1).astype(np.float32)).astype(np.float64)
+    k = _intrinsics(moved)
+    c, s = math.cos(math.radians(p.roll_deg)), math.sin(math.radians(p.roll_deg))
+    roll = k @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.linalg.inv(k)
+    h = roll @ ground
+    return h / h[2, 2]
+
+
+def _run_width_px(lab: np.ndarray) -> float:
+    """Median length of the label's horizontal runs of row pixels (0 without any)."""
+    padded = np.zeros((lab.shape[0], lab.shape[1] + 2), np.int8)
+    padded[:, 1:-1] = lab > 0
+    step = np.diff(padded, axis=1)
+    starts, ends = np.nonzero(step == 1)[1], np.nonzero(step == -1)[1]
+    return float(np.median(ends - starts)) if starts.size else 0.0
+
+
+def warp_ground(img: np.ndarray, lab: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Image and label warped by the homography ``h`` (``camera_homography``): the image bilinear, the
+    label nearest-neighbour and thinned back to its width when the warp magnified it. Pixels beyond the
+    nominal frame's edges take the image mirrored there (as the mild warp's border) and no row; pixels at
+    or above the new horizon (no ground) take the frame's top row and no row."""
+    rows, cols = lab.shape
+    vv, uu = np.mgrid[0:rows, 0:cols]
+    inv = np.linalg.inv(h)
+    src = inv @ np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size)]).astype(np.float64)
+    sign = np.sign((inv @ np.array([(cols - 1) / 2, rows - 1.0, 1.0]))[2])  # the bottom centre sees the ground
+    ground = src[2] * sign > 1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mx = np.where(ground, src[0] / src[2], uu.ravel()).reshape(rows, cols).astype(np.float32)
+        my = np.where(ground, src[1] / src[2], 0.0).reshape(rows, cols).astype(np.float32)
+    out_img = cv2.remap(np.ascontiguousarray(img), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    out_lab = cv2.remap(np.ascontiguousarray(lab), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=0)
+    out_lab[~ground.reshape(rows, cols)] = 0
+    wider = (_run_width_px(out_lab) - _run_width_px(lab)) / 2
+    if wider >= 1:
+        out_lab = thin_label(out_lab, int(round(wider)))
+    return out_img, out_lab
+
+
+def draw_perturbation(rng: np.random.Generator) -> CameraPerturbation:
+    """A forward camera as other robots mount it: pitch ±10°, roll ±5°, height ±0.2 m, focal length
+    ×0.8–1.25 (log-uniform), and the robot up to 8° off the rows' heading and 0.1 m off their centre (as
+    far as the mild warp turns and shifts a frame)."""
+    return CameraPerturbation(pitch_deg=rng.uniform(-10, 10), roll_deg=rng.uniform(-5, 5),
+                              height_m=rng.uniform(-0.2, 0.2), focal_scale=math.exp(rng.uniform(math.log(0.8),
+                                                                                                 math.log(1.25))),
+                              yaw_deg=rng.uniform(-8, 8), lateral_m=rng.uniform(-0.1, 0.1))
+
+
 class Augmenter:
     """Photometric and mild geometric augmentation that keeps the central row central. ``student``
     makes the network's own view of an augmented image, beside the one the teachers see: with
     ``row_erase`` > 0 that share of images has stretches of row painted over (``erase_rows``); with
     ``colour`` "wide" each also gets a strong colour cast and some a JPEG re-compression
     (``wide_colour``), so that a teacher's probabilities on the image as the camera meant it are the
-    target for the image as a drifting camera shows it. "mild" draws exactly what the shipped models
-    were trained with."""
+    target for the image as a drifting camera shows it. ``geometry`` "camera" replaces the mild warp
+    (rotation, scale and shift in the image) by the ground seen from another mount and pose
+    (``draw_perturbation``, ``warp_ground``); it assumes every frame is the nominal camera's whole
+    frame, which CRDLD's rotated and cropped views are not (for them it is still a plausible perspective
+    warp). "mild" draws exactly what the shipped models were trained with."""
 
-    def __init__(self, rng: np.random.Generator, row_erase: float = 0.0, colour: str = "mild") -> None:
+    def __init__(self, rng: np.random.Generator, row_erase: float = 0.0, colour: str = "mild",
+                 geometry: str = "mild") -> None:
         if colour not in COLOUR_AUGMENTATIONS:
             raise ValueError(f"colour augmentation must be mild or wide, got {colour!r}")
+        if geometry not in GEOMETRIES:
+            raise ValueError(f"geometric augmentation must be mild or camera, got {geometry!r}")
         self.rng = rng
         self.row_erase = row_erase
         self.colour = colour
+        self.geometry = geometry
 
     def student(self, img: np.ndarray, lab: np.ndarray) -> np.ndarray:
         """The student's view of an augmented image: ``img`` itself (nothing drawn from the stream), or
@@ -161,7 +262,10 @@ class Augmenter:
         h, w = lab.shape
         if rng.random() < 0.5:
             img, lab = img[:, ::-1], lab[:, ::-1]
-        if rng.random() < 0.7:  # small rotation / scale / shift about the bottom centre
+        if self.geometry == "camera":
+            if rng.random() < 0.7:
+                img, lab = warp_ground(img, lab, camera_homography(w, h, draw_perturbation(rng)))
+        elif rng.random() < 0.7:  # small rotation / scale / shift about the bottom centre
             ang = rng.uniform(-8, 8)
             scale = rng.uniform(0.9, 1.15)
             m = cv2.getRotationMatrix2D((w / 2, h), ang, scale)

@@ -18,7 +18,7 @@ from .groundtruth import central_row_from_label
 from .metrics import REFERENCE_WIDTH, line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
 from .splits import UPRIGHT_DEG, known_test_hashes, refuse_test_images, split_stems
-from .train_config import COLOUR_AUGMENTATIONS, TrainConfig
+from .train_config import COLOUR_AUGMENTATIONS, GEOMETRIES, TrainConfig
 from .tsm import TSMParams, triangle_scan
 from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
@@ -194,6 +194,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise ConfigError(f"--row-erase must be in [0, 1], got {cfg.row_erase}")
     if cfg.colour not in COLOUR_AUGMENTATIONS:
         raise ConfigError(f"--colour must be one of {', '.join(COLOUR_AUGMENTATIONS)}, got {cfg.colour!r}")
+    if cfg.geometry not in GEOMETRIES:
+        raise ConfigError(f"--geometry must be one of {', '.join(GEOMETRIES)}, got {cfg.geometry!r}")
     if cfg.teachers and not 0.0 < cfg.distill <= 1.0:
         raise ConfigError(f"--distill must be in (0, 1], got {cfg.distill}")
     if cfg.teacher_flip and not cfg.teachers:
@@ -234,7 +236,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         sched.load_state_dict(state["sched"])
         start_epoch, best, history = state["epoch"] + 1, state["best"], state["history"]
         rng = np.random.default_rng(cfg.seed + start_epoch)
-    aug = Augmenter(rng, cfg.row_erase, cfg.colour)
+    aug = Augmenter(rng, cfg.row_erase, cfg.colour, cfg.geometry)
     tsm = TSMParams()
     best_stats: dict = {}
     for epoch in range(start_epoch, cfg.epochs):

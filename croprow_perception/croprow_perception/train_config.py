@@ -4,6 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 COLOUR_AUGMENTATIONS = ("mild", "wide")  # dataset.Augmenter's photometric ranges
+GEOMETRIES = ("mild", "camera")  # dataset.Augmenter's geometric warps
 
 
 @dataclass
@@ -32,6 +33,7 @@ class TrainConfig:
     teacher_flip: bool = False  # each teacher also sees the batch mirrored left-right (its map mirrored back)
     row_erase: float = 0.0  # share of training images with stretches of row painted over (dataset.erase_rows)
     colour: str = "mild"  # the photometric augmentation's range (dataset.Augmenter): "mild" or "wide"
+    geometry: str = "mild"  # the geometric augmentation (dataset.Augmenter): "mild" (image-plane) or "camera"
     # with a split manifest beside a data folder (splits.py): the part of each training folder trained on, and
     # the part of val_dir validated on (None: the whole folder)
     train_split: str | None = "train"
