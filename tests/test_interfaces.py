@@ -329,3 +329,52 @@ def test_the_mission_state_round_trips_and_names_every_mission_state():
     assert mission_from_msg(msg) == record
     with pytest.raises(KeyError, match="turns"):
         mission_to_msg({k: v for k, v in record.items() if k != "turns"})
+
+
+MISSION = {"armed": True, "state": "END_APPROACH", "reason": "row end 2.1 m ahead", "rows_done": 2, "turns": 1,
+           "at_row_end": "serpentine", "along_row_m": 12.5, "to_row_end_m": None, "row_spacing_m": 0.75,
+           "stop_reason": ""}
+
+
+def test_the_mission_topic_type_is_named_once_and_old_json_records_still_decode():
+    from std_msgs.msg import String
+
+    from croprow_bringup.topic_tool import summarise
+    from croprow_msgs_py.mission_msg import (
+        JSON_MISSION_TYPE,
+        MISSION_TYPE,
+        MissionMessageError,
+        decode_mission,
+        encode_mission,
+        mission_message_type,
+    )
+
+    assert mission_message_type() is msgs.MissionState and MISSION_TYPE == "croprow_interfaces/msg/MissionState"
+    typed = deserialize_message(serialize_message(encode_mission(MISSION)), mission_message_type())
+    old = String(data=json.dumps(MISSION))
+    assert decode_mission(typed) == decode_mission(old) == MISSION
+    assert summarise(names.MISSION, MISSION_TYPE, typed) == summarise(names.MISSION, JSON_MISSION_TYPE, old) == MISSION
+    assert summarise("/chatter", JSON_MISSION_TYPE, old) == {"data": old.data}  # another topic's String stays a String
+    with pytest.raises(MissionMessageError, match="not JSON"):
+        decode_mission(String(data="armed"))
+    with pytest.raises(MissionMessageError, match="not a record"):
+        decode_mission(String(data="[1, 2]"))
+    with pytest.raises(MissionMessageError, match="not a mission state"):
+        decode_mission(line_to_interface_msg(FULL))
+
+
+@pytest.mark.graph
+def test_topic_echo_prints_the_mission_record():
+    from croprow_bringup.dds import graph_environment
+    from croprow_msgs_py.mission_msg import MISSION_TYPE, encode_mission
+
+    croprow = [sys.executable, "-m", "croprow_bringup.cli"]
+    topic = "/croprow/test/echoed_mission"
+    with talking(topic, encode_mission(MISSION)):
+        listed = subprocess.run(croprow + ["topic", "list", "--wait", "5"], capture_output=True, text=True,
+                                timeout=60, env=graph_environment())
+        assert f"{topic} [{MISSION_TYPE}]" in listed.stdout, listed.stderr
+        echoed = subprocess.run(croprow + ["topic", "echo", topic, "--once", "--reliable"], capture_output=True,
+                                text=True, timeout=60, env=graph_environment())
+    assert echoed.returncode == 0, echoed.stderr
+    assert json.loads(echoed.stdout.strip().splitlines()[-1]) == MISSION

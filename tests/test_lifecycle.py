@@ -3,7 +3,6 @@ process with ``managed:=true``, this process calling lifecycle_msgs ChangeState 
 (or camera frames) and recording cmd_vel (or lines)."""
 from __future__ import annotations
 
-import json
 import time
 
 import pytest
@@ -12,7 +11,6 @@ from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.node import NodeNameNonExistentError
 from sensor_msgs.msg import Image
-from std_msgs.msg import String
 from std_srvs.srv import SetBool
 from test_graph import _field_frame, _publish
 from test_stops import _drive, _first_zero, _moving, _stream, _zero
@@ -20,6 +18,7 @@ from test_stops import _drive, _first_zero, _moving, _stream, _zero
 from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.line_msg import line_message_type
+from croprow_msgs_py.mission_msg import decode_mission, mission_message_type
 
 pytestmark = [pytest.mark.graph]
 
@@ -69,13 +68,13 @@ def _graph(*ros_args: str):
     session = GraphSession([node("controller", ["-p", "managed:=true", *ros_args])]).start()
     probe = session.probe("croprow_test_lifecycle")
     cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
-    mission = probe.record(String, names.MISSION, qos.LATCHED)
+    mission = probe.record(mission_message_type(), names.MISSION, qos.LATCHED)
     lines = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
     return session, probe, cmds, mission, lines
 
 
 def _armed(mission) -> bool:
-    return bool(mission) and json.loads(mission[-1][1].data)["armed"]
+    return bool(mission) and decode_mission(mission[-1][1])["armed"]
 
 
 def test_configure_activate_deactivate_cleanup_shutdown():
@@ -103,7 +102,7 @@ def test_configure_activate_deactivate_cleanup_shutdown():
         _stream(probe, lines, 1.0)
         assert not _moving(cmds, _first_zero(cmds, asked)), "an inactive controller drove"
         probe.wait_for(lambda: not _armed(mission), 10, "disarmed in the mission state")
-        assert json.loads(mission[-1][1].data)["stop_reason"] == "DISARMED"
+        assert decode_mission(mission[-1][1])["stop_reason"] == "DISARMED"
         assert not _enable(probe, True).success
 
         # active again: armed only by a new ~/enable

@@ -2,7 +2,6 @@
 lines, the e-stop and ~/enable calls and records cmd_vel (docs/user/stopping.md)."""
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import time
@@ -10,7 +9,7 @@ import time
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
-from std_msgs.msg import Bool, String
+from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from croprow_bringup.dds import graph_environment
@@ -18,6 +17,7 @@ from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
 from croprow_msgs_py.line import CropRowLine
 from croprow_msgs_py.line_msg import encode_line, line_message_type
+from croprow_msgs_py.mission_msg import decode_mission, mission_message_type
 
 pytestmark = [pytest.mark.graph]
 
@@ -95,7 +95,7 @@ def controller():
         probe = session.probe("croprow_test_stops")
         cmds = probe.record(TwistStamped, names.CMD_VEL, qos.CMD_VEL)
         diags = probe.record(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
-        mission = probe.record(String, names.MISSION, qos.LATCHED)
+        mission = probe.record(mission_message_type(), names.MISSION, qos.LATCHED)
         pub = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
         estop = probe.node.create_publisher(Bool, "/" + names.ESTOP, qos.RESULT)  # reliable, as a test bench's
         session.wait_until(lambda: pub.get_subscription_count() > 0 and estop.get_subscription_count() > 0
@@ -155,7 +155,7 @@ def test_estop_stops_at_once_refuses_arming_and_needs_a_new_arm(controller):
     estop.publish(Bool(data=False))
     _stream(probe, pub, 1.0)
     assert not _moving(cmds, stopped), "the robot drove on its own after the e-stop was released"
-    assert json.loads(mission[-1][1].data)["armed"] is False
+    assert decode_mission(mission[-1][1])["armed"] is False
     _armed(session, probe)
     _drive(session, probe, pub, cmds)
     assert _moving(cmds, released)

@@ -39,20 +39,21 @@ def first_seed(scenario: str | None, overrides: list[str] | None, seed: int | No
 
 
 class _MissionWatch:
-    """The controller's mission state (its latched JSON topic), read by the sim node's executor."""
+    """The controller's mission record (its latched topic), read by the sim node's executor."""
 
     def __init__(self, node) -> None:
-        from std_msgs.msg import String
-
         from croprow_msgs_py import names, qos
+        from croprow_msgs_py.mission_msg import mission_message_type
 
         self.state: dict = {}
-        node.create_subscription(String, names.MISSION, self._on, qos.LATCHED)
+        node.create_subscription(mission_message_type(), names.MISSION, self._on, qos.LATCHED)
 
     def _on(self, msg) -> None:
+        from croprow_msgs_py.mission_msg import MissionMessageError, decode_mission
+
         try:
-            self.state = json.loads(msg.data)
-        except ValueError:
+            self.state = decode_mission(msg)
+        except MissionMessageError:
             pass
 
 

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from croprow_msgs_py.errors import ConfigError, GraphError
+from croprow_msgs_py.mission_msg import MissionMessageError, decode_mission, mission_message_type
 from croprow_sim.soak_metrics import Minute, SoakLimits, fmt, load_average, markdown, process_resources, verdict
 
 SAMPLE_S = 5.0  # seconds between readings of the processes' resources
@@ -51,8 +52,8 @@ class _Recorder:
 
     def on_mission(self, msg) -> None:
         try:
-            reason = json.loads(msg.data).get("stop_reason", "") or ""
-        except (ValueError, AttributeError):
+            reason = decode_mission(msg).get("stop_reason", "") or ""
+        except MissionMessageError:
             return
         with self.lock:
             if reason and reason != self.stop_reason and self.measuring:
@@ -89,8 +90,6 @@ def run_soak(minutes: float, out: Path, scenario: str | None = None, overrides: 
     """Drive for ``minutes``; write OUT/soak.json, soak.md and graph.log; return the result (with its
     verdict). ``realtime``: the simulator publishes at the camera's rate whether or not perception keeps
     up (else lockstep: each frame waits for its answer)."""
-    from std_msgs.msg import String
-
     from croprow_msgs_py import names, qos
     from croprow_msgs_py.line_msg import line_message_type
 
@@ -108,7 +107,7 @@ def run_soak(minutes: float, out: Path, scenario: str | None = None, overrides: 
     with SimHarness(out, scenario, overrides, controller_args, perception_args, False, sim_settings) as h:
         probe = h.session.probe("croprow_bench_soak")
         probe.node.create_subscription(line_message_type(), names.LINE, rec.on_line, qos.RESULT)
-        probe.node.create_subscription(String, names.MISSION, rec.on_mission, qos.LATCHED)
+        probe.node.create_subscription(mission_message_type(), names.MISSION, rec.on_mission, qos.LATCHED)
         sim = h.sim
         sim.on_published, sim.on_frame = rec.on_published, rec.on_frame
         pids = {name: proc.pid for name, proc in h.session.graph.procs.items()} | {"sim (this process)": os.getpid()}

@@ -14,6 +14,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from croprow_msgs_py import names
 from croprow_msgs_py.errors import GraphError
 from croprow_msgs_py.line_msg import LINE_TYPES, LineMessageError, decode_line
+from croprow_msgs_py.mission_msg import JSON_MISSION_TYPE, MISSION_TYPE, MissionMessageError, decode_mission
 
 from .msgtypes import flatten, get_message, to_data
 
@@ -29,10 +30,10 @@ def summarise(topic: str, type_str: str, msg):
             return decode_line(msg).record()
         except LineMessageError:
             pass
-    if type_str == "std_msgs/msg/String" and topic == names.MISSION:
+    if type_str == MISSION_TYPE or (type_str == JSON_MISSION_TYPE and topic == names.MISSION):
         try:
-            return json.loads(msg.data)  # the controller's mission state is JSON: print it as the record
-        except ValueError:
+            return decode_mission(msg)  # the controller's mission state, either type: print it as the record
+        except MissionMessageError:
             pass
     stamp = getattr(getattr(msg, "header", None), "stamp", None)
     st = f"{stamp.sec}.{stamp.nanosec:09d}" if stamp is not None else None

@@ -24,6 +24,7 @@ import numpy as np
 from croprow_msgs_py import names
 from croprow_msgs_py.errors import ConfigError, ImageConversionError
 from croprow_msgs_py.line import CropRowLine
+from croprow_msgs_py.mission_msg import MissionMessageError, decode_mission, mission_message_type
 
 # Foxglove channel topics (what the layout file refers to)
 CH_CAMERA = "/croprow/view/camera"  # foxglove.CompressedImage
@@ -33,7 +34,7 @@ CH_TOP_DOWN = "/croprow/view/top_down"  # foxglove.SceneUpdate in odom
 CH_TF = "/croprow/view/tf"  # foxglove.FrameTransform odom → base_link
 CH_LINE = names.LINE  # JSON: CropRowLine.record()
 CH_CMD_VEL = names.CMD_VEL  # JSON: {"linear_x", "angular_z"}
-CH_MISSION = names.MISSION  # JSON: the controller's mission record
+CH_MISSION = names.MISSION  # JSON: the controller's mission record (mission_msg.MISSION_FIELDS)
 CH_DIAGNOSTICS = names.DIAGNOSTICS  # JSON: {"status": [{name, level, message, values}]}
 CHANNELS = (CH_CAMERA, CH_OVERLAY, CH_ANNOTATIONS, CH_TOP_DOWN, CH_TF, CH_LINE, CH_CMD_VEL, CH_MISSION,
             CH_DIAGNOSTICS)
@@ -180,7 +181,6 @@ class ViewNode:
         from geometry_msgs.msg import TwistStamped
         from nav_msgs.msg import Odometry
         from sensor_msgs.msg import CompressedImage, Image
-        from std_msgs.msg import String
         from visualization_msgs.msg import MarkerArray
 
         from croprow_msgs_py import qos
@@ -216,7 +216,7 @@ class ViewNode:
                               raw=True)
         n.create_subscription(line_message_type(), names.LINE, self._on_line, qos.RESULT)
         n.create_subscription(TwistStamped, names.CMD_VEL, self._on_cmd, qos.CMD_VEL)
-        n.create_subscription(String, names.MISSION, self._on_mission, qos.LATCHED)
+        n.create_subscription(mission_message_type(), names.MISSION, self._on_mission, qos.LATCHED)
         n.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, qos.RESULT)
         n.create_subscription(Odometry, names.ODOM, self._on_odom, qos.RESULT)
         n.create_subscription(MarkerArray, names.SIM_FIELD, self._on_field, qos.LATCHED)
@@ -279,9 +279,9 @@ class ViewNode:
 
     def _on_mission(self, msg) -> None:
         try:
-            self.json[CH_MISSION].log(json.loads(msg.data))
-        except ValueError:
-            self.node.get_logger().warning("mission message is not JSON", throttle_duration_sec=5.0)
+            self.json[CH_MISSION].log(decode_mission(msg))
+        except MissionMessageError as exc:
+            self.node.get_logger().warning(f"mission not shown: {exc}", throttle_duration_sec=5.0)
 
     def _on_diagnostics(self, msg) -> None:
         self.json[CH_DIAGNOSTICS].log({"status": [

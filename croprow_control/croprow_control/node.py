@@ -14,7 +14,6 @@ goal's rows, feedback comes at ``FEEDBACK_HZ``, cancel commands zero at once, an
 deactivate or shutdown ends the goal with its code; ``goal.py`` decides, this node carries."""
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass
@@ -27,13 +26,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.task import Future
-from std_msgs.msg import Bool, String
+from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from croprow_interfaces.action import FollowRow
 from croprow_msgs_py import diagnostics, names, qos
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.line_msg import LINE_TYPE, LineMessageError, decode_line, line_message_type
+from croprow_msgs_py.mission_msg import MISSION_TYPE, encode_mission, mission_message_type
 from croprow_msgs_py.node_main import bring_up, run_node, transition
 from croprow_msgs_py.params import ParameterHandler
 
@@ -64,7 +64,7 @@ class ControllerSettings:
     odom_topic: str = setting(names.ODOM, "input: nav_msgs/Odometry that drives the row end and the headland turn; "
                                           "Clearpath Jazzy: /<namespace>/platform/odom (wheels) or "
                                           "/<namespace>/platform/odom/filtered (EKF)", live=False)
-    mission_topic: str = setting(names.MISSION, "output: mission state as JSON (std_msgs/String)", live=False)
+    mission_topic: str = setting(names.MISSION, f"output: mission state ({MISSION_TYPE})", live=False)
     estop_topic: str = setting(
         names.ESTOP, "input: std_msgs/Bool, true = emergency stop pressed: disarms at once, arming is refused while "
                      "it is true and needed again after. Relative: resolved in the node's namespace (Clearpath: "
@@ -127,7 +127,7 @@ class ControllerNode(LifecycleNode):
         msg_type = TwistStamped if s.stamped else Twist
         self.cmd_pub = self.create_publisher(msg_type, s.cmd_vel_topic, qos.CMD_VEL)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
-        self.mission_pub = self.create_publisher(String, s.mission_topic, qos.LATCHED)
+        self.mission_pub = self.create_publisher(mission_message_type(), s.mission_topic, qos.LATCHED)
         self._entities = [self.cmd_pub, self.diag_pub, self.mission_pub,
                           self.create_subscription(line_message_type(), s.line_topic, self._on_line, qos.RESULT),
                           self.create_subscription(Odometry, s.odom_topic, self._on_odom, qos.RESULT)]
@@ -360,7 +360,8 @@ class ControllerNode(LifecycleNode):
         if key == self._published_state and not always:
             return
         self._published_state = key
-        self.mission_pub.publish(String(data=json.dumps({"armed": self.armed, **self._mission_values()})))
+        self.mission_pub.publish(encode_mission({"armed": self.armed, **self._mission_values()},
+                                                stamp=self.get_clock().now().to_msg()))
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         if not request.data:

@@ -27,6 +27,10 @@ class LineMessageError(DataError):
     """A crop-row line message (PolygonStamped encoding or croprow_interfaces/CropRowLine) that cannot be decoded."""
 
 
+class MissionMessageError(DataError):
+    """A mission state message (croprow_interfaces/MissionState or the earlier JSON String) that cannot be decoded."""
+
+
 class BagError(CroprowError):
     """A rosbag2 bag cannot be read or written."""
 

@@ -1,25 +1,51 @@
-"""The controller's mission state (the JSON record on ``names.MISSION``) to and from
-``croprow_interfaces/msg/MissionState``. Distances that are not known are None in the record, NaN in the
-message."""
+"""The controller's mission state on the wire: its record (a dict, keys ``MISSION_FIELDS``) as
+``croprow_interfaces/msg/MissionState`` (``mission_to_msg`` / ``mission_from_msg``), or the earlier
+encoding, the record as JSON in a ``std_msgs/msg/String``. ``decode_mission`` reads either, so bags
+recorded with the JSON encoding still replay. Distances that are not known are None in the record,
+NaN in the message.
+
+The mission topic (``names.MISSION``) carries ``MISSION_TYPE``: nodes and tools create its publishers and
+subscriptions with ``mission_message_type()``, publish ``encode_mission(record)`` and read with
+``decode_mission``, so that no one else names the type. croprow_interfaces is imported only when its
+message is made.
+"""
 from __future__ import annotations
 
+import json
 import math
 
-MISSION_TYPE = "croprow_interfaces/msg/MissionState"
+from .errors import MissionMessageError
+
+__all__ = ["MISSION_TYPE", "JSON_MISSION_TYPE", "MISSION_TYPES", "MISSION_FIELDS", "MissionMessageError",
+           "mission_message_type", "encode_mission", "decode_mission", "mission_to_msg", "mission_from_msg"]
+
+MISSION_TYPE = "croprow_interfaces/msg/MissionState"  # the type of the mission topic (names.MISSION)
+JSON_MISSION_TYPE = "std_msgs/msg/String"  # the earlier encoding (old bags): the record as JSON
+MISSION_TYPES = (MISSION_TYPE, JSON_MISSION_TYPE)
 # the record's keys, as croprow_control's node publishes them
 MISSION_FIELDS = ("armed", "state", "reason", "rows_done", "turns", "at_row_end", "along_row_m", "to_row_end_m",
                   "row_spacing_m", "stop_reason")
 _DISTANCES = ("along_row_m", "to_row_end_m", "row_spacing_m")
 
 
-def mission_to_msg(values: dict, stamp=None, frame_id: str = ""):
-    """A MissionState from the record ``values`` (keys MISSION_FIELDS; ``stamp`` a builtin_interfaces Time)."""
+def mission_message_type() -> type:
+    """The message class of ``MISSION_TYPE``, for the mission topic's publishers and subscriptions."""
     from croprow_interfaces.msg import MissionState
 
+    return MissionState
+
+
+def encode_mission(values: dict, stamp=None, frame_id: str = ""):
+    """The record ``values`` as the mission topic's message (``MISSION_TYPE``)."""
+    return mission_to_msg(values, stamp, frame_id)
+
+
+def mission_to_msg(values: dict, stamp=None, frame_id: str = ""):
+    """A MissionState from the record ``values`` (keys MISSION_FIELDS; ``stamp`` a builtin_interfaces Time)."""
     missing = [k for k in MISSION_FIELDS if k not in values]
     if missing:
         raise KeyError(f"mission record lacks {', '.join(missing)}")
-    msg = MissionState()
+    msg = mission_message_type()()
     if stamp is not None:
         msg.header.stamp = stamp
     msg.header.frame_id = frame_id
@@ -38,3 +64,21 @@ def mission_from_msg(msg) -> dict:
     for k in _DISTANCES:
         out[k] = None if math.isnan(out[k]) else out[k]
     return out
+
+
+def decode_mission(msg) -> dict:
+    """The mission record from either message type (``MISSION_TYPES``): the typed message or the JSON
+    String of older graphs and bags; MissionMessageError when it is neither or does not decode."""
+    data = getattr(msg, "data", None)
+    if isinstance(data, str):  # std_msgs/String: duck-typed, so that this contract needs no std_msgs
+        try:
+            record = json.loads(data)
+        except ValueError as exc:
+            raise MissionMessageError(f"mission state String is not JSON: {exc}") from None
+        if not isinstance(record, dict):
+            raise MissionMessageError(f"mission state JSON is a {type(record).__name__}, not a record")
+        return record
+    if all(hasattr(msg, k) for k in MISSION_FIELDS):
+        return mission_from_msg(msg)
+    raise MissionMessageError(f"{type(msg).__module__}.{type(msg).__name__} is not a mission state message "
+                              f"({', '.join(MISSION_TYPES)})")

@@ -17,7 +17,7 @@ DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
 CMD_VEL = "/cmd_vel"  # geometry_msgs/TwistStamped (Clearpath Jazzy) or Twist by parameter
 ODOM = "/odom"  # nav_msgs/Odometry from the simulator (Husky: /a200_XXXX/platform/odom)
 CLOCK = "/clock"
-MISSION = "/croprow/mission"  # std_msgs/String, JSON: the controller's mission state (see croprow_control/mission.py)
+MISSION = "/croprow/mission"  # croprow_interfaces/MissionState, latched: the controller's mission (mission_msg.py)
 SIM_TRUTH = "/croprow/sim/ground_truth"  # geometry_msgs/Vector3Stamped: x = heading error (rad), y = lateral (m)
 SIM_FIELD = "/croprow/sim/field"  # visualization_msgs/MarkerArray, latched: the plants in odom (top-down views)
 SIM_READY = "/croprow/sim/ready"  # std_msgs/Header, lockstep hand-shake
