@@ -123,7 +123,8 @@ def test_a_two_minute_soak_keeps_driving_answering_and_steady(tmp_path):
     minutes = r["minutes"]
     assert [m["minute"] for m in minutes] == [1, 2]
     for m in minutes:
-        assert m["lines"] > 0 and m["frames"] > 0 and 0.5 < m["answered"] <= 1.0, m
+        # a frame published as a minute ends is answered in the next: a minute may count one line more
+        assert m["lines"] > 0 and m["frames"] > 0 and 0.5 < m["answered"] <= (m["frames"] + 1) / m["frames"], m
         assert 0 < m["latency_ms_p50"] <= m["latency_ms_p90"] <= m["latency_ms_p99"]
         assert m["driven_m"] > 0.1 and m["stops"] == [] and m["load_avg"] > 0, m
         for name in ("perception", "controller"):

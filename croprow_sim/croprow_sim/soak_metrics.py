@@ -79,7 +79,7 @@ class Minute:
     """What one wall-clock minute of the soak saw."""
 
     frames: int = 0  # camera frames the simulator published
-    lines: int = 0  # lines perception published for those frames
+    lines: int = 0  # lines received this minute (a frame published as the minute ends is answered in the next)
     latencies_s: list = field(default_factory=list)  # frame published → its line received
     stops: list = field(default_factory=list)  # controller stop reasons that began
     driven_m: float = 0.0
