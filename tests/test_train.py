@@ -223,7 +223,8 @@ def test_train_one_epoch_exports_a_model_that_detect_loads(fixtures, tmp_path):
     best = json.loads(res.stdout.strip().splitlines()[-1])
     assert set(best) == {"iou", "dtheta_mean_deg", "dlx2_mean_px", "detection_rate"}
     det = subprocess.run(CROPROW + ["detect", str(field / "image"), "--model", str(tmp_path / "m.pt"),
-                                    "--out-file", str(tmp_path / "r.jsonl")], capture_output=True, text=True, timeout=300)
+                                    "--out-file", str(tmp_path / "r.jsonl")],
+                         capture_output=True, text=True, timeout=300)
     assert det.returncode == 0, det.stderr
     assert len((tmp_path / "r.jsonl").read_text().splitlines()) == 5
     from croprow_perception.model_io import load_checkpoint
