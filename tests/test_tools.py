@@ -1,5 +1,6 @@
 """Launcher and topic tools as a user runs them (subprocesses, real DDS)."""
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -213,6 +214,10 @@ def test_launch_replay_of_a_real_bag_wires_the_graph_to_its_topics(image_topic):
         decode(store, d, c.msgtype) for c, _, d in reader.messages() if c.topic == image)}
     reader.close()
     assert len(frames) == 12
-    assert stamps <= frames and len(stamps) == len(lines) >= 10, sorted(stamps)
+    # perception's own count at shutdown: every frame (or all but two) answered; the probe may join late on a
+    # busy machine (CI once heard only the last 3 lines), so what it heard is held to one line per frame
+    answered = re.search(r"(\d+) camera frames: (\d+) lines published", proc.stdout)
+    assert answered and 10 <= int(answered[2]) <= int(answered[1]) <= 12, proc.stdout[-3000:]
+    assert stamps <= frames and len(stamps) == len(lines) >= 1, sorted(stamps)
     assert sum(decode_line(m).found for _, m in lines) >= len(lines) - 1  # a drive along a row
     assert all(m.twist.linear.x == 0 for _, m in cmds), "replay starts the controller disarmed"

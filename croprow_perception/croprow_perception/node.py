@@ -394,6 +394,25 @@ class PerceptionNode(ManagedSteps, LifecycleNode):
         chooser = self.detector.thread_chooser
         return chooser.threads() if chooser is not None else self.params["node"].threads
 
+    def frame_counts(self) -> dict[str, int]:
+        """What became of the camera frames since configure: received, lines published, dropped for
+        newer frames (drop-oldest stages), bad (not decodable) and failed (an error in the network or
+        after it)."""
+        s = self._stats
+        return {"received": self.slot.received, "published": s["frames"],
+                "dropped": self.slot.dropped + self.ready.dropped, "bad": s["bad"], "failed": s["errors"]}
+
+    def frame_summary(self) -> str:
+        """``frame_counts`` in one line (logged at shutdown: a bag replay's user sees how many of its
+        frames were answered)."""
+        c = self.frame_counts()
+        return (f"{c['received']} camera frames: {c['published']} lines published, {c['dropped']} dropped "
+                f"for newer frames, {c['bad']} bad, {c['failed']} failed")
+
+    def before_shutdown(self, why: str) -> None:
+        if self.detector is not None:
+            self.get_logger().info(f"{why}: {self.frame_summary()}")
+
     def close(self) -> None:
         if not self._stages:
             return
