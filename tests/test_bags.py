@@ -204,43 +204,64 @@ def test_unknown_message_type_is_skipped_with_a_warning(tmp_path, fixtures):
 
 
 @pytest.mark.graph
-def test_an_old_bags_polygonstamped_lines_replay_and_detect_as_typed_lines(tmp_path, fixtures):
-    """A bag recorded before the typed line: replay publishes its lines as the line topic's type (what the live
-    controller and view hear), and bag detect copies them as typed lines beside its own, one type on the topic."""
+def test_an_old_bags_lines_and_mission_states_replay_and_detect_as_typed_messages(tmp_path, fixtures):
+    """A bag recorded before the typed messages: replay publishes its lines (PolygonStamped) and mission states
+    (JSON Strings) as the topics' types now (what the live controller, view and tools hear; the mission state
+    latched, as the controller sends it), and bag detect copies them as typed messages, one type on a topic."""
+    from std_msgs.msg import String
+
+    from croprow_msgs_py.mission_msg import JSON_MISSION_TYPE, MISSION_TYPE, decode_mission, mission_message_type
+
     start_s = 1_700_300_000
     old = [CropRowLine(start_s, 50_000_000 + 100_000_000 * i, names.CAMERA_OPTICAL_FRAME, 640, 360, True, 300.0 + i,
                        330.0, 0.75, row_offset_m=0.05, row_heading_rad=0.02, row_curvature=0.01, curve_confidence=0.9,
                        curve_near_m=1.2, curve_far_m=7.0) for i in range(3)]
     old.append(CropRowLine(start_s, 350_000_000, names.CAMERA_OPTICAL_FRAME, 640, 360, False))
+    # an old controller's records: the last one from before row_spacing_m and stop_reason were sent
+    missions = [{"armed": True, "state": "FOLLOW_ROW", "reason": "", "rows_done": 0, "turns": 0,
+                 "at_row_end": "stop", "along_row_m": 1.5, "to_row_end_m": None, "row_spacing_m": 0.75,
+                 "stop_reason": ""},
+                {"armed": False, "state": "DONE", "reason": "rows done", "rows_done": 1, "turns": 0,
+                 "at_row_end": "stop", "along_row_m": 9.0, "to_row_end_m": 0.0}]
     bag = tmp_path / "old"
     frames = write_image_bag(bag, field_frames(fixtures, 2), "mcap", compressed=True, start_s=start_s, extra=[
-        (names.LINE, POLYGON_LINE_TYPE, start_s * 10**9 + ln.stamp_nanosec, serialize_message(line_to_msg(ln)))
-        for ln in old])
+        *((names.LINE, POLYGON_LINE_TYPE, start_s * 10**9 + ln.stamp_nanosec, serialize_message(line_to_msg(ln)))
+          for ln in old),
+        *((names.MISSION, JSON_MISSION_TYPE, start_s * 10**9 + 120_000_000 + i,
+           serialize_message(String(data=json.dumps(m)))) for i, m in enumerate(missions))])
 
     def key(ln: CropRowLine) -> tuple:  # to float32's precision, the PolygonStamped encoding's
         return ln.stamp_nanosec, ln.found, round(ln.lx1, 3) if ln.found else None, \
             round(ln.row_offset_m, 6) if ln.found else None
 
     expected = [key(ln) for ln in old]
+    upgraded_last = {**missions[1], "row_spacing_m": None, "stop_reason": ""}
     with Probe("croprow_test_old_lines") as probe:
         lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
-        assert replay(bag, topics=[names.LINE], start_delay=30, wait_for=[names.LINE]) == len(old)
-        probe.wait_for(lambda: len(lines) >= len(old), 30, f"the replayed lines (got {len(lines)})")
+        heard = probe.record(mission_message_type(), names.MISSION, qos.LATCHED)
+        assert replay(bag, topics=[names.LINE, names.MISSION], start_delay=30,
+                      wait_for=[names.LINE, names.MISSION]) == len(old) + len(missions)
+        probe.wait_for(lambda: len(lines) >= len(old) and heard and decode_mission(heard[-1][1])["state"] == "DONE",
+                       30, f"the replayed lines and mission states (got {len(lines)}, {len(heard)})")
     assert [key(decode_line(m)) for _, m in lines] == expected
+    assert decode_mission(heard[-1][1]) == upgraded_last
     out = tmp_path / "det"
     res = subprocess.run(CROPROW + ["bag", "detect", str(bag), "--out", str(out), "--threads", "1"],
                          capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
-    assert [(t["msgtype"], t["count"]) for t in bag_info(out)["topics"] if t["topic"] == names.LINE] == \
-        [(LINE_TYPE, len(old) + len(frames))]
+    counts = {t["topic"]: (t["msgtype"], t["count"]) for t in bag_info(out)["topics"]}
+    assert counts[names.LINE] == (LINE_TYPE, len(old) + len(frames))
+    assert counts[names.MISSION] == (MISSION_TYPE, len(missions))
     store = typestore()
     reader = open_reader(out)
     try:
         copied = [decode_line(decode(store, d, c.msgtype)) for c, _, d in reader.messages() if c.topic == names.LINE]
+        states = [decode(store, d, c.msgtype) for c, _, d in reader.messages() if c.topic == names.MISSION]
     finally:
         reader.close()
     # the recorded lines (bag detect's own are at the frames' stamps, 0 and 100 ms)
     assert sorted(key(ln) for ln in copied if ln.stamp_nanosec % 100_000_000) == sorted(expected)
+    assert [(m.state, m.rows_done, m.armed) for m in states] == [("FOLLOW_ROW", 0, True), ("DONE", 1, False)]
 
 
 def test_corrupt_image_message_is_reported_and_skipped(tmp_path, fixtures):

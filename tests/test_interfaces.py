@@ -363,6 +363,29 @@ def test_the_mission_topic_type_is_named_once_and_old_json_records_still_decode(
         decode_mission(line_to_interface_msg(FULL))
 
 
+def test_an_old_json_mission_state_upgrades_to_the_typed_message():
+    """What replay and bag detect do with an old bag's mission topic: the JSON record becomes the typed message,
+    a field the old record lacks its empty value; a String that is no record is a MissionMessageError."""
+    from std_msgs.msg import String
+
+    from croprow_msgs_py.errors import MissionMessageError
+    from croprow_msgs_py.mission_msg import decode_mission, mission_message_type, upgrade_mission_data
+
+    def upgraded(record) -> dict:
+        data = upgrade_mission_data(serialize_message(String(data=json.dumps(record))))
+        return decode_mission(deserialize_message(data, mission_message_type()))
+
+    assert upgraded(MISSION) == MISSION
+    older = {k: v for k, v in MISSION.items() if k not in ("row_spacing_m", "stop_reason")}
+    assert upgraded(older) == {**older, "row_spacing_m": None, "stop_reason": ""}
+    with pytest.raises(MissionMessageError, match="not JSON"):
+        upgrade_mission_data(serialize_message(String(data="armed")))
+    with pytest.raises(MissionMessageError, match="wrong type"):
+        upgraded({**MISSION, "rows_done": "two"})
+    with pytest.raises(MissionMessageError, match="not a serialized"):
+        upgrade_mission_data(b"\x00\x01")
+
+
 @pytest.mark.graph
 def test_topic_echo_prints_the_mission_record():
     from croprow_bringup.dds import graph_environment

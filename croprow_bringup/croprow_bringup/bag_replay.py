@@ -60,8 +60,8 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
     from rosgraph_msgs.msg import Clock
 
     from croprow_msgs_py import names, qos
-    from croprow_msgs_py.bags import bag_info
-    from croprow_msgs_py.line_msg import POLYGON_LINE_TYPE, LineMessageError, line_message_type, upgrade_line_data
+    from croprow_msgs_py.bags import bag_info, upgrade_of
+    from croprow_msgs_py.errors import DataError
     from croprow_msgs_py.probe import Probe
 
     from .bag_tools import replay_plan
@@ -82,17 +82,20 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
         conns = select_connections(reader, topics)
         pubs = {}
         missing_types: dict[str, str] = {}
-        # an old bag's lines (PolygonStamped) go out as the typed line, the type the live nodes hear
-        upgraded = {c.id for c in conns if c.topic == names.LINE and c.msgtype == POLYGON_LINE_TYPE}
-        bad_lines = 0
+        # an old bag's lines (PolygonStamped) and mission states (JSON Strings) go out as the typed messages,
+        # the types the live nodes and tools hear
+        upgraded = {c.id: u for c in conns if (u := upgrade_of(c.topic, c.msgtype)) is not None}
+        undecodable: dict[str, int] = {}
         for c in conns:
             try:
-                cls = line_message_type() if c.id in upgraded else get_message(c.msgtype)
+                cls = get_message(upgraded[c.id].new_type if c.id in upgraded else c.msgtype)
             except UnknownTypeError:
                 missing_types[c.topic] = c.msgtype
                 continue
             is_image = c.msgtype.startswith("sensor_msgs/msg/") and "Image" in c.msgtype
-            latched = c.topic.endswith("tf_static")  # tf2's static transforms are sent once, latched
+            # sent once and latched (the live publishers' QoS, which their subscribers ask for): tf2's static
+            # transforms, the mission state, the simulated field
+            latched = c.topic.endswith("tf_static") or c.topic in (names.MISSION, names.SIM_FIELD)
             profile = qos.CAMERA_PUB if is_image else qos.LATCHED if latched else qos.RESULT
             pubs[c.id] = probe.node.create_publisher(cls, remap.get(c.topic, c.topic), profile)
         if skipped or missing_types:
@@ -127,16 +130,16 @@ def replay(bag: Path, rate: float = 1.0, loop: bool = False, clock: bool = False
                     clock_pub.publish(Clock(clock=_stamp(stamp)))
                 if conn.id in upgraded:
                     try:
-                        data = upgrade_line_data(data)
-                    except LineMessageError:
-                        bad_lines += 1
+                        data = upgraded[conn.id].convert(data)
+                    except DataError:
+                        undecodable[conn.topic] = undecodable.get(conn.topic, 0) + 1
                         continue
                 pubs[conn.id].publish(bytes(data))
                 published += 1
             if not loop:
                 break
-        if bad_lines:
-            print(f"replay: skipped {bad_lines} {names.LINE} message(s) that do not decode", file=log)
+        for topic, n in sorted(undecodable.items()):
+            print(f"replay: skipped {n} {topic} message(s) that do not decode", file=log)
         time.sleep(0.5)  # let the last messages leave
         return published
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,6 +58,26 @@ def decode(store, data: bytes, msgtype: str):
         return store.deserialize_cdr(data, msgtype)
     except (SerdeError, ValueError, struct.error) as exc:
         raise DataError(f"a {msgtype} message cannot be decoded: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Upgrade:
+    """How a topic's message in an earlier encoding becomes the type its live nodes use now: ``new_type``, and
+    ``convert`` (serialized old → serialized new; the contract's DataError when a message does not decode)."""
+    new_type: str
+    convert: Callable[[bytes], bytes]
+
+
+def upgrade_of(topic: str, msgtype: str) -> Upgrade | None:
+    """The upgrade of ``topic``'s messages of ``msgtype`` when it is one of croprow's earlier encodings (the
+    line as PolygonStamped, the mission state as a JSON String), else None: replays and ``bag detect`` of an
+    old bag put one type, the live one, on each topic."""
+    from . import names
+    from .line_msg import LINE_TYPE, POLYGON_LINE_TYPE, upgrade_line_data
+    from .mission_msg import JSON_MISSION_TYPE, MISSION_TYPE, upgrade_mission_data
+
+    return {(names.LINE, POLYGON_LINE_TYPE): Upgrade(LINE_TYPE, upgrade_line_data),
+            (names.MISSION, JSON_MISSION_TYPE): Upgrade(MISSION_TYPE, upgrade_mission_data)}.get((topic, msgtype))
 
 
 def storage_of(path: Path) -> str:

@@ -1,7 +1,8 @@
 """The controller's mission state on the wire: its record (a dict, keys ``MISSION_FIELDS``) as
 ``croprow_interfaces/msg/MissionState`` (``mission_to_msg`` / ``mission_from_msg``), or the earlier
 encoding, the record as JSON in a ``std_msgs/msg/String``. ``decode_mission`` reads either, so bags
-recorded with the JSON encoding still replay. Distances that are not known are None in the record,
+recorded with the JSON encoding still replay (``upgrade_mission_data`` turns their messages into the typed
+one). Distances that are not known are None in the record,
 NaN in the message.
 
 The mission topic (``names.MISSION``) carries ``MISSION_TYPE``: nodes and tools create its publishers and
@@ -17,7 +18,8 @@ import math
 from .errors import MissionMessageError
 
 __all__ = ["MISSION_TYPE", "JSON_MISSION_TYPE", "MISSION_TYPES", "MISSION_FIELDS", "MissionMessageError",
-           "mission_message_type", "encode_mission", "decode_mission", "mission_to_msg", "mission_from_msg"]
+           "mission_message_type", "encode_mission", "decode_mission", "mission_to_msg", "mission_from_msg",
+           "upgrade_mission_data"]
 
 MISSION_TYPE = "croprow_interfaces/msg/MissionState"  # the type of the mission topic (names.MISSION)
 JSON_MISSION_TYPE = "std_msgs/msg/String"  # the earlier encoding (old bags): the record as JSON
@@ -82,3 +84,26 @@ def decode_mission(msg) -> dict:
         return mission_from_msg(msg)
     raise MissionMessageError(f"{type(msg).__module__}.{type(msg).__name__} is not a mission state message "
                               f"({', '.join(MISSION_TYPES)})")
+
+
+# what an old record that lacks a field of MISSION_FIELDS is given when it is upgraded
+_UPGRADE_DEFAULTS = {"armed": False, "state": "", "reason": "", "rows_done": 0, "turns": 0, "at_row_end": "",
+                     "stop_reason": "", **{k: None for k in _DISTANCES}}
+
+
+def upgrade_mission_data(data: bytes) -> bytes:
+    """A serialized JSON String mission state (``JSON_MISSION_TYPE``, old bags) serialized as ``MISSION_TYPE``,
+    so that a replay of an old bag puts the live type on the mission topic; a field the old record lacks takes
+    its empty value (no distance, no rows). MissionMessageError when it does not decode."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import String
+
+    try:
+        old = deserialize_message(bytes(data), String)
+    except Exception as exc:  # noqa: BLE001 — rclpy raises its own error types for bad CDR
+        raise MissionMessageError(f"not a serialized {JSON_MISSION_TYPE}: {exc}") from None
+    record = decode_mission(old)
+    try:
+        return serialize_message(mission_to_msg({**_UPGRADE_DEFAULTS, **record}))
+    except (TypeError, ValueError) as exc:
+        raise MissionMessageError(f"mission state JSON has a field of the wrong type: {exc}") from None

@@ -130,21 +130,23 @@ def bag_images(bag: Path, topic: str | None = None, wanted: set[int] | None = No
 
 class _Copier:
     """Copies every message to the output bag, with its definition when the type is not built in; an old
-    bag's lines (PolygonStamped) as the typed line, so that the line topic holds one type."""
+    bag's lines and mission states as the typed messages (bags.upgrade_of), so that a topic holds one type."""
 
     def __init__(self, writer: BagWriter, store, log) -> None:
         self.writer, self.store, self.log = writer, store, log
         self.skipped: set[str] = set()
 
     def copy(self, conn, stamp: int, data: bytes) -> None:
-        from croprow_msgs_py.line_msg import LINE_TYPE, POLYGON_LINE_TYPE, LineMessageError, upgrade_line_data
+        from croprow_msgs_py.bags import upgrade_of
+        from croprow_msgs_py.errors import DataError
 
         msgdef = getattr(conn, "msgdef", None)
-        if conn.topic == names.LINE and conn.msgtype == POLYGON_LINE_TYPE:
+        if (upgrade := upgrade_of(conn.topic, conn.msgtype)) is not None:
             try:
-                self.writer.write(conn.topic, LINE_TYPE, stamp, upgrade_line_data(data))
-            except LineMessageError as exc:
-                print(f"warning: {conn.topic}: a recorded line at {stamp / 1e9:.3f}s not copied: {exc}", file=self.log)
+                self.writer.write(conn.topic, upgrade.new_type, stamp, upgrade.convert(data))
+            except DataError as exc:
+                print(f"warning: {conn.topic}: a recorded message at {stamp / 1e9:.3f}s not copied: {exc}",
+                      file=self.log)
         elif conn.msgtype in self.store.fielddefs:
             self.writer.write(conn.topic, conn.msgtype, stamp, data)
         elif msgdef is not None and getattr(msgdef, "data", None):
