@@ -214,7 +214,7 @@ def test_calibrate_refuses_a_bag_of_a_moving_robot_in_one_line(tmp_path):
 @pytest.mark.sim
 def test_calibrate_live_from_the_sim_node_and_the_perception_node_takes_the_file(tmp_path):
     sets = "camera.mount_height=0.75;camera.pitch_deg=-35;field.row_count=9"
-    sim = node("sim", ["-p", "depth_rate:=2.0", "-p", "imu_rate:=100.0", "-p", "lockstep:=false",
+    sim = node("sim", ["-p", "depth_rate_hz:=2.0", "-p", "imu_rate_hz:=100.0", "-p", "lockstep:=false",
                        "-p", f"scenario_set:={sets}"])
     out = tmp_path / "camera.yaml"
     with GraphSession([sim]) as session:

@@ -30,21 +30,21 @@ def test_error_signs_follow_rep103():
     # far end leaning left (Lx1 < Lx2) → positive Δθ → turn left (ω > 0)
     th = CropRowLine(0, 0, "", 640, 360, True, 300, 340).theta_rad
     assert th == pytest.approx(math.atan(40 / 360))
-    c = RowController(ControlParams(max_angular_accel=1e9))
+    c = RowController(ControlParams(max_angular_accel_radps2=1e9))
     line = CropRowLine(0, 0, "", 640, 360, True, 250, 300)  # row left of the robot, turning left
     assert c.update(line.theta_rad, line.offset, 0.03)[1] > 0
 
 
 def test_proportional_law_matches_equation_5():
-    p = ControlParams(alpha=0.8, w1=1.5, w2=2.0, max_angular_accel=1e9, max_linear_accel=1e9)
+    p = ControlParams(alpha=0.8, w1=1.5, w2=2.0, max_angular_accel_radps2=1e9, max_linear_accel_mps2=1e9)
     c = RowController(p)
     v, w = c.update(0.1, -0.05, 0.033)
-    assert v == pytest.approx(p.linear_speed)
+    assert v == pytest.approx(p.linear_speed_mps)
     assert w == pytest.approx(0.8 * (1.5 * 0.1 + 2.0 * -0.05))
 
 
 def test_limits_clamp_speed_and_acceleration():
-    c = RowController(ControlParams(alpha=100.0, max_angular=1.0, max_angular_accel=1.0))
+    c = RowController(ControlParams(alpha=100.0, max_angular_radps=1.0, max_angular_accel_radps2=1.0))
     _, w = c.update(1.0, 0.0, 0.1)
     assert w == pytest.approx(0.1)  # 1 rad/s² × 0.1 s
     for _ in range(30):
@@ -55,7 +55,7 @@ def test_limits_clamp_speed_and_acceleration():
 
 def test_lowpass_and_integral():
     c = RowController(ControlParams(alpha=1.0, w1=1.0, w2=0.0, input_lowpass=0.5, ki=1.0,
-                                    max_angular_accel=1e9))
+                                    max_angular_accel_radps2=1e9))
     _, w0 = c.target(0.2, 0.0, 0.1)
     _, w1 = c.target(0.0, 0.0, 0.1)  # filtered input halves, integral keeps a memory
     assert w0 == pytest.approx(0.2 + 0.02)
@@ -63,14 +63,14 @@ def test_lowpass_and_integral():
 
 
 def test_invalid_parameters():
-    with pytest.raises(ValueError, match="max_angular"):
-        ControlParams(max_angular=0)
+    with pytest.raises(ValueError, match="max_angular_radps"):
+        ControlParams(max_angular_radps=0)
     with pytest.raises(ValueError, match="input_lowpass"):
         ControlParams(input_lowpass=1.0)
 
 
 def test_safety_stale_lost_and_recovery():
-    s = SafetyMonitor(SafetyParams(stale_timeout=0.5, min_confidence=0.3, max_bad_frames=3))
+    s = SafetyMonitor(SafetyParams(stale_timeout_s=0.5, min_confidence=0.3, max_bad_frames=3))
     assert s.reason_to_stop(0.0).reason is StopReason.NO_LINE
     assert s.observe(1.0, _line(0.98))
     assert s.reason_to_stop(1.2) is None
@@ -99,7 +99,7 @@ def test_an_implausible_line_stops_at_once_and_a_good_one_resumes(hostile):
 
 
 def test_a_line_stamped_in_the_future_is_not_fresh():
-    s = SafetyMonitor(SafetyParams(stale_timeout=0.5))
+    s = SafetyMonitor(SafetyParams(stale_timeout_s=0.5))
     assert not s.observe(10.0, _line(100.0))
     stop = s.reason_to_stop(10.0)
     assert stop.reason is StopReason.IMPLAUSIBLE and "in the future" in stop.detail
@@ -119,7 +119,7 @@ def _watch(s: SafetyMonitor, t0: float, t1: float, step: float = 0.05, line_ever
 
 
 def test_an_outage_longer_than_rearm_after_s_latches_until_a_new_monitor():
-    s = SafetyMonitor(SafetyParams(stale_timeout=0.5, rearm_after_s=2.0))
+    s = SafetyMonitor(SafetyParams(stale_timeout_s=0.5, rearm_after_s=2.0))
     _watch(s, 0.0, 1.0, line_every=0.05)
     assert s.reason_to_stop(1.0) is None
     seen = _watch(s, 1.0, 6.0)  # 5 s without a line: stale after 0.5 s, latched 2 s after that
@@ -135,7 +135,7 @@ def test_an_outage_longer_than_rearm_after_s_latches_until_a_new_monitor():
 
 
 def test_a_shorter_outage_resumes_and_a_lost_or_implausible_line_latches_too():
-    s = SafetyMonitor(SafetyParams(stale_timeout=0.5, max_bad_frames=3, rearm_after_s=2.0))
+    s = SafetyMonitor(SafetyParams(stale_timeout_s=0.5, max_bad_frames=3, rearm_after_s=2.0))
     _watch(s, 0.0, 1.0, line_every=0.05)
     seen = _watch(s, 1.0, 3.0)  # 2 s gap: a stop of ~1.5 s
     assert StopReason.STALE in seen and StopReason.LATCHED not in seen
@@ -211,12 +211,12 @@ def test_curve_law_feeds_curvature_forward_and_turns_towards_the_row():
 
 
 def test_the_controller_follows_the_chosen_law():
-    ctl = RowController(ControlParams(law="curve", max_angular_accel=1e9, max_linear_accel=1e9))
+    ctl = RowController(ControlParams(law="curve", max_angular_accel_radps2=1e9, max_linear_accel_mps2=1e9))
     v, w = ctl.follow(_curve_line(0.0, 0.0, 0.05), 0.1)
     assert v == pytest.approx(0.4) and w == pytest.approx(0.0)  # v was 0 before this command: no feed-forward yet
     v, w = ctl.follow(_curve_line(0.0, 0.0, 0.05), 0.1)
     assert w == pytest.approx(0.4 * 0.05)
-    paper = RowController(ControlParams(law="paper", max_angular_accel=1e9))
+    paper = RowController(ControlParams(law="paper", max_angular_accel_radps2=1e9))
     line = CropRowLine(0, 0, "", 640, 360, True, 300, 340)
     assert paper.follow(line, 0.03)[1] == pytest.approx(3.0 * (line.theta_rad + 2.5 * line.offset))
     with pytest.raises(ValueError, match="law"):

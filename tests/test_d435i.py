@@ -72,7 +72,7 @@ def test_rendered_depth_of_the_ground_matches_the_mount():
 @pytest.mark.graph
 @pytest.mark.sim
 def test_sim_node_publishes_aligned_depth_and_imu():
-    sim = node("sim", ["-p", "depth_rate:=2.0", "-p", "imu_rate:=100.0", "-p", "lockstep:=false",
+    sim = node("sim", ["-p", "depth_rate_hz:=2.0", "-p", "imu_rate_hz:=100.0", "-p", "lockstep:=false",
                        "-p", "scenario_set:=field.row_count=5"])
     with GraphSession([sim]) as session:
         probe = session.probe("croprow_test_d435i")

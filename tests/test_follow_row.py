@@ -28,9 +28,9 @@ SIM_TIME = ["-p", "use_sim_time:=true"]
 SPACING_M = 0.6  # the field scenario's row spacing
 
 
-def _graph(sets: list[str], start_lateral: float = 0.0) -> GraphSession:
-    sim = ["-p", "scenario:=field", "-p", f"scenario_set:={';'.join(sets)}", "-p", "start_x:=0.2",
-           "-p", f"start_lateral:={start_lateral}"]
+def _graph(sets: list[str], start_lateral_m: float = 0.0) -> GraphSession:
+    sim = ["-p", "scenario:=field", "-p", f"scenario_set:={';'.join(sets)}", "-p", "start_x_m:=0.2",
+           "-p", f"start_lateral_m:={start_lateral_m}"]
     return GraphSession([node("sim", sim), node("perception", SIM_TIME), node("controller", SIM_TIME)])
 
 
@@ -79,7 +79,7 @@ def _rate_hz(feedback) -> float:
 @pytest.mark.slow
 def test_three_rows_done_with_feedback_at_2_hz_or_more():
     # start on the right-hand row of three: turn left into the middle one, then right into the last
-    with _graph(["field.row_length=3.0", "field.row_count=3"], start_lateral=-SPACING_M) as session:
+    with _graph(["field.row_length=3.0", "field.row_count=3"], start_lateral_m=-SPACING_M) as session:
         bt = BehaviourTree(session)
         handle = bt.send(3, FollowRow.Goal.AT_ROW_END_SERPENTINE, "left")
         answer = bt.result(handle, 600)

@@ -25,7 +25,7 @@ def test_a_goal_takes_its_values_and_the_parameters_for_empty_ones():
     base = MissionParams(at_row_end="stop", first_turn="right", rows=7)
     p = mission_for_goal(base, 3, "serpentine", "")
     assert (p.at_row_end, p.rows, p.first_turn) == ("serpentine", 3, "right")
-    assert p.headland_width == base.headland_width
+    assert p.headland_width_m == base.headland_width_m
     p = mission_for_goal(base, 1)
     assert (p.at_row_end, p.rows) == ("stop", 7)  # the parameter's mode; rows only steer serpentine
     assert mission_for_goal(base, 2, "turn_left").at_row_end == "turn_left"
@@ -48,8 +48,8 @@ def test_invalid_goals_are_refused_with_what_is_wrong(rows, at_row_end, first_tu
 
 
 def test_a_turn_that_does_not_fit_the_headland_is_refused():
-    with pytest.raises(GoalRefused, match="headland_width"):
-        mission_for_goal(MissionParams(headland_width=1.0), 3, "serpentine")
+    with pytest.raises(GoalRefused, match="headland_width_m"):
+        mission_for_goal(MissionParams(headland_width_m=1.0), 3, "serpentine")
 
 
 def _run(rows=3) -> GoalRun:
@@ -113,5 +113,5 @@ def test_distance_skips_odometry_resets_and_feedback_has_nan_for_the_unknown():
 
 def test_parameters_set_during_a_goal_keep_the_goals_values():
     run = _run()
-    p = run.over(MissionParams(at_row_end="stop", headland_width=4.0))
-    assert (p.at_row_end, p.rows, p.headland_width) == ("serpentine", 3, 4.0)
+    p = run.over(MissionParams(at_row_end="stop", headland_width_m=4.0))
+    assert (p.at_row_end, p.rows, p.headland_width_m) == ("serpentine", 3, 4.0)

@@ -151,7 +151,10 @@ def test_check_refuses_unknown_names_wrong_types_ranges_and_invalid_combinations
 /**/croprow_controller:
   ros__parameters:
     linear_sped: 0.4
-    watchdog_rate: 20
+    linear_speed: 0.4
+    watchdog_rate_hz: 20
+    mission:
+      headland_width: 4.0
 /a200_0000/croprow_perception:
   ros__parameters:
     camera:
@@ -161,14 +164,17 @@ croprow_nobody:
     x: 1
 """)
     problems = "\n".join(check(bad))
-    assert "declares no parameter linear_sped (did you mean linear_speed?)" in problems
-    assert "'watchdog_rate'" in problems and "INTEGER" in problems  # 20 is not 20.0 to rclpy
+    assert "declares no parameter linear_sped (did you mean linear_speed_mps?)" in problems
+    # an earlier name is refused with the name now, never ignored
+    assert "linear_speed is now linear_speed_mps (units in the name)" in problems
+    assert "mission.headland_width is now mission.headland_width_m" in problems
+    assert "'watchdog_rate_hz'" in problems and "INTEGER" in problems  # 20 is not 20.0 to rclpy
     assert "camera.pitch_deg out of range" in problems
     assert "croprow_nobody: no croprow node has that name" in problems
     combination = tmp_path / "combination.yaml"
-    combination.write_text("croprow_controller:\n  ros__parameters:\n    min_publish_rate: 50.0\n")
+    combination.write_text("croprow_controller:\n  ros__parameters:\n    min_publish_rate_hz: 50.0\n")
     (problem,) = check(combination)
-    assert "min_publish_rate must be within 1 Hz..watchdog_rate" in problem
+    assert "min_publish_rate_hz must be within 1 Hz..watchdog_rate_hz" in problem
     with pytest.raises(ConfigError, match="params file not found"):
         check(tmp_path / "missing.yaml")
 
@@ -179,8 +185,8 @@ def test_param_check_command(tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert good.returncode == 0, good.stderr
     bad = tmp_path / "bad.yaml"
-    bad.write_text("/**/croprow_sim:\n  ros__parameters:\n    depth_rate: 31.0\n")
+    bad.write_text("/**/croprow_sim:\n  ros__parameters:\n    depth_rate_hz: 31.0\n")
     run = subprocess.run([sys.executable, "-m", "croprow_bringup.cli", "param", "check", str(bad)],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 1
-    assert "croprow: " in run.stderr and "depth_rate out of range" in run.stderr
+    assert "croprow: " in run.stderr and "depth_rate_hz out of range" in run.stderr

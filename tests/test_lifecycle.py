@@ -28,16 +28,26 @@ NODE = f"/{names.CONTROLLER_NODE}"
 PERCEPTION = f"/{names.PERCEPTION_NODE}"
 
 
-def _service(probe, srv_type, name: str, request, timeout: float = 30.0):
+def _service(probe, srv_type, name: str, request, timeout: float = 60.0, resend_s: float | None = None):
+    """The answer of service ``name``. ``resend_s``: ask again after that
+    long without an answer (an idempotent request: right after discovery the server's answer can go to a
+    reply reader it does not know yet, and is lost)."""
     client = probe.node.create_client(srv_type, name)
     assert client.wait_for_service(timeout_sec=timeout), f"{name} not available"
-    future = client.call_async(request)
-    probe.wait_for(future.done, timeout, f"an answer from {name}")
-    return future.result()
+    end = time.monotonic() + timeout
+    while True:
+        future = client.call_async(request)
+        wait = min(resend_s or timeout, end - time.monotonic())
+        try:
+            probe.wait_for(future.done, max(wait, 0.1), f"an answer from {name}")
+            return future.result()
+        except AssertionError:
+            if resend_s is None or time.monotonic() >= end:
+                raise
 
 
 def _state(probe, node_name: str = NODE) -> str:
-    return _service(probe, GetState, f"{node_name}/get_state", GetState.Request()).current_state.label
+    return _service(probe, GetState, f"{node_name}/get_state", GetState.Request(), resend_s=5.0).current_state.label
 
 
 def _change(probe, transition: int, node_name: str = NODE) -> bool:

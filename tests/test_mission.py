@@ -93,12 +93,12 @@ def test_stop_mode_stops_the_base_just_past_the_last_plant():
     states, cmd = drive(m, world)
     assert states == [State.FOLLOW, State.END_APPROACH, State.AT_END, State.DONE]
     assert cmd.stop.reason is StopReason.ROW_END and (cmd.v, cmd.w) == (0.0, 0.0)
-    assert world.x - END == pytest.approx(m.p.end_offset, abs=0.03)  # 0.15 m past, window −0.2…+0.5
+    assert world.x - END == pytest.approx(m.p.end_offset_m, abs=0.03)  # 0.15 m past, window −0.2…+0.5
     assert abs(world.y) < 0.01 and m.rows_done == 1
 
 
 def test_a_negative_end_offset_stops_short_of_the_end():
-    m, world = mission(end_offset=-0.3), World()
+    m, world = mission(end_offset_m=-0.3), World()
     drive(m, world)
     assert world.x - END == pytest.approx(-0.3, abs=0.03)
 
@@ -111,7 +111,7 @@ def test_serpentine_drives_three_rows_turning_left_then_right():
                       State.AT_END, State.DONE]
     assert (m.rows_done, m.turns) == (3, 2)
     assert world.y == pytest.approx(2 * SPACING, abs=0.03) and abs(world.yaw) < math.radians(2)  # row 3, +x
-    assert world.x - END == pytest.approx(m.p.end_offset, abs=0.03)
+    assert world.x - END == pytest.approx(m.p.end_offset_m, abs=0.03)
     assert cmd.stop.reason is StopReason.ROW_END
 
 
@@ -122,7 +122,7 @@ def test_serpentine_can_start_to_the_right_and_turn_left_once():
     m, world = mission(at_row_end="turn_left"), World(x=2.0)
     drive(m, world)
     assert (m.rows_done, m.turns) == (2, 1) and world.y == pytest.approx(SPACING, abs=0.03)
-    assert world.x == pytest.approx(-m.p.end_offset, abs=0.03)  # the second row ends at x = 0
+    assert world.x == pytest.approx(-m.p.end_offset_m, abs=0.03)  # the second row ends at x = 0
 
 
 def test_the_turn_stays_inside_the_headland():
@@ -134,15 +134,15 @@ def test_the_turn_stays_inside_the_headland():
             break
         world.move(cmd.v, cmd.w)
         reach = max(reach, world.x - END)
-    assert reach == pytest.approx(m.p.end_offset + m.p.turn_out, abs=0.05)
-    assert reach + 0.6 <= m.p.headland_width
+    assert reach == pytest.approx(m.p.end_offset_m + m.p.turn_out_m, abs=0.05)
+    assert reach + 0.6 <= m.p.headland_width_m
 
 
 def test_the_measured_spacing_is_used_when_none_is_set_and_a_set_one_wins():
     m = mission(at_row_end="turn_left")
     m.step(0.0, row_line(0.0, 0.0, spacing=0.72), True, Pose(0, 0, 0, 0), DT)
     assert m.spacing() == pytest.approx(0.72)
-    assert mission(row_spacing=0.5).spacing() == 0.5
+    assert mission(row_spacing_m=0.5).spacing() == 0.5
 
 
 def test_no_spacing_known_stops_at_the_end_instead_of_guessing():
@@ -183,7 +183,7 @@ def test_false_ends_seen_from_the_blind_zone_do_not_move_the_end_it_drives_to():
     m, world = mission(), World()
     states, cmd = drive(m, world, camera=camera)
     assert states == [State.FOLLOW, State.END_APPROACH, State.AT_END, State.DONE]
-    assert world.x - END == pytest.approx(m.p.end_offset, abs=0.03)
+    assert world.x - END == pytest.approx(m.p.end_offset_m, abs=0.03)
 
 
 def _approach_camera(offset: float, heading_deg: float, far_past_end: float):
@@ -204,7 +204,7 @@ def test_lines_fitted_past_the_row_end_do_not_steer_the_approach():
     m, world = mission(), World()
     states, cmd = drive(m, world, camera=_approach_camera(-0.04, 15.0, far_past_end=1.5))
     assert states == [State.FOLLOW, State.END_APPROACH, State.AT_END, State.DONE]
-    assert world.x - END == pytest.approx(m.p.end_offset, abs=0.03)
+    assert world.x - END == pytest.approx(m.p.end_offset_m, abs=0.03)
     assert abs(world.y) < 0.01 and abs(world.yaw) < math.radians(1)
 
 
@@ -232,7 +232,7 @@ def test_stale_odometry_is_measured_against_the_line_clock():
     m = mission()
     m.step(10.0, row_line(0.0, 0.0, end=2.0), True, Pose(0, 0, 0, 10.0), DT)
     assert m.state is State.END_APPROACH
-    cmd = m.step(10.0 + m.p.odom_timeout + 0.01, NO_ROW, False, Pose(0, 0, 0, 10.0), DT)
+    cmd = m.step(10.0 + m.p.odom_timeout_s + 0.01, NO_ROW, False, Pose(0, 0, 0, 10.0), DT)
     assert cmd.stop.reason is StopReason.ODOM_LOST
 
 
@@ -240,7 +240,7 @@ def test_without_odometry_the_robot_follows_and_stops_before_the_blind_zone():
     m, world = mission(), World()
     states, cmd = drive(m, world, odometry=lambda k: False)
     assert states == [State.FOLLOW, State.DONE] and cmd.stop.reason is StopReason.ROW_END
-    assert END - world.x == pytest.approx(m.p.approach_distance - m.p.end_offset, abs=0.05)
+    assert END - world.x == pytest.approx(m.p.approach_distance_m - m.p.end_offset_m, abs=0.05)
 
 
 def test_no_new_row_after_the_turn_stops_the_robot():
@@ -277,7 +277,7 @@ def test_reset_starts_a_new_mission():
 @pytest.mark.parametrize("kw, words", [
     (dict(at_row_end="reverse"), "at_row_end must be one of"),
     (dict(first_turn="up"), "first_turn"),
-    (dict(at_row_end="serpentine", headland_width=1.0), "headland_width is 1.0"),
+    (dict(at_row_end="serpentine", headland_width_m=1.0), "headland_width_m is 1.0"),
 ])
 def test_bad_parameters_are_refused_naming_them(kw, words):
     with pytest.raises(ValueError, match=words):

@@ -132,11 +132,11 @@ def test_parameters_are_applied_live_or_refused_never_ignored(controller):
         _param("alpha", 2.0)])).results
     assert results[0].successful, results[0].reason
     refused = _call(probe, SetParameters, f"{base}/set_parameters", SetParameters.Request(parameters=[
-        _param("max_angular", -1.0), _param("line_topic", "/elsewhere")])).results
-    assert not refused[0].successful and "max_angular" in refused[0].reason
+        _param("max_angular_radps", -1.0), _param("line_topic", "/elsewhere")])).results
+    assert not refused[0].successful and "max_angular_radps" in refused[0].reason
     assert not refused[1].successful and "read-only" in refused[1].reason.lower()
     got = _call(probe, GetParameters, f"{base}/get_parameters",
-                GetParameters.Request(names=["alpha", "max_angular", "line_topic"])).values
+                GetParameters.Request(names=["alpha", "max_angular_radps", "line_topic"])).values
     assert [got[0].double_value, got[1].double_value, got[2].string_value] == [2.0, 1.0, names.LINE]
 
 
@@ -162,6 +162,26 @@ def test_croprow_param_sets_gets_and_reports_a_refusal(controller, python):
     assert missing.returncode == 2 and "not available" in missing.stderr
 
 
+def test_a_parameter_given_by_its_earlier_name_is_refused_with_its_name_now():
+    """A parameter file or -p from before the names carried units does not start the node with the default
+    in silence: the start is refused, naming the new name (a lifecycle manager sees configure fail)."""
+    from croprow_control.node import ControllerNode
+    from croprow_msgs_py.config import build
+    from croprow_msgs_py.errors import ConfigError, StartupError
+    from croprow_sim.node import SimSettings
+
+    with pytest.raises(ConfigError, match="start_x is now start_x_m"):
+        build(SimSettings, {"start_x": 1.0})
+    for args, new in ((["-p", "linear_speed:=0.3"], "linear_speed_mps"),
+                      (["-p", "mission.turn_out:=1.0"], "mission.turn_out_m")):
+        rclpy.init(args=["croprow_controller", "--ros-args", *args])
+        try:
+            with pytest.raises(StartupError, match=f"is now {new}"):
+                ControllerNode()
+        finally:
+            rclpy.shutdown()
+
+
 def test_live_parameters_reach_the_law_the_triangle_scan_the_colour_lift_and_the_network():
     from rclpy.parameter import Parameter
 
@@ -171,10 +191,11 @@ def test_live_parameters_reach_the_law_the_triangle_scan_the_colour_lift_and_the
     rclpy.init()
     try:
         ctl = ControllerNode()
-        assert ctl.set_parameters([Parameter("alpha", value=2.0), Parameter("stale_timeout", value=0.3)])[0].successful
-        assert ctl.law.p.alpha == 2.0 and ctl.safety.p.stale_timeout == 0.3
-        bad = ctl.set_parameters([Parameter("max_linear_accel", value=0.0)])[0]
-        assert not bad.successful and "max_linear_accel" in bad.reason and ctl.law.p.max_linear_accel == 1.0
+        changed = ctl.set_parameters([Parameter("alpha", value=2.0), Parameter("stale_timeout_s", value=0.3)])
+        assert changed[0].successful
+        assert ctl.law.p.alpha == 2.0 and ctl.safety.p.stale_timeout_s == 0.3
+        bad = ctl.set_parameters([Parameter("max_linear_accel_mps2", value=0.0)])[0]
+        assert not bad.successful and "max_linear_accel_mps2" in bad.reason and ctl.law.p.max_linear_accel_mps2 == 1.0
         ctl.destroy_node()
         per = PerceptionNode()
         assert per.set_parameters([Parameter("tsm.refine", value=False)])[0].successful

@@ -66,10 +66,10 @@ def test_respawn_is_bounded(tmp_path):
 
 def test_params_file_is_validated(tmp_path):
     good = tmp_path / "p.yaml"
-    good.write_text("/**:\n  ros__parameters:\n    linear_speed: 0.3\n")
+    good.write_text("/**:\n  ros__parameters:\n    linear_speed_mps: 0.3\n")
     assert param_file_args(good) == ["--params-file", str(good.resolve())]
     bad = tmp_path / "bad.yaml"
-    bad.write_text("linear_speed: 0.3\n")
+    bad.write_text("linear_speed_mps: 0.3\n")
     with pytest.raises(ConfigError, match="ros__parameters"):
         param_file_args(bad)
     with pytest.raises(ConfigError, match="not found"):
@@ -79,7 +79,7 @@ def test_params_file_is_validated(tmp_path):
 @pytest.mark.graph
 def test_launch_robot_forwards_params_and_stops_cleanly_on_sigint(tmp_path):
     params = tmp_path / "p.yaml"
-    params.write_text("/**:\n  ros__parameters:\n    linear_speed: 0.25\n    threads: 1\n")
+    params.write_text("/**:\n  ros__parameters:\n    linear_speed_mps: 0.25\n    threads: 1\n")
     proc = subprocess.Popen(CROPROW + ["launch", "robot", "--compressed", "--params", str(params),
                                        "--ros-args", "-p", "w2:=3.0"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=graph_environment())

@@ -18,7 +18,7 @@ def register(verbs: Verbs) -> None:
                    epilog=examples("croprow launch sim --view",
                                    "croprow launch robot --armed --params my_robot.yaml --dds network",
                                    "croprow launch replay bags/sim_run --no-controller --speed 0.5",
-                                   "croprow launch sim --duration 60 --ros-args -p linear_speed:=0.3"))
+                                   "croprow launch sim --duration 60 --ros-args -p linear_speed_mps:=0.3"))
     p.add_argument("mode", choices=["robot", "sim", "replay"])
     p.add_argument("bag", nargs="?", type=Path, help="bag to replay (mode replay)")
     p.add_argument("--params", type=Path, default=None, help="ROS parameter YAML (/**: ros__parameters: …)")
@@ -113,12 +113,12 @@ def register(verbs: Verbs) -> None:
     q.add_argument("node", help="e.g. croprow_controller")
     q.set_defaults(func=cmd_param_list)
     q = pm.add_parser("get", help="one parameter's value",
-                      epilog=examples("croprow param get croprow_controller linear_speed"))
+                      epilog=examples("croprow param get croprow_controller linear_speed_mps"))
     q.add_argument("node")
     q.add_argument("name")
     q.set_defaults(func=cmd_param_get)
     q = pm.add_parser("set", help="set one parameter (the node validates and applies it, or says why not)",
-                      epilog=examples("croprow param set croprow_controller linear_speed 0.3",
+                      epilog=examples("croprow param set croprow_controller linear_speed_mps 0.3",
                                       "croprow param set croprow_perception publish_overlay true"))
     q.add_argument("node")
     q.add_argument("name")

@@ -173,7 +173,7 @@ def drive_field(loop: FastLoop, scenario: Scenario, rows: int, start_x: float = 
                 at_row_end: str = "serpentine", on_step=None) -> list[Frame]:
     """A ``croprow experiment field`` trial in the fast loop: until the mission has stood stopped for
     ``TERMINAL_WAIT`` s, or the frame limit."""
-    mission = MissionParams(at_row_end=at_row_end, rows=rows, headland_width=scenario.field.headland_width)
+    mission = MissionParams(at_row_end=at_row_end, rows=rows, headland_width_m=scenario.field.headland_width)
     trial = loop.trial(scenario, start_x, mission)
     frames: list[Frame] = []
     still_since = None
@@ -196,5 +196,5 @@ def drive_field(loop: FastLoop, scenario: Scenario, rows: int, start_x: float = 
 
 def mission_params(rows: int, headland_width: float, side: int = 1) -> MissionParams:
     """A serpentine of ``rows`` rows, its first turn to the left (``side`` +1) or right."""
-    return MissionParams(at_row_end="serpentine", rows=rows, headland_width=headland_width,
+    return MissionParams(at_row_end="serpentine", rows=rows, headland_width_m=headland_width,
                          first_turn="left" if side > 0 else "right")

@@ -175,7 +175,7 @@ def run_field(rows: int, trials: int, out: Path, scenario: str | None = None, ov
             raise ConfigError("experiment field needs rows that end: set field.row_extension=0 (the field scenario "
                               "does)")
     mission = ["-p", f"mission.at_row_end:={at_row_end}", "-p", f"mission.rows:={rows}",
-               "-p", f"mission.headland_width:={scenarios[0].field.headland_width}"]
+               "-p", f"mission.headland_width_m:={scenarios[0].field.headland_width}"]
     controller = mission + list(ros_args or [])
     traces, per_trial, fields = [], [], []
     harness = SimHarness(out, scenario, per_trial_sets[0], controller, list(ros_args or []), gif_trial is not None)

@@ -46,7 +46,7 @@ def register(verbs: Verbs) -> None:
     p = e.add_parser("field", help="whole fields: row ends, headland turns, next rows (full node graph)",
                      description="Each trial is a new field (field.seed = the first trial's seed + trial, and the next "
                                  "combination of --vary). Everything after --ros-args goes to the perception "
-                                 "and controller nodes (e.g. --ros-args -p mission.end_offset:=0.2).",
+                                 "and controller nodes (e.g. --ros-args -p mission.end_offset_m:=0.2).",
                      epilog=examples("croprow experiment field --rows 4 --trials 10 --out field_out",
                                      "croprow experiment field --at-row-end stop --trials 6 "
                                      "--vary field.curvature=0,0.05 --out stops"))

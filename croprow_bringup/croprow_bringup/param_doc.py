@@ -18,7 +18,7 @@ import math
 import sys
 from pathlib import Path
 
-from croprow_msgs_py.config import Setting, describe
+from croprow_msgs_py.config import Setting, describe, renamed
 from croprow_msgs_py.plugins import node_modules
 
 COMMAND = "python -m croprow_bringup.param_doc --out docs/user/parameters.md"
@@ -128,6 +128,10 @@ def render(modules: dict[str, str] | None = None) -> str:
                 out.append(f"| `{prefix}{s.name}` | {_type(s.default)} | {_cell(_shown(s.default))} | "
                            f"{_range(s)} | {'live' if s.live else 'fixed'} | {_cell(s.doc)} |")
             out.append("")
+            moved = renamed(cls)
+            if moved:
+                out += ["Earlier names, refused at start-up and by `croprow param check` with the name now: "
+                        + ", ".join(f"`{prefix}{old}` → `{prefix}{new}`" for old, new in moved.items()) + ".", ""]
     return "\n".join(out).rstrip() + "\n"
 
 

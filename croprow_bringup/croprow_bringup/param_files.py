@@ -16,7 +16,7 @@ from typing import Any
 
 import yaml
 
-from croprow_msgs_py.config import describe
+from croprow_msgs_py.config import describe, renamed
 from croprow_msgs_py.errors import ConfigError, StartupError
 
 # rclpy's parameters on every node, and the prefix of its QoS overrides
@@ -98,6 +98,11 @@ def check(path: Path, nodes: dict[str, list[tuple[str, type]]] | None = None) ->
         known = set().union(*(declared[t] for t in targets))
         for name in flatten(body["ros__parameters"]):
             if name in known or name in ROS_OWN or name.startswith(ROS_OWN_PREFIX):
+                continue
+            moved = {prefix + old: prefix + new for t in targets for prefix, cls in nodes[t]
+                     for old, new in renamed(cls).items()}
+            if name in moved:
+                problems.append(f"{path}: {key}: {name} is now {moved[name]} (units in the name)")
                 continue
             close = difflib.get_close_matches(name, sorted(known), n=1)
             problems.append(f"{path}: {key}: {', '.join(targets)} declares no parameter {name}"

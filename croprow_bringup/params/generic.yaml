@@ -21,6 +21,6 @@
     odom_topic: /odom
     estop_topic: ""        # no e-stop topic; a std_msgs/Bool topic here disarms while it is true
     armed_on_start: false
-    linear_speed: 0.4      # m/s
-    max_linear: 1.0        # m/s
-    max_angular: 1.0       # rad/s
+    linear_speed_mps: 0.4      # m/s
+    max_linear_mps: 1.0        # m/s
+    max_angular_radps: 1.0       # rad/s

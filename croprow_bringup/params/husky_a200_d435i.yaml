@@ -25,6 +25,6 @@
     odom_topic: /a200_0000/platform/odom/filtered
     estop_topic: platform/emergency_stop   # relative: /a200_0000/platform/emergency_stop in the namespace
     armed_on_start: false                  # arm with ~/enable (docs/user/robot.md, "Arm")
-    min_publish_rate: 10.0                 # twist_mux drops an external command after 0.5 s
-    max_linear: 1.0                        # the A200's top speed, m/s
-    linear_speed: 0.4
+    min_publish_rate_hz: 10.0                 # twist_mux drops an external command after 0.5 s
+    max_linear_mps: 1.0                        # the A200's top speed, m/s
+    linear_speed_mps: 0.4

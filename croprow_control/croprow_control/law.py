@@ -7,7 +7,7 @@
   the lateral offset d and heading ψ at the robot,  ω = v·κ + k_heading·ψ + k_offset·d.
   Linearised (ė_y = v·e_ψ, ė_ψ = ω − v·κ) the errors obey ë + k_heading·ė + k_offset·v·e = 0;
 * ``pursuit`` — pure pursuit of the fitted curve:  ω = 2·v·y_L / L², y_L the curve's lateral
-  position at distance L = ``lookahead`` ahead.
+  position at distance L = ``lookahead_m`` ahead.
 
 with Δθ = ``CropRowLine.theta_rad`` and ΔLx2 = ``CropRowLine.offset`` (fraction of the width); both
 are positive when the robot should turn left, and ω follows REP-103 (positive = counter-clockwise).
@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
+from typing import ClassVar
 
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.line import STALE_AFTER_S, CropRowLine
@@ -27,30 +28,36 @@ LAWS = ("paper", "curve", "pursuit")
 
 @dataclass(frozen=True)
 class ControlParams:
+    # earlier names of fields: a value given by one is refused, naming the field's name now
+    RENAMED: ClassVar[dict[str, str]] = {"lookahead": "lookahead_m", "linear_speed": "linear_speed_mps",
+                                         "max_linear": "max_linear_mps", "max_angular": "max_angular_radps",
+                                         "max_linear_accel": "max_linear_accel_mps2",
+                                         "max_angular_accel": "max_angular_accel_radps2"}
+
     law: str = setting("curve", "control law: paper (image line, Eq. 5), curve (ground curve: curvature "
                                 "feed-forward + offset/heading feedback), pursuit (pure pursuit of the curve)")
     k_heading: float = setting(4.5, "curve law: ω per rad of heading error (1/s)", 0.0, 100.0)
     k_offset: float = setting(3.0, "curve law: ω per m of lateral offset (1/(m·s))", 0.0, 100.0)
     curvature_feedforward: float = setting(1.0, "curve law: share of v·κ fed forward (0 = off)", 0.0, 2.0)
-    lookahead: float = setting(1.6, "pursuit law: look-ahead distance L (m)", 0.2, 10.0)
+    lookahead_m: float = setting(1.6, "pursuit law: look-ahead distance L (m)", 0.2, 10.0)
     min_curve_confidence: float = setting(0.3, "curve/pursuit laws: a fit below this counts as a bad frame",
                                           0.0, 1.0)
     alpha: float = setting(3.0, "proportional gain α (rad/s per unit error)")
     w1: float = setting(1.0, "weight of the angle error Δθ (rad)")
     w2: float = setting(2.5, "weight of the offset error ΔLx2 (fraction of width)")
-    linear_speed: float = setting(0.4, "constant forward speed V* (m/s)")
+    linear_speed_mps: float = setting(0.4, "constant forward speed V* (m/s)")
     ki: float = setting(0.0, "integral gain on the combined error (0 = P only, as the paper)")
     kd: float = setting(0.0, "derivative gain on the combined error")
     integral_limit: float = setting(0.5, "anti wind-up bound of the integral term")
     input_lowpass: float = setting(0.0, "weight of the previous filtered input, 0 = no filter, 0.9 = heavy smoothing")
-    max_linear: float = setting(1.0, "|v| limit (Husky A200: 1.0 m/s)")
-    max_angular: float = setting(1.0, "|ω| limit (rad/s)")
-    max_linear_accel: float = setting(1.0, "|dv/dt| limit (m/s²)")
-    max_angular_accel: float = setting(1.0, "|dω/dt| limit (rad/s²)")
+    max_linear_mps: float = setting(1.0, "|v| limit (Husky A200: 1.0 m/s)")
+    max_angular_radps: float = setting(1.0, "|ω| limit (rad/s)")
+    max_linear_accel_mps2: float = setting(1.0, "|dv/dt| limit (m/s²)")
+    max_angular_accel_radps2: float = setting(1.0, "|dω/dt| limit (rad/s²)")
 
     def __post_init__(self) -> None:
-        bad = [n for n in ("max_linear", "max_angular", "max_linear_accel", "max_angular_accel", "lookahead")
-               if not getattr(self, n) > 0]
+        bad = [n for n in ("max_linear_mps", "max_angular_radps", "max_linear_accel_mps2", "max_angular_accel_radps2",
+                           "lookahead_m") if not getattr(self, n) > 0]
         if self.law not in LAWS:
             bad.append(f"law (one of {', '.join(LAWS)})")
         if not 0 <= self.input_lowpass < 1:
@@ -74,15 +81,15 @@ def curve_law(v: float, offset: float, heading: float, curvature: float, p: Cont
     return p.curvature_feedforward * v * curvature + p.k_heading * heading + p.k_offset * offset
 
 
-def pursuit_law(v: float, offset: float, heading: float, curvature: float, lookahead: float) -> float:
-    """ω of pure pursuit of y(x) = d + tan(ψ)·x + κ·x²/2 at the point ``lookahead`` m from the robot."""
+def pursuit_law(v: float, offset: float, heading: float, curvature: float, lookahead_m: float) -> float:
+    """ω of pure pursuit of y(x) = d + tan(ψ)·x + κ·x²/2 at the point ``lookahead_m`` m from the robot."""
     slope = math.tan(heading)
-    x = lookahead
+    x = lookahead_m
     for _ in range(3):  # the curve point at distance L: x² + y(x)² = L²
         y = offset + slope * x + 0.5 * curvature * x * x
-        x = math.sqrt(max(lookahead ** 2 - y * y, 0.25 * lookahead ** 2))
+        x = math.sqrt(max(lookahead_m ** 2 - y * y, 0.25 * lookahead_m ** 2))
     y = offset + slope * x + 0.5 * curvature * x * x
-    return 2.0 * v * y / (lookahead ** 2)
+    return 2.0 * v * y / (lookahead_m ** 2)
 
 
 def usable(line: CropRowLine, p: ControlParams) -> bool:
@@ -119,7 +126,7 @@ class RowController:
         self._integral = _clamp(self._integral + e * dt, p.integral_limit)
         de = 0.0 if self._prev_error is None or dt <= 0 else (e - self._prev_error) / dt
         self._prev_error = e
-        return p.linear_speed, p.alpha * e + p.ki * self._integral + p.kd * de
+        return p.linear_speed_mps, p.alpha * e + p.ki * self._integral + p.kd * de
 
     def update(self, dtheta: float, dlx2: float, dt: float) -> tuple[float, float]:
         """(v, ω) of the paper's law to command now, within the speed and acceleration limits."""
@@ -136,8 +143,8 @@ class RowController:
         if p.law == "curve":
             w = curve_law(v, *args, p)
         else:
-            w = pursuit_law(max(v, 0.1), *args, p.lookahead)
-        return self.limited(p.linear_speed, w, dt)
+            w = pursuit_law(max(v, 0.1), *args, p.lookahead_m)
+        return self.limited(p.linear_speed_mps, w, dt)
 
     def stop(self, dt: float) -> tuple[float, float]:
         """Decelerate towards zero within the limits (used when the line is lost or stale)."""
@@ -147,14 +154,17 @@ class RowController:
     def limited(self, v_t: float, w_t: float, dt: float) -> tuple[float, float]:
         """Command (v_t, w_t) within the speed and acceleration limits, from the last command."""
         p = self.p
-        self.v = rate_limit(self.v, _clamp(v_t, p.max_linear), p.max_linear_accel, dt)
-        self.w = rate_limit(self.w, _clamp(w_t, p.max_angular), p.max_angular_accel, dt)
+        self.v = rate_limit(self.v, _clamp(v_t, p.max_linear_mps), p.max_linear_accel_mps2, dt)
+        self.w = rate_limit(self.w, _clamp(w_t, p.max_angular_radps), p.max_angular_accel_radps2, dt)
         return self.v, self.w
 
 
 @dataclass(frozen=True)
 class SafetyParams:
-    stale_timeout: float = setting(STALE_AFTER_S, "seconds without a line before stopping", 0.01, 10.0)
+    # earlier names of fields: a value given by one is refused, naming the field's name now
+    RENAMED: ClassVar[dict[str, str]] = {"stale_timeout": "stale_timeout_s"}
+
+    stale_timeout_s: float = setting(STALE_AFTER_S, "seconds without a line before stopping", 0.01, 10.0)
     min_confidence: float = setting(0.1, "lines below this confidence count as bad", 0.0, 1.0)
     max_bad_frames: int = setting(5, "consecutive lost/low-confidence lines before stopping", 1, 1000)
     rearm_after_s: float = setting(
@@ -164,9 +174,9 @@ class SafetyParams:
         0.0, 3600.0)
 
     def __post_init__(self) -> None:
-        if not (self.stale_timeout > 0 and 0 <= self.min_confidence <= 1 and self.max_bad_frames >= 1):
-            raise ValueError("invalid safety parameter(s): stale_timeout > 0, min_confidence within 0..1, "
-                             f"max_bad_frames >= 1 (got {self.stale_timeout}, {self.min_confidence}, "
+        if not (self.stale_timeout_s > 0 and 0 <= self.min_confidence <= 1 and self.max_bad_frames >= 1):
+            raise ValueError("invalid safety parameter(s): stale_timeout_s > 0, min_confidence within 0..1, "
+                             f"max_bad_frames >= 1 (got {self.stale_timeout_s}, {self.min_confidence}, "
                              f"{self.max_bad_frames})")
         if not (math.isfinite(self.rearm_after_s) and self.rearm_after_s >= 0):
             raise ValueError(f"invalid safety parameter: rearm_after_s must be >= 0 s (0 = never latch), "
@@ -230,7 +240,7 @@ class SafetyMonitor:
         """
         stamp = line.stamp
         problem = line.problem()
-        if problem is None and stamp > now + self.p.stale_timeout:
+        if problem is None and stamp > now + self.p.stale_timeout_s:
             problem = f"stamped {stamp - now:.2f} s in the future"
         if problem is not None:
             self.implausible = problem
@@ -249,8 +259,8 @@ class SafetyMonitor:
         if self.last_time is None:
             return Stop(StopReason.NO_LINE)
         age = now - self.last_time
-        if age > self.p.stale_timeout:
-            return Stop(StopReason.STALE, f"{age:.2f} s old > {self.p.stale_timeout:.2f} s")
+        if age > self.p.stale_timeout_s:
+            return Stop(StopReason.STALE, f"{age:.2f} s old > {self.p.stale_timeout_s:.2f} s")
         if self.bad_frames >= self.p.max_bad_frames:
             return Stop(StopReason.LOST, f"{self.bad_frames} frames")
         return None

@@ -2,28 +2,28 @@
 
 States (``State``) and what drives them::
 
-    FOLLOW ──end seen and within approach_distance──▶ END_APPROACH ──base at the end──▶ AT_END
+    FOLLOW ──end seen and within approach_distance_m──▶ END_APPROACH ──base at the end──▶ AT_END
        ▲                                                                                 │
        │                          stop / all rows driven ◀───────────────────────────────┤
        │                                   ▼                                             ▼
-       └──enter_distance on the new row── ENTER ◀── TURN (out, pivot, cross, pivot) ◀────┘
+       └──enter_distance_m on the new row── ENTER ◀── TURN (out, pivot, cross, pivot) ◀────┘
                                                                        DONE (zero velocity)
 
 * FOLLOW steers by the line (the law of ``law.py``) and keeps the end of the row that perception
   reports (``CropRowLine.row_end_m``) as a point in the odometry frame, the median of the last few.
 * END_APPROACH: the last ≈ 2 m of row leave the camera's view (it starts ≈ 1.2 m ahead of the base),
-  so the robot drives them on odometry along the row it saw last, slowing to stop ``end_offset`` m
+  so the robot drives them on odometry along the row it saw last, slowing to stop ``end_offset_m`` m
   past the last plant; estimates of the end still refine it, but only within ``END_GATE`` of it, and
   a line whose curve reaches ``PAST_END`` beyond the end (the headland's, a neighbour's) is not steered by.
-* TURN: out of the row by ``turn_out`` m, pivot 90°, cross one row spacing (the parameter, or the
+* TURN: out of the row by ``turn_out_m`` m, pivot 90°, cross one row spacing (the parameter, or the
   spacing perception measured), pivot 90° again: a footprint that keeps the body out of the crop and
   inside the headland.
-* ENTER: follow the new row; after ``enter_distance`` m it is FOLLOW again.
+* ENTER: follow the new row; after ``enter_distance_m`` m it is FOLLOW again.
 
 Safety (every state): disarm, a stale or implausible line → zero velocity (the node's SafetyMonitor).
 A lost row stops the robot where the row must be seen (FOLLOW, ENTER once the row was found); stale
 odometry stops it where odometry is needed (END_APPROACH, TURN, ENTER). Without any odometry the
-robot follows the row and stops when the end comes within ``approach_distance`` (it cannot cross the
+robot follows the row and stops when the end comes within ``approach_distance_m`` (it cannot cross the
 blind zone). Signs: REP-103 (x forward, y left, yaw counter-clockwise), as ``croprow_msgs_py/line.py``.
 """
 from __future__ import annotations
@@ -32,6 +32,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 from enum import Enum
+from typing import ClassVar
 
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.line import CropRowLine
@@ -72,24 +73,30 @@ class State(Enum):
 class MissionParams:
     """What the robot does at a row's end (node parameters ``mission.*``)."""
 
+    # earlier names of fields: a value given by one is refused, naming the field's name now
+    RENAMED: ClassVar[dict[str, str]] = {"row_spacing": "row_spacing_m", "headland_width": "headland_width_m",
+                                         "end_offset": "end_offset_m", "approach_distance": "approach_distance_m",
+                                         "turn_out": "turn_out_m", "headland_speed": "headland_speed_mps",
+                                         "turn_rate": "turn_rate_radps", "enter_distance": "enter_distance_m",
+                                         "acquire_distance": "acquire_distance_m", "odom_timeout": "odom_timeout_s"}
     at_row_end: str = setting("stop", "stop (default, safe) | turn_left / turn_right (into the neighbouring row "
                                       "on that side, then stop at its end) | serpentine (alternate, rows times)")
     rows: int = setting(0, "serpentine: rows to drive, the first one included (0 = until stopped)", 0, 10000)
     first_turn: str = setting("left", "serpentine: the side of the first turn (left | right)")
-    row_spacing: float = setting(0.0, "m between row centre lines; 0 = the spacing perception measures", 0.0, 5.0)
-    headland_width: float = setting(3.0, "m of headland beyond the row end; the turn must fit inside", 0.5, 50.0)
-    end_offset: float = setting(0.15, "m past the last plant where the base stops (negative: short of it)",
+    row_spacing_m: float = setting(0.0, "m between row centre lines; 0 = the spacing perception measures", 0.0, 5.0)
+    headland_width_m: float = setting(3.0, "m of headland beyond the row end; the turn must fit inside", 0.5, 50.0)
+    end_offset_m: float = setting(0.15, "m past the last plant where the base stops (negative: short of it)",
                                 -2.0, 2.0)
     min_end_confidence: float = setting(0.5, "row-end estimates below this confidence are not used", 0.0, 1.0)
-    approach_distance: float = setting(2.5, "m before the end where odometry takes over from the camera",
+    approach_distance_m: float = setting(2.5, "m before the end where odometry takes over from the camera",
                                        0.5, 20.0)
-    turn_out: float = setting(0.9, "m the base drives past the row end before it turns", 0.0, 20.0)
-    headland_speed: float = setting(0.3, "m/s on the straight legs of the turn", 0.05, 2.0)
-    turn_rate: float = setting(0.6, "rad/s of the pivots", 0.05, 3.0)
-    enter_distance: float = setting(1.5, "m on the new row before it counts as entered (FOLLOW again)", 0.0, 20.0)
-    acquire_distance: float = setting(1.0, "m the robot creeps into the new row looking for it before it stops",
+    turn_out_m: float = setting(0.9, "m the base drives past the row end before it turns", 0.0, 20.0)
+    headland_speed_mps: float = setting(0.3, "m/s on the straight legs of the turn", 0.05, 2.0)
+    turn_rate_radps: float = setting(0.6, "rad/s of the pivots", 0.05, 3.0)
+    enter_distance_m: float = setting(1.5, "m on the new row before it counts as entered (FOLLOW again)", 0.0, 20.0)
+    acquire_distance_m: float = setting(1.0, "m the robot creeps into the new row looking for it before it stops",
                                       0.1, 10.0)
-    odom_timeout: float = setting(0.5, "s after which odometry is stale", 0.01, 10.0)
+    odom_timeout_s: float = setting(0.5, "s after which odometry is stale", 0.01, 10.0)
 
     def __post_init__(self) -> None:
         bad = []
@@ -97,10 +104,10 @@ class MissionParams:
             bad.append(f"at_row_end must be one of {', '.join(AT_ROW_END)} (got {self.at_row_end!r})")
         if self.first_turn not in ("left", "right"):
             bad.append(f"first_turn must be left or right (got {self.first_turn!r})")
-        reach = self.end_offset + self.turn_out + HALF_BODY
-        if self.at_row_end != "stop" and reach > self.headland_width:
-            bad.append(f"the turn reaches {reach:.2f} m into the headland (end_offset + turn_out + {HALF_BODY} m "
-                       f"of body) but headland_width is {self.headland_width} m")
+        reach = self.end_offset_m + self.turn_out_m + HALF_BODY
+        if self.at_row_end != "stop" and reach > self.headland_width_m:
+            bad.append(f"the turn reaches {reach:.2f} m into the headland (end_offset_m + turn_out_m + {HALF_BODY} m "
+                       f"of body) but headland_width_m is {self.headland_width_m} m")
         if bad:
             raise ValueError("; ".join(bad))
 
@@ -259,15 +266,15 @@ class Mission:
         return xs[len(xs) // 2], ys[len(ys) // 2]
 
     def to_end(self, pose: Pose | None) -> float | None:
-        """Metres from the base to the stopping point (row end + end_offset) along its heading."""
+        """Metres from the base to the stopping point (row end + end_offset_m) along its heading."""
         end = self.row_end
         if end is None or pose is None:
             return None
-        return pose.to_local(*end)[0] + self.p.end_offset
+        return pose.to_local(*end)[0] + self.p.end_offset_m
 
     def spacing(self) -> float | None:
-        if self.p.row_spacing > 0:
-            return self.p.row_spacing
+        if self.p.row_spacing_m > 0:
+            return self.p.row_spacing_m
         if not self._spacing:
             return None
         xs = sorted(self._spacing)
@@ -288,7 +295,7 @@ class Mission:
 
     def step(self, now: float, line: CropRowLine, usable: bool, pose: Pose | None, dt: float) -> Command:
         """The command for this line; ``usable``: the law can steer by it (and safety agrees)."""
-        if pose is not None and now - pose.stamp > self.p.odom_timeout:
+        if pose is not None and now - pose.stamp > self.p.odom_timeout_s:
             pose = None
         if self.needs_odometry and pose is None:
             return Command(0.0, 0.0, Stop(StopReason.ODOM_LOST, f"needed in {self.state.value}"))
@@ -328,7 +335,7 @@ class Mission:
         """The line's curve reaches more than ``PAST_END`` beyond the row's end: it is fitted to something
         else than the row (whose plants stop there)."""
         left = self.to_end(pose)
-        return left is not None and line.has_curve and line.curve_far_m > left - self.p.end_offset + PAST_END
+        return left is not None and line.has_curve and line.curve_far_m > left - self.p.end_offset_m + PAST_END
 
     def _blind_ref(self) -> RowRef | None:
         """The row for the blind zone, from the robot's own recent path along it (``path_ref``)."""
@@ -338,12 +345,12 @@ class Mission:
 
     def _follow(self, line, usable, pose, dt) -> Command:
         if pose is None and usable and line.has_row_end and line.row_end_confidence >= self.p.min_end_confidence \
-                and line.row_end_m + self.p.end_offset <= self.p.approach_distance:
+                and line.row_end_m + self.p.end_offset_m <= self.p.approach_distance_m:
             # no odometry: the blind zone cannot be crossed, so stop where the end comes near
             self._go(State.DONE, "row end ahead; no odometry to drive the last metres")
             return self._done(line, usable, pose, dt)
         left = self.to_end(pose)
-        if left is not None and left <= self.p.approach_distance:
+        if left is not None and left <= self.p.approach_distance_m:
             self._go(State.END_APPROACH, f"row end {left:.2f} m ahead")
             return self._approach(line, usable, pose, dt)
         if not usable:  # a bad frame: repeat the last command until the safety monitor says lost
@@ -371,7 +378,7 @@ class Mission:
             self._go(State.AT_END, f"at the row end ({left:+.2f} m)")
             return self._at_end(line, usable, pose, dt)
         # v² = 2·a·s: arrive with zero speed at the stopping point, within the acceleration limit
-        v = min(self.law.p.linear_speed, math.sqrt(2 * self.law.p.max_linear_accel * 0.8 * max(left, 0.0)))
+        v = min(self.law.p.linear_speed_mps, math.sqrt(2 * self.law.p.max_linear_accel_mps2 * 0.8 * max(left, 0.0)))
         return Command(*self._steer_by_row(line, usable, pose, dt, max(v, 0.05)))
 
     def _at_end(self, line, usable, pose, dt) -> Command:
@@ -383,7 +390,7 @@ class Mission:
             return self._done(line, usable, pose, dt)
         spacing = self.spacing()
         if spacing is None:
-            self._go(State.DONE, "row spacing unknown (set mission.row_spacing): stopped at the row end")
+            self._go(State.DONE, "row spacing unknown (set mission.row_spacing_m): stopped at the row end")
             return self._done(line, usable, pose, dt)
         if mode == "serpentine":
             first = 1 if self.p.first_turn == "left" else -1
@@ -402,7 +409,7 @@ class Mission:
     def _plan(self, pose: Pose, row_dir: float, side: int, spacing: float) -> list:
         """Legs of the headland turn: ('drive', heading, distance) and ('pivot', heading)."""
         cross = row_dir + side * math.pi / 2
-        return [("drive", row_dir, self.p.turn_out), ("pivot", cross), ("drive", cross, spacing),
+        return [("drive", row_dir, self.p.turn_out_m), ("pivot", cross), ("drive", cross, spacing),
                 ("pivot", row_dir + math.pi)]
 
     def _turning(self, line, usable, pose, dt) -> Command:
@@ -411,7 +418,7 @@ class Mission:
             err = wrap(leg[1] - pose.yaw)
             if abs(err) < math.radians(1.0):
                 return self._next_leg(pose, dt)
-            w = max(-self.p.turn_rate, min(self.p.turn_rate, 2.5 * err))
+            w = max(-self.p.turn_rate_radps, min(self.p.turn_rate_radps, 2.5 * err))
             return Command(*self.law.limited(0.0, w, dt))
         _, heading, distance = leg
         start = self._leg_start
@@ -421,7 +428,7 @@ class Mission:
         if left <= 0.005:
             return self._next_leg(pose, dt)
         aside = -(pose.x - start.x) * s + (pose.y - start.y) * c  # left of the leg's line
-        v = min(self.p.headland_speed, math.sqrt(2 * self.law.p.max_linear_accel * 0.8 * left))
+        v = min(self.p.headland_speed_mps, math.sqrt(2 * self.law.p.max_linear_accel_mps2 * 0.8 * left))
         w = 3.0 * wrap(heading - pose.yaw) - 3.0 * aside
         return Command(*self.law.limited(max(v, 0.05), w, dt))
 
@@ -445,19 +452,19 @@ class Mission:
             if not self._found_new_row:
                 self._found_new_row = True
                 self.reason = "following the new row"
-            if driven >= self.p.enter_distance:
+            if driven >= self.p.enter_distance_m:
                 self._go(State.FOLLOW, "following the row")
             return Command(*self.law.follow(line, dt))
         if self._found_new_row:  # as in FOLLOW: the safety monitor stops it after max_bad_frames
             return Command(self.law.v, self.law.w)
-        if driven >= self.p.acquire_distance:
+        if driven >= self.p.acquire_distance_m:
             return Command(0.0, 0.0, Stop(StopReason.LOST, f"no row after {driven:.2f} m into the next row"))
         return Command(*self._creep(pose, dt))
 
     def _creep(self, pose: Pose, dt: float) -> tuple[float, float]:
         """Straight on, slowly, in the direction the turn ended (looking for the new row)."""
         heading = self._row_start.yaw
-        return self.law.limited(0.5 * self.p.headland_speed, 2.0 * wrap(heading - pose.yaw), dt)
+        return self.law.limited(0.5 * self.p.headland_speed_mps, 2.0 * wrap(heading - pose.yaw), dt)
 
     def _done(self, line, usable, pose, dt) -> Command:
         self.law.limited(0.0, 0.0, 1e9)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import ClassVar
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
@@ -59,6 +60,9 @@ class ActiveGoal:
 class ControllerSettings:
     """The node's own parameters (the law's and the safety monitor's are ControlParams and SafetyParams)."""
 
+    # earlier names of fields: a value given by one is refused, naming the field's name now
+    RENAMED: ClassVar[dict[str, str]] = {"watchdog_rate": "watchdog_rate_hz",
+                                         "min_publish_rate": "min_publish_rate_hz"}
     line_topic: str = setting(names.LINE, f"input: crop-row line ({LINE_TYPE})", live=False)
     cmd_vel_topic: str = setting(names.CMD_VEL, "output velocity topic", live=False)
     odom_topic: str = setting(names.ODOM, "input: nav_msgs/Odometry that drives the row end and the headland turn; "
@@ -75,19 +79,19 @@ class ControllerSettings:
                                           "(std_srvs/SetBool) first", live=False)
     managed: bool = setting(False, "wait unconfigured for a lifecycle manager (lifecycle_msgs ChangeState on "
                                    "~/change_state); false: configure and activate at start", live=False)
-    watchdog_rate: float = setting(20.0, "Hz of the stale-line check that publishes zero velocity", 1.0, 200.0,
+    watchdog_rate_hz: float = setting(20.0, "Hz of the stale-line check that publishes zero velocity", 1.0, 200.0,
                                    live=False)
-    min_publish_rate: float = setting(
+    min_publish_rate_hz: float = setting(
         10.0, "while armed, cmd_vel at least this often: the last command is repeated between slow lines "
               "(Clearpath's twist_mux drops an external cmd_vel after 0.5 s); the stale limit still stops it",
         1.0, 200.0, live=False)
 
     def __post_init__(self) -> None:
-        if not 1.0 <= self.watchdog_rate <= 200.0:
-            raise ValueError(f"watchdog_rate must be within 1..200 Hz, got {self.watchdog_rate}")
-        if not 1.0 <= self.min_publish_rate <= self.watchdog_rate:
-            raise ValueError(f"min_publish_rate must be within 1 Hz..watchdog_rate ({self.watchdog_rate} Hz), "
-                             f"got {self.min_publish_rate}")
+        if not 1.0 <= self.watchdog_rate_hz <= 200.0:
+            raise ValueError(f"watchdog_rate_hz must be within 1..200 Hz, got {self.watchdog_rate_hz}")
+        if not 1.0 <= self.min_publish_rate_hz <= self.watchdog_rate_hz:
+            raise ValueError(f"min_publish_rate_hz must be within 1 Hz..watchdog_rate_hz ({self.watchdog_rate_hz} Hz), "
+                             f"got {self.min_publish_rate_hz}")
 
 
 class ControllerNode(ManagedSteps, LifecycleNode):
@@ -121,9 +125,9 @@ class ControllerNode(ManagedSteps, LifecycleNode):
 
     def _configure(self) -> None:
         s: ControllerSettings = self.params["node"]
-        # the watchdog ticks every 1/watchdog_rate: repeat at the tick that keeps min_publish_rate, with
-        # half a tick of slack for timer jitter (at exactly 1/min_publish_rate a late tick waits one more)
-        self._hold_after = 1.0 / s.min_publish_rate - 0.5 / s.watchdog_rate
+        # the watchdog ticks every 1/watchdog_rate_hz: repeat at the tick that keeps min_publish_rate_hz, with
+        # half a tick of slack for timer jitter (at exactly 1/min_publish_rate_hz a late tick waits one more)
+        self._hold_after = 1.0 / s.min_publish_rate_hz - 0.5 / s.watchdog_rate_hz
         msg_type = TwistStamped if s.stamped else Twist
         self.cmd_pub = self.create_publisher(msg_type, s.cmd_vel_topic, qos.CMD_VEL)
         self.diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
@@ -138,7 +142,7 @@ class ControllerNode(ManagedSteps, LifecycleNode):
             # replaced by the next. A one-shot latched publisher started before this node is not seen.
             self._entities.append(self.create_subscription(Bool, s.estop_topic, self._on_estop, qos.ESTOP))
         self._entities += [self.create_service(SetBool, "~/enable", self._on_enable),
-                           self.create_timer(1.0 / s.watchdog_rate, self._watchdog),
+                           self.create_timer(1.0 / s.watchdog_rate_hz, self._watchdog),
                            self.create_timer(1.0, self._publish_diagnostics),
                            self.create_timer(1.0 / FEEDBACK_HZ, self._goal_tick,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))]
@@ -148,7 +152,7 @@ class ControllerNode(ManagedSteps, LifecycleNode):
         c, m = self.law.p, self.mission.p
         self.get_logger().info(
             f"configured: {s.line_topic} + {s.odom_topic} → "
-            f"{s.cmd_vel_topic} ({msg_type.__name__}), law {c.law}, V* = {c.linear_speed} m/s, α = {c.alpha}, "
+            f"{s.cmd_vel_topic} ({msg_type.__name__}), law {c.law}, V* = {c.linear_speed_mps} m/s, α = {c.alpha}, "
             f"w1 = {c.w1}, w2 = {c.w2}; at the row end: {m.at_row_end}; e-stop input "
             f"{self.resolve_topic_name(s.estop_topic) if s.estop_topic else 'none'}; " + (
                 f"outages over {self.safety.p.rearm_after_s:g} s disarm" if self.safety.p.rearm_after_s > 0
@@ -318,7 +322,7 @@ class ControllerNode(ManagedSteps, LifecycleNode):
         now = self._now()
         stop = self.follower.safety_stop(now)
         if stop is None and self.mission.needs_odometry and (
-                self.pose is None or now - self.pose.stamp > self.mission.p.odom_timeout):
+                self.pose is None or now - self.pose.stamp > self.mission.p.odom_timeout_s):
             stop = Stop(StopReason.ODOM_LOST, f"needed in {self.mission.state.value}")
         if stop:
             self._stop_for(stop)
@@ -327,7 +331,7 @@ class ControllerNode(ManagedSteps, LifecycleNode):
 
     def _mission_values(self) -> dict:
         m, pose = self.mission, self.pose
-        fresh = pose if pose is not None and self._now() - pose.stamp <= m.p.odom_timeout else None
+        fresh = pose if pose is not None and self._now() - pose.stamp <= m.p.odom_timeout_s else None
         to_end, along, spacing = m.to_end(fresh), m.along_row(fresh), m.spacing()
         return {"state": m.state.name, "reason": m.reason, "rows_done": m.rows_done, "turns": m.turns,
                 "at_row_end": m.p.at_row_end, "along_row_m": None if along is None else round(along, 3),
@@ -370,7 +374,7 @@ class ControllerNode(ManagedSteps, LifecycleNode):
 
     # --- the FollowRow action -------------------------------------------------------------
     def _odom_fresh(self) -> bool:
-        return self.pose is not None and self._now() - self.pose.stamp <= self.mission.p.odom_timeout
+        return self.pose is not None and self._now() - self.pose.stamp <= self.mission.p.odom_timeout_s
 
     def _start_goal(self, handle) -> Outcome | None:
         """Arm and drive the mission for the goal; the outcome when it is refused. A second goal is refused
@@ -442,7 +446,7 @@ class ControllerNode(ManagedSteps, LifecycleNode):
             self._end_goal(outcome)
             return
         line = self.follower.last_line
-        if line is not None and self._now() - line.stamp > self.safety.p.stale_timeout:
+        if line is not None and self._now() - line.stamp > self.safety.p.stale_timeout_s:
             line = None
         to_end = m.to_end(self.pose if self._odom_fresh() else None)
         f = goal.run.feedback(m.state, m.rows_done, line, to_end)

@@ -64,6 +64,22 @@ def describe(cls) -> list[Setting]:
     return out
 
 
+def renamed(cls) -> dict[str, str]:
+    """A parameter dataclass's earlier field names → their names now (its ``RENAMED`` class variable): a
+    value given by an old name is refused with the new one, never dropped in silence."""
+    return dict(getattr(cls, "RENAMED", {}))
+
+
+def refuse_renamed(cls, names, where: str = "", key_prefix: str = "") -> None:
+    """ConfigError naming each of ``names`` that is an earlier name of a field of ``cls`` and its name now."""
+    moved = renamed(cls)
+    old = [n for n in names if n in moved]
+    if old:
+        prefix = f"{where}: " if where else ""
+        raise ConfigError(prefix + "; ".join(f"{key_prefix}{n} is now {key_prefix}{moved[n]} (units in the name)"
+                                             for n in old))
+
+
 def coerce(default: Any, value: Any, name: str) -> Any:
     """``value`` as the type of ``default`` (bool, int, float, str or tuple of floats); ConfigError else."""
     try:
@@ -104,6 +120,7 @@ def build(cls, values: dict[str, Any], where: str = "", base=None, key_prefix: s
     prefix = f"{where}: " if where else ""
     known = {s.name: s for s in describe(cls)}
     unknown = sorted(set(values) - set(known))
+    refuse_renamed(cls, unknown, where, key_prefix)
     if unknown:
         raise ConfigError(f"{prefix}unknown key(s) {', '.join(key_prefix + k for k in unknown)} "
                           f"(known: {', '.join(known)})")

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 # Plausibility limits for lines coming over the graph (anyone may publish on /croprow/line).
 MAX_IMAGE_SIDE = 16384  # px; a 16K frame is far beyond any camera croprow is run with
 LINE_MARGIN = 1.0  # a row end may lie this many image widths outside the frame (steep rows)
-STALE_AFTER_S = 0.5  # a line whose image is older than this is stale (the controller's default stale_timeout)
+STALE_AFTER_S = 0.5  # a line whose image is older than this is stale (the controller's default stale_timeout_s)
 
 RECORD_FIELDS = ("stamp", "frame_id", "width", "height", "found", "lx1", "lx2", "theta_deg", "offset",
                  "confidence", "anchor_fallback", "latency_ms", "row_offset_m", "row_heading_deg", "row_curvature",

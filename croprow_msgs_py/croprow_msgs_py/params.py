@@ -13,7 +13,7 @@ from typing import Any, Callable
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 
-from .config import Setting, build, describe
+from .config import Setting, build, describe, refuse_renamed
 from .errors import ConfigError, StartupError
 
 
@@ -42,7 +42,14 @@ class ParameterHandler:
         self.on_change = on_change
         self._values: dict[str, Any] = {}
         self._owner: dict[str, tuple[str, str]] = {}  # ROS name → (group key, field name)
+        # rclpy keeps every -p and params-file value here, declared or not: an earlier name would be ignored
+        given = getattr(node, "_parameter_overrides", {})
         for key, (cls, prefix) in groups.items():
+            try:
+                refuse_renamed(cls, [n[len(prefix):] for n in given if n.startswith(prefix)],
+                               f"{node.get_name()} parameters", prefix)
+            except ConfigError as exc:
+                raise StartupError(str(exc)) from None
             start = {}
             for s in describe(cls):
                 name = prefix + s.name

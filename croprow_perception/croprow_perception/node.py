@@ -15,6 +15,7 @@ import time
 import traceback
 from collections import deque
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -56,6 +57,8 @@ COLOURLESS_MESSAGE = ("camera frames carry no colour (a mono stream or a grey im
 class PerceptionSettings:
     """The node's own parameters (the Triangle Scan's are TSMParams, as ``tsm.*``)."""
 
+    # earlier names of fields: a value given by one is refused, naming the field's name now
+    RENAMED: ClassVar[dict[str, str]] = {"diagnostics_period": "diagnostics_period_s"}
     model_path: str = setting("", "U-Net checkpoint file; empty = the model shipped with croprow", live=False)
     device: str = setting("cpu", "torch device (cpu, cuda, cuda:1, …)", live=False)
     threads: int = setting(2, "torch CPU threads", 1, 256, live=False)
@@ -74,15 +77,15 @@ class PerceptionSettings:
     line_topic: str = setting(names.LINE, f"output: {LINE_TYPE} crop-row line", live=False)
     publish_overlay: bool = setting(False, "publish the debug overlay image (mask, ROI, line)", live=False)
     overlay_topic: str = setting(names.OVERLAY, "output: debug overlay, sensor_msgs/Image rgb8", live=False)
-    diagnostics_period: float = setting(1.0, "seconds between /diagnostics messages", 0.05, 60.0, live=False)
+    diagnostics_period_s: float = setting(1.0, "seconds between /diagnostics messages", 0.05, 60.0, live=False)
     fallback_warn_rate: float = setting(
         0.5, "warn in diagnostics when this share of frames used the preset anchor", 0.0, 1.0)
     managed: bool = setting(False, "wait unconfigured for a lifecycle manager (lifecycle_msgs ChangeState on "
                                    "~/change_state); false: configure and activate at start", live=False)
 
     def __post_init__(self) -> None:
-        if not (self.threads >= 1 and 0.05 <= self.diagnostics_period <= 60 and 0 <= self.fallback_warn_rate <= 1):
-            raise ValueError("threads >= 1, diagnostics_period within 0.05..60 s and fallback_warn_rate within 0..1")
+        if not (self.threads >= 1 and 0.05 <= self.diagnostics_period_s <= 60 and 0 <= self.fallback_warn_rate <= 1):
+            raise ValueError("threads >= 1, diagnostics_period_s within 0.05..60 s and fallback_warn_rate within 0..1")
 
 
 @dataclass(frozen=True)
@@ -149,7 +152,7 @@ class PerceptionNode(ManagedSteps, LifecycleNode):
         self._stamps: deque[float] = deque(maxlen=100)
         self._last_error = ""
         self._last_error_time = -1e9
-        self._entities.append(self.create_timer(s.diagnostics_period, self._publish_diagnostics))
+        self._entities.append(self.create_timer(s.diagnostics_period_s, self._publish_diagnostics))
         # two stages, each on its own thread and each keeping only the newest item: decoding the next
         # frame (JPEG, resize, normalise: ≈ 16 of ≈ 50 ms of CPU a frame here) runs beside the network
         # on the last one, on a core the network leaves (1280x720 JPEG from an outside driver at 30 Hz:

@@ -6,6 +6,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass
+from typing import ClassVar
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Twist, TwistStamped, Vector3Stamped
@@ -32,14 +33,18 @@ from .simulation import Simulation
 class SimSettings:
     """Parameters of the simulator node (the field, camera and robot come from the scenario)."""
 
+    # earlier names of fields: a value given by one is refused, naming the field's name now
+    RENAMED: ClassVar[dict[str, str]] = {"lockstep_timeout": "lockstep_timeout_s", "start_x": "start_x_m",
+                                         "start_lateral": "start_lateral_m", "depth_rate": "depth_rate_hz",
+                                         "imu_rate": "imu_rate_hz"}
     scenario: str = setting("", "scenario YAML file or name in croprow_sim/scenarios (empty = default)", live=False)
     scenario_set: str = setting("", "overrides 'section.key=value;…' applied to the scenario", live=False)
     lockstep: bool = setting(True, "publish the next frame only after perception and controller answered")
-    lockstep_timeout: float = setting(0.4, "wall seconds to wait for an answer before going on", 0.01, 60.0)
+    lockstep_timeout_s: float = setting(0.4, "wall seconds to wait for an answer before going on", 0.01, 60.0)
     camera: bool = setting(True, "publish camera frames; false: a camera outage (odometry and /clock go on, in "
                                  "real time: no frame to wait for)")
-    start_x: float = setting(0.0, "start position along the row (m)", live=False)
-    start_lateral: float = setting(0.0, "start offset from the row, left positive (m)", live=False)
+    start_x_m: float = setting(0.0, "start position along the row (m)", live=False)
+    start_lateral_m: float = setting(0.0, "start offset from the row, left positive (m)", live=False)
     start_heading_deg: float = setting(0.0, "start heading relative to the row, left positive (deg)", live=False)
     cmd_vel_stamped: bool = setting(True, "cmd_vel is geometry_msgs/TwistStamped (false: Twist)", live=False)
     stop_at_row_end: bool = setting(True, "servoing trials: pause when the robot has driven row_length of rows "
@@ -49,16 +54,16 @@ class SimSettings:
                                     "endless row (croprow bench soak); before stop_at_row_end")
     publish_compressed: bool = setting(False, "also publish JPEG CompressedImage on .../image_raw/compressed",
                                        live=False)
-    depth_rate: float = setting(0.0, "aligned depth images per simulated second (0 = none; each costs a render "
+    depth_rate_hz: float = setting(0.0, "aligned depth images per simulated second (0 = none; each costs a render "
                                      "as long as a colour frame's)", 0.0, 30.0, live=False)
-    imu_rate: float = setting(0.0, "IMU samples per simulated second on camera/camera/imu (0 = none)", 0.0, 400.0,
+    imu_rate_hz: float = setting(0.0, "IMU samples per simulated second on camera/camera/imu (0 = none)", 0.0, 400.0,
                               live=False)
 
     def __post_init__(self) -> None:
-        if not 0.01 <= self.lockstep_timeout <= 60:
-            raise ValueError(f"lockstep_timeout must be within 0.01..60 s, got {self.lockstep_timeout}")
-        if not (0 <= self.depth_rate <= 30 and 0 <= self.imu_rate <= 400):
-            raise ValueError("depth_rate within 0..30 Hz and imu_rate within 0..400 Hz (0 = off)")
+        if not 0.01 <= self.lockstep_timeout_s <= 60:
+            raise ValueError(f"lockstep_timeout_s must be within 0.01..60 s, got {self.lockstep_timeout_s}")
+        if not (0 <= self.depth_rate_hz <= 30 and 0 <= self.imu_rate_hz <= 400):
+            raise ValueError("depth_rate_hz within 0..30 Hz and imu_rate_hz within 0..400 Hz (0 = off)")
 
 
 def imu_message(accel, gyro, stamp: Time, accel_sd: float, gyro_sd: float) -> Imu:
@@ -121,16 +126,16 @@ class SimNode(Node):
         except ScenarioError as exc:
             raise StartupError(str(exc)) from None
         self.sim = Simulation(self.scenario)
-        self.sim.reset(p.start_x, p.start_lateral, p.start_heading_deg)
+        self.sim.reset(p.start_x_m, p.start_lateral_m, p.start_heading_deg)
         self.period = 1.0 / self.scenario.camera.rate
         self.image_pub = self.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
         self.info_pub = self.create_publisher(CameraInfo, names.CAMERA_INFO, qos.CAMERA_PUB)
         self.compressed_pub = self.create_publisher(CompressedImage, names.CAMERA_COMPRESSED, qos.CAMERA_PUB) \
             if p.publish_compressed else None
-        self.depth_pub = self.create_publisher(Image, names.CAMERA_DEPTH, qos.CAMERA_PUB) if p.depth_rate else None
+        self.depth_pub = self.create_publisher(Image, names.CAMERA_DEPTH, qos.CAMERA_PUB) if p.depth_rate_hz else None
         self.depth_info_pub = self.create_publisher(CameraInfo, names.CAMERA_DEPTH_INFO, qos.CAMERA_PUB) \
-            if p.depth_rate else None
-        self.imu_pub = self.create_publisher(Imu, names.CAMERA_IMU, qos.RESULT) if p.imu_rate else None
+            if p.depth_rate_hz else None
+        self.imu_pub = self.create_publisher(Imu, names.CAMERA_IMU, qos.RESULT) if p.imu_rate_hz else None
         self._next_depth = 0.0  # sim time of the next depth image
         self._next_imu = 0.0  # sim time of the next IMU sample
         self.odom_pub = self.create_publisher(Odometry, names.ODOM, qos.RESULT)
@@ -159,8 +164,8 @@ class SimNode(Node):
             f"scenario {self.scenario.name}: {len(self.sim.field.plants)} plants, "
             f"{self.scenario.camera.width}x{self.scenario.camera.height} @ {self.scenario.camera.rate} Hz, "
             f"lockstep {'on' if p.lockstep else 'off'}"
-            + (f", aligned depth @ {p.depth_rate:g} Hz" if p.depth_rate else "")
-            + (f", IMU @ {p.imu_rate:g} Hz" if p.imu_rate else ""))
+            + (f", aligned depth @ {p.depth_rate_hz:g} Hz" if p.depth_rate_hz else "")
+            + (f", IMU @ {p.imu_rate_hz:g} Hz" if p.imu_rate_hz else ""))
         if autostart:
             self.start()
 
@@ -259,7 +264,7 @@ class SimNode(Node):
         self._publish_depth(stamp)
 
     def _publish_depth(self, stamp: Time) -> None:
-        rate = self.settings["node"].depth_rate
+        rate = self.settings["node"].depth_rate_hz
         if self.depth_pub is None or self.sim.time + 1e-9 < self._next_depth:
             return
         self._next_depth = self.sim.time + 1.0 / rate
@@ -271,7 +276,7 @@ class SimNode(Node):
         """Every IMU sample due by the simulation's time, stamped at its own time."""
         if self.imu_pub is None:
             return
-        period = 1.0 / self.settings["node"].imu_rate
+        period = 1.0 / self.settings["node"].imu_rate_hz
         p = self.sim.scenario.imu
         while self._next_imu <= self.sim.time + 1e-9:
             accel, gyro = self.sim.imu_sample()
@@ -281,7 +286,7 @@ class SimNode(Node):
 
     def wait_for_answer(self) -> None:
         """Lockstep: wait for the line of the current frame and, if a row was found, the cmd_vel."""
-        timeout = self.settings["node"].lockstep_timeout
+        timeout = self.settings["node"].lockstep_timeout_s
         if self._answered.wait(timeout) and (self._line_found or self._controller_answers):
             # an armed controller answers every line, also those without a row (stops, headland turns)
             self._controller_answers = self._cmd_after_line.wait(min(timeout, 0.15))
