@@ -13,13 +13,13 @@ from croprow_msgs_py.config import add_flags, from_flags
 from croprow_msgs_py.errors import ConfigError
 from croprow_msgs_py.plugins import Verbs, examples, renamed
 
-from .bag_detect import OfflineParams
-from .colour import ColourParams
-from .curve import CurveParams
 from .detector import NetworkParams
-from .ground import MountParams
-from .row_end import RowEndParams
-from .tsm import TSMParams
+from .ground.curve import CurveParams
+from .ground.ground import MountParams
+from .ros.bag_detect import OfflineParams
+from .rowline.row_end import RowEndParams
+from .rowline.tsm import TSMParams
+from .segmentation.colour import ColourParams
 
 
 def _thread_args(p: argparse.ArgumentParser) -> None:
@@ -60,8 +60,8 @@ def _labelled_data_arg(p: argparse.ArgumentParser) -> None:
 
 def _scored_data(args: argparse.Namespace) -> tuple[Path, set[str] | None, bool]:
     """(folder, stems to keep or None, upright views only) for ``--data``/``--split``."""
-    from .dataset import data_root
-    from .splits import split_stems
+    from .segmentation.dataset import data_root
+    from .segmentation.splits import split_stems
 
     data = data_root(args.data)
     if not (data / "train" / "image").is_dir() and not (data / "test" / "image").is_dir():
@@ -77,7 +77,7 @@ def _scored_data(args: argparse.Namespace) -> tuple[Path, set[str] | None, bool]
 
 
 def register(verbs: Verbs) -> None:
-    from .train_config import COLOUR_AUGMENTATIONS, GEOMETRIES, TrainConfig
+    from .segmentation.train_config import COLOUR_AUGMENTATIONS, GEOMETRIES, TrainConfig
 
     defaults = {f.name: f.default for f in fields(TrainConfig)}
     p = verbs.verb("train", help="train the crop-row U-Net on a CRDLD-style folder",
@@ -239,7 +239,7 @@ def register(verbs: Verbs) -> None:
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench_bag_detect)
 
-    from .calibrate_io import add_args as add_calibrate_args
+    from .ros.calibrate_io import add_args as add_calibrate_args
 
     c = verbs.verb("calibrate", help="measure the camera's height and pitch with its IMU and aligned depth (robot "
                                      "standing on level ground) and write the camera.* parameter file",
@@ -274,14 +274,14 @@ def register(verbs: Verbs) -> None:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from .calibrate_io import cmd_calibrate as run
+    from .ros.calibrate_io import cmd_calibrate as run
 
     return run(args)
 
 
 def _split(data: Path | None, split: str) -> Path:
     """DATA/split when DATA holds one (a CRDLD root), else DATA itself."""
-    from .dataset import data_root
+    from .segmentation.dataset import data_root
 
     data = data_root(data)
     return data / split if (data / split / "image").is_dir() else data
@@ -290,9 +290,9 @@ def _split(data: Path | None, split: str) -> Path:
 def cmd_train(args: argparse.Namespace) -> int:
     import shutil
 
-    from .splits import split_stems
-    from .train import train
-    from .train_config import TrainConfig
+    from .segmentation.splits import split_stems
+    from .segmentation.train import train
+    from .segmentation.train_config import TrainConfig
 
     train_dirs = [_split(d, "train") for d in (args.data or [None])]
     val_dir, val_split = args.val, None
@@ -323,8 +323,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_split(args: argparse.Namespace) -> int:
-    from .dataset import data_root
-    from .splits import build_manifest, counts, write_manifest
+    from .segmentation.dataset import data_root
+    from .segmentation.splits import build_manifest, counts, write_manifest
 
     if not 0.0 < args.val_fraction < 1.0:
         raise ConfigError(f"--val-fraction must be within (0, 1), got {args.val_fraction}")
@@ -341,8 +341,8 @@ def cmd_split(args: argparse.Namespace) -> int:
 
 
 def cmd_soup(args: argparse.Namespace) -> int:
-    from .model_io import load_checkpoint, save_checkpoint
-    from .train import soup
+    from .segmentation.model_io import load_checkpoint, save_checkpoint
+    from .segmentation.train import soup
 
     loaded = [load_checkpoint(p) for p in args.models]
     extra = dict(loaded[0][1], soup_of=[str(p) for p in args.models])
@@ -353,7 +353,7 @@ def cmd_soup(args: argparse.Namespace) -> int:
 
 def iter_images(paths: list[Path]):
     """Explicit files always (so bad ones get reported); folders contribute their image files."""
-    from .dataset import IMAGE_SUFFIXES
+    from .segmentation.dataset import IMAGE_SUFFIXES
 
     for p in paths:
         if p.is_dir():
@@ -380,9 +380,9 @@ def detect_files(detector, files, overlays: Path | None = None, progress: bool =
 
     from croprow_msgs_py.errors import DataError
 
-    from .dataset import read_rgb
     from .detector import frame_notes
-    from .overlay import draw_detection
+    from .rowline.overlay import draw_detection
+    from .segmentation.dataset import read_rgb
 
     if overlays:
         overlays.mkdir(parents=True, exist_ok=True)
@@ -419,7 +419,7 @@ def cmd_detect(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from .evaluate import evaluate_folder, load_baseline
+    from .evaluation.evaluate import evaluate_folder, load_baseline
 
     data, keep, upright = _scored_data(args)
     block = _block(args.block)
@@ -434,8 +434,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from .corruptions import DEFAULT_SPECS, parse
-    from .robustness import evaluate_robustness
+    from .evaluation.corruptions import DEFAULT_SPECS, parse
+    from .evaluation.robustness import evaluate_robustness
 
     data, keep, upright = _scored_data(args)
     block = _block(args.block)
@@ -460,7 +460,7 @@ def _adapt_flags(p: argparse.ArgumentParser) -> None:
     """One flag a field of adapt.AdaptParams, named as the field (``--min-confidence``), checked by it."""
     from croprow_msgs_py.config import describe
 
-    from .adapt import AdaptParams
+    from .segmentation.adapt import AdaptParams
 
     for s in describe(AdaptParams):
         p.add_argument(f"--{s.name.replace('_', '-')}", dest=f"adapt_{s.name}", default=None, metavar="VALUE",
@@ -468,7 +468,7 @@ def _adapt_flags(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_adapt(args: argparse.Namespace) -> int:
-    from .adapt import AdaptParams, adapt, report_paths
+    from .segmentation.adapt import AdaptParams, adapt, report_paths
 
     params = from_flags(args, AdaptParams, "adapt")
     report = adapt(args.frames, args.out_file, args.model, params, args.image_topic, args.device,
@@ -484,11 +484,11 @@ def cmd_adapt(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_perception(args: argparse.Namespace) -> int:
-    from .bench import bench_perception
+    from .evaluation.bench import bench_perception
 
     if args.frames < 1:
         raise ConfigError("--frames must be at least 1")
-    from .bench import stream_jpegs
+    from .evaluation.bench import stream_jpegs
 
     stream = stream_jpegs(_split(args.stream, "test")) if args.stream else None
     return _print_result(bench_perception(args.model, frames=args.frames, flip_average=args.flip_average,
@@ -502,7 +502,7 @@ def _print_result(result: dict, as_json: bool) -> int:
 
 
 def cmd_bench_bag_detect(args: argparse.Namespace) -> int:
-    from .bag_bench import ONE_AT_A_TIME, bench_bag_detect, default_way, make_stream_bag, parse_sweep
+    from .ros.bag_bench import ONE_AT_A_TIME, bench_bag_detect, default_way, make_stream_bag, parse_sweep
 
     ways = [ONE_AT_A_TIME, default_way()] + (parse_sweep(args.sweep) if args.sweep is not None else [])
     if args.make_from is not None:
@@ -514,8 +514,8 @@ def cmd_bench_bag_detect(args: argparse.Namespace) -> int:
 
 
 def cmd_bag_detect(args: argparse.Namespace) -> int:
-    from .bag_detect import NETWORK_THREADS, OfflineParams, detect_bags
     from .detector import CropRowDetector
+    from .ros.bag_detect import NETWORK_THREADS, OfflineParams, detect_bags
 
     offline = from_flags(args, OfflineParams, "offline")  # a bad flag before the model loads
     detector = CropRowDetector(args.model, threads=_checked_threads(args) or NETWORK_THREADS,

@@ -14,19 +14,30 @@ from croprow_msgs_py.config import setting
 from croprow_msgs_py.errors import DataError
 from croprow_msgs_py.line import CropRowLine
 
-from . import kernels
-from .colour import ColourParams, blue_gains, colour_stats, lift_colour
-from .curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace, row_spacing
-from .ground import GroundCamera, MountParams
-from .model_io import DEFAULT_MODEL, MEAN, STD, load_checkpoint
-from .row_end import RowEnd, RowEndParams, find_row_end
-from .thread_choice import ThreadChooser
-from .tsm import RowLine, TSMParams, row_sums, triangle_scan
-from .unet import InferenceUNet
+from .ground import curve_kernels
+from .ground.curve import CurveParams, GroundRow, fit_ground_row, image_rows, linspace, row_spacing
+from .ground.ground import GroundCamera, MountParams
+from .rowline import tsm_kernels
+from .rowline.row_end import RowEnd, RowEndParams, find_row_end
+from .rowline.tsm import RowLine, TSMParams, row_sums, triangle_scan
+from .segmentation import input_kernels
+from .segmentation.colour import ColourParams, blue_gains, colour_stats, lift_colour
+from .segmentation.model_io import DEFAULT_MODEL, MEAN, STD, load_checkpoint
+from .segmentation.thread_choice import ThreadChooser
+from .segmentation.unet import InferenceUNet
 
 MIN_SIDE = 16
 CURVE_SAMPLES = 12  # points of the ground curve carried in the line message (overlay, viewers)
 SPACING_REACH = 3.5  # m: the neighbouring rows are measured this far ahead (farther they merge in the mask)
+# the compiled loops, each module beside the algorithm it serves
+KERNEL_MODULES = (input_kernels, tsm_kernels, curve_kernels)
+
+
+def warm_up_kernels() -> None:
+    """Compile (or load from numba's cache) every compiled loop for the array types the detector hands
+    it, so that no frame waits for it."""
+    for module in KERNEL_MODULES:
+        module.warm_up()
 
 
 class BadImageError(DataError):
@@ -196,7 +207,7 @@ class CropRowDetector:
             self.segment(np.zeros((self.size[1], self.size[0], 3), np.uint8))
         # and the compiled loops are compiled or loaded from their cache on first use — seconds in a
         # fresh checkout, a fraction of one later
-        kernels.warm_up()
+        warm_up_kernels()
         # ``adaptive_threads``: the network's passes timed, and one thread instead of ``threads`` whenever
         # one runs it faster (thread_choice: a busy machine); CPU only — a GPU's pass does not use them
         if adaptive_threads and self.device.type == "cpu":
@@ -228,7 +239,7 @@ class CropRowDetector:
             # (a reduction by a factor that is not an integer is cv2's slow path). The frame made contiguous
             # and writeable, the one array type compiled at start-up: a message's read-only buffer would be
             # another type, compiled (≈ 3 s) on a frame
-            pixels = kernels.area_resize(np.require(rgb, requirements=("C", "W")), nw, nh)
+            pixels = input_kernels.area_resize(np.require(rgb, requirements=("C", "W")), nw, nh)
         else:  # an enlargement, or a reduction by integers (cv2's fast path)
             pixels = cv2.resize(rgb, self.size, interpolation=cv2.INTER_AREA).astype(np.float32)
         view = torch.from_numpy(pixels)[None].permute(0, 3, 1, 2)  # (1, 3, H, W) over the same memory
@@ -239,8 +250,8 @@ class CropRowDetector:
             pixels = np.ascontiguousarray(lifted[0].permute(1, 2, 0).numpy())
             stats = colour_stats(lifted)
         gains, gain = blue_gains(lifted, self.colour.blue_floor, stats)
-        # the gains, their clipping and the normalisation in one compiled pass (kernels.normalise)
-        x = kernels.normalise(pixels, gains[0].numpy(), MEAN, STD)
+        # the gains, their clipping and the normalisation in one compiled pass (input_kernels.normalise)
+        x = input_kernels.normalise(pixels, gains[0].numpy(), MEAN, STD)
         x = torch.from_numpy(x)[None].permute(0, 3, 1, 2)  # channels-last, as the network runs it
         return Prepared(x.to(self.device, memory_format=torch.channels_last), colour_gain, float(gain[0]))
 

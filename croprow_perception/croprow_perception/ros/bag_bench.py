@@ -12,12 +12,12 @@ import torch
 
 from croprow_msgs_py import names
 from croprow_msgs_py.errors import ConfigError
-from croprow_perception.cpu import CpuMeter, describe, process_cpu_seconds
 
+from ..detector import CropRowDetector
+from ..evaluation.bench import stream_jpegs
+from ..evaluation.cpu import CpuMeter, describe, process_cpu_seconds
+from ..segmentation.thread_choice import ThreadChooser
 from .bag_detect import OfflineParams, bag_detect
-from .bench import stream_jpegs
-from .detector import CropRowDetector
-from .thread_choice import ThreadChooser
 
 STREAM_RATE_HZ = 15.0  # the made bag's frames are stamped this far apart
 

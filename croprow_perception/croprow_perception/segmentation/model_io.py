@@ -11,7 +11,7 @@ from .unet import UNet, UNetConfig
 
 MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32) * 255
 STD = np.array([0.229, 0.224, 0.225], dtype=np.float32) * 255
-MODELS = Path(__file__).resolve().parent / "models"
+MODELS = Path(__file__).resolve().parents[1] / "models"  # croprow_perception/models (package data)
 # four seeds of the 192 px network fine-tuned at a 256x112 input, averaged, then two seeds fine-tuned
 # briefly from that soup and averaged again: CRDLD test
 # 0.98° / 7.23 px against the four-seed soup's 1.01° / 7.37 and the 224x160 network's 1.05° / 7.54, 0.87-0.91x

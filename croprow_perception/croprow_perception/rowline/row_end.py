@@ -21,8 +21,8 @@ import numpy as np
 
 from croprow_msgs_py.config import setting
 
-from .curve import GroundRow, _ImageRows, image_rows
-from .ground import GroundCamera
+from ..ground.curve import GroundRow, _ImageRows, image_rows
+from ..ground.ground import GroundCamera
 
 MIN_SEGMENT = 0.25  # m: a run of plants shorter than this (one weed, a clod) is not a row segment
 JOIN = 0.25  # m: occupied image rows closer than this belong to one run (plant spacing ≈ 0.16 m)

@@ -16,7 +16,7 @@ from croprow_msgs_py.config import add_flags, from_flags
 from croprow_msgs_py.errors import CalibrationError, ConfigError, DataError, GraphError
 from croprow_msgs_py.plugins import renamed
 
-from .calibration import CalibrationParams, Intrinsics, calibrate, mount_params, params_yaml, report
+from ..ground.calibration import CalibrationParams, Intrinsics, calibrate, mount_params, params_yaml, report
 
 MAX_DEPTH_FRAMES = 10  # the per-pixel median of this many frames; more only cost memory
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from croprow_msgs_py.errors import DataError
 
-from .ground import GroundCamera, MountParams
+from ..ground.ground import GroundCamera, MountParams
 from .train_config import COLOUR_AUGMENTATIONS, GEOMETRIES
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")  # what cv2.imread reads here

@@ -10,8 +10,8 @@ import time
 
 from croprow_msgs_py.line import CropRowLine
 
-from .curve import CurveParams, RowMemory
-from .detector import CropRowDetector, Detection
+from ..detector import CropRowDetector, Detection
+from ..ground.curve import CurveParams, RowMemory
 from .tracking import RowTracker, TrackParams, Verdict
 from .tsm import ScanWindow, WindowParams
 

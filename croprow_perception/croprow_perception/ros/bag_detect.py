@@ -29,9 +29,9 @@ from croprow_msgs_py.errors import BagError, DataError
 from croprow_msgs_py.image_conv import compressed_to_rgb, compressed_to_rgb_scaled, image_to_rgb, numpy_to_image
 from croprow_msgs_py.line import RECORD_FIELDS
 
-from .detector import CropRowDetector, Detection, Prepared, gain_notes
-from .overlay import draw_detection
-from .tracking import RowTracker
+from ..detector import CropRowDetector, Detection, Prepared, gain_notes
+from ..rowline.overlay import draw_detection
+from ..rowline.tracking import RowTracker
 
 # t: bag receive time (s); then CropRowLine.record(); track: the tracker's verdict (--track)
 CSV_FIELDS = ("t",) + RECORD_FIELDS + ("track", "error")
@@ -236,7 +236,7 @@ def write_detection(detector: CropRowDetector, writer: BagWriter, frame: _Decode
 
 def use_camera_info(reader, store, detector: CropRowDetector, log) -> None:
     """The ground geometry from the bag's first CameraInfo, as the live node does (else the fov)."""
-    from .ground import GroundCamera
+    from ..ground.ground import GroundCamera
 
     infos = [c for c in reader.connections if c.msgtype == "sensor_msgs/msg/CameraInfo"]
     if not infos:  # (rosbags reads every connection when given none)

@@ -24,13 +24,13 @@ import torch
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.errors import ConfigError, DataError
 
+from ..evaluation.metrics import REFERENCE_WIDTH
+from ..rowline.tsm import RowLine
 from .dataset import IMAGE_SUFFIXES, Augmenter, Sample, read_rgb
-from .metrics import REFERENCE_WIDTH
 from .model_io import DEFAULT_MODEL, MODELS, load_checkpoint, save_checkpoint
 from .splits import known_test_hashes, refuse_test_images
 from .train import _batch, _loss
 from .train_config import TrainConfig
-from .tsm import RowLine
 
 IGNORE = 2  # a pseudo-label's value where the frame's and the mirror's maps disagree (left out of the loss)
 _TRAIN_DEFAULTS = {f.name: f.default for f in fields(TrainConfig)}
@@ -120,7 +120,7 @@ def read_frames(source: Path, size: tuple[int, int], most: int = 0, image_topic:
     frames: list[Frame] = []
     unreadable = 0
     if is_bag(source):
-        from .bag_detect import bag_image_count, bag_images
+        from ..ros.bag_detect import bag_image_count, bag_images
 
         topic, total = bag_image_count(source, image_topic)
         wanted = _spread(total, most)
@@ -284,7 +284,7 @@ def adapt(source: Path, out: Path, model_path: str | Path | None = None, p: Adap
     """Self-train the model at ``model_path`` (default: the shipped default) on the frames of ``source`` and
     write it to ``out``, with its report beside it (``report_paths``); returns the report. Nothing is
     written when the frames are refused (NoRowsError)."""
-    from .detector import CropRowDetector
+    from ..detector import CropRowDetector
 
     check_out(out, model_path)
     if threads:

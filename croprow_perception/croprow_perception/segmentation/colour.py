@@ -19,7 +19,7 @@ import torch
 
 from croprow_msgs_py.config import setting
 
-from . import kernels
+from . import input_kernels
 
 # the first percentile of ``relative_chroma`` over the training frames (CRDLD v1 train, 750, and the sim
 # frames of models/README's step 2, 600) as the detector prepares them for the default network: the
@@ -31,7 +31,7 @@ COLOUR_FLOOR = 0.0156
 MAX_LIFT = 4.0
 # relative_chroma looks at every 4th pixel each way (1 792 of a 256×112 input): a frame's colour from a
 # sixteenth of its pixels, so the check that runs on every frame costs little on the decoding stage (compiled
-# with the blue check in one pass: ``kernels.grid_colour``). What the checks and a lift cost a frame:
+# with the blue check in one pass: ``input_kernels.grid_colour``). What the checks and a lift cost a frame:
 # ``python docs/results/perception_v2/blue_lift_mission_fix/blue_lift_time.py`` → perception_v2/flip_average/
 # bench_perception.md (before and after the fold into one pass)
 CHROMA_STEP = 4
@@ -76,8 +76,8 @@ def _own_colour(pixels: torch.Tensor, centre: torch.Tensor) -> torch.Tensor:
 def colour_stats(pixels: torch.Tensor) -> torch.Tensor:
     """For each image of an (N, 3, H, W) batch of pixel values (0–255): its mean colour (R, G, B) on the grid of
     every ``CHROMA_STEP``-th pixel each way and its ``relative_chroma`` — (N, 4) float64, one compiled pass an image
-    (``kernels.grid_colour``; the detector's channels-last input is read where it lies)."""
-    return torch.from_numpy(np.stack([kernels.grid_colour(np.ascontiguousarray(p.permute(1, 2, 0).numpy()),
+    (``input_kernels.grid_colour``; the detector's channels-last input is read where it lies)."""
+    return torch.from_numpy(np.stack([input_kernels.grid_colour(np.ascontiguousarray(p.permute(1, 2, 0).numpy()),
                                                           CHROMA_STEP) for p in pixels]))
 
 
@@ -116,7 +116,7 @@ def blue_gains(pixels: torch.Tensor, floor: float = BLUE_FLOOR,
     """For the pixel values (0–255) ``pixels`` (N, 3, H, W): each image's three channel gains (N, 3) that
     give an image whose mean colour on the grid has a blue / green under ``floor`` more blue — blue / green
     raised to the floor while red / green and the mean of the three gains (1) stay, at most ×``MAX_LIFT`` in
-    blue; the pixels times them, clipped to 0–255, are the lifted image (``kernels.normalise`` does both on
+    blue; the pixels times them, clipped to 0–255, are the lifted image (``input_kernels.normalise`` does both on
     its way to the network's input) — and each image's blue factor before that normalisation (N,). All ones
     for an image with blue enough, and when ``floor`` is 0. ``stats``: their ``colour_stats``, when known."""
     n = pixels.shape[0]

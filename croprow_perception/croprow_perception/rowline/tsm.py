@@ -1,6 +1,6 @@
 """Triangle Scan Method (de Silva et al. 2023, sec. 4.2) plus a sub-pixel line refinement.
 
-Numpy, with the inner loops compiled (``kernels``). Every hyperparameter is resolution independent:
+Numpy, with the inner loops compiled (``tsm_kernels``). Every hyperparameter is resolution independent:
 positions are fractions of the image width, heights fractions of the image height. Paper values
 (512 px): B = 190, C = 350, preset anchor 277, s = 0.2, anchor threshold 0.4·h.
 """
@@ -14,7 +14,7 @@ import numpy as np
 
 from croprow_msgs_py.config import setting
 
-from .kernels import cumulative_row_sums, line_scan_sums, refine_fit
+from .tsm_kernels import cumulative_row_sums, line_scan_sums, refine_fit
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ SPLITS = ("train", "val", "test", "excluded")
 VIEWS = ("whole", "crop")  # the frame squeezed to a square (as the robot's frames reach the network), a 512 px
 # crop of the 16:9 frame
 MANIFEST_FIELDS = ("file", "sha1", "group", "split", "view")
-SHIPPED_DIR = Path(__file__).with_name("manifests")
+SHIPPED_DIR = Path(__file__).resolve().parents[1] / "manifests"  # croprow_perception/manifests (package data)
 FEATURE_SIDE = 256  # px: images are matched at this height (the keypoints of a 512 px frame, 4x faster)
 FEATURES = 300  # SIFT keypoints an image and variant
 STRETCH = 16 / 9  # the squeezed whole frames were 16:9 before

@@ -12,11 +12,11 @@ import torch
 
 from croprow_msgs_py.codec import decode_compressed
 from croprow_msgs_py.errors import DataError
-from croprow_perception.cpu import CpuMeter, describe
 
-from .detector import CropRowDetector, NetworkParams
+from ..detector import CropRowDetector, NetworkParams
+from ..rowline.tsm import triangle_scan
+from .cpu import CpuMeter, describe
 from .synthetic import field_image
-from .tsm import triangle_scan
 
 JPEG_QUALITY = 80  # as the stand-in driver (and realsense2_camera's compressed default) sends
 
@@ -31,7 +31,7 @@ def bench_jpeg(rgb: np.ndarray | None = None) -> bytes:
 def stream_jpegs(folder: Path) -> list[bytes]:
     """``--stream``: a folder's images (a CRDLD split's ``image/`` or any folder of pictures) as the camera
     would send them — 1280×720 JPEG q80 — to time the path over real frames, unsure ones among them."""
-    from .dataset import read_rgb
+    from ..segmentation.dataset import read_rgb
 
     if not folder.is_dir():
         raise DataError(f"{folder}: no such folder of images to stream")

@@ -20,8 +20,8 @@ import numpy as np
 
 from croprow_msgs_py.config import setting
 
-from .ground import GroundCamera
-from .kernels import (
+from ..rowline.tsm import row_sums
+from .curve_kernels import (
     band_centroids,
     band_cover,
     band_points,
@@ -32,7 +32,7 @@ from .kernels import (
     rotated_curve_y,
     sharpest_profile,
 )
-from .tsm import row_sums
+from .ground import GroundCamera
 
 NEAR_START = 2.5  # m: the first fit uses the rows up to here
 MIN_SPAN = 1.0  # m of ground the fitted rows must span: a blob is no row

@@ -35,18 +35,18 @@ from croprow_msgs_py.image_conv import (
 from croprow_msgs_py.line_msg import LINE_TYPE, encode_line, line_message_type
 from croprow_msgs_py.node_main import ManagedSteps, StartupError, bring_up, run_node
 from croprow_msgs_py.params import ParameterHandler
-from croprow_perception.latest import LatestSlot
 
-from .colour import ColourParams
-from .curve import CurveParams
-from .detector import BadImageError, CropRowDetector, NetworkParams, colour_notes
-from .ground import GroundCamera, MountParams
-from .model_io import ModelLoadError
-from .overlay import draw_detection
-from .row_end import RowEndParams
-from .stream import RowStream
-from .tracking import TrackParams, Verdict
-from .tsm import TSMParams, WindowParams
+from ..detector import BadImageError, CropRowDetector, NetworkParams, colour_notes
+from ..ground.curve import CurveParams
+from ..ground.ground import GroundCamera, MountParams
+from ..rowline.overlay import draw_detection
+from ..rowline.row_end import RowEndParams
+from ..rowline.stream import RowStream
+from ..rowline.tracking import TrackParams, Verdict
+from ..rowline.tsm import TSMParams, WindowParams
+from ..segmentation.colour import ColourParams
+from ..segmentation.model_io import ModelLoadError
+from .latest import LatestSlot
 
 COLOURLESS_MESSAGE = ("camera frames carry no colour (a mono stream or a grey image): the network finds rows by "
                       "their colour and reports none, so the robot stays stopped — publish the colour stream")

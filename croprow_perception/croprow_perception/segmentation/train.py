@@ -13,13 +13,13 @@ import torch.nn.functional as F
 
 from croprow_msgs_py.errors import ConfigError
 
+from ..evaluation.groundtruth import central_row_from_label
+from ..evaluation.metrics import REFERENCE_WIDTH, line_error, summarise
+from ..rowline.tsm import TSMParams, triangle_scan
 from .dataset import Augmenter, Sample, list_pairs, load_folder, thin_label
-from .groundtruth import central_row_from_label
-from .metrics import REFERENCE_WIDTH, line_error, summarise
 from .model_io import load_checkpoint, save_checkpoint, to_input
 from .splits import UPRIGHT_DEG, known_test_hashes, refuse_test_images, split_stems
 from .train_config import COLOUR_AUGMENTATIONS, GEOMETRIES, TrainConfig
-from .tsm import TSMParams, triangle_scan
 from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .tsm import RowLine
+from ..rowline.tsm import RowLine
 
 
 def _fit_x_of_y(ys: np.ndarray, xs: np.ndarray, tol: float) -> tuple[float, float]:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .tsm import RowLine
+from ..rowline.tsm import RowLine
 
 REFERENCE_WIDTH = 512  # ΔLx2 is reported in pixels of a 512 px wide image, as in the paper
 # a frame "off" the row: a line this far from the truth steers the robot onto a neighbouring row or the

@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .tsm import RowLine
+from ..rowline.tsm import RowLine
 
 PAPER_CATEGORIES = {
     "a": "horizontal shadow", "b": "front shadow", "c": "small crops", "d": "large crops",

@@ -10,8 +10,10 @@ import numpy as np
 
 from croprow_msgs_py.errors import DataError
 
+from ..rowline.tsm import RowLine
+from ..segmentation.dataset import list_pairs, read_label, read_rgb
+from ..segmentation.splits import UPRIGHT_DEG
 from .categories import auto_categories, read_category_csv
-from .dataset import list_pairs, read_label, read_rgb
 from .groundtruth import central_row_from_label
 from .metrics import (
     BOOTSTRAP_DRAWS,
@@ -26,8 +28,6 @@ from .metrics import (
     report_block,
     summarise,
 )
-from .splits import UPRIGHT_DEG
-from .tsm import RowLine
 
 
 def _records(path: Path, kind: str, parse) -> dict:
@@ -177,7 +177,7 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     ``baseline`` (another run's errors, ``load_baseline``) also the paired difference to it. The
     intervals resample blocks of ``block`` consecutive images (None: the length the errors'
     autocorrelation calls for, ``metrics.report_block``; 1: images taken as independent)."""
-    from .overlay import draw_overlay
+    from ..rowline.overlay import draw_overlay
 
     # the given files first: a bad one fails before anything is written or detected
     preds = _load_predictions(pred_path) if pred_path else None
