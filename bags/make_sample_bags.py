@@ -64,7 +64,7 @@ def sim_bag(out: Path = HERE / "sim_run", seconds: float = 10.0) -> None:
     graph = Graph([
         NodeSpec("sim", "croprow_sim.node", ros_args=["-p", "publish_compressed:=true", "-p", "start_heading_deg:=8.0",
                                                        "-p", "scenario_set:=field.row_count=11"]),
-        NodeSpec("perception", "croprow_perception.node", ros_args=sim_time),
+        NodeSpec("perception", "croprow_perception.ros.node", ros_args=sim_time),
         NodeSpec("controller", "croprow_control.node", ros_args=sim_time + ["-p", "armed_on_start:=true",
                                                                                "-p", "rearm_after_s:=0.0"]),
     ], env)

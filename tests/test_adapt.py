@@ -16,7 +16,7 @@ from rclpy.serialization import serialize_message
 from croprow_msgs_py import names
 from croprow_msgs_py.bags import BagWriter
 from croprow_msgs_py.image_conv import numpy_to_image
-from croprow_perception.model_io import DEFAULT_MODEL, load_checkpoint
+from croprow_perception.segmentation.model_io import DEFAULT_MODEL, load_checkpoint
 
 pytestmark = [pytest.mark.unit]
 

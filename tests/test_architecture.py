@@ -19,8 +19,8 @@ LAYOUT = {
     "croprow_msgs_py": ("the graph contract: topic names, QoS, the line model and message, image conversion, stamps, "
                         "diagnostics keys, errors, the parameter mechanism, the node runner, the verb and node "
                         "plug-in interface, bag files, the in-process probe", set()),
-    "croprow_perception": ("row detection (network, TSM, ground geometry), training, evaluation, its node",
-                           {"croprow_msgs_py"}),
+    "croprow_perception": ("row detection (network, TSM, ground geometry), training, evaluation, its node; "
+                           "sub-packages in PERCEPTION_SUBPACKAGES", {"croprow_msgs_py"}),
     "croprow_control": ("the steering law, the row-end mission, its node", {"croprow_msgs_py"}),
     "croprow_sim": ("the MuJoCo field simulator, its node, the experiments' metrics", {"croprow_msgs_py"}),
     "croprow_bringup": ("the croprow command, launcher, live view, DDS profiles, topic, parameter and bag tools, "
@@ -36,16 +36,27 @@ PACKAGES = tuple(LAYOUT)
 ALLOWED = {pkg: allowed for pkg, (_, allowed) in LAYOUT.items()}
 ROS_MODULES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "geometry_msgs", "nav_msgs",
                "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs", "visualization_msgs", *INTERFACE_PACKAGES}
-# the thin adapters and graph tools: the only modules that may import ROS
+# the thin adapters and graph tools: the only modules that may import ROS (dotted paths inside the package)
 ROS_ADAPTERS = {
     "croprow_msgs_py": {"diagnostics", "image_conv", "line_msg", "mission_msg", "node_main", "params", "probe", "qos",
                         "stamps"},
-    "croprow_perception": {"node", "bag_detect", "bag_bench", "calibrate_io"},
+    "croprow_perception": {"ros.node", "ros.bag_detect", "ros.bag_bench", "ros.calibrate_io"},
     "croprow_control": {"node"},
     "croprow_sim": {"node"},
     "croprow_bringup": {"bag_replay", "bag_tools", "camera_standin", "experiment", "field_experiment", "graph_bench",
                         "param_files", "param_tool", "soak", "topic_tool", "view"},
 }
+# croprow_perception by domain: sub-package → what it holds (beside them: detector.py, the pipeline, and
+# commands.py, the verbs; models/ and manifests/ are package data)
+PERCEPTION_SUBPACKAGES = {
+    "segmentation": "the network, its input (colour checks, compiled input loops), checkpoints, data, training, adapt",
+    "rowline": "mask → central row line: the Triangle Scan, tracking, the row end, the per-frame stream, the overlay",
+    "ground": "pixels ↔ ground plane, the row's ground curve, the mount's calibration",
+    "evaluation": "metrics, ground truth, eval, robustness and its corruptions, benchmarks, synthetic frames",
+    "ros": "the node and the tools that read or write ROS messages: calibrate, bag detect and its benchmark",
+}
+# perception's sub-packages that hold the algorithms: no ROS import anywhere in them
+ALGORITHM_SUBPACKAGES = {"segmentation", "rowline", "ground"}
 # packages whose nodes a package starts by name (entry points) without importing them
 STARTS_NODES_OF = {"croprow_bringup": {"croprow_control"}}
 # python modules → rosdep key ("pip:NAME" for dependencies without a rosdep key)
@@ -71,6 +82,11 @@ def modules(pkg: str):
         yield f, imports_of(f)
 
 
+def dotted(pkg: str, f: Path) -> str:
+    """A module's name inside its package: ``ros.node`` for croprow_perception/ros/node.py."""
+    return ".".join(f.relative_to(ROOT / pkg / pkg).with_suffix("").parts)
+
+
 def test_every_package_folder_is_in_the_layout():
     folders = {p.parent.name for p in ROOT.glob("croprow_*/package.xml")}
     named = set(LAYOUT) | set(INTERFACE_PACKAGES)
@@ -87,9 +103,38 @@ def test_dependencies_point_one_way(pkg):
 @pytest.mark.parametrize("pkg", PACKAGES)
 def test_algorithms_import_no_ros(pkg):
     for f, imps in modules(pkg):
-        if f.stem in ROS_ADAPTERS[pkg] or f.stem == "__init__":
+        if dotted(pkg, f) in ROS_ADAPTERS[pkg] or f.stem == "__init__":
             continue
         assert not imps & ROS_MODULES, f"{f.relative_to(ROOT)} is an algorithm module but imports {imps & ROS_MODULES}"
+
+
+def test_ros_adapters_name_modules_that_exist():
+    for pkg, names in ROS_ADAPTERS.items():
+        present = {dotted(pkg, f) for f, _ in modules(pkg)}
+        assert names <= present, f"{pkg}: ROS_ADAPTERS names {sorted(names - present)}, which are not modules"
+
+
+def test_perception_sub_packages_are_the_agreed_ones():
+    """croprow_perception's folders are its domains (plus the package data), each a package; its top holds
+    only the pipeline and the verbs."""
+    top = ROOT / "croprow_perception" / "croprow_perception"
+    folders = {d.name for d in top.iterdir() if d.is_dir() and d.name != "__pycache__"}
+    assert folders == set(PERCEPTION_SUBPACKAGES) | {"models", "manifests"}
+    assert all((top / sub / "__init__.py").is_file() for sub in PERCEPTION_SUBPACKAGES)
+    assert {f.stem for f in top.glob("*.py")} == {"__init__", "detector", "commands"}
+    assert not list(top.glob("*/*/*.py")), "sub-packages are one level deep"
+
+
+@pytest.mark.parametrize("sub", sorted(ALGORITHM_SUBPACKAGES))
+def test_perception_algorithm_sub_packages_import_no_ros(sub):
+    for f, imps in modules("croprow_perception"):
+        if dotted("croprow_perception", f).split(".")[0] == sub:
+            assert not imps & ROS_MODULES, f"{f.relative_to(ROOT)} imports {sorted(imps & ROS_MODULES)}"
+            assert dotted("croprow_perception", f) not in ROS_ADAPTERS["croprow_perception"]
+
+
+def test_perception_ros_imports_are_in_its_ros_sub_package():
+    assert {name.split(".")[0] for name in ROS_ADAPTERS["croprow_perception"]} == {"ros"}
 
 
 @pytest.mark.parametrize("pkg", PACKAGES)
@@ -138,7 +183,7 @@ def test_entry_points_name_every_verb_and_node_module():
     from croprow_msgs_py.plugins import NODE_GROUP, VERB_GROUP
 
     nodes = {ep.name: ep.value for ep in entry_points(group=NODE_GROUP)}
-    assert nodes == {"perception": "croprow_perception.node", "controller": "croprow_control.node",
+    assert nodes == {"perception": "croprow_perception.ros.node", "controller": "croprow_control.node",
                      "sim": "croprow_sim.node", "replay": "croprow_bringup.bag_replay"}
     verbs = {ep.name: ep.value for ep in entry_points(group=VERB_GROUP)}
     setups = "".join((ROOT / pkg / "setup.py").read_text() for pkg in PACKAGES)

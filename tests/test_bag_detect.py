@@ -31,7 +31,7 @@ def detector():
 
 def node_inputs(detector, bag: Path):
     """Every image of ``bag`` decoded and prepared as the live node does it (reduced JPEG decode)."""
-    from croprow_perception.bag_detect import decode_frame
+    from croprow_perception.ros.bag_detect import decode_frame
 
     reader = open_reader(bag)
     try:
@@ -93,7 +93,7 @@ def test_frames_prepared_together_keep_their_own_colour_gains(detector, fixtures
     threads): those prepare leaves on the detector for that frame alone."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from croprow_perception.corruptions import parse
+    from croprow_perception.evaluation.corruptions import parse
 
     plain = field_frames(fixtures, 1)[0]
     frames = [plain, parse("saturation:0.15")(plain), parse("white-balance:1.4/1/0.6")(plain)] * 4

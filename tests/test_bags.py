@@ -260,8 +260,8 @@ def test_corrupt_image_message_is_reported_and_skipped(tmp_path, fixtures):
 def test_bag_detect_takes_the_ground_geometry_from_the_bags_camera_info(tmp_path, fixtures):
     from sensor_msgs.msg import CameraInfo
 
-    from croprow_perception.bag_detect import bag_detect
     from croprow_perception.detector import CropRowDetector
+    from croprow_perception.ros.bag_detect import bag_detect
 
     info = CameraInfo(width=640, height=360)
     info.k = [500.0, 0.0, 320.0, 0.0, 510.0, 180.0, 0.0, 0.0, 1.0]
@@ -282,7 +282,7 @@ def test_bag_detect_names_a_stream_without_colour(tmp_path, fixtures):
     """A mono camera's frames (mono8) are read, flagged in the .jsonl and counted with a warning: the
     network finds rows by colour and a user should not have to guess why none is found. A pale colour
     frame is counted too, with the factor its colour was scaled by (colour.py)."""
-    from croprow_perception.corruptions import parse
+    from croprow_perception.evaluation.corruptions import parse
 
     bag = tmp_path / "mono"
     grey = [cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY) for rgb in field_frames(fixtures, 2)]

@@ -46,7 +46,7 @@ def test_bench_graph_outside_publisher_is_a_process_on_stock_dds_settings(compre
 
 
 def test_cpu_shares_from_two_proc_stat_readings():
-    from croprow_perception.cpu import machine_shares, parse_proc_stat
+    from croprow_perception.evaluation.cpu import machine_shares, parse_proc_stat
 
     before = parse_proc_stat("cpu  100 0 50 800 50 0 0 0 0 0\ncpu0 1 2 3 4\n")
     after = parse_proc_stat("cpu  160 0 70 850 50 0 0 70 0 0\nintr 5\n")
@@ -57,7 +57,7 @@ def test_cpu_shares_from_two_proc_stat_readings():
 
 
 def test_the_host_is_named_with_its_widest_vector_instructions():
-    from croprow_perception.cpu import describe, parse_cpuinfo
+    from croprow_perception.evaluation.cpu import describe, parse_cpuinfo
 
     two = ("processor\t: 0\nmodel name\t: AMD EPYC  7B13\nflags\t\t: fpu sse4_2 avx fma avx2\n\n"
            "processor\t: 1\nmodel name\t: AMD EPYC  7B13\nflags\t\t: fpu\n")
@@ -74,7 +74,7 @@ def test_the_host_is_named_with_its_widest_vector_instructions():
 
 
 def test_the_meter_times_the_machine_at_both_ends():
-    from croprow_perception.cpu import CpuMeter
+    from croprow_perception.evaluation.cpu import CpuMeter
 
     start, end = CpuMeter({"me": os.getpid()}).read()["reference_ms"]
     assert 0 < start < 1000 and 0 < end < 1000

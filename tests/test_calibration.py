@@ -17,7 +17,7 @@ from croprow_msgs_py import names
 from croprow_msgs_py.bags import BagWriter
 from croprow_msgs_py.errors import CalibrationError, GroundNotVisibleError, RobotMovingError
 from croprow_msgs_py.image_conv import numpy_to_image
-from croprow_perception.calibration import Intrinsics, attitude_from_up, calibrate
+from croprow_perception.ground.calibration import Intrinsics, attitude_from_up, calibrate
 from croprow_sim.d435i import up_in_optical
 from croprow_sim.node import camera_info, imu_message
 from croprow_sim.scenario import load_scenario

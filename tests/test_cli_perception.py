@@ -51,8 +51,8 @@ def test_detect_writes_one_record_per_image_and_survives_bad_files(image_dir, tm
                          ids=["default-192", "shipped-256", "shipped-192-strided"])
 @pytest.mark.slow
 def test_detect_finds_the_central_row_of_field_images(fixtures, tmp_path, model, bound):
-    from croprow_perception.dataset import read_label
-    from croprow_perception.groundtruth import central_row_from_label
+    from croprow_perception.evaluation.groundtruth import central_row_from_label
+    from croprow_perception.segmentation.dataset import read_label
 
     out = tmp_path / "r.jsonl"
     # a bare file name not in the working folder names a shipped model
@@ -102,8 +102,8 @@ def test_eval_runs_detection_and_writes_reports(fixtures, tmp_path):
 
 
 def test_eval_of_given_predictions_with_categories(fixtures, tmp_path):
-    from croprow_perception.dataset import read_label
-    from croprow_perception.groundtruth import central_row_from_label
+    from croprow_perception.evaluation.groundtruth import central_row_from_label
+    from croprow_perception.segmentation.dataset import read_label
 
     preds = tmp_path / "p.jsonl"
     lines = []
@@ -131,8 +131,8 @@ def test_eval_of_given_predictions_with_categories(fixtures, tmp_path):
 def test_eval_against_a_baseline_reports_the_paired_difference(fixtures, tmp_path):
     """The same predictions against themselves differ by nothing; a second set with one line 8 px off at
     512 differs by 8 px on that image (2 px over four) and its interval holds that."""
-    from croprow_perception.dataset import read_label
-    from croprow_perception.groundtruth import central_row_from_label
+    from croprow_perception.evaluation.groundtruth import central_row_from_label
+    from croprow_perception.segmentation.dataset import read_label
 
     runs = {}
     for name, shift in (("exact", 0.0), ("shifted", 5.0)):

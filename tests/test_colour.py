@@ -1,9 +1,9 @@
-"""The colour lift (croprow_perception/colour.py): exact on constructed frames, then in the detector."""
+"""The colour lift (croprow_perception/segmentation/colour.py): exact on constructed frames, then in the detector."""
 import numpy as np
 import pytest
 import torch
 
-from croprow_perception.colour import (
+from croprow_perception.segmentation.colour import (
     BLUE_FLOOR,
     CHROMA_STEP,
     COLOUR_FLOOR,
@@ -39,7 +39,7 @@ def _chroma(x: torch.Tensor) -> np.ndarray:
 
 def _pixels(x: torch.Tensor) -> torch.Tensor:
     """The pixel values (0–255) of the network's normalised input ``x``."""
-    from croprow_perception.model_io import MEAN_T, STD_T
+    from croprow_perception.segmentation.model_io import MEAN_T, STD_T
 
     return x * STD_T + MEAN_T
 
@@ -104,8 +104,8 @@ def test_the_chroma_does_not_see_exposure_or_an_added_cast():
 def test_the_detector_lifts_pale_frames_only(fixtures):
     import cv2
 
-    from croprow_perception.corruptions import parse
     from croprow_perception.detector import CropRowDetector
+    from croprow_perception.evaluation.corruptions import parse
 
     rgb = cv2.cvtColor(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), cv2.COLOR_BGR2RGB)
     on, off = CropRowDetector(threads=1), CropRowDetector(threads=1, colour=ColourParams(floor=0.0))
@@ -123,8 +123,8 @@ def test_detect_records_say_what_the_colour_of_a_frame_was(tmp_path, fixtures):
     import cv2
 
     from croprow_perception.commands import detect_files
-    from croprow_perception.corruptions import parse
     from croprow_perception.detector import CropRowDetector
+    from croprow_perception.evaluation.corruptions import parse
 
     bgr = cv2.resize(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), (640, 360))
     paths = [tmp_path / f"{name}.png" for name in ("as_is", "pale", "grey")]
@@ -182,8 +182,8 @@ def test_a_frame_without_blue_is_capped_and_stays_finite():
 def test_the_detector_notes_a_frame_whose_blue_it_raised(fixtures):
     import cv2
 
-    from croprow_perception.corruptions import parse
     from croprow_perception.detector import CropRowDetector, colour_notes
+    from croprow_perception.evaluation.corruptions import parse
 
     rgb = cv2.cvtColor(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), cv2.COLOR_BGR2RGB)
     det, off = CropRowDetector(threads=1), CropRowDetector(threads=1, colour=ColourParams(blue_floor=0.0))

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from croprow_msgs_py.errors import ConfigError
-from croprow_perception.corruptions import DEFAULT_SPECS, parse
+from croprow_perception.evaluation.corruptions import DEFAULT_SPECS, parse
 
 pytestmark = [pytest.mark.unit]
 

@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 import pytest
 
-from croprow_perception.tsm import TSMParams, triangle_scan
+from croprow_perception.rowline.tsm import TSMParams, triangle_scan
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation
 

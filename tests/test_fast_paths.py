@@ -1,14 +1,15 @@
 """The wrapper-free numpy paths after the U-Net give what numpy's own functions give (they were made to
 cut the per-frame cost, not to change an answer)."""
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 import torch
 
-from croprow_perception.curve import _fit, _median, _row_picker, _solve, linspace
-from croprow_perception.model_io import MEAN, STD, to_input
+from croprow_perception.ground.curve import _fit, _median, _row_picker, _solve, linspace
+from croprow_perception.segmentation.model_io import MEAN, STD, to_input
 
 pytestmark = [pytest.mark.unit]
 
@@ -94,7 +95,7 @@ def test_the_compiled_area_resize_is_cv2s_inter_area_then_to_input_bit_for_bit(h
     """Its weights, float32 sums in OpenCV's order and rounding half to even: the network sees the same
     numbers (camera frames, CRDLD's squares, one axis not reduced, an odd factor, a tiny frame, a
     non-square input from a 1/4- and a 1/2-scale camera frame and from a square)."""
-    from croprow_perception.kernels import area_resize, normalise
+    from croprow_perception.segmentation.input_kernels import area_resize, normalise
 
     rng = np.random.default_rng(h * w)
     noise = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
@@ -110,8 +111,8 @@ def test_the_compiled_area_resize_is_cv2s_inter_area_then_to_input_bit_for_bit(h
 def test_the_compiled_normalisation_applies_each_channels_gain_and_clips():
     """The blue lift as three broadcast ops would do it, in one pass: gains, clipping to 0–255,
     normalisation — within a rounding of float32 (the product is rounded once, not twice)."""
-    from croprow_perception.kernels import normalise
-    from croprow_perception.model_io import MEAN_T, STD_T
+    from croprow_perception.segmentation.input_kernels import normalise
+    from croprow_perception.segmentation.model_io import MEAN_T, STD_T
 
     pixels = np.random.default_rng(3).integers(0, 256, (112, 256, 3)).astype(np.float32)
     gains = np.array([0.85, 0.85, 1.3], np.float32)  # blue × 1.53 over red and green, their mean 1: some clip
@@ -140,7 +141,7 @@ def test_the_detector_input_is_cv2s_for_every_frame_size_and_layout(detector, sh
         assert torch.equal(x, _cv2_input(np.ascontiguousarray(frame), detector.size))
 
 
-# the compiled loops (croprow_perception/kernels.py) against the numpy code they replaced
+# the compiled loops (croprow_perception/*/*_kernels.py) against the numpy code they replaced
 
 def _numpy_line_scan_sums(mask, ax, ay, b, c):
     h_img, w_img = mask.shape
@@ -154,7 +155,7 @@ def _numpy_line_scan_sums(mask, ax, ay, b, c):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_line_scan_sums_are_the_float32_gathers_to_the_bit(seed):
-    from croprow_perception.kernels import line_scan_sums
+    from croprow_perception.rowline.tsm_kernels import line_scan_sums
 
     rng = np.random.default_rng(seed)
     mask = (rng.random((96 + 32 * seed, 160)) > 0.7).astype(np.float32)
@@ -176,8 +177,8 @@ def _numpy_band_sums(csum, centres, half):
 
 
 def test_band_sums_match_numpy_inside_outside_and_on_non_finite_centres():
-    from croprow_perception.kernels import band_range_sums
-    from croprow_perception.tsm import row_sums
+    from croprow_perception.ground.curve_kernels import band_range_sums
+    from croprow_perception.rowline.tsm import row_sums
 
     rng = np.random.default_rng(1)
     mask = rng.random((50, 120)) > 0.5
@@ -192,7 +193,7 @@ def test_band_sums_match_numpy_inside_outside_and_on_non_finite_centres():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_the_sharpest_seed_profile_is_the_bincount_histogram_with_most_squared_counts(seed):
-    from croprow_perception.kernels import sharpest_profile
+    from croprow_perception.ground.curve_kernels import sharpest_profile
 
     rng = np.random.default_rng(seed)
     x = rng.uniform(1.2, 2.5, 900)
@@ -209,8 +210,9 @@ def test_the_sharpest_seed_profile_is_the_bincount_histogram_with_most_squared_c
 
 
 def test_band_centroids_and_cover_match_numpy():
-    from croprow_perception.kernels import band_centroids, band_cover, cumulative_row_sums
-    from croprow_perception.tsm import row_sums
+    from croprow_perception.ground.curve_kernels import band_centroids, band_cover
+    from croprow_perception.rowline.tsm import row_sums
+    from croprow_perception.rowline.tsm_kernels import cumulative_row_sums
 
     rng = np.random.default_rng(2)
     mask = rng.random((60, 100)) > 0.6
@@ -238,8 +240,9 @@ def test_band_centroids_and_cover_match_numpy():
 def test_a_round_of_the_curve_fit_is_the_numpy_code_it_replaced_to_the_bit(rot):
     """``band_points`` and ``curve_residuals`` against ``fit_ground_row``'s arithmetic as array code: which
     rows count, their points, turned, their weights, the residuals — the same bits."""
-    from croprow_perception.curve import _rotate
-    from croprow_perception.kernels import band_centroids, band_points, cumulative_row_sums, curve_residuals
+    from croprow_perception.ground.curve import _rotate
+    from croprow_perception.ground.curve_kernels import band_centroids, band_points, curve_residuals
+    from croprow_perception.rowline.tsm_kernels import cumulative_row_sums
 
     rng = np.random.default_rng(5)
     mask = rng.random((80, 120)) > 0.7
@@ -264,8 +267,8 @@ def test_a_round_of_the_curve_fit_is_the_numpy_code_it_replaced_to_the_bit(rot):
 
 @pytest.mark.parametrize("rot", [0.05, -0.3, 0.8])
 def test_the_rotated_curve_is_numpys_rotation_sort_and_interpolation(rot):
-    from croprow_perception.curve import _rotate
-    from croprow_perception.kernels import rotated_curve_y
+    from croprow_perception.ground.curve import _rotate
+    from croprow_perception.ground.curve_kernels import rotated_curve_y
 
     a, b, c = 0.1, 0.2, 0.04
     xs, gx = np.linspace(-1.0, 12.0, 400), np.linspace(1.2, 7.0, 150)
@@ -298,8 +301,8 @@ def _numpy_refine(csum, csum_u, top, bottom, r, iterations, min_rows):
 
 @pytest.mark.parametrize("seed", range(5))
 def test_the_refinement_is_the_weighted_least_squares_line(seed):
-    from croprow_perception.kernels import refine_fit
-    from croprow_perception.tsm import row_sums
+    from croprow_perception.rowline.tsm import row_sums
+    from croprow_perception.rowline.tsm_kernels import refine_fit
 
     rng = np.random.default_rng(seed)
     h, w = 120, 160
@@ -317,14 +320,16 @@ def test_the_refinement_is_the_weighted_least_squares_line(seed):
 def test_after_the_detector_starts_no_frame_waits_for_a_compile():
     """Every kernel is compiled at start-up for the types the frames bring (a new type would compile
     on a frame: ≈ 0.3–1 s of no line); the rare paths too — the parallel-row search, remembered points."""
-    from croprow_perception import kernels
-    from croprow_perception.curve import CurveParams
-    from croprow_perception.detector import CropRowDetector
-    from croprow_perception.synthetic import field_image
+    from croprow_perception.detector import KERNEL_MODULES, CropRowDetector
+    from croprow_perception.evaluation.synthetic import field_image
+    from croprow_perception.ground.curve import CurveParams
 
     detector = CropRowDetector(threads=1)
-    compiled = {n: len(getattr(kernels, n).signatures) for n in dir(kernels)  # the helpers are compiled
-                if hasattr(getattr(kernels, n), "signatures") and not n.startswith("_")}  # into these
+    kernels = {n: getattr(m, n) for m in KERNEL_MODULES for n in dir(m)  # the helpers are compiled into these
+               if hasattr(getattr(m, n), "signatures") and not n.startswith("_")}
+    compiled = {n: len(k.signatures) for n, k in kernels.items()}
+    package = Path(KERNEL_MODULES[0].__file__).parents[1]  # every *_kernels module is warmed up
+    assert {Path(m.__file__) for m in KERNEL_MODULES} == set(package.glob("*/*_kernels.py"))
     assert compiled and all(compiled.values())
     frame = field_image()
     readonly = np.frombuffer(frame.tobytes(), np.uint8).reshape(frame.shape)  # as a message's buffer may be
@@ -339,14 +344,14 @@ def test_after_the_detector_starts_no_frame_waits_for_a_compile():
             det = detector.locate(np.roll(prob, shift, axis=1), (1280, 720), remembered=memory)
             memory = det.ground.inliers[::2] if det.ground is not None else None
         assert det.line is not None and memory is not None
-    assert {n: len(getattr(kernels, n).signatures) for n in compiled} == compiled
+    assert {n: len(k.signatures) for n, k in kernels.items()} == compiled
 
 
 @pytest.mark.parametrize("h, w", [(112, 256), (160, 224), (37, 41)])
 def test_the_compiled_colour_checks_are_the_grid_statistics_they_replaced(h, w):
     """The same statistics as torch code on the grid (every 4th pixel each way): mean colour, relative chroma."""
-    from croprow_perception.colour import CHROMA_STEP
-    from croprow_perception.kernels import grid_colour
+    from croprow_perception.segmentation.colour import CHROMA_STEP
+    from croprow_perception.segmentation.input_kernels import grid_colour
 
     rng = np.random.default_rng(h + w)
     for pixels in (rng.uniform(0, 255, (h, w, 3)).astype(np.float32), np.full((h, w, 3), 0.5, np.float32)):

@@ -5,9 +5,9 @@ import cv2
 import numpy as np
 import pytest
 
-from croprow_perception.curve import CurveParams, errors_at_robot, fit_ground_row
-from croprow_perception.ground import GroundCamera, MountParams
-from croprow_perception.tsm import triangle_scan
+from croprow_perception.ground.curve import CurveParams, errors_at_robot, fit_ground_row
+from croprow_perception.ground.ground import GroundCamera, MountParams
+from croprow_perception.rowline.tsm import triangle_scan
 from croprow_sim.camera import CameraParams, camera_pose, project
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation
@@ -109,7 +109,7 @@ def test_a_row_too_short_to_fit_gives_no_curve():
 
 
 def test_remembered_points_move_with_the_robot_and_age_out():
-    from croprow_perception.curve import RowMemory
+    from croprow_perception.ground.curve import RowMemory
 
     mem = RowMemory(travel=2.0)
     mem.add((0.0, 0.0, 0.0, 0.0), np.array([[1.5, 0.1], [2.0, 0.1], [5.0, 0.1]]))  # 5 m: too far to keep
@@ -122,7 +122,7 @@ def test_remembered_points_move_with_the_robot_and_age_out():
 @pytest.mark.sim
 def test_memory_bridges_a_gap_in_front_of_the_robot():
     """Row points seen from farther back keep the fit right when the near part of the row is missing."""
-    from croprow_perception.curve import RowMemory
+    from croprow_perception.ground.curve import RowMemory
 
     sim = Simulation(load_scenario("default", ["field.curvature=0.03"]), render=False)
     cam = _camera(sim.cam)
@@ -151,7 +151,7 @@ def test_memory_bridges_a_gap_in_front_of_the_robot():
 
 
 def test_scan_window_follows_the_row_and_resets():
-    from croprow_perception.tsm import RowLine, ScanWindow, TSMParams, WindowParams
+    from croprow_perception.rowline.tsm import RowLine, ScanWindow, TSMParams, WindowParams
 
     base = TSMParams()
     win = ScanWindow(WindowParams(enabled=True, half_width=0.1, reset_after=2))

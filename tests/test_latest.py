@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from croprow_perception.latest import LatestSlot
+from croprow_perception.ros.latest import LatestSlot
 
 pytestmark = [pytest.mark.unit]
 

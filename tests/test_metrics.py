@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from croprow_perception.groundtruth import central_row_from_label
-from croprow_perception.metrics import (
+from croprow_perception.evaluation.groundtruth import central_row_from_label
+from croprow_perception.evaluation.metrics import (
     LineError,
     autocorrelation,
     block_length,
@@ -17,8 +17,8 @@ from croprow_perception.metrics import (
     paired_difference,
     summarise,
 )
-from croprow_perception.synthetic import converging_rows, row_mask
-from croprow_perception.tsm import RowLine
+from croprow_perception.evaluation.synthetic import converging_rows, row_mask
+from croprow_perception.rowline.tsm import RowLine
 
 pytestmark = [pytest.mark.unit]
 

@@ -3,9 +3,9 @@ the maps averaged (on every frame, or where the line is unsure)."""
 import numpy as np
 import pytest
 
-from croprow_perception.colour import ColourParams
 from croprow_perception.detector import CropRowDetector, NetworkParams
-from croprow_perception.synthetic import field_image
+from croprow_perception.evaluation.synthetic import field_image
+from croprow_perception.segmentation.colour import ColourParams
 
 pytestmark = [pytest.mark.unit]
 

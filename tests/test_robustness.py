@@ -166,7 +166,7 @@ def test_live_parameters_reach_the_law_the_triangle_scan_the_colour_lift_and_the
     from rclpy.parameter import Parameter
 
     from croprow_control.node import ControllerNode
-    from croprow_perception.node import PerceptionNode
+    from croprow_perception.ros.node import PerceptionNode
 
     rclpy.init()
     try:
@@ -204,7 +204,7 @@ def test_perception_worker_survives_an_unexpected_error(fixtures, stage):
     import cv2
 
     from croprow_msgs_py.image_conv import numpy_to_image
-    from croprow_perception.node import PerceptionNode
+    from croprow_perception.ros.node import PerceptionNode
 
     rclpy.init()
     try:
@@ -240,7 +240,7 @@ def test_perception_counts_and_skips_bad_frames_and_answers_the_next_good_one(fi
     from sensor_msgs.msg import CompressedImage, Image
 
     from croprow_msgs_py.image_conv import numpy_to_image
-    from croprow_perception.node import PerceptionNode
+    from croprow_perception.ros.node import PerceptionNode
 
     rclpy.init()
     try:
@@ -272,8 +272,8 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
 
     from croprow_msgs_py import diagnostics
     from croprow_msgs_py.image_conv import numpy_to_image
-    from croprow_perception.corruptions import parse
-    from croprow_perception.node import COLOURLESS_MESSAGE, PerceptionNode
+    from croprow_perception.evaluation.corruptions import parse
+    from croprow_perception.ros.node import COLOURLESS_MESSAGE, PerceptionNode
 
     rclpy.init()
     try:

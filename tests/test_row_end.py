@@ -1,11 +1,11 @@
-"""End of the row (croprow_perception/row_end.py): the pieces on numbers, then the trained network
+"""End of the row (croprow_perception/rowline/row_end.py): the pieces on numbers, then the trained network
 on rendered fields (MuJoCo): a row that ends, a 1 m gap that is no end, grass in the headland."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from croprow_perception.row_end import end_of_first_row, row_segments
+from croprow_perception.rowline.row_end import end_of_first_row, row_segments
 from croprow_sim.field import generate_field
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation

@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from croprow_perception import splits
-from croprow_perception.dataset import list_pairs
+from croprow_perception.segmentation import splits
+from croprow_perception.segmentation.dataset import list_pairs
 
 pytestmark = [pytest.mark.unit]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from croprow_perception.thread_choice import ThreadChooser
+from croprow_perception.segmentation.thread_choice import ThreadChooser
 
 pytestmark = [pytest.mark.unit]
 

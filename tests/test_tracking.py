@@ -1,4 +1,4 @@
-"""The temporal prior (``croprow_perception.tracking``): gate, hold, reset — in-process, exact."""
+"""The temporal prior (``croprow_perception.rowline.tracking``): gate, hold, reset — in-process, exact."""
 from __future__ import annotations
 
 import math
@@ -9,7 +9,7 @@ import pytest
 from croprow_control.law import ControlParams, RowController, SafetyMonitor, usable
 from croprow_control.mission import Mission, MissionParams
 from croprow_msgs_py.line import CropRowLine
-from croprow_perception.tracking import RowTracker, TrackParams, Verdict
+from croprow_perception.rowline.tracking import RowTracker, TrackParams, Verdict
 
 pytestmark = [pytest.mark.unit]
 

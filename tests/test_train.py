@@ -12,7 +12,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from croprow_perception.dataset import (
+from croprow_perception.evaluation.groundtruth import central_row_from_label
+from croprow_perception.ground.ground import GroundCamera
+from croprow_perception.segmentation.dataset import (
     Augmenter,
     CameraPerturbation,
     Sample,
@@ -24,9 +26,7 @@ from croprow_perception.dataset import (
     thin_label,
     warp_ground,
 )
-from croprow_perception.ground import GroundCamera
-from croprow_perception.groundtruth import central_row_from_label
-from croprow_perception.unet import (
+from croprow_perception.segmentation.unet import (
     InferenceUNet,
     UNet,
     UNetConfig,
@@ -61,7 +61,7 @@ def test_thin_labels_keep_the_central_row(fixtures):
 
 
 def _fixture_pairs(fixtures, size=192):
-    from croprow_perception.dataset import list_pairs
+    from croprow_perception.segmentation.dataset import list_pairs
 
     for img_path, lab_path in list_pairs(fixtures / "field"):
         img, lab = read_rgb(img_path), read_label(lab_path, (size, size))
@@ -117,7 +117,7 @@ def test_the_default_geometry_draws_what_the_shipped_models_were_trained_with(fi
     leave the random stream where they left it: the shipped recipe replays."""
     import hashlib
 
-    from croprow_perception.dataset import list_pairs
+    from croprow_perception.segmentation.dataset import list_pairs
 
     img_p, lab_p = list_pairs(fixtures / "field")[0]
     img = cv2.resize(read_rgb(img_p), (256, 112), interpolation=cv2.INTER_AREA)
@@ -196,7 +196,7 @@ def test_a_warped_row_label_stays_a_thin_straight_line():
 
 
 def test_the_teachers_see_each_training_image_before_its_rows_are_painted(fixtures):
-    from croprow_perception.train import _batch
+    from croprow_perception.segmentation.train import _batch
 
     samples = [Sample(str(i), img, lab) for i, (img, lab) in enumerate(_fixture_pairs(fixtures))]
     one = np.array([0])  # (the painting draws from the stream: a second image would be augmented otherwise)
@@ -227,7 +227,7 @@ def test_train_one_epoch_exports_a_model_that_detect_loads(fixtures, tmp_path):
                          capture_output=True, text=True, timeout=300)
     assert det.returncode == 0, det.stderr
     assert len((tmp_path / "r.jsonl").read_text().splitlines()) == 5
-    from croprow_perception.model_io import load_checkpoint
+    from croprow_perception.segmentation.model_io import load_checkpoint
 
     model, extra = load_checkpoint(tmp_path / "m.pt")
     assert model.config.input_size == 64 and extra["train_config"]["label_thin"] == 1
@@ -239,7 +239,7 @@ def test_keep_final_exports_the_last_epoch_not_the_one_chosen_on_validation(fixt
     res = _train_tiny(field, tmp_path / "run", "--keep", "final", "--export", tmp_path / "m.pt", epochs=2)
     assert res.returncode == 0, res.stderr
     assert "final checkpoint copied" in res.stderr
-    from croprow_perception.model_io import load_checkpoint
+    from croprow_perception.segmentation.model_io import load_checkpoint
 
     assert load_checkpoint(tmp_path / "m.pt")[1]["epoch"] == 2
     assert load_checkpoint(tmp_path / "run" / "final.pt")[1]["epoch"] == 2
@@ -314,7 +314,7 @@ def test_loading_a_model_and_detecting_a_frame_imports_no_dynamo():
     shipped model, detecting frames and folding a network on another device (meta) must not import it."""
     code = ("import json, sys, numpy as np, torch\n"
             "from croprow_perception.detector import CropRowDetector\n"
-            "from croprow_perception.unet import InferenceUNet, UNet, UNetConfig, fuse_batchnorm\n"
+            "from croprow_perception.segmentation.unet import InferenceUNet, UNet, UNetConfig, fuse_batchnorm\n"
             "det = CropRowDetector(threads=1)\n"
             "frame = np.random.default_rng(0).integers(0, 256, (360, 640, 3), dtype=np.uint8)\n"
             "[det.detect(frame) for _ in range(2)]\n"
@@ -327,7 +327,7 @@ def test_loading_a_model_and_detecting_a_frame_imports_no_dynamo():
 
 
 def test_strided_maxima_pool_as_max_pool2d_does_odd_sides_included():
-    from croprow_perception.unet import _max_pool2
+    from croprow_perception.segmentation.unet import _max_pool2
 
     for h, w in ((160, 224), (11, 13), (2, 3)):
         x = torch.randn(1, 8, h, w).to(memory_format=torch.channels_last)
@@ -352,7 +352,7 @@ def test_strided_stem_starts_from_a_full_resolution_models_lower_levels():
 
 @pytest.mark.slow
 def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_path):
-    from croprow_perception.model_io import load_checkpoint, save_checkpoint
+    from croprow_perception.segmentation.model_io import load_checkpoint, save_checkpoint
 
     save_checkpoint(tmp_path / "full.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 2))
     field = fixtures / "field"
@@ -371,7 +371,7 @@ def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_pa
 @pytest.mark.slow
 def test_a_non_square_input_is_trained_and_detected_in_the_camera_frames_pixels(fixtures, tmp_path):
     from croprow_perception.detector import CropRowDetector
-    from croprow_perception.model_io import load_checkpoint, save_checkpoint
+    from croprow_perception.segmentation.model_io import load_checkpoint, save_checkpoint
 
     save_checkpoint(tmp_path / "square.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 8))
     res = _train_tiny(fixtures / "field", tmp_path / "run", "--input-size", 96, "--input-height", 64,
@@ -394,7 +394,7 @@ def test_a_non_square_input_is_trained_and_detected_in_the_camera_frames_pixels(
 def test_distillation_targets_blend_the_labels_with_the_teachers_mean_probability():
     import torch.nn.functional as F
 
-    from croprow_perception.train import _targets
+    from croprow_perception.segmentation.train import _targets
 
     t64 = fuse_batchnorm(_trained_looking(UNetConfig(3, 4, 2, 64), 3)).eval()
     t96 = fuse_batchnorm(_trained_looking(UNetConfig(3, 4, 2, 96), 5)).eval()
@@ -415,7 +415,7 @@ def test_distillation_targets_blend_the_labels_with_the_teachers_mean_probabilit
 def test_a_flipped_teacher_is_the_mean_with_its_mirror_image():
     """``--teacher-flip``: the teacher's map of the mirrored batch, mirrored back, joins the mean — the
     same as a second teacher whose every kernel is mirrored (a network computes flip(f(flip(x))) that way)."""
-    from croprow_perception.train import _targets
+    from croprow_perception.segmentation.train import _targets
 
     t = fuse_batchnorm(_trained_looking(UNetConfig(3, 4, 2, 64), 3)).eval()
     mirror = copy.deepcopy(t)
@@ -441,7 +441,7 @@ def test_a_bad_init_or_teacher_fails_before_the_data_is_read(fixtures, tmp_path)
 
 @pytest.mark.slow
 def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
-    from croprow_perception.model_io import load_checkpoint, save_checkpoint
+    from croprow_perception.segmentation.model_io import load_checkpoint, save_checkpoint
 
     save_checkpoint(tmp_path / "t64.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 4))
     save_checkpoint(tmp_path / "t96.pt", _trained_looking(UNetConfig(3, 4, 2, 96), 4))
@@ -463,7 +463,7 @@ def test_train_distils_from_teachers_of_any_size(fixtures, tmp_path):
 
 def test_a_soup_is_the_mean_of_its_networks_weights_and_batchnorm_statistics():
     from croprow_msgs_py.errors import ConfigError
-    from croprow_perception.train import soup
+    from croprow_perception.segmentation.train import soup
 
     config = UNetConfig(3, 4, 2, 64)
     nets = [_trained_looking(config, s) for s in (1, 2, 3)]
@@ -487,7 +487,7 @@ def test_a_soup_is_the_mean_of_its_networks_weights_and_batchnorm_statistics():
 
 @pytest.mark.slow
 def test_croprow_soup_writes_a_model_detect_loads_and_refuses_a_mix_in_one_line(fixtures, tmp_path):
-    from croprow_perception.model_io import load_checkpoint, save_checkpoint
+    from croprow_perception.segmentation.model_io import load_checkpoint, save_checkpoint
 
     for s in (1, 2):
         save_checkpoint(tmp_path / f"s{s}.pt", _trained_looking(UNetConfig(3, 4, 2, 64), s), {"epoch": s})

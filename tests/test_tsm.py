@@ -5,8 +5,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from croprow_perception.synthetic import converging_rows, row_mask
-from croprow_perception.tsm import RowLine, TSMParams, line_support, triangle_scan
+from croprow_perception.evaluation.synthetic import converging_rows, row_mask
+from croprow_perception.rowline.tsm import RowLine, TSMParams, line_support, triangle_scan
 
 pytestmark = [pytest.mark.unit]
 
@@ -173,7 +173,7 @@ def _refine_by_gathering(mask, top, bottom, p):
 
 
 def test_refinement_from_row_sums_equals_gathering_the_band():
-    from croprow_perception.tsm import refine_line, row_sums
+    from croprow_perception.rowline.tsm import refine_line, row_sums
 
     rng = np.random.default_rng(3)
     mask = row_mask(128, 96, converging_rows(128, 96, centre_bottom=0.55, spacing=0.3, count=5)).astype(np.float32)

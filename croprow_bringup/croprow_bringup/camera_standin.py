@@ -19,7 +19,7 @@ import numpy as np
 from croprow_bringup.dds import CROPROW_DDS_VARIABLES
 from croprow_msgs_py import names
 from croprow_msgs_py.errors import GraphError
-from croprow_perception.synthetic import field_image
+from croprow_perception.evaluation.synthetic import field_image
 
 JPEG_QUALITY = 80  # at 95 a synthetic 1280x720 frame is 640 KB, over stock FastDDS's 512 KB segment
 

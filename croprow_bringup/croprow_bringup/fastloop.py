@@ -1,5 +1,5 @@
 """The closed loop in one process, without DDS: the simulator's rendered frames through the perception
-node's per-frame code (``croprow_perception.stream.RowStream`` around the ``CropRowDetector``) and the
+node's per-frame code (``croprow_perception.rowline.stream.RowStream`` around the ``CropRowDetector``) and the
 controller node's (``croprow_control.follower.LineFollower``: safety monitor, mission, law), frame by
 frame, as fast as the machine allows; no ROS.
 
@@ -27,8 +27,8 @@ from croprow_control.law import ControlParams, SafetyParams, Stop, StopReason
 from croprow_control.mission import MissionParams, Pose
 from croprow_msgs_py.line import CropRowLine
 from croprow_perception.detector import CropRowDetector
-from croprow_perception.ground import GroundCamera
-from croprow_perception.stream import RowStream
+from croprow_perception.ground.ground import GroundCamera
+from croprow_perception.rowline.stream import RowStream
 from croprow_sim.field_metrics import Frame
 from croprow_sim.scenario import Scenario
 from croprow_sim.simulation import Simulation

@@ -15,8 +15,8 @@ from croprow_msgs_py import names, qos
 from croprow_msgs_py.errors import GraphError
 from croprow_msgs_py.image_conv import numpy_to_image, rgb_to_compressed
 from croprow_msgs_py.line import STALE_AFTER_S
-from croprow_perception.cpu import CpuMeter, describe
-from croprow_perception.synthetic import field_image
+from croprow_perception.evaluation.cpu import CpuMeter, describe
+from croprow_perception.evaluation.synthetic import field_image
 
 from .camera_standin import JPEG_QUALITY, stock_environment
 

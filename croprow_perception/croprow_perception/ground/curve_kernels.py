@@ -2,9 +2,9 @@
 
 Why: after the U-Net the fit is hundreds of small array operations a frame, and numpy's cost per call
 (microseconds), not the arithmetic, is what a frame pays. Each loop here is one of those written out
-once, compiled on first use and cached next to this file (``cache=True``; where that folder is read-only numba
-uses the user's cache); ``detector.warm_up_kernels`` compiles or loads them at the detector's start-up, so
-that no frame waits for it.
+once, compiled on first use and cached next to this file (``cache=True``; where that folder is read-only
+numba uses the user's cache); ``detector.warm_up_kernels`` compiles or loads them at the detector's
+start-up, so that no frame waits for it.
 The arithmetic is the numpy code's, in the same order and the same float widths; sums run in another
 order, so a fit may differ in its last bits (250 test masks × 4 settings: 3.4e-11 relative at most, the
 same lines, curves, ends and spacings). ``tests/test_fast_paths.py`` holds each loop to the numpy code it

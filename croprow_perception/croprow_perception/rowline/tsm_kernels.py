@@ -1,10 +1,10 @@
 """Compiled inner loops of the Triangle Scan and its refinement (``tsm``; numba, no ROS).
 
-Why: what comes after the U-Net is hundreds of small array operations a frame, and numpy's cost per
-call (microseconds), not the arithmetic, is what a frame pays. Each loop here is one of those written
-out once, compiled on first use and cached next to this file (``cache=True``; where that folder is read-only numba
-uses the user's cache); ``detector.warm_up_kernels`` compiles or loads them at the detector's start-up, so
-that no frame waits for it.
+Why: what comes after the U-Net is hundreds of small array operations a frame, and numpy's cost per call
+(microseconds), not the arithmetic, is what a frame pays. Each loop here is one of those written out
+once, compiled on first use and cached next to this file (``cache=True``; where that folder is read-only
+numba uses the user's cache); ``detector.warm_up_kernels`` compiles or loads them at the detector's
+start-up, so that no frame waits for it.
 The arithmetic is the numpy code's, in the same order and the same float widths (the line scan to the
 bit: it works in float32 as the array code did); the refinement's sums run in another order, so a fit
 may differ in its last bits. ``tests/test_fast_paths.py`` holds each loop to the numpy code it replaced.

@@ -25,7 +25,7 @@ sys.path.insert(0, str(HERE))
 from mounts import measure, mounts, scenario  # noqa: E402
 
 from croprow_bringup.experiment import run_servoing  # noqa: E402
-from croprow_perception.calibration import mount_params  # noqa: E402
+from croprow_perception.ground.calibration import mount_params  # noqa: E402
 
 ROW = ["field.row_length=3.0", "field.row_count=9"]
 NEAR_CLIP_M = 1.0  # MuJoCo's near plane is 0.05 x the model's extent (18.7 m here: 0.93 m) from the camera

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from croprow_perception.calibration import Intrinsics, calibrate
+from croprow_perception.ground.calibration import Intrinsics, calibrate
 from croprow_sim.scenario import load_scenario
 from croprow_sim.simulation import Simulation
 
@@ -71,7 +71,7 @@ def main() -> int:
              f"Made by `python docs/results/calibration/mounts.py` (seed {SEED}): the default field (field.seed = "
              f"mount number), a standing robot, {IMU_SAMPLES} IMU samples and {DEPTH_FRAMES} rendered aligned depth "
              "frames (croprow_sim.d435i: z² stereo noise, holes, 6 m range; IMU noise and per-axis biases of "
-             "0.02 m/s² and 0.005 rad/s), `croprow_perception.calibration.calibrate` with its defaults.",
+             "0.02 m/s² and 0.005 rad/s), `croprow_perception.ground.calibration.calibrate` with its defaults.",
              "",
              "| error | max \\|e\\| | RMS | mean |", "|---|---|---|---|"]
     lines += [f"| {k} | {s['max_abs']:.3f} | {s['rms']:.3f} | {s['mean']:+.3f} |" for k, s in summary.items()]

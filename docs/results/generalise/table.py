@@ -4,7 +4,7 @@ import math
 import sys
 from pathlib import Path
 
-from croprow_perception.metrics import TAIL_LX2_PX, TAIL_THETA_DEG
+from croprow_perception.evaluation.metrics import TAIL_LX2_PX, TAIL_THETA_DEG
 
 HERE = Path(__file__).parent / (sys.argv[1] if len(sys.argv) > 1 else "")
 SETS = {"val": "CRDLD validation (47 whole frames)", "sim_nominal_hard": "renders, nominal mount, hard field",

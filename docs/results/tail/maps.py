@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from croprow_perception.dataset import list_pairs, read_label, read_rgb
 from croprow_perception.detector import CropRowDetector
-from croprow_perception.groundtruth import central_row_from_label
-from croprow_perception.splits import UPRIGHT_DEG, list_images, split_stems
+from croprow_perception.evaluation.groundtruth import central_row_from_label
+from croprow_perception.segmentation.dataset import list_pairs, read_label, read_rgb
+from croprow_perception.segmentation.splits import UPRIGHT_DEG, list_images, split_stems
 
 
 def frames(folder: Path, keep=None, labelled=True, every: int = 1):

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from croprow_perception.metrics import line_error, summarise
-from croprow_perception.tsm import RowLine, TSMParams, triangle_scan
+from croprow_perception.evaluation.metrics import line_error, summarise
+from croprow_perception.rowline.tsm import RowLine, TSMParams, triangle_scan
 
 # the line finding before these decisions (the paper's strip, a wider refinement band, every anchor-fallback
 # line kept); each variant below overrides it, and "decided" is TSMParams() as it now stands, with no mirror pass

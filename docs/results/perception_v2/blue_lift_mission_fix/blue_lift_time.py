@@ -12,9 +12,9 @@ import argparse
 import numpy as np
 
 from croprow_msgs_py.codec import decode_compressed
-from croprow_perception.bench import _times, bench_jpeg
-from croprow_perception.colour import ColourParams
 from croprow_perception.detector import CropRowDetector
+from croprow_perception.evaluation.bench import _times, bench_jpeg
+from croprow_perception.segmentation.colour import ColourParams
 
 
 def main() -> None:

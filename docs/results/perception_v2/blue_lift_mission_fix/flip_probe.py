@@ -27,10 +27,10 @@ import numpy as np
 import torch
 
 from croprow_perception.detector import CropRowDetector
-from croprow_perception.evaluate import labelled_frames
-from croprow_perception.metrics import line_error
-from croprow_perception.model_io import to_input
-from croprow_perception.tsm import triangle_scan
+from croprow_perception.evaluation.evaluate import labelled_frames
+from croprow_perception.evaluation.metrics import line_error
+from croprow_perception.rowline.tsm import triangle_scan
+from croprow_perception.segmentation.model_io import to_input
 
 SHAPES = ((272, 112), (288, 112), (240, 112))
 

@@ -16,10 +16,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from croprow_perception.colour import ColourParams, relative_chroma
-from croprow_perception.dataset import list_pairs, read_rgb
 from croprow_perception.detector import CropRowDetector
-from croprow_perception.model_io import MEAN_T, STD_T
+from croprow_perception.segmentation.colour import ColourParams, relative_chroma
+from croprow_perception.segmentation.dataset import list_pairs, read_rgb
+from croprow_perception.segmentation.model_io import MEAN_T, STD_T
 
 
 def chroma_of(det: CropRowDetector, folder: Path) -> np.ndarray:

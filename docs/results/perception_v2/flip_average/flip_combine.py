@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from croprow_perception.corruptions import parse
 from croprow_perception.detector import CropRowDetector
-from croprow_perception.evaluate import labelled_frames
-from croprow_perception.metrics import line_error
-from croprow_perception.tsm import triangle_scan
+from croprow_perception.evaluation.corruptions import parse
+from croprow_perception.evaluation.evaluate import labelled_frames
+from croprow_perception.evaluation.metrics import line_error
+from croprow_perception.rowline.tsm import triangle_scan
 
 WAYS = ("alone", "mean of probabilities", "mean of logits")
 

@@ -22,9 +22,9 @@ import numpy as np
 import torch
 
 from croprow_perception.detector import CropRowDetector, NetworkParams
-from croprow_perception.evaluate import labelled_frames
-from croprow_perception.metrics import line_error
-from croprow_perception.tsm import line_support, triangle_scan
+from croprow_perception.evaluation.evaluate import labelled_frames
+from croprow_perception.evaluation.metrics import line_error
+from croprow_perception.rowline.tsm import line_support, triangle_scan
 
 
 def ranks(v: np.ndarray) -> np.ndarray:

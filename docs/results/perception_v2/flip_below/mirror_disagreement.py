@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from croprow_perception.corruptions import parse
 from croprow_perception.detector import CropRowDetector
-from croprow_perception.evaluate import labelled_frames
-from croprow_perception.metrics import line_error
-from croprow_perception.tsm import triangle_scan
+from croprow_perception.evaluation.corruptions import parse
+from croprow_perception.evaluation.evaluate import labelled_frames
+from croprow_perception.evaluation.metrics import line_error
+from croprow_perception.rowline.tsm import triangle_scan
 
 UNSURE = 0.8
 SETS = [("train", None), ("test", None), ("test", "jpeg:15"), ("test", "saturation:0.2")]

@@ -21,11 +21,11 @@ import torch
 from tqdm import tqdm
 
 import croprow_perception.detector as detector_module
-from croprow_perception.colour import CHROMA_STEP, ColourParams, lift_colour
-from croprow_perception.corruptions import parse, white_balance
-from croprow_perception.dataset import list_pairs, read_rgb
-from croprow_perception.model_io import MEAN_T, STD_T
-from croprow_perception.robustness import evaluate_robustness
+from croprow_perception.evaluation.corruptions import parse, white_balance
+from croprow_perception.evaluation.robustness import evaluate_robustness
+from croprow_perception.segmentation.colour import CHROMA_STEP, ColourParams, lift_colour
+from croprow_perception.segmentation.dataset import list_pairs, read_rgb
+from croprow_perception.segmentation.model_io import MEAN_T, STD_T
 
 CONDITIONS = ["white-balance:1.4/1/0.6", "white-balance:1.15/1/0.85", "white-balance:0.8/0.95/1.3"]
 NEAR = 0.03
@@ -100,7 +100,7 @@ def main() -> None:
     detector_module.lift_colour = lambda x, floor: (lambda y, g: (fix(y), g))(*lift_colour(x, floor))
     det = detector_module.CropRowDetector(None, threads=2)
     if args.eval is not None:
-        from croprow_perception.evaluate import evaluate_folder
+        from croprow_perception.evaluation.evaluate import evaluate_folder
         res = evaluate_folder(args.eval, args.out, det, progress=False)
         print(f"{args.variant} on {args.eval}: {len(moved)} frames moved")
         print(res["markdown"] if "markdown" in res else (args.out / "eval.md").read_text())

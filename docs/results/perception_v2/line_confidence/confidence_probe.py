@@ -25,8 +25,8 @@ import numpy as np
 import torch
 
 from croprow_perception.detector import CropRowDetector
-from croprow_perception.evaluate import labelled_frames
-from croprow_perception.metrics import line_error
+from croprow_perception.evaluation.evaluate import labelled_frames
+from croprow_perception.evaluation.metrics import line_error
 
 
 def features(prob: np.ndarray, line) -> dict:
