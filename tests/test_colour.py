@@ -143,7 +143,7 @@ def _grid_ratio(x: torch.Tensor, a: int, b: int) -> float:
 
 
 def lift_blue(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The lifted pixels as ``kernels.normalise`` makes them of ``blue_gains`` (before its normalisation)."""
+    """The lifted pixels as ``input_kernels.normalise`` makes them of ``blue_gains`` (before its normalisation)."""
     gains, gain = blue_gains(x)
     return (x * gains.view(-1, 3, 1, 1)).clamp(0.0, 255.0), gain
 
