@@ -123,6 +123,9 @@ def test_perception_sub_packages_are_the_agreed_ones():
     assert all((top / sub / "__init__.py").is_file() for sub in PERCEPTION_SUBPACKAGES)
     assert {f.stem for f in top.glob("*.py")} == {"__init__", "detector", "commands"}
     assert not list(top.glob("*/*/*.py")), "sub-packages are one level deep"
+    # a pip install (pyproject.toml names its packages) carries each of them
+    listed = re.search(r"^packages = \[([^\]]*)\]", (ROOT / "pyproject.toml").read_text(), re.M | re.S).group(1)
+    assert {f"croprow_perception.{sub}" for sub in PERCEPTION_SUBPACKAGES} <= set(re.findall(r'"([^"]+)"', listed))
 
 
 @pytest.mark.parametrize("sub", sorted(ALGORITHM_SUBPACKAGES))
