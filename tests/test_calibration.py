@@ -186,7 +186,7 @@ def test_calibrate_a_bag_writes_the_parameter_file(tmp_path):
     r = run("calibrate", "--bag", bag, "--out-file", out)
     assert r.returncode == 0, r.stderr
     params = yaml.safe_load(out.read_text())[names.PERCEPTION_NODE]["ros__parameters"]
-    assert abs(params["camera.height"] - 1.05) < 0.02 and abs(params["camera.pitch_deg"] + 31.0) < 0.5
+    assert abs(params["camera.height_m"] - 1.05) < 0.02 and abs(params["camera.pitch_deg"] + 31.0) < 0.5
     assert "camera height" in r.stdout and "roll" in r.stdout and str(out) in r.stdout
     r = run("calibrate", "--bag", bag, "--out-file", out, "--pitch-from", "ground", "--duration", "1")
     assert r.returncode == 0, r.stderr
@@ -224,7 +224,7 @@ def test_calibrate_live_from_the_sim_node_and_the_perception_node_takes_the_file
     assert r.returncode == 0, r.stderr
     assert "calibrate: 1/3 s" in r.stderr  # progress while it listens
     params = yaml.safe_load(out.read_text())[names.PERCEPTION_NODE]["ros__parameters"]
-    assert abs(params["camera.height"] - 0.75) < 0.02 and abs(params["camera.pitch_deg"] + 35.0) < 0.5
+    assert abs(params["camera.height_m"] - 0.75) < 0.02 and abs(params["camera.pitch_deg"] + 35.0) < 0.5
 
     from croprow_bringup.param_tool import param_get
 
@@ -233,11 +233,11 @@ def test_calibrate_live_from_the_sim_node_and_the_perception_node_takes_the_file
 
         def loaded():
             try:
-                values["h"] = param_get(names.PERCEPTION_NODE, "camera.height", timeout=2.0)
+                values["h"] = param_get(names.PERCEPTION_NODE, "camera.height_m", timeout=2.0)
                 values["p"] = param_get(names.PERCEPTION_NODE, "camera.pitch_deg", timeout=2.0)
                 return True
             except Exception:
                 time.sleep(0.5)
                 return False
         session.wait_until(loaded, 120, "the perception node's parameters")
-    assert values == {"h": params["camera.height"], "p": params["camera.pitch_deg"]}
+    assert values == {"h": params["camera.height_m"], "p": params["camera.pitch_deg"]}

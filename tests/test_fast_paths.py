@@ -338,7 +338,7 @@ def test_after_the_detector_starts_no_frame_waits_for_a_compile():
         detector.segment(view)
     prob = detector.segment(frame)
     for nearest in (True, False):  # integer settings (as a user may give them) are floats to the kernels
-        detector.curve = CurveParams(nearest_row=nearest, min_mass=1 if nearest else 0.5, band=0.15)
+        detector.curve = CurveParams(nearest_row=nearest, min_mass=1 if nearest else 0.5, band_m=0.15)
         memory = None
         for shift in (0, 9, -9):
             det = detector.locate(np.roll(prob, shift, axis=1), (1280, 720), remembered=memory)

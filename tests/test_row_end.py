@@ -19,8 +19,8 @@ def test_runs_shorter_than_a_plant_row_segment_are_weeds_and_gaps_join():
     xs = np.concatenate([np.arange(1.2, 3.0, 0.05), [3.6, 3.62], np.arange(4.2, 5.0, 0.05)])
     segments = row_segments(xs)
     assert segments == [(1.2, pytest.approx(2.95)), (4.2, pytest.approx(4.95))]  # the 2-sample blob is gone
-    assert end_of_first_row(segments, max_gap=1.0) == pytest.approx(2.95)  # a 1.25 m gap: the first row ends
-    assert end_of_first_row(segments, max_gap=1.5) == pytest.approx(4.95)  # joined: a gap, not an end
+    assert end_of_first_row(segments, max_gap_m=1.0) == pytest.approx(2.95)  # a 1.25 m gap: the first row ends
+    assert end_of_first_row(segments, max_gap_m=1.5) == pytest.approx(4.95)  # joined: a gap, not an end
     assert end_of_first_row([], 1.0) is None
 
 

@@ -52,7 +52,7 @@ def test_a_row_that_persists_restarts_the_track_after_reset_after_frames():
 
 def test_jumps_that_disagree_with_each_other_never_restart_the_track():
     frames = [row(0, 0.0)] + [row(i, 0.5 if i % 2 else -0.5) for i in range(1, 10)]
-    out = run(RowTracker(TrackParams(reset_after=2, max_age=5.0)), frames)
+    out = run(RowTracker(TrackParams(reset_after=2, max_age_s=5.0)), frames)
     assert [v for _, v in out][1:] == [Verdict.GATED] * 9
 
 
@@ -66,7 +66,7 @@ def test_heading_gate_and_image_gate_for_rows_without_a_curve():
 
 def test_missed_rows_pass_and_an_old_track_is_forgotten():
     missed = CropRowLine(1000, 50_000_000, "cam", W, H, False)
-    tracker = RowTracker(TrackParams(max_age=0.5))
+    tracker = RowTracker(TrackParams(max_age_s=0.5))
     out = run(tracker, [row(0, 0.0), missed, row(10, 0.4), row(30, 0.4)])  # frame 30 is 1 s after the track
     assert [v for _, v in out] == [Verdict.STARTED, Verdict.MISSED, Verdict.GATED, Verdict.STARTED]
     assert out[1][0] is missed
@@ -79,8 +79,8 @@ def test_disabled_tracking_passes_everything_unchanged():
     assert [v for _, v in out] == [Verdict.OFF, Verdict.OFF] and [ln for ln, _ in out] == frames
 
 
-@pytest.mark.parametrize("bad", [dict(gate_offset=0.0), dict(gate_heading=-1.0), dict(reset_after=0),
-                                 dict(max_age=0.0)])
+@pytest.mark.parametrize("bad", [dict(gate_offset_m=0.0), dict(gate_heading_deg=-1.0), dict(reset_after=0),
+                                 dict(max_age_s=0.0)])
 def test_invalid_parameters_are_refused(bad):
     with pytest.raises(ValueError, match="track:"):
         TrackParams(**bad)
@@ -121,7 +121,7 @@ def test_unsure_lines_that_disagree_never_start_a_track():
 
 
 def test_after_a_gap_the_track_starts_again_only_from_a_sure_line():
-    tracker = RowTracker(TrackParams(max_age=0.5))
+    tracker = RowTracker(TrackParams(max_age_s=0.5))
     first = run(tracker, [row(0), row(1)])
     later = run(tracker, [replace(row(60, 0.3), confidence=0.2), row(61, 0.3)])  # 2 s later: the track is gone
     assert [v for _, v in first + later] == [Verdict.STARTED, Verdict.ACCEPTED, Verdict.PENDING, Verdict.STARTED]

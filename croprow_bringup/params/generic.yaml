@@ -10,9 +10,9 @@
     camera_info_topic: /camera/camera/color/camera_info
     odom_topic: /odom
     camera:
-      height: 0.9       # m above the ground
+      height_m: 0.9       # m above the ground
       pitch_deg: -25.0  # negative: looking down
-      forward: 0.35     # m ahead of base_link
+      forward_m: 0.35     # m ahead of base_link
 
 /**/croprow_controller:
   ros__parameters:

@@ -14,9 +14,9 @@
     camera_info_topic: /camera/camera/color/camera_info
     odom_topic: /a200_0000/platform/odom/filtered   # the EKF's wheels + IMU; .../platform/odom: wheels only
     camera:
-      height: 0.9       # m above the ground: measure your mount (docs/user/calibration.md)
+      height_m: 0.9       # m above the ground: measure your mount (docs/user/calibration.md)
       pitch_deg: -25.0
-      forward: 0.35     # m ahead of base_link
+      forward_m: 0.35     # m ahead of base_link
 
 /**/croprow_controller:
   ros__parameters:

@@ -373,7 +373,7 @@ class CropRowDetector:
         if line is None or not self.curve.enabled:
             return RowCurve(mask, sums, line)
         cam = self.camera_for(*size)
-        rows = image_rows(mask, cam, max(self.curve.max_range, self.row_end.max_range, SPACING_REACH), sums)
+        rows = image_rows(mask, cam, max(self.curve.max_range_m, self.row_end.max_range_m, SPACING_REACH), sums)
         ground = fit_ground_row(prob, line.lx1, line.lx2, cam, self.curve, tsm.mask_threshold, remembered, rows)
         return RowCurve(mask, sums, line, rows, ground, cam)
 

@@ -279,7 +279,7 @@ def mount_params(cal: Calibration, source: str = "imu", base: MountParams = Moun
     import dataclasses
 
     try:
-        return dataclasses.replace(base, height=round(cal.height_m, 4),
+        return dataclasses.replace(base, height_m=round(cal.height_m, 4),
                                    pitch_deg=round(cal.attitude(source).pitch_deg, 3))
     except ValueError as exc:
         raise CalibrationError(f"the measured mount cannot be used: {exc}") from None
@@ -313,6 +313,6 @@ def params_yaml(cal: Calibration, node_name: str, source: str = "imu", command: 
              f"{cal.ground.pitch_deg:.2f} roll {cal.ground.roll_deg:.2f}; ground vs gravity {cal.tilt_deg:.2f} deg",
              f"{node_name}:",
              "  ros__parameters:",
-             f"    camera.height: {mount.height}",
+             f"    camera.height_m: {mount.height_m}",
              f"    camera.pitch_deg: {mount.pitch_deg}"]
     return "\n".join(lines) + "\n"

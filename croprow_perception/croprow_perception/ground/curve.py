@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import ClassVar
 
 import numpy as np
 
@@ -46,16 +47,18 @@ _SEED_CENTRES = 0.5 * (_SEED_BINS[:-1] + _SEED_BINS[1:])
 class CurveParams:
     """How the row curve is fitted (node parameters ``curve.*``, flags ``--curve-*``)."""
 
+    # earlier names of fields: a value given by one is refused, naming the field's name now
+    RENAMED: ClassVar[dict[str, str]] = {"band": "band_m", "max_range": "max_range_m", "memory": "memory_m"}
     enabled: bool = setting(True, "fit the central row as a curve on the ground (errors in m and rad)")
-    band: float = setting(0.15, "half-width (m on the ground) of the band around the row that is fitted", 0.02, 1.0)
-    max_range: float = setting(7.0, "farthest ground distance (m) used; far rows are few pixels wide", 2.0, 30.0)
+    band_m: float = setting(0.15, "half-width (m on the ground) of the band around the row that is fitted", 0.02, 1.0)
+    max_range_m: float = setting(7.0, "farthest ground distance (m) used; far rows are few pixels wide", 2.0, 30.0)
     min_mass: float = setting(0.5, "row pixels an image row needs inside the band to count", 0.0, 100.0)
     iterations: int = setting(4, "fit / re-centre / reject-outliers rounds", 1, 20)
     curvature_prior: float = setting(
         0.01, "ridge weight on κ (m²) ≈ (position noise / expected κ)²: pulls a short fit towards a straight row",
         0.0, 1000.0)
     max_curvature: float = setting(0.25, "|κ| bound (1/m; 0.25 = a 4 m radius)", 0.0, 10.0)
-    memory: float = setting(2.5, "metres of travel the row's points are remembered in the odometry frame and "
+    memory_m: float = setting(2.5, "metres of travel the row's points are remembered in the odometry frame and "
                                  "fitted with the current frame (bridges gaps; 0 = off; needs odometry)", 0.0, 20.0)
     memory_weight: float = setting(1.0, "weight of all remembered points together against the current frame's",
                                    0.0, 10.0)
@@ -63,9 +66,9 @@ class CurveParams:
                                       "Triangle Scan chose (at large headings a neighbour)")
 
     def __post_init__(self) -> None:
-        if not (0 < self.band and 0 < self.max_range and self.iterations >= 1 and self.curvature_prior >= 0
+        if not (0 < self.band_m and 0 < self.max_range_m and self.iterations >= 1 and self.curvature_prior >= 0
                 and self.max_curvature >= 0 and self.min_mass >= 0):
-            raise ValueError("curve: band, max_range > 0, iterations >= 1, curvature_prior, max_curvature, "
+            raise ValueError("curve: band_m, max_range_m > 0, iterations >= 1, curvature_prior, max_curvature, "
                              "min_mass >= 0")
 
 
@@ -343,7 +346,7 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
     too little of the row is seen. ``rows``: ``image_rows`` of this mask, when already built."""
     h, w = prob.shape
     cam = camera.scaled(w, h)
-    img = (rows or _ImageRows(prob > mask_threshold, cam, params.max_range)).within(params.max_range)
+    img = (rows or _ImageRows(prob > mask_threshold, cam, params.max_range_m)).within(params.max_range_m)
     if img.rows.size < 8:
         return None
     gx = img.gx
@@ -358,7 +361,7 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
     fit, rot = None, 0.0  # the last fit and the angle of the frame it was made in
     # grow outward: the near rows first (where the straight line is right even on a bend), then
     # farther, each time re-centring the band on the curve's prediction
-    reach = linspace(min(NEAR_START, params.max_range), params.max_range, params.iterations)
+    reach = linspace(min(NEAR_START, params.max_range_m), params.max_range_m, params.iterations)
     for it in range(params.iterations):
         # fit in a frame turned by the heading so far: a row seen at an angle is no quadratic in
         # base_link (a 20 m radius at 8° is 1 cm off at the robot over 7 m of view)
@@ -367,7 +370,7 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
         # with distance: far rows weigh less; rows where rows merge are capped) in one compiled pass
         # (floats, whatever type a parameter was given as: another type would compile on a frame)
         counted, x_now, y_now, x_pts, y_pts, weight = band_points(
-            img.csum, img.csum_u, centre_u, img.s, gx, keep, float(cam.cx), float(params.band), float(reach[it]),
+            img.csum, img.csum_u, centre_u, img.s, gx, keep, float(cam.cx), float(params.band_m), float(reach[it]),
             float(params.min_mass), math.cos(rot), math.sin(rot))
         if counted.size < 6:
             return None
@@ -381,7 +384,7 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
         resid = curve_residuals(x_pts, y_pts, *fit)
         y_curve = _curve_y(fit, rot, gx)
         if it == 0 and params.nearest_row and seeded is None:
-            shift = nearest_parallel_row(img.csum, gx, img.s, cam.cx, fit, params.band, gx <= reach[0])
+            shift = nearest_parallel_row(img.csum, gx, img.s, cam.cx, fit, params.band_m, gx <= reach[0])
             if shift:
                 fit = (fit[0] + shift, fit[1], fit[2])
                 keep[:] = True
@@ -391,14 +394,14 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
             # remembered points belong to the row they were fitted with, which after a turn (or a jump
             # to a neighbour) is not this one: keep those near this frame's own first fit
             xm, ym = _rotate(mem[:, 0], mem[:, 1], rot)
-            mem_keep &= np.abs(ym - (fit[0] + fit[1] * xm + 0.5 * fit[2] * xm ** 2)) <= 2 * params.band
+            mem_keep &= np.abs(ym - (fit[0] + fit[1] * xm + 0.5 * fit[2] * xm ** 2)) <= 2 * params.band_m
         if it < params.iterations - 1:
-            limit = max(0.5 * params.band, 3 * _median(resid))
+            limit = max(0.5 * params.band_m, 3 * _median(resid))
             keep[counted[resid[:n_now] > limit]] = False
             mem_keep[np.nonzero(mem_keep)[0][resid[n_now:] > limit]] = False
             centre_u = img.centre_of(y_curve)
     return _result(fit, rot, x_now, y_now, resid, weight, counted.size / max(1, int((gx <= reach[-1]).sum())),
-                   params.band, mem[mem_keep])
+                   params.band_m, mem[mem_keep])
 
 
 def _with_memory(x: np.ndarray, y: np.ndarray, w: np.ndarray, mem: np.ndarray, rot: float, share: float):
@@ -432,7 +435,7 @@ class RowMemory:
 
     The stretch of row just ahead of the robot (0–1.2 m, outside the camera's view) and a gap in
     the row were both seen well from farther back; odometry moves those points along with the
-    robot so that the fit can use them. Points older than ``CurveParams.memory`` metres of travel,
+    robot so that the fit can use them. Points older than ``CurveParams.memory_m`` metres of travel,
     or behind the robot, or seen while it was heading more than ``MAX_TURN`` away from its heading now
     (after a headland turn the last row's points lie beside the new one), are forgotten.
     """

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -22,16 +23,18 @@ from croprow_msgs_py.config import setting
 class MountParams:
     """Where the camera sits on the robot (node parameters ``camera.*``)."""
 
-    height: float = setting(0.9, "camera height above the ground (m)", 0.05, 5.0)
+    # earlier names of fields: a value given by one is refused, naming the field's name now
+    RENAMED: ClassVar[dict[str, str]] = {"height": "height_m", "forward": "forward_m"}
+    height_m: float = setting(0.9, "camera height above the ground (m)", 0.05, 5.0)
     pitch_deg: float = setting(-25.0, "camera pitch, negative = looking down (deg)", -89.0, 0.0)
-    forward: float = setting(0.35, "camera ahead of the robot centre, base_link x (m)", -5.0, 5.0)
+    forward_m: float = setting(0.35, "camera ahead of the robot centre, base_link x (m)", -5.0, 5.0)
     hfov_deg: float = setting(69.0, "horizontal field of view when no CameraInfo arrives (deg)", 10.0, 170.0)
     vfov_deg: float = setting(42.0, "vertical field of view when no CameraInfo arrives (deg)", 10.0, 170.0)
 
     def __post_init__(self) -> None:
-        if not (0 < self.height and -90 < self.pitch_deg < 0 and 10 < self.hfov_deg < 170
+        if not (0 < self.height_m and -90 < self.pitch_deg < 0 and 10 < self.hfov_deg < 170
                 and 10 < self.vfov_deg < 170):
-            raise ValueError("camera mount: height > 0, pitch within -90..0 deg (looking down), "
+            raise ValueError("camera mount: height_m > 0, pitch within -90..0 deg (looking down), "
                              "fields of view within 10..170 deg")
 
 
@@ -76,8 +79,8 @@ class GroundCamera:
         forward = math.cos(p) + b * math.sin(p)
         down = -math.sin(p) + b * math.cos(p)
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(down > 1e-9, self.mount.height / down, np.nan)  # ray length per unit optical z
-        return self.mount.forward + t * forward, t / self.fx
+            t = np.where(down > 1e-9, self.mount.height_m / down, np.nan)  # ray length per unit optical z
+        return self.mount.forward_m + t * forward, t / self.fx
 
     def pixel_to_ground(self, u, v) -> tuple[np.ndarray, np.ndarray]:
         """Pixels → ground (x forward, y left) in base_link; NaN above the horizon."""
@@ -87,8 +90,8 @@ class GroundCamera:
     def ground_to_pixel(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         """Ground points in base_link → pixels (u right, v down); NaN behind the camera."""
         p = math.radians(self.mount.pitch_deg)
-        dx = np.asarray(x, dtype=np.float64) - self.mount.forward
-        dz = -self.mount.height
+        dx = np.asarray(x, dtype=np.float64) - self.mount.forward_m
+        dz = -self.mount.height_m
         # body → optical: z_opt = forward component along the pitched axis, y_opt = down component
         zc = dx * math.cos(p) + dz * math.sin(p)
         yc = dx * math.sin(p) - dz * math.cos(p)

@@ -250,6 +250,6 @@ def cmd_calibrate(args: argparse.Namespace, log=sys.stderr) -> int:
               file=log)
     args.out_file.parent.mkdir(parents=True, exist_ok=True)
     args.out_file.write_text(text)
-    print(f"wrote {args.out_file}: camera.height {mount.height} m, camera.pitch_deg {mount.pitch_deg}; use it with "
+    print(f"wrote {args.out_file}: camera.height_m {mount.height_m} m, camera.pitch_deg {mount.pitch_deg}; use it with "
           f"'croprow launch robot --params {args.out_file}' (or --ros-args --params-file {args.out_file})")
     return 0

@@ -67,7 +67,7 @@ class PerceptionSettings:
     image_topic: str = setting(names.CAMERA_IMAGE, "colour camera topic (realsense2_camera default)", live=False)
     camera_info_topic: str = setting(names.CAMERA_INFO, "intrinsics for the ground geometry (else camera.*fov)",
                                      live=False)
-    odom_topic: str = setting(names.ODOM, "nav_msgs/Odometry that moves remembered row points (curve.memory); "
+    odom_topic: str = setting(names.ODOM, "nav_msgs/Odometry that moves remembered row points (curve.memory_m); "
                                           "Clearpath Jazzy: /<namespace>/platform/odom (wheels) or "
                                           "/<namespace>/platform/odom/filtered (EKF)", live=False)
     compressed: bool = setting(False, "subscribe sensor_msgs/CompressedImage (jpeg/png) on <image_topic>/compressed, "
@@ -199,7 +199,7 @@ class PerceptionNode(ManagedSteps, LifecycleNode):
             self.detector.tsm = value
         elif group == "curve":
             self.detector.curve = value
-            self.memory.travel = value.memory
+            self.memory.travel = value.memory_m
         elif group == "window":
             self.window.p = value
             self.window.reset()

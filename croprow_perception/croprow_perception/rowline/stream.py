@@ -24,7 +24,7 @@ class RowStream:
     def __init__(self, detector: CropRowDetector, curve: CurveParams = CurveParams(),
                  window: WindowParams = WindowParams(), track: TrackParams = TrackParams()) -> None:
         self.detector = detector
-        self.memory = RowMemory(curve.memory)
+        self.memory = RowMemory(curve.memory_m)
         self.window = ScanWindow(window)
         self.tracker = RowTracker(track)
 

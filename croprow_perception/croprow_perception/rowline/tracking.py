@@ -7,7 +7,7 @@ accepted; outside, it is passed on with its confidences set to 0, which the cont
 bad frame (it repeats its last command, and stops after ``max_bad_frames``), and it is not
 remembered. A new row that persists — ``reset_after`` consecutive frames that agree with each other
 — restarts the track (after a headland turn, or when the first track was the wrong row). A track
-older than ``max_age`` is forgotten. Where there is no track — at the start, after a gap, on re-entry
+older than ``max_age_s`` is forgotten. Where there is no track — at the start, after a gap, on re-entry
 from the headland — a line starts one only when it is sure (``start_confidence``) or when
 ``reset_after`` consecutive lines agree; until then it is passed on with its confidences set to 0, so
 that an unsure line (a weed patch, a sun-washed frame) steers nothing. Rows not found are passed on
@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from enum import Enum
+from typing import ClassVar
 
 from croprow_msgs_py.config import setting
 from croprow_msgs_py.line import CropRowLine
@@ -28,26 +29,29 @@ from croprow_msgs_py.line import CropRowLine
 class TrackParams:
     """How a frame's row is gated against the last frames' (node parameters ``track.*``)."""
 
+    # earlier names of fields: a value given by one is refused, naming the field's name now
+    RENAMED: ClassVar[dict[str, str]] = {"gate_offset": "gate_offset_m", "gate_heading": "gate_heading_deg",
+                                         "max_age": "max_age_s"}
     enabled: bool = setting(True, "gate each frame's row against the last frames' row: a jump gets confidence 0 "
                                   "until it persists")
-    gate_offset: float = setting(0.15, "m the row's offset at the robot may move between frames (less than half "
+    gate_offset_m: float = setting(0.15, "m the row's offset at the robot may move between frames (less than half "
                                        "a row spacing, so a jump to the neighbouring row is caught)", 0.01, 5.0)
-    gate_heading: float = setting(10.0, "degrees the row's heading (on the ground, else in the image) may turn "
+    gate_heading_deg: float = setting(10.0, "degrees the row's heading (on the ground, else in the image) may turn "
                                         "between frames", 0.5, 90.0)
     gate_image: float = setting(0.1, "share of the image width the line's bottom end may move between frames "
                                      "(rows without a ground curve)", 0.005, 1.0)
     reset_after: int = setting(3, "consecutive frames outside the gate that agree with each other: the track "
                                   "restarts from them", 1, 100)
-    max_age: float = setting(0.5, "seconds after which a track is forgotten (the next row found starts one)",
+    max_age_s: float = setting(0.5, "seconds after which a track is forgotten (the next row found starts one)",
                              0.01, 60.0)
     start_confidence: float = setting(
         0.5, "with no track, a line at least this sure starts one; a less sure line starts one only when "
              "reset_after consecutive lines agree (until then its confidences are 0)", 0.0, 1.0)
 
     def __post_init__(self) -> None:
-        if not (self.gate_offset > 0 and self.gate_heading > 0 and self.gate_image > 0 and self.reset_after >= 1
-                and self.max_age > 0 and 0.0 <= self.start_confidence <= 1.0):
-            raise ValueError("track: gates and max_age > 0, reset_after >= 1, start_confidence within 0..1")
+        if not (self.gate_offset_m > 0 and self.gate_heading_deg > 0 and self.gate_image > 0 and self.reset_after >= 1
+                and self.max_age_s > 0 and 0.0 <= self.start_confidence <= 1.0):
+            raise ValueError("track: gates and max_age_s > 0, reset_after >= 1, start_confidence within 0..1")
 
 
 class Verdict(Enum):
@@ -65,10 +69,10 @@ class Verdict(Enum):
 def _close(a: CropRowLine, b: CropRowLine, p: TrackParams) -> bool:
     """Whether ``b`` lies within the gate around ``a``."""
     if a.has_curve and b.has_curve:
-        return (abs(b.row_offset_m - a.row_offset_m) <= p.gate_offset
-                and abs(math.degrees(b.row_heading_rad - a.row_heading_rad)) <= p.gate_heading)
+        return (abs(b.row_offset_m - a.row_offset_m) <= p.gate_offset_m
+                and abs(math.degrees(b.row_heading_rad - a.row_heading_rad)) <= p.gate_heading_deg)
     bottom = abs(b.lx2 / b.width - a.lx2 / a.width)
-    return bottom <= p.gate_image and abs(b.theta_deg - a.theta_deg) <= p.gate_heading
+    return bottom <= p.gate_image and abs(b.theta_deg - a.theta_deg) <= p.gate_heading_deg
 
 
 class RowTracker:
@@ -98,7 +102,7 @@ class RowTracker:
         if not line.found:
             return Verdict.MISSED
         track = self._track
-        if track is not None and abs(line.stamp - track.stamp) > self.p.max_age:
+        if track is not None and abs(line.stamp - track.stamp) > self.p.max_age_s:
             self._track = track = None
         if track is None:
             if line.confidence >= self.p.start_confidence or self._persists(line):
@@ -116,7 +120,7 @@ class RowTracker:
     def _persists(self, line: CropRowLine) -> bool:
         """Whether ``line`` ends a run of ``reset_after`` consecutive candidate lines that agree."""
         candidate = self._candidate
-        fresh = candidate is not None and abs(line.stamp - candidate.stamp) <= self.p.max_age
+        fresh = candidate is not None and abs(line.stamp - candidate.stamp) <= self.p.max_age_s
         self._run = self._run + 1 if fresh and _close(candidate, line, self.p) else 1
         self._candidate = line
         return self._run >= self.p.reset_after

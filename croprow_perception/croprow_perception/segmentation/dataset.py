@@ -162,7 +162,7 @@ def camera_homography(width: int, height: int, p: CameraPerturbation,
     and taller they are)."""
     nominal = GroundCamera.from_fov(width, height, mount)
     moved = GroundCamera(width, height, nominal.fx * p.focal_scale, nominal.fy * p.focal_scale, nominal.cx,
-                         nominal.cy, replace(mount, height=mount.height + p.height_m,
+                         nominal.cy, replace(mount, height_m=mount.height_m + p.height_m,
                                              pitch_deg=mount.pitch_deg + p.pitch_deg))
     # four pixels that see the ground in the nominal frame (its lower half), their ground points in the moved
     # robot's frame, and where the moved camera sees them: a plane's image is fixed by four points

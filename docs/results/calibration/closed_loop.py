@@ -2,7 +2,7 @@
 
 For a few of mounts.py's random mounts: calibrate on the standing robot (rendered depth + IMU), then
 the servoing trials (``croprow experiment servoing``'s runner, full node graph) with perception given
-(a) the mount's true camera.height / camera.pitch_deg, (b) the calibrated ones, (c) none (the defaults
+(a) the mount's true camera.height_m / camera.pitch_deg, (b) the calibrated ones, (c) none (the defaults
 0.9 m / −25°). The same start headings in every condition, so trials pair up.
 
 Run from the repository root:  python docs/results/calibration/closed_loop.py [--mounts 3] [--trials 2]
@@ -54,7 +54,7 @@ def main() -> int:
                          f"field.seed={k + 1}", *ROW]
             conditions = [("true", h, p), ("calibrated", cal.height, cal.pitch_deg), ("defaults", None, None)]
             for name, ch, cp in conditions:
-                perception = [] if ch is None else ["-p", f"camera.height:={ch}", "-p", f"camera.pitch_deg:={cp}"]
+                perception = [] if ch is None else ["-p", f"camera.height_m:={ch}", "-p", f"camera.pitch_deg:={cp}"]
                 out = Path(tmp) / f"mount{k + 1}_{name}"
                 print(f"mount {k + 1} ({h:.3f} m, {p:.2f}°, roll {r:.2f}°), {name}: {perception or 'defaults'}",
                       file=sys.stderr, flush=True)
