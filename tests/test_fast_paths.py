@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from croprow_perception.ground.curve import _fit, _median, _row_picker, _solve, linspace
+from croprow_perception.ground.curve import fit_quadratic, linspace, median_1d, row_picker, solve_small
 from croprow_perception.segmentation.model_io import MEAN, STD, to_input
 
 pytestmark = [pytest.mark.unit]
@@ -23,7 +23,7 @@ def test_linspace_is_numpys_to_the_bit(start, stop, num):
 @pytest.mark.parametrize("n", [1, 2, 7, 150, 151])
 def test_median_is_numpys(n):
     a = np.random.default_rng(n).normal(size=n)
-    assert _median(a) == np.median(a)
+    assert median_1d(a) == np.median(a)
 
 
 def test_small_solves_match_lapack_and_refuse_singular_systems():
@@ -33,10 +33,10 @@ def test_small_solves_match_lapack_and_refuse_singular_systems():
             a = rng.normal(size=(n, n))
             m = a @ a.T + 0.1 * np.eye(n)
             v = rng.normal(size=n)
-            assert np.allclose(_solve(m.tolist(), v.tolist()), np.linalg.solve(m, v), rtol=1e-9, atol=1e-12)
-    assert _solve([[1.0, 2.0], [2.0, 4.0]], [1.0, 2.0]) is None
-    assert _solve([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]], [1.0, 2.0, 3.0]) is None
-    assert _solve([[np.inf, 0.0], [0.0, 1.0]], [1.0, 1.0]) is None
+            assert np.allclose(solve_small(m.tolist(), v.tolist()), np.linalg.solve(m, v), rtol=1e-9, atol=1e-12)
+    assert solve_small([[1.0, 2.0], [2.0, 4.0]], [1.0, 2.0]) is None
+    assert solve_small([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]], [1.0, 2.0, 3.0]) is None
+    assert solve_small([[np.inf, 0.0], [0.0, 1.0]], [1.0, 1.0]) is None
 
 
 def _ridge_fit(x, y, w, prior):
@@ -51,24 +51,24 @@ def test_the_curve_fit_is_the_ridge_least_squares_solution(prior):
     x = rng.uniform(1.2, 7.0, 120)
     y = 0.1 + 0.05 * x + 0.5 * 0.04 * x * x + rng.normal(0, 0.01, x.size)
     w = rng.uniform(0.5, 3.0, x.size)
-    assert np.allclose(_fit(x, y, w, prior, 10.0), _ridge_fit(x, y, w, prior), rtol=1e-8, atol=1e-10)
+    assert np.allclose(fit_quadratic(x, y, w, prior, 10.0), _ridge_fit(x, y, w, prior), rtol=1e-8, atol=1e-10)
 
 
 def test_a_curvature_over_its_bound_is_held_there_and_the_line_refitted():
     x = np.linspace(1.2, 7.0, 60)
     y = 0.5 * 0.5 * x * x  # κ = 0.5, bound 0.25
     w = np.ones_like(x)
-    a, b, c = _fit(x, y, w, 0.0, 0.25)
+    a, b, c = fit_quadratic(x, y, w, 0.0, 0.25)
     assert c == 0.25
     ref = np.polyfit(x, y - 0.5 * c * x * x, 1)
     assert np.allclose([b, a], ref, rtol=1e-8)
 
 
 def test_consecutive_rows_are_cut_as_views():
-    assert _row_picker(np.array([4, 5, 6, 7])) == slice(4, 8)
+    assert row_picker(np.array([4, 5, 6, 7])) == slice(4, 8)
     gaps = np.array([4, 6, 7])
-    assert _row_picker(gaps) is gaps
-    assert _row_picker(np.array([], np.intp)).size == 0
+    assert row_picker(gaps) is gaps
+    assert row_picker(np.array([], np.intp)).size == 0
 
 
 def test_the_network_input_is_the_normalised_image_in_either_layout():
@@ -240,7 +240,7 @@ def test_band_centroids_and_cover_match_numpy():
 def test_a_round_of_the_curve_fit_is_the_numpy_code_it_replaced_to_the_bit(rot):
     """``band_points`` and ``curve_residuals`` against ``fit_ground_row``'s arithmetic as array code: which
     rows count, their points, turned, their weights, the residuals — the same bits."""
-    from croprow_perception.ground.curve import _rotate
+    from croprow_perception.ground.curve import rotate
     from croprow_perception.ground.curve_kernels import band_centroids, band_points, curve_residuals
     from croprow_perception.rowline.tsm_kernels import cumulative_row_sums
 
@@ -253,7 +253,7 @@ def test_a_round_of_the_curve_fit_is_the_numpy_code_it_replaced_to_the_bit(rot):
     mass, cu = band_centroids(csum, csum_u, centre, half)
     ok = (mass > 0.5) & keep & (gx <= 5.0)
     x_want, y_want = gx[ok], (cx - cu[ok]) * s[ok]
-    xt_want, yt_want = _rotate(x_want, y_want, rot)
+    xt_want, yt_want = rotate(x_want, y_want, rot)
     w_want = np.minimum(mass[ok], 2 * half[ok]) * (s[0] / s[ok])
     idx, x, y, xt, yt, w = band_points(csum, csum_u, centre, s, gx, keep, cx, band, 5.0, 0.5, math.cos(rot),
                                        math.sin(rot))
@@ -267,12 +267,12 @@ def test_a_round_of_the_curve_fit_is_the_numpy_code_it_replaced_to_the_bit(rot):
 
 @pytest.mark.parametrize("rot", [0.05, -0.3, 0.8])
 def test_the_rotated_curve_is_numpys_rotation_sort_and_interpolation(rot):
-    from croprow_perception.ground.curve import _rotate
+    from croprow_perception.ground.curve import rotate
     from croprow_perception.ground.curve_kernels import rotated_curve_y
 
     a, b, c = 0.1, 0.2, 0.04
     xs, gx = np.linspace(-1.0, 12.0, 400), np.linspace(1.2, 7.0, 150)
-    x0, y0 = _rotate(xs, a + b * xs + 0.5 * c * xs * xs, -rot)
+    x0, y0 = rotate(xs, a + b * xs + 0.5 * c * xs * xs, -rot)
     order = np.argsort(x0)
     assert np.allclose(rotated_curve_y(a, b, c, rot, gx, xs), np.interp(gx, x0[order], y0[order]), rtol=0,
                        atol=1e-12)

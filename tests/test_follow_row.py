@@ -45,25 +45,26 @@ class BehaviourTree:
         assert self.client.wait_for_server(timeout_sec=90), f"{ACTION} not served; the nodes said:\n" \
             f"{session.log.tail()}"
         self.feedback: list[tuple[float, FollowRow.Feedback]] = []
-        self._results: dict[bytes, object] = {}
+        self.results: dict[bytes, object] = {}
 
-    def _done(self, future, timeout: float, what: str):
+    def done(self, future, timeout: float, what: str):
+        """The future's result, once it is done (AssertionError naming ``what`` after ``timeout`` s)."""
         self.session.wait_until(future.done, timeout, what)
         return future.result()
 
     def send(self, rows: int, at_row_end: str = "", first_turn: str = ""):
         self.feedback.clear()
         goal = FollowRow.Goal(rows=rows, at_row_end=at_row_end, first_turn=first_turn)
-        handle = self._done(self.client.send_goal_async(
+        handle = self.done(self.client.send_goal_async(
             goal, feedback_callback=lambda m: self.feedback.append((time.monotonic(), m.feedback))),
             30, "the goal's acceptance")
         assert handle.accepted
         # asked at once, as a behaviour tree asks: the result also comes from a server on its way out
-        self._results[bytes(handle.goal_id.uuid)] = handle.get_result_async()
+        self.results[bytes(handle.goal_id.uuid)] = handle.get_result_async()
         return handle
 
     def result(self, handle, timeout: float):
-        return self._done(self._results[bytes(handle.goal_id.uuid)], timeout, "the goal's result")
+        return self.done(self.results[bytes(handle.goal_id.uuid)], timeout, "the goal's result")
 
     def wait_driving(self, since: float, metres: float = 0.3, timeout: float = 120) -> None:
         self.session.wait_until(lambda: self.feedback and self.feedback[-1][1].distance_m >= metres
@@ -121,7 +122,7 @@ def test_deactivate_and_shutdown_abort_an_active_goal():
                 assert answer.result.reason == "disarmed (deactivated)", answer.result
             else:
                 session.graph.stop()
-                future = bt._results[bytes(handle.goal_id.uuid)]
+                future = bt.results[bytes(handle.goal_id.uuid)]
                 bt.probe.wait_for(future.done, 10, "the result after the controller exited")
                 answer = future.result()
                 assert answer.result.reason.startswith("shutting down"), answer.result
@@ -134,7 +135,7 @@ def _set_camera(bt: BehaviourTree, on: bool) -> None:
     client = bt.probe.node.create_client(SetParameters, f"/{names.SIM_NODE}/set_parameters")
     assert client.wait_for_service(timeout_sec=30)
     value = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=on)
-    answer = bt._done(client.call_async(SetParameters.Request(parameters=[Parameter(name="camera", value=value)])),
+    answer = bt.done(client.call_async(SetParameters.Request(parameters=[Parameter(name="camera", value=value)])),
                       30, "the sim's parameter service")
     assert answer.results[0].successful, answer.results[0].reason
 
@@ -163,7 +164,7 @@ def test_invalid_goals_and_a_second_goal_are_refused_with_their_reason_and_cance
     assert _moving(bt.cmds, time.monotonic() - 2.0), "the refused goal stopped the active one"
 
     sent = time.monotonic()
-    cancel = bt._done(handle.cancel_goal_async(), 30, "the cancel response")
+    cancel = bt.done(handle.cancel_goal_async(), 30, "the cancel response")
     assert len(cancel.goals_canceling) == 1
     zero = min(t for t, m in list(bt.cmds) if t > sent and _zero(m))
     answer = bt.result(handle, 30)

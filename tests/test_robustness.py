@@ -247,9 +247,9 @@ def test_perception_worker_survives_an_unexpected_error(fixtures, stage):
             while len(calls) <= i and time.monotonic() < end:
                 time.sleep(0.02)
             time.sleep(0.3)
-        assert all(t.is_alive() for t in per._stages)
-        assert per._stats["errors"] == 1 and per._stats["frames"] == 2
-        assert "simulated failure" in per._last_error
+        counts = per.frame_counts()
+        assert per.workers_alive() and (counts["failed"], counts["published"]) == (1, 2)
+        assert "simulated failure" in per.last_error
         per.close()
         per.destroy_node()
     finally:
@@ -273,15 +273,16 @@ def test_perception_counts_and_skips_bad_frames_and_answers_the_next_good_one(fi
         for msg in bad:
             per.slot.put(msg)
             end = time.monotonic() + 20
-            while per._stats["bad"] + per._stats["errors"] <= bad.index(msg) and time.monotonic() < end:
+            while sum(per.frame_counts()[k] for k in ("bad", "failed")) <= bad.index(msg) and time.monotonic() < end:
                 time.sleep(0.02)
         per.slot.put(numpy_to_image(np.ascontiguousarray(frame[..., ::-1]), "rgb8"))
         end = time.monotonic() + 30
-        while per._stats["frames"] < 1 and time.monotonic() < end:
+        while per.frame_counts()["published"] < 1 and time.monotonic() < end:
             time.sleep(0.02)
         # each refused with its reason by the decoding stage, none an unexpected error
-        assert (per._stats["bad"], per._stats["errors"], per._stats["frames"]) == (3, 0, 1)
-        assert "does not match" in per._last_error and all(t.is_alive() for t in per._stages)
+        counts = per.frame_counts()
+        assert (counts["bad"], counts["failed"], counts["published"]) == (3, 0, 1)
+        assert "does not match" in per.last_error and per.workers_alive()
         per.close()
         per.destroy_node()
     finally:
@@ -299,25 +300,22 @@ def test_perception_says_when_its_frames_carry_no_colour(fixtures):
     rclpy.init()
     try:
         per = PerceptionNode()
-        published = []
-        per.diag_pub.publish = published.append
         bgr = cv2.resize(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), (320, 180))
 
         def feed(image, encoding: str) -> dict:
             """One frame through the node, then its diagnostics' values."""
-            seen = per._stats["frames"]
+            seen = per.frame_counts()["published"]
             per.slot.put(numpy_to_image(image, encoding))
             end = time.monotonic() + 20
-            while per._stats["frames"] <= seen and time.monotonic() < end:
+            while per.frame_counts()["published"] <= seen and time.monotonic() < end:
                 time.sleep(0.02)
-            per._publish_diagnostics()
-            return {kv.key: kv.value for kv in published[-1].status[0].values}
+            return {kv.key: kv.value for kv in per.diagnostics().status[0].values}
 
         grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
         for _ in range(3):
             values = feed(grey, "mono8")
-        status = published[-1].status[0]
-        assert per._stats["colourless"] == 3 and values["colourless_frames"] == "3"
+        status = per.diagnostics().status[0]
+        assert values["colourless_frames"] == "3"
         assert values["pale_frames"] == "0"  # a grey frame is counted once, as colourless
         # the network's thread count: the configured two, chosen by the node (no trial of one after 3 passes)
         assert per.detector.thread_chooser.most == 2 and values["network_threads"] == "2"

@@ -196,13 +196,13 @@ def test_a_warped_row_label_stays_a_thin_straight_line():
 
 
 def test_the_teachers_see_each_training_image_before_its_rows_are_painted(fixtures):
-    from croprow_perception.segmentation.train import _batch
+    from croprow_perception.segmentation.train import make_batch
 
     samples = [Sample(str(i), img, lab) for i, (img, lab) in enumerate(_fixture_pairs(fixtures))]
     one = np.array([0])  # (the painting draws from the stream: a second image would be augmented otherwise)
-    plain = _batch(samples, one, Augmenter(np.random.default_rng(2)))
+    plain = make_batch(samples, one, Augmenter(np.random.default_rng(2)))
     for student_only in ({"row_erase": 1.0}, {"colour": "wide"}):
-        x, y, seen = _batch(samples, one, Augmenter(np.random.default_rng(2), **student_only))
+        x, y, seen = make_batch(samples, one, Augmenter(np.random.default_rng(2), **student_only))
         assert torch.equal(seen, plain[0]) and torch.equal(y, plain[1]) and not torch.equal(x, seen)
     assert plain[2] is plain[0]
 
@@ -327,11 +327,11 @@ def test_loading_a_model_and_detecting_a_frame_imports_no_dynamo():
 
 
 def test_strided_maxima_pool_as_max_pool2d_does_odd_sides_included():
-    from croprow_perception.segmentation.unet import _max_pool2
+    from croprow_perception.segmentation.unet import max_pool2
 
     for h, w in ((160, 224), (11, 13), (2, 3)):
         x = torch.randn(1, 8, h, w).to(memory_format=torch.channels_last)
-        assert torch.equal(_max_pool2(x), F.max_pool2d(x, 2))
+        assert torch.equal(max_pool2(x), F.max_pool2d(x, 2))
 
 
 def test_strided_stem_starts_from_a_full_resolution_models_lower_levels():
@@ -394,28 +394,28 @@ def test_a_non_square_input_is_trained_and_detected_in_the_camera_frames_pixels(
 def test_distillation_targets_blend_the_labels_with_the_teachers_mean_probability():
     import torch.nn.functional as F
 
-    from croprow_perception.segmentation.train import _targets
+    from croprow_perception.segmentation.train import distilled_targets
 
     t64 = fuse_batchnorm(_trained_looking(UNetConfig(3, 4, 2, 64), 3)).eval()
     t96 = fuse_batchnorm(_trained_looking(UNetConfig(3, 4, 2, 96), 5)).eval()
     x = torch.rand(2, 3, 64, 64)
     y = (torch.rand(2, 1, 64, 64) > 0.9).float()
-    assert _targets([], x, y, 0.5) is y
+    assert distilled_targets([], x, y, 0.5) is y
     with torch.no_grad():
         p64 = torch.sigmoid(t64(x))
         up = F.interpolate(x, size=(96, 96), mode="bilinear", align_corners=False)
         p96 = F.interpolate(torch.sigmoid(t96(up)), size=(64, 64), mode="bilinear", align_corners=False)
-    t = _targets([t64], x, y, 0.25)
+    t = distilled_targets([t64], x, y, 0.25)
     assert not t.requires_grad
     assert torch.allclose(t, 0.75 * y + 0.25 * p64)
-    assert torch.equal(_targets([t64], x, y, 1.0), p64)
-    assert torch.allclose(_targets([t64, t96], x, y, 0.5), 0.5 * y + 0.25 * (p64 + p96), atol=1e-6)
+    assert torch.equal(distilled_targets([t64], x, y, 1.0), p64)
+    assert torch.allclose(distilled_targets([t64, t96], x, y, 0.5), 0.5 * y + 0.25 * (p64 + p96), atol=1e-6)
 
 
 def test_a_flipped_teacher_is_the_mean_with_its_mirror_image():
     """``--teacher-flip``: the teacher's map of the mirrored batch, mirrored back, joins the mean — the
     same as a second teacher whose every kernel is mirrored (a network computes flip(f(flip(x))) that way)."""
-    from croprow_perception.segmentation.train import _targets
+    from croprow_perception.segmentation.train import distilled_targets
 
     t = fuse_batchnorm(_trained_looking(UNetConfig(3, 4, 2, 64), 3)).eval()
     mirror = copy.deepcopy(t)
@@ -427,8 +427,9 @@ def test_a_flipped_teacher_is_the_mean_with_its_mirror_image():
     with torch.no_grad():
         p, pm = torch.sigmoid(t(x)), torch.sigmoid(mirror(x))
     assert not torch.allclose(p, pm, atol=1e-3)  # the teacher is not symmetric: the flip changes the target
-    assert torch.allclose(_targets([t], x, y, 0.5, flip=True), 0.5 * y + 0.25 * (p + pm), atol=1e-6)
-    assert torch.allclose(_targets([t], x, y, 0.5, flip=True), _targets([t, mirror], x, y, 0.5), atol=1e-6)
+    assert torch.allclose(distilled_targets([t], x, y, 0.5, flip=True), 0.5 * y + 0.25 * (p + pm), atol=1e-6)
+    assert torch.allclose(distilled_targets([t], x, y, 0.5, flip=True), distilled_targets([t, mirror], x, y, 0.5),
+                          atol=1e-6)
 
 
 @pytest.mark.slow

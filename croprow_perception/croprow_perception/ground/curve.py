@@ -93,7 +93,7 @@ class GroundRow:
         return self.y0 + self.psi * x + 0.5 * self.kappa * x * x
 
 
-def _fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, prior: float, kmax: float) -> tuple[float, float, float]:
+def fit_quadratic(x: np.ndarray, y: np.ndarray, w: np.ndarray, prior: float, kmax: float) -> tuple[float, float, float]:
     """Weighted least squares y = a + b·x + c·x²/2 with a ridge on c; c clipped to ±kmax.
 
     All the weighted moments come from one compiled pass over (1, x, x²/2, y) and the 3 × 3 normal
@@ -102,20 +102,20 @@ def _fit(x: np.ndarray, y: np.ndarray, w: np.ndarray, prior: float, kmax: float)
     g = fit_moments(x, y, w).tolist()
     lhs = [g[0][:3], g[1][:3], g[2][:3]]
     lhs[2][2] += prior * g[0][0]
-    sol = _solve(lhs, [g[0][3], g[1][3], g[2][3]])
+    sol = solve_small(lhs, [g[0][3], g[1][3], g[2][3]])
     if sol is None:
         return math.nan, math.nan, math.nan
     a, b, c = sol
     if abs(c) > kmax:  # refit the line with the curvature held at its bound
         c = math.copysign(kmax, c)
-        sol = _solve([lhs[0][:2], lhs[1][:2]], [g[0][3] - c * g[0][2], g[1][3] - c * g[1][2]])
+        sol = solve_small([lhs[0][:2], lhs[1][:2]], [g[0][3] - c * g[0][2], g[1][3] - c * g[1][2]])
         if sol is None:
             return math.nan, math.nan, math.nan
         a, b = sol
     return float(a), float(b), float(c)
 
 
-def _solve(m: list[list[float]], v: list[float]) -> list[float] | None:
+def solve_small(m: list[list[float]], v: list[float]) -> list[float] | None:
     """x with m·x = v for a 2 × 2 or 3 × 3 system, by cofactors (2.6 µs here; np.linalg.solve 15–20
     µs); None when it is singular."""
     if len(v) == 2:
@@ -136,7 +136,7 @@ def _solve(m: list[list[float]], v: list[float]) -> list[float] | None:
             (c13 * b1 + c23 * b2 + c33 * b3) / det]
 
 
-def _median(a: np.ndarray) -> float:
+def median_1d(a: np.ndarray) -> float:
     """np.median of a 1-D array without its wrappers (≈ 60 → 12 µs at 150 values here)."""
     n = a.size
     part = np.partition(a, [(n - 1) // 2, n // 2])
@@ -160,7 +160,7 @@ def _arange(num: int) -> np.ndarray:
     return out
 
 
-def _rotate(x: np.ndarray, y: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
+def rotate(x: np.ndarray, y: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
     c, s = math.cos(angle), math.sin(angle)
     return x * c + y * s, -x * s + y * c
 
@@ -293,7 +293,7 @@ def errors_at_robot(y0: float, psi: float, kappa: float) -> tuple[float, float, 
     return sign * math.hypot(x, y), math.atan(dy), kappa / (1 + dy * dy) ** 1.5
 
 
-def _row_picker(idx: np.ndarray) -> slice | np.ndarray:
+def row_picker(idx: np.ndarray) -> slice | np.ndarray:
     """An index for the sorted rows ``idx``: a slice when they are consecutive (as the rows in range
     are: ground x falls with the image row), so that the arrays cut with it are views, not copies."""
     if idx.size and int(idx[-1]) - int(idx[0]) + 1 == idx.size:
@@ -309,7 +309,7 @@ class _ImageRows:
                  sums: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         gx, s = cam.row_ground(np.arange(mask.shape[0], dtype=np.float64))
         self.rows = np.nonzero(np.isfinite(gx) & (gx <= max_range) & (gx > 0))[0]
-        pick = _row_picker(self.rows)
+        pick = row_picker(self.rows)
         self.gx, self.s, self.cx = gx[pick], s[pick], cam.cx
         self.mask = mask[pick]
         # integer sums: exact, and ≈3x cheaper than float64 on these CPUs (0.9 → 0.3 ms at 256²)
@@ -320,7 +320,7 @@ class _ImageRows:
         keep = np.nonzero(self.gx <= max_range)[0]
         if keep.size == self.gx.size:
             return self
-        pick = _row_picker(keep)
+        pick = row_picker(keep)
         sub = object.__new__(_ImageRows)
         sub.rows, sub.gx, sub.s, sub.cx = self.rows[pick], self.gx[pick], self.s[pick], self.cx
         sub.mask, sub.csum, sub.csum_u = self.mask[pick], self.csum[pick], self.csum_u[pick]
@@ -378,7 +378,7 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
         if len(mem) and it > 0:  # remembered points join once the band is on the row
             x_pts, y_pts, weight = _with_memory(x_pts, y_pts, weight, mem[mem_keep], rot, params.memory_weight)
         prior = params.curvature_prior if it else 1e6  # the first, short reach fits a straight row
-        fit = _fit(x_pts, y_pts, weight, prior, params.max_curvature)
+        fit = fit_quadratic(x_pts, y_pts, weight, prior, params.max_curvature)
         if not math.isfinite(fit[0]):
             return None
         resid = curve_residuals(x_pts, y_pts, *fit)
@@ -393,10 +393,10 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
         if it == 0 and len(mem):
             # remembered points belong to the row they were fitted with, which after a turn (or a jump
             # to a neighbour) is not this one: keep those near this frame's own first fit
-            xm, ym = _rotate(mem[:, 0], mem[:, 1], rot)
+            xm, ym = rotate(mem[:, 0], mem[:, 1], rot)
             mem_keep &= np.abs(ym - (fit[0] + fit[1] * xm + 0.5 * fit[2] * xm ** 2)) <= 2 * params.band_m
         if it < params.iterations - 1:
-            limit = max(0.5 * params.band_m, 3 * _median(resid))
+            limit = max(0.5 * params.band_m, 3 * median_1d(resid))
             keep[counted[resid[:n_now] > limit]] = False
             mem_keep[np.nonzero(mem_keep)[0][resid[n_now:] > limit]] = False
             centre_u = img.centre_of(y_curve)
@@ -407,7 +407,7 @@ def fit_ground_row(prob: np.ndarray, lx_top: float, lx_bottom: float, camera: Gr
 def _with_memory(x: np.ndarray, y: np.ndarray, w: np.ndarray, mem: np.ndarray, rot: float, share: float):
     """The current points with the remembered ones (turned into the fit's frame), which weigh together
     ``share`` times as much as the current frame."""
-    xm, ym = _rotate(mem[:, 0], mem[:, 1], rot)
+    xm, ym = rotate(mem[:, 0], mem[:, 1], rot)
     each = share * float(w.sum()) / max(len(xm), 1)
     return np.concatenate([x, xm]), np.concatenate([y, ym]), np.concatenate([w, np.full(len(xm), each)])
 

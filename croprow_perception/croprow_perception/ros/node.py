@@ -360,6 +360,10 @@ class PerceptionNode(ManagedSteps, LifecycleNode):
             self.overlay_pub.publish(numpy_to_image(img, "rgb8", stamp, header.frame_id))
 
     def _publish_diagnostics(self) -> None:
+        self.diag_pub.publish(self.diagnostics())
+
+    def diagnostics(self) -> DiagnosticArray:
+        """The node's status now, as its timer publishes it on /diagnostics (level, message and values)."""
         s = self._stats
         now = time.monotonic()
         recent = [t for t in self._stamps if now - t < 2.0]
@@ -389,8 +393,8 @@ class PerceptionNode(ManagedSteps, LifecycleNode):
                   "flip_average": self.detector.network.flip_average,
                   "flip_below": self.detector.network.flip_below, "mirrored_frames": s["mirrored"],
                   "last_error": self._last_error}
-        self.diag_pub.publish(diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: perception",
-                                                       names.PERCEPTION_NODE, level, message, values))
+        return diagnostics.status_array(self.get_clock().now().to_msg(), "croprow: perception",
+                                        names.PERCEPTION_NODE, level, message, values)
 
     def _network_threads(self) -> int:
         """The CPU threads the network runs on now (``adaptive_threads``: one, or ``threads``)."""
@@ -404,6 +408,15 @@ class PerceptionNode(ManagedSteps, LifecycleNode):
         s = self._stats
         return {"received": self.slot.received, "published": s["frames"],
                 "dropped": self.slot.dropped + self.ready.dropped, "bad": s["bad"], "failed": s["errors"]}
+
+    @property
+    def last_error(self) -> str:
+        """The reason the last bad or failed frame was refused ("" while none was)."""
+        return self._last_error
+
+    def workers_alive(self) -> bool:
+        """Whether both worker stages (decoding; the network and what follows) run."""
+        return bool(self._stages) and all(t.is_alive() for t in self._stages)
 
     def frame_summary(self) -> str:
         """``frame_counts`` in one line (logged at shutdown: a bag replay's user sees how many of its

@@ -29,7 +29,7 @@ from ..rowline.tsm import RowLine
 from .dataset import IMAGE_SUFFIXES, Augmenter, Sample, read_rgb
 from .model_io import DEFAULT_MODEL, MODELS, load_checkpoint, save_checkpoint
 from .splits import known_test_hashes, refuse_test_images
-from .train import _batch, _loss
+from .train import make_batch, segmentation_loss
 from .train_config import TrainConfig
 
 IGNORE = 2  # a pseudo-label's value where the frame's and the mirror's maps disagree (left out of the loss)
@@ -248,11 +248,11 @@ def fine_tune(model, samples: list[Sample], p: AdaptParams, device: torch.device
         total = 0.0
         bar = tqdm(range(steps), desc=f"{desc} epoch {epoch + 1}/{p.epochs}", disable=not progress, file=sys.stderr)
         for step in bar:
-            x, y, _ = _batch(samples, order[step * p.batch_size:(step + 1) * p.batch_size], aug)
+            x, y, _ = make_batch(samples, order[step * p.batch_size:(step + 1) * p.batch_size], aug)
             x, y = x.to(device), y.to(device)
             weight = (y != IGNORE).float()
-            loss = _loss(model(x), (y == 1).float(), _TRAIN_DEFAULTS["pos_weight"], _TRAIN_DEFAULTS["dice_weight"],
-                         weight)
+            loss = segmentation_loss(model(x), (y == 1).float(), _TRAIN_DEFAULTS["pos_weight"],
+                                     _TRAIN_DEFAULTS["dice_weight"], weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

@@ -23,8 +23,8 @@ from .train_config import COLOUR_AUGMENTATIONS, GEOMETRIES, TrainConfig
 from .unet import UNet, UNetConfig, fuse_batchnorm, strided_from_full
 
 
-def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float,
-          weight: torch.Tensor | None = None) -> torch.Tensor:
+def segmentation_loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_weight: float,
+                      weight: torch.Tensor | None = None) -> torch.Tensor:
     """Weighted BCE + Dice; ``weight`` (0/1, the targets' shape): only its pixels count (``croprow adapt``
     leaves out those its pseudo-labels are unsure of)."""
     pw = torch.tensor(pos_weight, device=logits.device)
@@ -40,7 +40,7 @@ def _loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: float, dice_we
     return bce + dice_weight * dice.mean()
 
 
-def _batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None):
+def make_batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None):
     """(input, labels, the teachers' input): the teachers see each augmented image before its rows are
     painted over (``Augmenter.row_erase``) or it is recoloured (``--colour wide``), so their probabilities
     keep the row the student must find."""
@@ -69,7 +69,7 @@ def validate(model: UNet, samples: list[Sample], device: torch.device, tsm: TSMP
     errors = []
     for start in range(0, len(samples), 16):
         chunk = samples[start : start + 16]
-        x, y, _ = _batch(chunk, np.arange(len(chunk)), None)
+        x, y, _ = make_batch(chunk, np.arange(len(chunk)), None)
         prob = torch.sigmoid(model(x.to(device))).cpu().numpy()[:, 0]
         pred = prob > 0.5
         lab = y.numpy()[:, 0] > 0.5
@@ -131,7 +131,8 @@ def _teachers(cfg: TrainConfig, device: torch.device) -> list:
     return [fuse_batchnorm(load_checkpoint(path, str(device))[0]).eval() for path in cfg.teachers]
 
 
-def _targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float, flip: bool = False) -> torch.Tensor:
+def distilled_targets(teachers: list, x: torch.Tensor, y: torch.Tensor, distill: float,
+                      flip: bool = False) -> torch.Tensor:
     """The labels, blended with the teachers' mean probability on the same augmented images: a student
     learns where its teachers are unsure too, not only the labels' hard 0/1. A teacher of another input
     size sees the batch resized to its size (bilinear), and its probabilities are resized back. Why
@@ -245,10 +246,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         t0, total = time.time(), 0.0
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{cfg.epochs}", disable=not progress)
         for step in bar:
-            x, y, xt = _batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
+            x, y, xt = make_batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
             x, y, xt = x.to(device), y.to(device), xt.to(device)
-            target = _targets(teachers, xt, y, cfg.distill, cfg.teacher_flip)
-            loss = _loss(model(x), target, cfg.pos_weight, cfg.dice_weight)
+            target = distilled_targets(teachers, xt, y, cfg.distill, cfg.teacher_flip)
+            loss = segmentation_loss(model(x), target, cfg.pos_weight, cfg.dice_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

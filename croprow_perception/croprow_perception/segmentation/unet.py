@@ -154,7 +154,7 @@ def fuse_batchnorm(model: UNet) -> UNet:
     return model
 
 
-def _max_pool2(x: torch.Tensor) -> torch.Tensor:
+def max_pool2(x: torch.Tensor) -> torch.Tensor:
     """``F.max_pool2d(x, 2)`` as the maxima of strided views of a channels-last tensor (an odd last row
     or column dropped, as there): the same numbers; 0.26 → 0.10 ms for 8 channels at 160×224, where
     PyTorch's pooling of 8-channel channels-last memory is slow."""
@@ -253,7 +253,7 @@ class InferenceUNet(nn.Module):
         inc, downs, ups, head_bias, head_weight = self._plain_ops()
         skips = [_run_plain(inc, x)]
         for ops in downs:
-            skips.append(_run_plain(ops, _max_pool2(skips[-1])))
+            skips.append(_run_plain(ops, max_pool2(skips[-1])))
         y = skips.pop()
         for ops in ups:
             skip = skips.pop()
