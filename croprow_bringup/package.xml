@@ -3,7 +3,7 @@
 <package format="3">
   <name>croprow_bringup</name>
   <version>0.1.0</version>
-  <description>the croprow command, launcher, live view, DDS profiles, topic, parameter and bag tools, the closed-loop experiments and the graph benchmarks</description>
+  <description>the croprow command, launcher, lifecycle manager, live view, DDS profiles, topic, parameter and bag tools, the closed-loop experiments and the graph benchmarks</description>
   <maintainer email="maintainers@croprow.invalid">croprow maintainers</maintainer>
   <license>Apache-2.0</license>
   <!-- every dependency the code and the launch files import (tests/test_architecture.py checks this list);
@@ -17,6 +17,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>

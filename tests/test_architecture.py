@@ -23,8 +23,8 @@ LAYOUT = {
                            "sub-packages in PERCEPTION_SUBPACKAGES", {"croprow_msgs_py"}),
     "croprow_control": ("the steering law, the row-end mission, its node", {"croprow_msgs_py"}),
     "croprow_sim": ("the MuJoCo field simulator, its node, the experiments' metrics", {"croprow_msgs_py"}),
-    "croprow_bringup": ("the croprow command, launcher, live view, DDS profiles, topic, parameter and bag tools, "
-                        "closed-loop experiments, graph benchmarks",
+    "croprow_bringup": ("the croprow command, launcher, lifecycle manager, live view, DDS profiles, topic, parameter "
+                        "and bag tools, closed-loop experiments, graph benchmarks",
                         {"croprow_msgs_py", "croprow_perception", "croprow_control", "croprow_sim"}),
 }
 # ROS interface packages (.msg/.action, ament_cmake): imported like sensor_msgs, by any package
@@ -35,7 +35,8 @@ INTERFACE_PACKAGES = {
 PACKAGES = tuple(LAYOUT)
 ALLOWED = {pkg: allowed for pkg, (_, allowed) in LAYOUT.items()}
 ROS_MODULES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "geometry_msgs", "nav_msgs",
-               "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs", "visualization_msgs", *INTERFACE_PACKAGES}
+               "diagnostic_msgs", "rosgraph_msgs", "std_srvs", "std_msgs", "visualization_msgs", "lifecycle_msgs",
+               *INTERFACE_PACKAGES}
 # the thin adapters and graph tools: the only modules that may import ROS (dotted paths inside the package)
 ROS_ADAPTERS = {
     "croprow_msgs_py": {"diagnostics", "image_conv", "line_msg", "mission_msg", "node_main", "params", "probe", "qos",
@@ -44,7 +45,7 @@ ROS_ADAPTERS = {
     "croprow_control": {"node"},
     "croprow_sim": {"node"},
     "croprow_bringup": {"bag_replay", "bag_tools", "camera_standin", "experiment", "field_experiment", "graph_bench",
-                        "param_files", "param_tool", "soak", "topic_tool", "view"},
+                        "lifecycle_manager", "param_files", "param_tool", "soak", "topic_tool", "view"},
 }
 # croprow_perception by domain: sub-package → what it holds (beside them: detector.py, the pipeline, and
 # commands.py, the verbs; models/ and manifests/ are package data)

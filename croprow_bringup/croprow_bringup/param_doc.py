@@ -68,6 +68,8 @@ def _value(module, expr: ast.expr):
 def _type(default) -> str:
     if isinstance(default, bool):
         return "bool"
+    if isinstance(default, tuple) and default and all(isinstance(v, str) for v in default):
+        return "string[]"
     if isinstance(default, tuple):
         return f"float[{len(default)}]"
     return type(default).__name__

@@ -81,7 +81,8 @@ def refuse_renamed(cls, names, where: str = "", key_prefix: str = "") -> None:
 
 
 def coerce(default: Any, value: Any, name: str) -> Any:
-    """``value`` as the type of ``default`` (bool, int, float, str or tuple of floats); ConfigError else."""
+    """``value`` as the type of ``default`` (bool, int, float, str, tuple of floats or of strings); ConfigError
+    else."""
     try:
         if isinstance(default, bool):
             if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no", "on", "off"):
@@ -100,6 +101,11 @@ def coerce(default: Any, value: Any, name: str) -> Any:
             if isinstance(value, bool):
                 raise TypeError("expected a number")
             return float(value)
+        if isinstance(default, tuple) and default and all(isinstance(v, str) for v in default):
+            # a string array (node names): any length, strings only
+            if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+                raise TypeError("expected a list of strings")
+            return tuple(value)
         if isinstance(default, tuple):
             if isinstance(value, str) or len(value) != len(default):
                 raise TypeError(f"expected {len(default)} numbers")

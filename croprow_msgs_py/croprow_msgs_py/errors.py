@@ -51,6 +51,15 @@ class StartupError(CroprowError):
     """A node could not start (missing model, bad parameter)."""
 
 
+class LifecycleError(StartupError):
+    """A managed node's lifecycle transition failed or was not answered (``node``, ``transition``); the
+    lifecycle manager has brought the nodes it had started back down."""
+
+    def __init__(self, message: str, node: str = "", transition: str = "") -> None:
+        super().__init__(message)
+        self.node, self.transition = node, transition
+
+
 class CalibrationError(CroprowError):
     """``croprow calibrate`` refuses: its data cannot give the camera's mount (the message says why)."""
 

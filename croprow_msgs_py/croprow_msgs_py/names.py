@@ -44,6 +44,7 @@ COMPRESSED_FORMATS = ("jpeg", "png")
 PERCEPTION_NODE = "croprow_perception"
 CONTROLLER_NODE = "croprow_controller"
 SIM_NODE = "croprow_sim"
+LIFECYCLE_MANAGER_NODE = "croprow_lifecycle_manager"  # configures and activates perception, controller
 
 
 def transport_topic(image_topic: str, compressed: bool) -> str:
