@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from croprow_bringup.param_files import check
+from croprow_msgs_py import names
 from croprow_msgs_py.errors import ConfigError
 
 pytestmark = [pytest.mark.unit]
@@ -118,6 +119,58 @@ def test_launch_file_declares_every_argument_it_uses(path):
     used = {c.args[0].value for c in _calls(tree, {"LaunchConfiguration"})}
     declared = {c.args[0].value for c in _calls(tree, {"DeclareLaunchArgument"})}
     assert used == declared, f"{path.name}: used {sorted(used)}, declared {sorted(declared)}"
+
+
+def _node_name(pkg: str, executable: str) -> str:
+    """The ROS name of the node an executable starts (its ``super().__init__(names.X)``, as param_doc reads it)."""
+    import importlib
+
+    from croprow_bringup.param_doc import _groups
+
+    module = console_scripts(pkg)[executable].partition(":")[0]
+    return _groups(importlib.import_module(module))[0]
+
+
+def _parameters(call: ast.Call) -> dict:
+    """The literal dicts in a Node's ``parameters=[…]``, merged in order (substitutions left out)."""
+    merged = {}
+    for item in getattr(_keyword(call, "parameters"), "elts", []):
+        if isinstance(item, ast.Dict):
+            merged.update({k.value: v for k, v in zip(item.keys, item.values)})
+    return merged
+
+
+@pytest.mark.parametrize("path", LAUNCH_FILES, ids=lambda p: p.name)
+def test_launch_file_starts_managed_nodes_and_the_lifecycle_manager_for_exactly_them(path):
+    tree = ast.parse(path.read_text())
+    constants = {n.targets[0].id: n.value for n in tree.body if isinstance(n, ast.Assign)}
+    managers, managed = [], []
+    for call in _calls(tree, NODE_ACTIONS):
+        package, executable = _keyword(call, "package").value, _keyword(call, "executable").value
+        if (package, executable) == ("croprow_bringup", "lifecycle_manager"):
+            managers.append(call)
+            continue
+        params = {}
+        for item in getattr(_keyword(call, "parameters"), "elts", []):
+            if isinstance(item, ast.Name) and item.id in constants:
+                item = constants[item.id]
+            if isinstance(item, ast.Dict):
+                params.update({k.value: v for k, v in zip(item.keys, item.values)})
+        if "managed" in params:
+            assert ast.literal_eval(params["managed"]) is True, f"{path.name}:{call.lineno}: managed is not true"
+            managed.append((_node_name(package, executable), _keyword(call, "namespace")))
+    assert len(managers) == 1, f"{path.name} starts {len(managers)} lifecycle managers"
+    assert "lifecycle_manager" in console_scripts("croprow_bringup")
+    (manager,) = managers
+    params = _parameters(manager)
+    node_names = ast.literal_eval(params["node_names"])
+    assert node_names == [n for n, _ in managed], f"{path.name}: node_names {node_names}, managed nodes {managed}"
+    assert node_names == [names.PERCEPTION_NODE, names.CONTROLLER_NODE]  # perception before the controller
+    assert ast.literal_eval(params["autostart"]) is True
+    # relative node names resolve in the manager's namespace: the same as the nodes'
+    spaces = {ast.dump(ns) if ns is not None else None for _, ns in managed}
+    manager_ns = _keyword(manager, "namespace")
+    assert spaces == {ast.dump(manager_ns) if manager_ns is not None else None}, f"{path.name}: namespaces differ"
 
 
 def test_launch_files_are_installed():

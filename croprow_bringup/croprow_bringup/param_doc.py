@@ -4,9 +4,10 @@
     python -m croprow_bringup.param_doc --check docs/user/parameters.md # exit 1 when it is stale
 
 The contract imports nothing of the packages built on it, so the nodes are found as the launcher
-finds them (entry points, ``plugins.node_modules``). Each node module hands its dataclasses to one
-``ParameterHandler(self, {key: (Dataclass, "prefix."), …})`` call; that call is read from the module's
-source, so the reference lists exactly the groups the node declares, in its order.
+finds them (entry points, ``plugins.node_modules``), with croprow_bringup's own lifecycle manager.
+Each node module hands its dataclasses to one ``ParameterHandler(self, {key: (Dataclass, "prefix."), …})``
+call; that call is read from the module's source, so the reference lists exactly the groups the node
+declares, in its order.
 """
 from __future__ import annotations
 
@@ -22,6 +23,13 @@ from croprow_msgs_py.config import Setting, describe, renamed
 from croprow_msgs_py.plugins import node_modules
 
 COMMAND = "python -m croprow_bringup.param_doc --out docs/user/parameters.md"
+# croprow_bringup's own node beside the plug-in nodes: the lifecycle manager `croprow launch` starts
+OWN_NODES = {"lifecycle": "croprow_bringup.lifecycle_manager"}
+
+
+def all_node_modules() -> dict[str, str]:
+    """Short name → module of every node that declares croprow parameters: the installed ones and ours."""
+    return {**node_modules(), **OWN_NODES}
 
 
 def _groups(module) -> tuple[str, list[tuple[str, type]]]:
@@ -45,7 +53,7 @@ def _groups(module) -> tuple[str, list[tuple[str, type]]]:
 
 def node_groups(modules: dict[str, str] | None = None) -> dict[str, list[tuple[str, type]]]:
     """ROS node name → [(prefix, dataclass), …] of every installed node that declares parameters."""
-    modules = node_modules() if modules is None else modules
+    modules = all_node_modules() if modules is None else modules
     out = {}
     for short in sorted(modules):
         node_name, groups = _groups(importlib.import_module(modules[short]))
@@ -101,7 +109,7 @@ def _cell(text: str) -> str:
 
 def render(modules: dict[str, str] | None = None) -> str:
     """The reference as Markdown, for the installed nodes (``modules``: short name → module)."""
-    modules = node_modules() if modules is None else modules
+    modules = all_node_modules() if modules is None else modules
     out = ["# Parameter reference", "",
            f"Generated from the nodes' parameter dataclasses by `{COMMAND}`; do not edit by hand",
            "(`tests/test_project_files.py` fails when this file is stale).", "",

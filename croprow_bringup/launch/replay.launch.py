@@ -15,6 +15,9 @@ from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
+# perception and the controller wait unconfigured; croprow's lifecycle_manager configures and activates them
+MANAGED = {"managed": True}
+
 
 def generate_launch_description() -> LaunchDescription:
     params_file = LaunchConfiguration("params_file")
@@ -35,8 +38,12 @@ def generate_launch_description() -> LaunchDescription:
              arguments=[LaunchConfiguration("bag"), "--clock", "--image-topic", image_topic,
                         "--start-delay", "60", "--wait-for", image_topic]),
         Node(package="croprow_perception", executable="perception_node", output="screen",
-             parameters=[params_file, on_bag_time, {"image_topic": ParameterValue(image_topic, value_type=str),
-                                                    "compressed": LaunchConfiguration("compressed")}]),
+             parameters=[params_file, on_bag_time, MANAGED,
+                         {"image_topic": ParameterValue(image_topic, value_type=str),
+                          "compressed": LaunchConfiguration("compressed")}]),
         Node(package="croprow_control", executable="controller_node", output="screen",
-             parameters=[params_file, on_bag_time, {"armed_on_start": False}]),
+             parameters=[params_file, on_bag_time, MANAGED, {"armed_on_start": False}]),
+        Node(package="croprow_bringup", executable="lifecycle_manager", output="screen",
+             parameters=[params_file, {"node_names": ["croprow_perception", "croprow_controller"],
+                                       "autostart": True}]),
     ])

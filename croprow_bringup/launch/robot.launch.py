@@ -3,14 +3,18 @@
     ros2 launch croprow_bringup robot.launch.py                          # Husky A200 + D435i, a200_0000
     ros2 launch croprow_bringup robot.launch.py namespace:='' params_file:=/path/to/my_robot.yaml
 
-The camera driver runs on its own (docs/user/robot.md). The controller starts disarmed unless the
-file sets armed_on_start; arm it with ros2 service call /<namespace>/croprow_controller/enable.
+The camera driver runs on its own (docs/user/robot.md). croprow's lifecycle_manager configures and
+activates perception, then the controller. The controller starts disarmed unless the file sets
+armed_on_start; arm it with ros2 service call /<namespace>/croprow_controller/enable.
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
+
+# perception and the controller wait unconfigured; croprow's lifecycle_manager configures and activates them
+MANAGED = {"managed": True}
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -23,7 +27,10 @@ def generate_launch_description() -> LaunchDescription:
                               default_value=PathJoinSubstitution([FindPackageShare("croprow_bringup"), "params",
                                                                   "husky_a200_d435i.yaml"])),
         Node(package="croprow_perception", executable="perception_node", namespace=namespace,
-             parameters=[params_file], output="screen"),
+             parameters=[params_file, MANAGED], output="screen"),
         Node(package="croprow_control", executable="controller_node", namespace=namespace,
-             parameters=[params_file], output="screen"),
+             parameters=[params_file, MANAGED], output="screen"),
+        Node(package="croprow_bringup", executable="lifecycle_manager", namespace=namespace, output="screen",
+             parameters=[params_file, {"node_names": ["croprow_perception", "croprow_controller"],
+                                       "autostart": True}]),
     ])

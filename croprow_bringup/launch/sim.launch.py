@@ -12,6 +12,9 @@ from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
+# perception and the controller wait unconfigured; croprow's lifecycle_manager configures and activates them
+MANAGED = {"managed": True}
+
 
 def generate_launch_description() -> LaunchDescription:
     params_file = LaunchConfiguration("params_file")
@@ -23,6 +26,11 @@ def generate_launch_description() -> LaunchDescription:
                               description="scenario name in croprow_sim/scenarios or YAML file; '' = default"),
         Node(package="croprow_sim", executable="sim_node", output="screen", parameters=[
             params_file, {"scenario": ParameterValue(LaunchConfiguration("scenario"), value_type=str)}]),
-        Node(package="croprow_perception", executable="perception_node", parameters=[params_file], output="screen"),
-        Node(package="croprow_control", executable="controller_node", parameters=[params_file], output="screen"),
+        Node(package="croprow_perception", executable="perception_node", parameters=[params_file, MANAGED],
+             output="screen"),
+        Node(package="croprow_control", executable="controller_node", parameters=[params_file, MANAGED],
+             output="screen"),
+        Node(package="croprow_bringup", executable="lifecycle_manager", output="screen",
+             parameters=[params_file, {"node_names": ["croprow_perception", "croprow_controller"],
+                                       "autostart": True}]),
     ])

@@ -24,3 +24,10 @@
     linear_speed_mps: 0.4      # m/s
     max_linear_mps: 1.0        # m/s
     max_angular_radps: 1.0       # rad/s
+
+# configures and activates perception, then the controller; Ctrl-C on it deactivates them (the controller's
+# zero). node_names and autostart: the launch files set them to the nodes they start
+/**/croprow_lifecycle_manager:
+  ros__parameters:
+    transition_timeout_s: 60.0   # s for each transition's answer (perception's configure loads the network)
+    service_timeout_s: 60.0      # s for a node's lifecycle services to appear after its start

@@ -28,3 +28,10 @@
     min_publish_rate_hz: 10.0                 # twist_mux drops an external command after 0.5 s
     max_linear_mps: 1.0                        # the A200's top speed, m/s
     linear_speed_mps: 0.4
+
+# configures and activates perception, then the controller; Ctrl-C on it deactivates them (the controller's
+# zero). node_names and autostart: the launch files set them to the nodes they start
+/**/croprow_lifecycle_manager:
+  ros__parameters:
+    transition_timeout_s: 60.0   # s for each transition's answer (perception's configure loads the network)
+    service_timeout_s: 60.0      # s for a node's lifecycle services to appear after its start

@@ -16,3 +16,10 @@
     use_sim_time: true
     armed_on_start: true
     rearm_after_s: 0.0
+
+# configures and activates perception, then the controller; Ctrl-C on it deactivates them (the controller's
+# zero). node_names and autostart: the launch files set them to the nodes they start
+/**/croprow_lifecycle_manager:
+  ros__parameters:
+    transition_timeout_s: 60.0   # s for each transition's answer (perception's configure loads the network)
+    service_timeout_s: 60.0      # s for a node's lifecycle services to appear after its start
