@@ -87,9 +87,11 @@ def test_launch_robot_forwards_params_and_stops_cleanly_on_sigint(tmp_path):
     deadline = time.monotonic() + 90
     for line in proc.stdout:
         out.append(line)
-        if "[perception]" in line and "listening on" in line:
+        if line.startswith("[launch] lifecycle:"):
             break
         assert time.monotonic() < deadline, "".join(out)
+    # both nodes come up through their lifecycle, driven by the lifecycle manager the launcher starts
+    assert line == "[launch] lifecycle: perception configured, active; controller configured, active\n", out
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     rest, _ = proc.communicate(timeout=30)
@@ -99,6 +101,22 @@ def test_launch_robot_forwards_params_and_stops_cleanly_on_sigint(tmp_path):
     # image_transport naming: --compressed subscribes the camera's /compressed stream
     assert f"listening on {names.CAMERA_COMPRESSED} (CompressedImage)" in text
     assert "[launch] all nodes stopped (exit code 0)" in text
+    assert "shutting down (SIGINT): croprow_controller deactivated; croprow_perception deactivated" in text
+    started = [ln for ln in text.splitlines() if ln.startswith("[launch] started")]
+    assert [ln.split()[2] for ln in started] == ["perception", "controller", "lifecycle"]
+    assert all("-p managed:=true" in ln for ln in started[:2])
+
+
+@pytest.mark.graph
+def test_launch_with_a_missing_model_is_one_line_naming_perceptions_configure(tmp_path):
+    missing = tmp_path / "nope.pt"
+    run = subprocess.run(CROPROW + ["launch", "robot", "--ros-args", "-p", f"model_path:={missing}"],
+                         capture_output=True, text=True, timeout=240, env=graph_environment())
+    assert run.returncode == 2, run.stdout[-3000:] + run.stderr
+    assert run.stderr.splitlines() == [f"croprow: lifecycle: perception configure failed (it is unconfigured): "
+                                       f"model file not found: {missing}; no node was left up"], run.stderr
+    assert "configured: " not in run.stdout, "the controller was configured"
+    assert "Traceback" not in run.stdout
 
 
 @pytest.mark.slow

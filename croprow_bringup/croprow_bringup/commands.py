@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
+from croprow_msgs_py import names
 from croprow_msgs_py.bags import COMPRESSIONS, IMAGE_TOPIC_HELP
-from croprow_msgs_py.errors import ConfigError
+from croprow_msgs_py.errors import ConfigError, StartupError
 from croprow_msgs_py.plugins import Verbs, examples, renamed
+
+# croprow launch's managed nodes (process name → ROS name, in start-up order) and their lifecycle manager
+MANAGED = {"perception": names.PERCEPTION_NODE, "controller": names.CONTROLLER_NODE}
+LIFECYCLE = "lifecycle"
 
 
 def register(verbs: Verbs) -> None:
@@ -221,7 +227,7 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
         perception_input = ["-p", "compressed:=true"]
     if args.view:
         perception_input += ["-p", "publish_overlay:=true"]  # the view shows it beside the camera
-    nodes.append(node("perception", sim_time + perception_input + common, respawn=args.respawn))
+    nodes.append(_managed(node("perception", sim_time + perception_input + common, respawn=args.respawn)))
     if not (args.mode == "replay" and not args.controller):
         armed = args.mode == "sim" or (args.armed and args.mode != "replay")
         mission = []
@@ -232,11 +238,54 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
         # the simulator resumes after any outage (trials reset the robot, lockstep frames pause); the robot and a
         # replay keep the default latch: a long outage needs a new arm (croprow_control/law.py, SafetyParams)
         latch = ["-p", "rearm_after_s:=0.0"] if args.mode == "sim" else []
-        nodes.append(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
-                          + latch + mission + odom + common, respawn=args.respawn))
+        nodes.append(_managed(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
+                                   + latch + mission + odom + common, respawn=args.respawn)))
+    managed = [MANAGED[spec.name] for spec in nodes if spec.name in MANAGED]
+    # the lifecycle manager, stopped first: its Ctrl-C deactivates the controller (a zero) and perception
+    nodes.append(NodeSpec(LIFECYCLE, "croprow_bringup.lifecycle_manager",
+                          ros_args=common + ["-p", f"node_names:=[{', '.join(managed)}]"], stops_first=True))
     if args.view:
         nodes.append(NodeSpec("view", "croprow_bringup.cli", args=["view"], ros_args=sim_time, required=False))
     return nodes
+
+
+def _managed(spec):
+    """A node brought up by the lifecycle manager; a respawn of it brings itself up (no manager watches it)."""
+    spec.respawn_ros_args = [*spec.ros_args, "-p", "managed:=false"]
+    spec.ros_args = [*spec.ros_args, "-p", "managed:=true"]
+    return spec
+
+
+def _ours(text: str) -> str:
+    """The lifecycle manager's words with the launcher's process names (perception, not croprow_perception)."""
+    for label, ros_name in MANAGED.items():
+        text = re.sub(rf"(?<![\w/]){ros_name}\b", label, text)
+    return text
+
+
+def lifecycle_watch(name: str, line: str) -> str | None:
+    """The launcher's line for the lifecycle manager's summary ("lifecycle: perception configured, active; …")."""
+    if name == LIFECYCLE and "]: lifecycle: " in line:
+        return _ours("lifecycle: " + line.split("]: lifecycle: ", 1)[1])
+    return None
+
+
+def lifecycle_failure(graph) -> str | None:
+    """What stopped the graph when the lifecycle manager did: its ``[FATAL]`` line, with the failing node's reason
+    from that node's own output ("configure failed: model file not found: …")."""
+    if graph.ended is None or graph.ended[0] != LIFECYCLE or graph.ended[1] == 0:
+        return None
+    fatal = [ln.split("[FATAL] ", 1)[1] for ln in graph.lines.get(LIFECYCLE, ()) if "[FATAL] " in ln]
+    if not fatal:
+        return f"the lifecycle manager exited with code {graph.ended[1]}"
+    message = fatal[-1]
+    failed = re.match(r"lifecycle: (\S+) (\w+) failed", message)
+    label = _ours(failed[1]) if failed else ""
+    if failed and label in graph.lines:
+        said = [ln.split(f"{failed[2]} failed: ", 1)[1] for ln in graph.lines[label] if f"{failed[2]} failed: " in ln]
+        if said:  # after "configure failed (it is unconfigured)", before what was brought back down
+            message = re.sub(r"failed \([^)]*\)", lambda m: f"{m[0]}: {said[-1]}", message, count=1)
+    return _ours(message)
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
@@ -244,13 +293,16 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from .launcher import Graph
 
     nodes = graph_nodes(args, getattr(args, "ros_args", []))
-    return Graph(nodes, graph_environment(args.dds, args.domain_id)).run(args.duration)
+    graph = Graph(nodes, graph_environment(args.dds, args.domain_id), watch=lifecycle_watch)
+    code = graph.run(args.duration)
+    failure = lifecycle_failure(graph)
+    if failure:
+        raise StartupError(failure)
+    return code
 
 
 def cmd_view(args: argparse.Namespace) -> int:
     import os
-
-    from croprow_msgs_py import names
 
     from .dds import graph_environment
     try:

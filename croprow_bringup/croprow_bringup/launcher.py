@@ -7,14 +7,17 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from croprow_msgs_py.errors import ConfigError
 
 from .dds import graph_environment
 
 RESPAWN_DELAY = 1.0  # s between a node's death and its restart
+KEEP_LINES = 200  # of each process's output, for what the launcher reports after it ended
 
 
 @dataclass
@@ -28,11 +31,14 @@ class NodeSpec:
     required: bool = True  # its death stops the whole graph (once its respawns are used up)
     respawn: int = 0  # restart it this many times at most when it dies (then it counts as dead)
     ends_graph: bool = False  # when it exits, the graph stops (bag replay: done when the bag is)
+    stops_first: bool = False  # stopped (and waited for) before the others: the lifecycle manager deactivates them
+    respawn_ros_args: list[str] | None = None  # ros_args of a restart, when they differ (a managed node: unmanaged)
 
-    def command(self) -> list[str]:
+    def command(self, respawned: bool = False) -> list[str]:
         cmd = [sys.executable, "-u", "-m", self.module, *self.args]
-        if self.ros_args:
-            cmd += ["--ros-args", *self.ros_args]
+        ros_args = self.respawn_ros_args if respawned and self.respawn_ros_args is not None else self.ros_args
+        if ros_args:
+            cmd += ["--ros-args", *ros_args]
         return cmd
 
 
@@ -46,31 +52,46 @@ def _die_with_parent() -> None:
         pass
 
 
-def _pump(stream, prefix: str, out) -> None:
+def _pump(stream, prefix: str, out, lines: deque, watch) -> None:
     for raw in iter(stream.readline, b""):
-        out.write(f"[{prefix}] {raw.decode(errors='replace').rstrip()}\n")
+        line = raw.decode(errors="replace").rstrip()
+        lines.append(line)
+        out.write(f"[{prefix}] {line}\n")
+        said = watch(prefix, line) if watch is not None else None
+        if said:
+            out.write(f"[launch] {said}\n")
         out.flush()
 
 
 class Graph:
-    """Starts NodeSpecs as subprocesses and supervises them."""
+    """Starts NodeSpecs as subprocesses and supervises them.
 
-    def __init__(self, nodes: list[NodeSpec], env: dict | None = None, out=sys.stdout) -> None:
+    ``watch(name, line)``, called with each line of output, may return a line for the launcher to say;
+    ``lines[name]`` keeps a process's last lines, ``ended`` the (name, exit code) that stopped the graph."""
+
+    def __init__(self, nodes: list[NodeSpec], env: dict | None = None, out=sys.stdout,
+                 watch: Callable[[str, str], str | None] | None = None) -> None:
         self.nodes = nodes
         self.env = env if env is not None else graph_environment()
         self.out = out
+        self.watch = watch
         self.procs: dict[str, subprocess.Popen] = {}
+        self.lines: dict[str, deque] = {}
+        self.ended: tuple[str, int] | None = None
         self.respawns: dict[str, int] = {}
         self._respawn_at: dict[str, float] = {}
         self._stopping = False
 
-    def _spawn(self, spec: NodeSpec) -> None:
-        proc = subprocess.Popen(spec.command(), env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    def _spawn(self, spec: NodeSpec, respawned: bool = False) -> None:
+        command = spec.command(respawned)
+        proc = subprocess.Popen(command, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True,
                                 preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
         self.procs[spec.name] = proc
-        threading.Thread(target=_pump, args=(proc.stdout, spec.name, self.out), daemon=True).start()
-        self.out.write(f"[launch] started {spec.name} (pid {proc.pid}): {' '.join(spec.command())}\n")
+        lines = self.lines.setdefault(spec.name, deque(maxlen=KEEP_LINES))
+        threading.Thread(target=_pump, args=(proc.stdout, spec.name, self.out, lines, self.watch),
+                         daemon=True).start()
+        self.out.write(f"[launch] started {spec.name} (pid {proc.pid}): {' '.join(command)}\n")
 
     def start(self) -> None:
         for spec in self.nodes:
@@ -96,17 +117,24 @@ class Graph:
                 if now >= self._respawn_at[spec.name]:
                     del self._respawn_at[spec.name]
                     self.respawns[spec.name] = used + 1
-                    self._spawn(spec)
+                    self._spawn(spec, respawned=True)
                 continue
             if spec.required or spec.ends_graph:
                 return spec.name, code
         return None
 
     def stop(self, timeout: float = 8.0) -> None:
-        """SIGINT every process, then SIGTERM, then SIGKILL after ``timeout``."""
+        """SIGINT every process, then SIGTERM, then SIGKILL after ``timeout``; the ``stops_first`` ones
+        before the others (the lifecycle manager deactivates the nodes while they still run)."""
         self._stopping = True
+        first = [self.procs[s.name] for s in self.nodes if s.stops_first and s.name in self.procs]
+        if any(p.poll() is None for p in first):
+            self._signal(first, timeout)
+        self._signal(list(self.procs.values()), timeout)
+
+    def _signal(self, procs: list[subprocess.Popen], timeout: float) -> None:
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 1.0)):
-            alive = [p for p in self.procs.values() if p.poll() is None]
+            alive = [p for p in procs if p.poll() is None]
             if not alive:
                 return
             for p in alive:
@@ -136,6 +164,7 @@ class Graph:
                     if finished:
                         stop.wait(1.0)  # the last frames' answers are still on their way
                     code = 0 if finished else (rc or 1)
+                    self.ended = died
                     break
                 if duration is not None and time.monotonic() - t0 >= duration:
                     break
