@@ -7,7 +7,8 @@ users meet are described in docs/user/stopping.md.
 A managed (lifecycle) node: configure creates its topics, services and timers, activate lets it be
 armed (and arms it when ``armed_on_start``), deactivate disarms it with a zero command, cleanup drops
 it all. With ``managed`` false (the default) it configures and activates itself at start, so that
-``croprow launch`` and ``ros2 run`` need no lifecycle manager.
+``ros2 run`` needs no lifecycle manager; ``croprow launch`` and the launch files start it managed, with
+croprow_bringup's lifecycle manager.
 
 It serves the FollowRow action (``names.FOLLOW_ROW``): a goal arms it and drives the mission for the
 goal's rows, feedback comes at ``FEEDBACK_HZ``, cancel commands zero at once, and a stop, disarm,
