@@ -11,6 +11,8 @@ import pytest
 from croprow_bringup.lifecycle import ACTIVE, INACTIVE, UNCONFIGURED, LifecycleSequence
 from croprow_msgs_py.errors import LifecycleError
 
+pytestmark = [pytest.mark.unit]  # the manager-process tests are marked graph too
+
 UP = {("unconfigured", "configure"): "inactive", ("inactive", "activate"): "active"}
 DOWN = {("active", "deactivate"): "inactive", ("inactive", "cleanup"): "unconfigured"}
 
@@ -42,7 +44,6 @@ class FakeNodes:
 NODES = ["croprow_perception", "croprow_controller"]
 
 
-@pytest.mark.unit
 def test_startup_configures_then_activates_each_node_in_order():
     fake = FakeNodes(NODES)
     summary = LifecycleSequence(NODES, fake).startup()
@@ -52,7 +53,6 @@ def test_startup_configures_then_activates_each_node_in_order():
     assert fake.states == {n: ACTIVE for n in NODES}
 
 
-@pytest.mark.unit
 def test_stop_deactivates_in_reverse_order_and_shutdown_also_cleans_up():
     fake = FakeNodes(NODES, start=ACTIVE)
     sequence = LifecycleSequence(NODES, fake)
@@ -66,7 +66,6 @@ def test_stop_deactivates_in_reverse_order_and_shutdown_also_cleans_up():
     assert fake.states == {n: ACTIVE for n in NODES}
 
 
-@pytest.mark.unit
 def test_startup_goes_on_from_where_each_node_is():
     fake = FakeNodes(NODES, start=INACTIVE)
     fake.states["croprow_controller"] = ACTIVE
@@ -74,7 +73,6 @@ def test_startup_goes_on_from_where_each_node_is():
     assert fake.calls == [("croprow_perception", "activate")]
 
 
-@pytest.mark.unit
 def test_a_failed_configure_names_the_node_and_touches_no_later_node():
     fake = FakeNodes(NODES, refuse={("croprow_perception", "configure")})
     with pytest.raises(LifecycleError) as err:
@@ -85,7 +83,6 @@ def test_a_failed_configure_names_the_node_and_touches_no_later_node():
     assert fake.states == {n: UNCONFIGURED for n in NODES}
 
 
-@pytest.mark.unit
 def test_a_failure_later_brings_the_nodes_already_up_back_down_in_reverse_order():
     fake = FakeNodes(NODES, refuse={("croprow_controller", "activate")})
     with pytest.raises(LifecycleError, match="croprow_controller activate failed") as err:
@@ -97,7 +94,6 @@ def test_a_failure_later_brings_the_nodes_already_up_back_down_in_reverse_order(
     assert fake.states == {n: UNCONFIGURED for n in NODES}
 
 
-@pytest.mark.unit
 def test_a_node_that_never_appears_is_named():
     fake = FakeNodes(NODES, silent={"croprow_controller"})
     with pytest.raises(LifecycleError, match="croprow_controller: no lifecycle services") as err:
@@ -106,7 +102,6 @@ def test_a_node_that_never_appears_is_named():
     assert fake.states["croprow_perception"] == UNCONFIGURED
 
 
-@pytest.mark.unit
 def test_an_unanswered_transition_and_a_finalized_node_are_failures():
     fake = FakeNodes(NODES)
     fake.change = lambda node, transition, timeout_s: None
@@ -117,7 +112,6 @@ def test_an_unanswered_transition_and_a_finalized_node_are_failures():
         LifecycleSequence(NODES, gone).startup()
 
 
-@pytest.mark.unit
 def test_an_interrupted_startup_stops_going_up_and_a_stop_still_goes_down():
     fake = FakeNodes(NODES)
     asked = []
@@ -136,7 +130,6 @@ def test_an_interrupted_startup_stops_going_up_and_a_stop_still_goes_down():
     assert sequence.stop(INACTIVE)[0] == "croprow_perception deactivated"
 
 
-@pytest.mark.unit
 def test_manager_settings_refuse_an_empty_or_repeated_node_list():
     from croprow_bringup.lifecycle_manager import ManagerSettings
     from croprow_msgs_py.config import build
