@@ -20,6 +20,7 @@ RANK = {UNCONFIGURED: 0, INACTIVE: 1, ACTIVE: 2}
 # state → (transition, the state it leads to), going up and going down
 UP = {UNCONFIGURED: ("configure", INACTIVE), INACTIVE: ("activate", ACTIVE)}
 DOWN = {ACTIVE: ("deactivate", INACTIVE), INACTIVE: ("cleanup", UNCONFIGURED)}
+AFTER = {transition: state for ways in (UP, DOWN) for transition, state in ways.values()}  # its end state
 DONE = {"configure": "configured", "activate": "active", "deactivate": "deactivated", "cleanup": "cleaned up"}
 # the wait for a node not seen before on the way down: one that has not come up yet was not started by us
 DOWN_WAIT_S = 1.0

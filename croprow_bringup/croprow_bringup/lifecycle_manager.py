@@ -34,12 +34,13 @@ from croprow_msgs_py.errors import LifecycleError, StartupError
 from croprow_msgs_py.node_main import SPIN_WAKE_S, ShutdownRequest, shut_down
 from croprow_msgs_py.params import ParameterHandler
 
-from .lifecycle import INACTIVE, UNCONFIGURED, LifecycleSequence
+from .lifecycle import AFTER, INACTIVE, UNCONFIGURED, LifecycleSequence
 
 TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE, "activate": Transition.TRANSITION_ACTIVATE,
                "deactivate": Transition.TRANSITION_DEACTIVATE, "cleanup": Transition.TRANSITION_CLEANUP}
 WAIT_STEP_S = 0.1  # s between looks for a node's services (a signal ends the wait)
 GONE_WAIT_S = 1.0  # s a call waits for a service that was there and is not (a node that died)
+RESEND_S = 5.0  # s without an answer before a lifecycle service is asked again
 
 
 @dataclass(frozen=True)
@@ -101,13 +102,34 @@ class RosLifecycleClient:
         return future.result()
 
     def state(self, node: str, timeout_s: float) -> str | None:
-        answer = self._call(self._client(GetState, node, "get_state"), GetState.Request(), timeout_s)
-        return None if answer is None else answer.current_state.label
+        # asked again after RESEND_S without an answer: right after discovery a server's answer can go to a
+        # reply reader it has not matched yet, and is lost (seen on a busy 2-core machine)
+        end = time.monotonic() + timeout_s
+        while (left := end - time.monotonic()) > 0:
+            answer = self._call(self._client(GetState, node, "get_state"), GetState.Request(), min(RESEND_S, left))
+            if answer is not None:
+                return answer.current_state.label
+        return None
 
     def change(self, node: str, transition: str, timeout_s: float) -> bool | None:
+        """The transition's success; an answer lost on the way back is read from the state the node is in."""
         request = ChangeState.Request(transition=Transition(id=TRANSITIONS[transition]))
-        answer = self._call(self._client(ChangeState, node, "change_state"), request, timeout_s)
-        return None if answer is None else bool(answer.success)
+        client = self._client(ChangeState, node, "change_state")
+        end = time.monotonic() + timeout_s
+        before = None
+        while (left := end - time.monotonic()) > 0:
+            answer = self._call(client, request, min(RESEND_S, left))
+            if answer is not None:
+                return bool(answer.success)
+            now = self.state(node, max(end - time.monotonic(), 0.1))
+            if now is None:
+                return None
+            if now == AFTER[transition]:
+                return True  # done; its answer was lost
+            if before is not None and now != before:
+                return False  # it went elsewhere (an error state)
+            before = now  # not started (the request was lost) or still in progress (configuring): ask again
+        return None
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=0.0)
