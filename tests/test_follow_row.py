@@ -10,12 +10,11 @@ import time
 import pytest
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import TwistStamped
+from graph_helpers import change_state, drive_until_moving, is_zero, moving, plausible_line
 from lifecycle_msgs.msg import Transition
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionClient
-from test_lifecycle import _change
-from test_stops import _drive, _line, _moving, _zero
 
 from croprow_bringup.session import GraphSession, node
 from croprow_interfaces.action import FollowRow
@@ -68,7 +67,7 @@ class BehaviourTree:
 
     def wait_driving(self, since: float, metres: float = 0.3, timeout: float = 120) -> None:
         self.session.wait_until(lambda: self.feedback and self.feedback[-1][1].distance_m >= metres
-                                and _moving(self.cmds, since), timeout, f"the robot to drive {metres} m")
+                                and moving(self.cmds, since), timeout, f"the robot to drive {metres} m")
 
 
 def _rate_hz(feedback) -> float:
@@ -98,7 +97,7 @@ def test_three_rows_done_with_feedback_at_2_hz_or_more():
         assert any(math.isfinite(f.lateral_error_m) and math.isfinite(f.to_row_end_m) for _, f in bt.feedback)
         stopped = time.monotonic()
         time.sleep(1.0)
-        assert not _moving(bt.cmds, stopped), "the robot drove after the goal succeeded"
+        assert not moving(bt.cmds, stopped), "the robot drove after the goal succeeded"
         session.check()
 
 
@@ -106,18 +105,18 @@ def test_deactivate_and_shutdown_abort_an_active_goal():
     """A lifecycle manager's deactivate, then the process's SIGINT: each ends the goal (CODE_DISARMED), and the
     client has the result (the controller spins until it is sent before it exits)."""
     with GraphSession([node("controller", ["-p", "managed:=true"])]) as session:
-        assert _change(session.probe("croprow_test_manager"), Transition.TRANSITION_CONFIGURE)
+        assert change_state(session.probe("croprow_test_manager"), Transition.TRANSITION_CONFIGURE)
         bt = BehaviourTree(session)
-        pub = bt.probe.node.create_publisher(type(_line(0, 0)), names.LINE, qos.RESULT)
+        pub = bt.probe.node.create_publisher(type(plausible_line(0, 0)), names.LINE, qos.RESULT)
         r = bt.result(bt.send(0, FollowRow.Goal.AT_ROW_END_SERPENTINE), 30).result
         assert r.code == FollowRow.Result.CODE_REJECTED and "inactive" in r.reason, r
         for leave in (Transition.TRANSITION_DEACTIVATE, None):
-            assert _change(bt.probe, Transition.TRANSITION_ACTIVATE)
+            assert change_state(bt.probe, Transition.TRANSITION_ACTIVATE)
             handle = bt.send(0, FollowRow.Goal.AT_ROW_END_SERPENTINE)
-            _drive(session, bt.probe, pub, bt.cmds, 0.5)
+            drive_until_moving(session, bt.probe, pub, bt.cmds, 0.5)
             left = time.monotonic()
             if leave is not None:
-                assert _change(bt.probe, leave)
+                assert change_state(bt.probe, leave)
                 answer = bt.result(handle, 30)
                 assert answer.result.reason == "disarmed (deactivated)", answer.result
             else:
@@ -128,7 +127,7 @@ def test_deactivate_and_shutdown_abort_an_active_goal():
                 assert answer.result.reason.startswith("shutting down"), answer.result
             assert answer.status == GoalStatus.STATUS_ABORTED
             assert answer.result.code == FollowRow.Result.CODE_DISARMED
-            assert any(t > left and _zero(m) for t, m in list(bt.cmds)), "no zero on the way out"
+            assert any(t > left and is_zero(m) for t, m in list(bt.cmds)), "no zero on the way out"
 
 
 def _set_camera(bt: BehaviourTree, on: bool) -> None:
@@ -161,19 +160,19 @@ def test_invalid_goals_and_a_second_goal_are_refused_with_their_reason_and_cance
     bt.wait_driving(start)
     second = bt.result(bt.send(1, FollowRow.Goal.AT_ROW_END_STOP), 30)
     assert second.result.code == FollowRow.Result.CODE_REJECTED and "cancel it first" in second.result.reason
-    assert _moving(bt.cmds, time.monotonic() - 2.0), "the refused goal stopped the active one"
+    assert moving(bt.cmds, time.monotonic() - 2.0), "the refused goal stopped the active one"
 
     sent = time.monotonic()
     cancel = bt.done(handle.cancel_goal_async(), 30, "the cancel response")
     assert len(cancel.goals_canceling) == 1
-    zero = min(t for t, m in list(bt.cmds) if t > sent and _zero(m))
+    zero = min(t for t, m in list(bt.cmds) if t > sent and is_zero(m))
     answer = bt.result(handle, 30)
     print(f"cancel → zero cmd_vel after {1000 * (zero - sent):.0f} ms")
     assert zero - sent <= 0.2, zero - sent
     assert answer.status == GoalStatus.STATUS_CANCELED
     assert answer.result.code == FollowRow.Result.CODE_CANCELED and answer.result.distance_m > 0.3, answer.result
     time.sleep(1.0)
-    assert not _moving(bt.cmds, zero), "the robot drove after the cancel"
+    assert not moving(bt.cmds, zero), "the robot drove after the cancel"
     bt.session.check()
 
 
@@ -193,7 +192,7 @@ def test_a_camera_outage_aborts_the_goal_as_stale(long_row):
     print(f"camera cut → result {r.reason!r} after {time.monotonic() - cut:.1f} s")
     assert answer.status == GoalStatus.STATUS_ABORTED, r
     assert r.code == FollowRow.Result.CODE_STALE and "crop-row line is stale" in r.reason, r
-    zero = min(t for t, m in list(bt.cmds) if t > cut and _zero(m))
-    assert not _moving(bt.cmds, zero + 0.05), "the robot drove after the abort"
+    zero = min(t for t, m in list(bt.cmds) if t > cut and is_zero(m))
+    assert not moving(bt.cmds, zero + 0.05), "the robot drove after the abort"
     bt.session.check()
 

@@ -1,15 +1,14 @@
 """The real perception and controller nodes as separate processes over DDS, fed field images."""
 import time
 
-import cv2
 import numpy as np
 import pytest
 from geometry_msgs.msg import TwistStamped
+from graph_helpers import field_frame, publish_frames
 from sensor_msgs.msg import Image
 
 from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.image_conv import numpy_to_image
 from croprow_msgs_py.line_msg import decode_line, line_message_type
 
 pytestmark = [pytest.mark.graph]
@@ -22,23 +21,6 @@ def graph():
         yield session, session.probe("croprow_test_graph")
 
 
-def _field_frame(fixtures, x0: int) -> np.ndarray:
-    """A 640x360 camera-like frame cut from a real field image; x0 moves the central row sideways."""
-    img = cv2.cvtColor(cv2.imread(str(fixtures / "field" / "image" / "60.jpg")), cv2.COLOR_BGR2RGB)
-    return cv2.resize(img[:, x0:x0 + 240], (640, 360), interpolation=cv2.INTER_AREA)
-
-
-def _publish(probe, pub, frame, seconds: float, rate: float = 10.0) -> list:
-    stamps = []
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        now = probe.node.get_clock().now().to_msg()
-        pub.publish(numpy_to_image(frame, "rgb8", now, names.CAMERA_OPTICAL_FRAME))
-        stamps.append((now.sec, now.nanosec))
-        time.sleep(1 / rate)
-    return stamps
-
-
 def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtures):
     session, probe = graph
     lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
@@ -49,8 +31,8 @@ def test_line_and_cmd_vel_follow_the_row_and_stop_when_images_stop(graph, fixtur
     angular = {}
     published = set()
     for side, x0 in (("row right of centre", 0), ("row left of centre", 80)):
-        frame = _field_frame(fixtures, x0)
-        stamps = set(_publish(probe, pub, frame, 4.0))
+        frame = field_frame(fixtures, x0)
+        stamps = set(publish_frames(probe, pub, frame, 4.0))
         published |= stamps
 
         def answered(stamps=stamps):
@@ -98,16 +80,16 @@ def test_the_perception_node_gates_one_broken_frame(graph, fixtures):
     lines = probe.record(line_message_type(), names.LINE, qos.RESULT)
     pub = probe.node.create_publisher(Image, names.CAMERA_IMAGE, qos.CAMERA_PUB)
     session.wait_until(lambda: pub.get_subscription_count() > 0, 60, "the perception node to subscribe")
-    steady, broken = _field_frame(fixtures, 0), _field_frame(fixtures, 80)
+    steady, broken = field_frame(fixtures, 0), field_frame(fixtures, 80)
 
     def line_of(stamps):
         return [ln for ln in (decode_line(m) for _, m in list(lines)) if (ln.stamp_sec, ln.stamp_nanosec) in stamps]
-    first = set(_publish(probe, pub, steady, 2.0))
+    first = set(publish_frames(probe, pub, steady, 2.0))
     session.wait_until(lambda: len(line_of(first)) >= 5, 30, "lines for the steady frames")
-    (jump,) = _publish(probe, pub, broken, 0.05)
+    (jump,) = publish_frames(probe, pub, broken, 0.05)
     # nothing else is sent until it is answered: the perception node keeps only the newest frame
     session.wait_until(lambda: len(line_of({jump})) == 1, 30, "the broken frame's line")
-    after = set(_publish(probe, pub, steady, 1.0))
+    after = set(publish_frames(probe, pub, steady, 1.0))
     session.wait_until(lambda: len(line_of(after)) >= 3, 30, "lines for the frames after it")
     (gated,) = line_of({jump})
     assert gated.found and gated.confidence == 0.0 and gated.curve_confidence == 0.0

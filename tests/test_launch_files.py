@@ -125,10 +125,10 @@ def _node_name(pkg: str, executable: str) -> str:
     """The ROS name of the node an executable starts (its ``super().__init__(names.X)``, as param_doc reads it)."""
     import importlib
 
-    from croprow_bringup.param_doc import _groups
+    from croprow_bringup.param_doc import node_parameters
 
     module = console_scripts(pkg)[executable].partition(":")[0]
-    return _groups(importlib.import_module(module))[0]
+    return node_parameters(importlib.import_module(module))[0]
 
 
 def _parameters(call: ast.Call) -> dict:

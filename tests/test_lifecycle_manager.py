@@ -7,6 +7,7 @@ import signal
 import time
 
 import pytest
+from graph_helpers import PERCEPTION, is_zero, lifecycle_state
 
 from croprow_bringup.lifecycle import ACTIVE, INACTIVE, UNCONFIGURED, LifecycleSequence
 from croprow_msgs_py.errors import LifecycleError
@@ -153,17 +154,14 @@ def _manager(*ros_args: str):
 
 
 def _states(probe):
-    from test_lifecycle import PERCEPTION, _state
-
     from croprow_msgs_py import names
 
-    return _state(probe, PERCEPTION), _state(probe, f"/{names.CONTROLLER_NODE}")
+    return lifecycle_state(probe, PERCEPTION), lifecycle_state(probe, f"/{names.CONTROLLER_NODE}")
 
 
 @pytest.mark.graph
 def test_the_manager_brings_both_nodes_up_and_its_ctrl_c_deactivates_them_with_a_zero():
     from geometry_msgs.msg import TwistStamped
-    from test_stops import _zero
 
     from croprow_bringup.session import GraphSession, node
     from croprow_msgs_py import names, qos
@@ -188,7 +186,7 @@ def test_the_manager_brings_both_nodes_up_and_its_ctrl_c_deactivates_them_with_a
         probe.wait_for(lambda: any(t > asked for t, _ in list(cmds)), 10, "the controller's zero on deactivate")
         time.sleep(0.5)
         last_t, last = cmds[-1]
-        assert last_t > asked and _zero(last), f"last command {last}"
+        assert last_t > asked and is_zero(last), f"last command {last}"
         text = session.log.text()
         assert "shutting down (SIGINT): croprow_controller deactivated; croprow_perception deactivated" in text
         assert "Traceback" not in text

@@ -9,52 +9,19 @@ import time
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
+from graph_helpers import diagnostic_status, drive_until_moving, first_zero, is_zero, moving, stream_lines
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from croprow_bringup.dds import graph_environment
 from croprow_bringup.session import GraphSession, node
 from croprow_msgs_py import names, qos
-from croprow_msgs_py.line import CropRowLine
-from croprow_msgs_py.line_msg import encode_line, line_message_type
+from croprow_msgs_py.line_msg import line_message_type
 from croprow_msgs_py.mission_msg import decode_mission, mission_message_type
 
 pytestmark = [pytest.mark.graph]
 
 ENABLE = f"/{names.CONTROLLER_NODE}/enable"
-
-
-def _line(sec: int, nsec: int):
-    """A plausible line as perception publishes it (image line and ground curve)."""
-    return encode_line(CropRowLine(sec, nsec, names.CAMERA_OPTICAL_FRAME, 640, 360, True, 300.0, 330.0, 0.8,
-                                   row_offset_m=0.05, row_heading_rad=0.02, row_curvature=0.01,
-                                   curve_confidence=0.9, curve_near_m=1.2, curve_far_m=7.0))
-
-
-def _stream(probe, pub, seconds: float, rate: float = 20.0) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        now = probe.node.get_clock().now().to_msg()
-        pub.publish(_line(now.sec, now.nanosec))
-        time.sleep(1 / rate)
-
-
-def _twist(msg):
-    return msg.twist if isinstance(msg, TwistStamped) else msg
-
-
-def _moving(cmds, since: float) -> list:
-    return [t for t, m in list(cmds) if t > since and (_twist(m).linear.x != 0 or _twist(m).angular.z != 0)]
-
-
-def _zero(msg) -> bool:
-    tw = _twist(msg)
-    return (tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z) == (0,) * 6
-
-
-def _first_zero(cmds, since: float) -> float:
-    """When the first zero after ``since`` arrived (a command already in flight may come before it)."""
-    return min(t for t, m in list(cmds) if t > since and _zero(m))
 
 
 def _call(probe, request: bool, timeout: float = 20.0) -> SetBool.Response:
@@ -68,24 +35,9 @@ def _call(probe, request: bool, timeout: float = 20.0) -> SetBool.Response:
     return future.result()
 
 
-def _drive(session, probe, pub, cmds, seconds: float = 1.0) -> None:
-    """Lines until the controller drives (the control: these tests could not pass on a robot that never moves)."""
-    start = time.monotonic()
-    end = start + 30
-    while not _moving(cmds, start):
-        assert time.monotonic() < end, f"the controller never drove; it said:\n{session.log.tail()}"
-        _stream(probe, pub, 0.25)
-    _stream(probe, pub, seconds)
-
-
 def _croprow(*argv) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "croprow_bringup.cli", *argv], capture_output=True, text=True,
                           timeout=60, env=graph_environment())
-
-
-def _status(diags) -> dict:
-    st = diags[-1][1].status[0]
-    return {"message": st.message, "level": st.level, **{kv.key: kv.value for kv in st.values}}
 
 
 @pytest.fixture(scope="module")
@@ -111,54 +63,55 @@ def _armed(session, probe) -> None:
 def test_disarm_publishes_zero_and_nothing_moves_until_armed(controller):
     session, probe, pub, _, cmds, diags, _ = controller
     _armed(session, probe)
-    _drive(session, probe, pub, cmds)
+    drive_until_moving(session, probe, pub, cmds)
     called = time.monotonic()
     assert _call(probe, False).success
-    probe.wait_for(lambda: any(t > called and _zero(m) for t, m in list(cmds)), 10, "a zero after disarm")
-    _stream(probe, pub, 1.0)
-    assert not _moving(cmds, _first_zero(cmds, called)), "a disarmed controller drove"
+    probe.wait_for(lambda: any(t > called and is_zero(m) for t, m in list(cmds)), 10, "a zero after disarm")
+    stream_lines(probe, pub, 1.0)
+    assert not moving(cmds, first_zero(cmds, called)), "a disarmed controller drove"
     # disarming a disarmed controller still sends a zero (the button an operator presses twice), here from
     # the command line
     again = time.monotonic()
     done = _croprow("disarm")
     assert done.returncode == 0 and "disarmed" in done.stderr, done.stderr
-    probe.wait_for(lambda: any(t > again and _zero(m) for t, m in list(cmds)), 10, "a zero after a second disarm")
-    probe.wait_for(lambda: diags and diags[-1][0] > again and _status(diags)["armed"] == "False", 10, "diagnostics")
-    assert _status(diags)["stop_reason"] == "DISARMED"
+    probe.wait_for(lambda: any(t > again and is_zero(m) for t, m in list(cmds)), 10, "a zero after a second disarm")
+    probe.wait_for(lambda: diags and diags[-1][0] > again and diagnostic_status(diags)["armed"] == "False", 10,
+                   "diagnostics")
+    assert diagnostic_status(diags)["stop_reason"] == "DISARMED"
     _armed(session, probe)
-    _drive(session, probe, pub, cmds)
+    drive_until_moving(session, probe, pub, cmds)
     session.check()
 
 
 def test_estop_stops_at_once_refuses_arming_and_needs_a_new_arm(controller):
     session, probe, pub, estop, cmds, diags, mission = controller
     _armed(session, probe)
-    _drive(session, probe, pub, cmds)
+    drive_until_moving(session, probe, pub, cmds)
     pressed = time.monotonic()
     estop.publish(Bool(data=True))
-    probe.wait_for(lambda: any(t > pressed and _zero(m) for t, m in list(cmds)), 10, "a zero after the e-stop")
+    probe.wait_for(lambda: any(t > pressed and is_zero(m) for t, m in list(cmds)), 10, "a zero after the e-stop")
     for _ in range(4):  # held: the platform repeats it, lines keep coming
         estop.publish(Bool(data=True))
-        _stream(probe, pub, 0.25)
-    stopped = _first_zero(cmds, pressed)
-    assert not _moving(cmds, stopped), "the robot drove with the e-stop pressed"
+        stream_lines(probe, pub, 0.25)
+    stopped = first_zero(cmds, pressed)
+    assert not moving(cmds, stopped), "the robot drove with the e-stop pressed"
     refused = _call(probe, True)
     assert not refused.success and "emergency stop" in refused.message, refused
     cli = _croprow("arm")
     assert cli.returncode == 2 and cli.stderr.startswith("croprow: /croprow_controller did not arm: refused: the "
                                                          "emergency stop is pressed"), cli.stderr
     probe.wait_for(lambda: diags and diags[-1][0] > pressed + 1.1, 10, "diagnostics while pressed")
-    st = _status(diags)
+    st = diagnostic_status(diags)
     assert st["stop_reason"] == "ESTOP" and st["estop"] == "pressed" and st["armed"] == "False", st
     assert "emergency stop" in st["message"]
     released = time.monotonic()
     estop.publish(Bool(data=False))
-    _stream(probe, pub, 1.0)
-    assert not _moving(cmds, stopped), "the robot drove on its own after the e-stop was released"
+    stream_lines(probe, pub, 1.0)
+    assert not moving(cmds, stopped), "the robot drove on its own after the e-stop was released"
     assert decode_mission(mission[-1][1])["armed"] is False
     _armed(session, probe)
-    _drive(session, probe, pub, cmds)
-    assert _moving(cmds, released)
+    drive_until_moving(session, probe, pub, cmds)
+    assert moving(cmds, released)
     assert "stopping: emergency stop pressed" in session.log.text()
     session.check()
 
@@ -166,34 +119,34 @@ def test_estop_stops_at_once_refuses_arming_and_needs_a_new_arm(controller):
 def test_a_short_outage_resumes_on_its_own(controller):
     session, probe, pub, _, cmds, _, _ = controller
     _armed(session, probe)
-    _drive(session, probe, pub, cmds)
+    drive_until_moving(session, probe, pub, cmds)
     gap = time.monotonic()
     time.sleep(1.0)  # stale after 0.5 s: a stop of ~0.5 s, under rearm_after_s (2 s)
-    assert any(t > gap and _zero(m) for t, m in list(cmds)), "no zero while the line was gone"
+    assert any(t > gap and is_zero(m) for t, m in list(cmds)), "no zero while the line was gone"
     back = time.monotonic()
-    _stream(probe, pub, 2.0)
-    assert _moving(cmds, back), "the robot did not resume after a short outage"
+    stream_lines(probe, pub, 2.0)
+    assert moving(cmds, back), "the robot did not resume after a short outage"
     session.check()
 
 
 def test_after_a_5_s_camera_outage_the_robot_stays_stopped_until_armed_again(controller):
     session, probe, pub, _, cmds, diags, _ = controller
     _armed(session, probe)
-    _drive(session, probe, pub, cmds)
+    drive_until_moving(session, probe, pub, cmds)
     gap = time.monotonic()
     time.sleep(5.0)
     back = time.monotonic()
-    _stream(probe, pub, 3.0)
+    stream_lines(probe, pub, 3.0)
     # the held command ends with the stale limit (0.5 s); nothing moves after it, nor when the line is back
-    assert not _moving(cmds, gap + 1.0), f"{len(_moving(cmds, gap + 1.0))} moving commands after the outage"
+    assert not moving(cmds, gap + 1.0), f"{len(moving(cmds, gap + 1.0))} moving commands after the outage"
     probe.wait_for(lambda: diags and diags[-1][0] > back + 1.1, 10, "diagnostics after the outage")
-    st = _status(diags)
+    st = diagnostic_status(diags)
     assert st["stop_reason"] == "LATCHED" and st["armed"] == "False" and "arm again" in st["message"], st
     assert "stopping: latched after a long outage" in session.log.text()
     armed = time.monotonic()
     _armed(session, probe)
-    _stream(probe, pub, 2.0)
-    assert _moving(cmds, armed), "the robot did not drive after it was armed again"
+    stream_lines(probe, pub, 2.0)
+    assert moving(cmds, armed), "the robot did not drive after it was armed again"
     session.check()
 
 

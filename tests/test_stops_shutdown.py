@@ -10,7 +10,7 @@ import time
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
-from test_stops import _drive, _moving, _status, _stream, _twist, _zero
+from graph_helpers import diagnostic_status, drive_until_moving, is_zero, moving, stream_lines, twist_of
 
 from croprow_bringup.dds import graph_environment
 from croprow_bringup.session import GraphSession, node
@@ -33,19 +33,19 @@ def test_zero_cmd_vel_after_a_signal(sig, stamped):
         diags = probe.record(DiagnosticArray, names.DIAGNOSTICS, qos.RESULT)
         pub = probe.node.create_publisher(line_message_type(), names.LINE, qos.RESULT)
         session.wait_until(lambda: pub.get_subscription_count() > 0 and len(cmds) > 0, 60, "the controller")
-        _drive(session, probe, pub, cmds)
+        drive_until_moving(session, probe, pub, cmds)
         proc = session.graph.procs["controller"]
         sent = time.monotonic()
         proc.send_signal(sig)
         end = time.monotonic() + 20
         while proc.poll() is None and time.monotonic() < end:
-            _stream(probe, pub, 0.1)
+            stream_lines(probe, pub, 0.1)
         assert proc.poll() == 0, f"exit code {proc.poll()}; it said:\n{session.log.tail()}"
         time.sleep(0.5)
         last_t, last = cmds[-1]
-        assert last_t > sent and _zero(last), f"last command {_twist(last)}"
+        assert last_t > sent and is_zero(last), f"last command {twist_of(last)}"
         assert f"stopping: shutting down ({sig.name})" in session.log.text()
-        st = _status(diags)  # the controller's last word on /diagnostics says why it stopped
+        st = diagnostic_status(diags)  # the controller's last word on /diagnostics says why it stopped
         assert diags[-1][0] > sent and st["stop_reason"] == "SHUTDOWN" and st["armed"] == "False", st
 
 
@@ -62,20 +62,20 @@ def test_an_interrupted_launcher_stops_each_controller_with_a_zero(tmp_path):
             probe.wait_for(lambda: pub.get_subscription_count() >= 1 and len(cmds) > 0, 120,
                            "the launched controller")
             start = time.monotonic()
-            while not _moving(cmds, start):
+            while not moving(cmds, start):
                 assert time.monotonic() < start + 30 and launch.poll() is None, (tmp_path / "launch.log").read_text()
-                _stream(probe, pub, 0.25)
-            _stream(probe, pub, 1.0)
+                stream_lines(probe, pub, 0.25)
+            stream_lines(probe, pub, 1.0)
             sent = time.monotonic()
             launch.send_signal(signal.SIGINT)
             end = time.monotonic() + 30
             while launch.poll() is None and time.monotonic() < end:
-                _stream(probe, pub, 0.1)
+                stream_lines(probe, pub, 0.1)
             time.sleep(0.5)
             log = (tmp_path / "launch.log").read_text()
             assert launch.poll() == 0, log
             last_t, last = cmds[-1]
-            assert last_t > sent and _zero(last), f"last command {_twist(last)}; launch output:\n{log}"
+            assert last_t > sent and is_zero(last), f"last command {twist_of(last)}; launch output:\n{log}"
             assert "shutting down (SIGINT)" in log
     finally:
         if launch.poll() is None:

@@ -32,7 +32,7 @@ def all_node_modules() -> dict[str, str]:
     return {**node_modules(), **OWN_NODES}
 
 
-def _groups(module) -> tuple[str, list[tuple[str, type]]]:
+def node_parameters(module) -> tuple[str, list[tuple[str, type]]]:
     """(node name, [(prefix, dataclass), …]) of a node module, from its ParameterHandler call."""
     tree = ast.parse(inspect.getsource(module))
     node_name, groups = "", []
@@ -56,7 +56,7 @@ def node_groups(modules: dict[str, str] | None = None) -> dict[str, list[tuple[s
     modules = all_node_modules() if modules is None else modules
     out = {}
     for short in sorted(modules):
-        node_name, groups = _groups(importlib.import_module(modules[short]))
+        node_name, groups = node_parameters(importlib.import_module(modules[short]))
         if groups:
             out[node_name] = groups
     return out
@@ -120,7 +120,7 @@ def render(modules: dict[str, str] | None = None) -> str:
            "value at once (or refuses it with the reason); *fixed*: declared read-only, set at start-up only.", ""]
     for short in sorted(modules):
         module = importlib.import_module(modules[short])
-        node_name, groups = _groups(module)
+        node_name, groups = node_parameters(module)
         if not groups:
             continue
         out += [f"## `{node_name}` (`croprow launch` node `{short}`, module `{modules[short]}`)", ""]

@@ -29,7 +29,7 @@ from ..rowline.tsm import RowLine
 from .dataset import IMAGE_SUFFIXES, Augmenter, Sample, read_rgb
 from .model_io import DEFAULT_MODEL, MODELS, load_checkpoint, save_checkpoint
 from .splits import known_test_hashes, refuse_test_images
-from .train import make_batch, segmentation_loss
+from .train import make_batch, optimiser_step, segmentation_loss
 from .train_config import TrainConfig
 
 IGNORE = 2  # a pseudo-label's value where the frame's and the mirror's maps disagree (left out of the loss)
@@ -253,11 +253,7 @@ def fine_tune(model, samples: list[Sample], p: AdaptParams, device: torch.device
             weight = (y != IGNORE).float()
             loss = segmentation_loss(model(x), (y == 1).float(), _TRAIN_DEFAULTS["pos_weight"],
                                      _TRAIN_DEFAULTS["dice_weight"], weight)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            total += loss.item()
+            total += optimiser_step(loss, opt, sched)
             bar.set_postfix(loss=f"{total / (step + 1):.4f}")
         losses.append(round(total / steps, 5))
     return losses

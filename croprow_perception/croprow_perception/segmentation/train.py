@@ -40,6 +40,15 @@ def segmentation_loss(logits: torch.Tensor, target: torch.Tensor, pos_weight: fl
     return bce + dice_weight * dice.mean()
 
 
+def optimiser_step(loss: torch.Tensor, opt, sched) -> float:
+    """One step of the optimiser and its schedule down ``loss``'s gradient; the loss's value."""
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    sched.step()
+    return loss.item()
+
+
 def make_batch(samples: list[Sample], idx: np.ndarray, aug: Augmenter | None):
     """(input, labels, the teachers' input): the teachers see each augmented image before its rows are
     painted over (``Augmenter.row_erase``) or it is recoloured (``--colour wide``), so their probabilities
@@ -249,12 +258,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
             x, y, xt = make_batch(train_set, order[step * cfg.batch_size : (step + 1) * cfg.batch_size], aug)
             x, y, xt = x.to(device), y.to(device), xt.to(device)
             target = distilled_targets(teachers, xt, y, cfg.distill, cfg.teacher_flip)
-            loss = segmentation_loss(model(x), target, cfg.pos_weight, cfg.dice_weight)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            total += loss.item()
+            total += optimiser_step(segmentation_loss(model(x), target, cfg.pos_weight, cfg.dice_weight), opt, sched)
             bar.set_postfix(loss=f"{total / (step + 1):.4f}")
         record = {"epoch": epoch + 1, "loss": total / steps_per_epoch, "seconds": time.time() - t0}
         if val_set:
