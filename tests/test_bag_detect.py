@@ -24,9 +24,9 @@ RECORD_PX = 1.001e-3  # the same in records, which round lx1 and lx2 to 1e-3 px
 
 @pytest.fixture(scope="module")
 def detector():
-    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.detector import CropRowDetector, DetectorConfig
 
-    return CropRowDetector(threads=1)
+    return CropRowDetector(DetectorConfig(threads=1))
 
 
 def node_inputs(detector, bag: Path):

@@ -281,7 +281,7 @@ def test_corrupt_image_message_is_reported_and_skipped(tmp_path, fixtures):
 def test_bag_detect_takes_the_ground_geometry_from_the_bags_camera_info(tmp_path, fixtures):
     from sensor_msgs.msg import CameraInfo
 
-    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.detector import CropRowDetector, DetectorConfig
     from croprow_perception.ros.bag_detect import bag_detect
 
     info = CameraInfo(width=640, height=360)
@@ -289,7 +289,7 @@ def test_bag_detect_takes_the_ground_geometry_from_the_bags_camera_info(tmp_path
     bag = tmp_path / "with_info"
     write_image_bag(bag, field_frames(fixtures, 2), "mcap", extra=[
         (names.CAMERA_INFO, "sensor_msgs/msg/CameraInfo", 1_700_000_000 * 10**9, serialize_message(info))])
-    detector = CropRowDetector(threads=1)
+    detector = CropRowDetector(DetectorConfig(threads=1))
     summary = bag_detect(bag, tmp_path / "out", detector=detector, progress=False, log=sys.stderr)
     assert summary["frames"] == 2
     cam = detector.camera

@@ -104,11 +104,12 @@ def test_the_chroma_does_not_see_exposure_or_an_added_cast():
 def test_the_detector_lifts_pale_frames_only(fixtures):
     import cv2
 
-    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.detector import CropRowDetector, DetectorConfig
     from croprow_perception.evaluation.corruptions import parse
 
     rgb = cv2.cvtColor(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), cv2.COLOR_BGR2RGB)
-    on, off = CropRowDetector(threads=1), CropRowDetector(threads=1, colour=ColourParams(floor=0.0))
+    on = CropRowDetector(DetectorConfig(threads=1))
+    off = CropRowDetector(DetectorConfig(threads=1, colour=ColourParams(floor=0.0)))
     assert torch.equal(on.prepare(rgb), off.prepare(rgb))  # a frame with its colour: bit for bit the same input
     assert on.colour_gain == 1.0
     pale = parse("saturation:0.1")(rgb)
@@ -123,7 +124,7 @@ def test_detect_records_say_what_the_colour_of_a_frame_was(tmp_path, fixtures):
     import cv2
 
     from croprow_perception.commands import detect_files
-    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.detector import CropRowDetector, DetectorConfig
     from croprow_perception.evaluation.corruptions import parse
 
     bgr = cv2.resize(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), (640, 360))
@@ -131,7 +132,7 @@ def test_detect_records_say_what_the_colour_of_a_frame_was(tmp_path, fixtures):
     cv2.imwrite(str(paths[0]), bgr)
     cv2.imwrite(str(paths[1]), parse("saturation:0.1")(bgr))
     cv2.imwrite(str(paths[2]), parse("saturation:0")(bgr))
-    as_is, pale, grey = detect_files(CropRowDetector(threads=1), paths, progress=False)
+    as_is, pale, grey = detect_files(CropRowDetector(DetectorConfig(threads=1)), paths, progress=False)
     assert "colour_gain" not in as_is and "colourless" not in as_is
     assert 1.0 < pale["colour_gain"] <= MAX_LIFT and "colourless" not in pale
     assert grey["colourless"] is True and "colour_gain" not in grey
@@ -182,11 +183,12 @@ def test_a_frame_without_blue_is_capped_and_stays_finite():
 def test_the_detector_notes_a_frame_whose_blue_it_raised(fixtures):
     import cv2
 
-    from croprow_perception.detector import CropRowDetector, colour_notes
+    from croprow_perception.detector import CropRowDetector, DetectorConfig, colour_notes
     from croprow_perception.evaluation.corruptions import parse
 
     rgb = cv2.cvtColor(cv2.imread(str(sorted((fixtures / "field" / "image").glob("*.jpg"))[0])), cv2.COLOR_BGR2RGB)
-    det, off = CropRowDetector(threads=1), CropRowDetector(threads=1, colour=ColourParams(blue_floor=0.0))
+    det = CropRowDetector(DetectorConfig(threads=1))
+    off = CropRowDetector(DetectorConfig(threads=1, colour=ColourParams(blue_floor=0.0)))
     assert det.colour.blue_floor == BLUE_FLOOR  # on by default
     sunset = parse("white-balance:1.4/1/0.6")(rgb)
     assert not torch.equal(det.prepare(sunset), off.prepare(sunset))

@@ -125,9 +125,9 @@ def test_the_compiled_normalisation_applies_each_channels_gain_and_clips():
 
 @pytest.fixture(scope="module")
 def detector():
-    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.detector import CropRowDetector, DetectorConfig
 
-    return CropRowDetector(threads=1)
+    return CropRowDetector(DetectorConfig(threads=1))
 
 
 @pytest.mark.parametrize("shape", [(360, 640), (384, 384), (100, 120), (720, 1280)])
@@ -320,11 +320,11 @@ def test_the_refinement_is_the_weighted_least_squares_line(seed):
 def test_after_the_detector_starts_no_frame_waits_for_a_compile():
     """Every kernel is compiled at start-up for the types the frames bring (a new type would compile
     on a frame: ≈ 0.3–1 s of no line); the rare paths too — the parallel-row search, remembered points."""
-    from croprow_perception.detector import KERNEL_MODULES, CropRowDetector
+    from croprow_perception.detector import KERNEL_MODULES, CropRowDetector, DetectorConfig
     from croprow_perception.evaluation.synthetic import field_image
     from croprow_perception.ground.curve import CurveParams
 
-    detector = CropRowDetector(threads=1)
+    detector = CropRowDetector(DetectorConfig(threads=1))
     kernels = {n: getattr(m, n) for m in KERNEL_MODULES for n in dir(m)  # the helpers are compiled into these
                if hasattr(getattr(m, n), "signatures") and not n.startswith("_")}
     compiled = {n: len(k.signatures) for n, k in kernels.items()}

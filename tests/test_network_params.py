@@ -3,7 +3,7 @@ the maps averaged (on every frame, or where the line is unsure)."""
 import numpy as np
 import pytest
 
-from croprow_perception.detector import CropRowDetector, NetworkParams
+from croprow_perception.detector import CropRowDetector, DetectorConfig, NetworkParams
 from croprow_perception.evaluation.synthetic import field_image
 from croprow_perception.segmentation.colour import ColourParams
 
@@ -14,7 +14,7 @@ pytestmark = [pytest.mark.unit]
 def detector():
     # the colour checks off: they look at a grid of the input that is not mirror-symmetric (columns 0, 4, …),
     # so a lifted frame and its mirror image may be lifted by slightly different gains
-    return CropRowDetector(threads=1, colour=ColourParams(floor=0.0, blue_floor=0.0))
+    return CropRowDetector(DetectorConfig(threads=1, colour=ColourParams(floor=0.0, blue_floor=0.0)))
 
 
 @pytest.fixture(scope="module")

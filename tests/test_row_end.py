@@ -26,9 +26,9 @@ def test_runs_shorter_than_a_plant_row_segment_are_weeds_and_gaps_join():
 
 @pytest.fixture(scope="module")
 def detector():
-    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.detector import CropRowDetector, DetectorConfig
 
-    return CropRowDetector(threads=2)
+    return CropRowDetector(DetectorConfig(threads=2))
 
 
 def _end_seen(detector, sim: Simulation, x: float):

@@ -90,10 +90,10 @@ def test_the_detector_runs_each_pass_with_the_chosen_count_on_the_thread_that_ru
 
     import torch
 
-    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.detector import CropRowDetector, DetectorConfig
 
-    fixed = CropRowDetector(threads=2)
-    adaptive = CropRowDetector(threads=2, adaptive_threads=True)
+    fixed = CropRowDetector(DetectorConfig(threads=2))
+    adaptive = CropRowDetector(DetectorConfig(threads=2, adaptive_threads=True))
     assert fixed.thread_chooser is None and adaptive.thread_chooser.most == 2
     # a chooser that tries one thread after two passes: the third and fourth run on one
     adaptive.thread_chooser = ThreadChooser(2, every_ms=1e-3, trial=2, longest_ms=1e-3)

@@ -313,9 +313,9 @@ def test_loading_a_model_and_detecting_a_frame_imports_no_dynamo():
     """torch._dynamo imports triton, which crashes the process of some CUDA builds of torch: loading the
     shipped model, detecting frames and folding a network on another device (meta) must not import it."""
     code = ("import json, sys, numpy as np, torch\n"
-            "from croprow_perception.detector import CropRowDetector\n"
+            "from croprow_perception.detector import CropRowDetector, DetectorConfig\n"
             "from croprow_perception.segmentation.unet import InferenceUNet, UNet, UNetConfig, fuse_batchnorm\n"
-            "det = CropRowDetector(threads=1)\n"
+            "det = CropRowDetector(DetectorConfig(threads=1))\n"
             "frame = np.random.default_rng(0).integers(0, 256, (360, 640, 3), dtype=np.uint8)\n"
             "[det.detect(frame) for _ in range(2)]\n"
             "InferenceUNet(UNet(UNetConfig(3, 4, 2, 32)).to('meta').eval())\n"
@@ -370,7 +370,7 @@ def test_train_a_strided_stem_from_a_full_resolution_checkpoint(fixtures, tmp_pa
 
 @pytest.mark.slow
 def test_a_non_square_input_is_trained_and_detected_in_the_camera_frames_pixels(fixtures, tmp_path):
-    from croprow_perception.detector import CropRowDetector
+    from croprow_perception.detector import CropRowDetector, DetectorConfig
     from croprow_perception.segmentation.model_io import load_checkpoint, save_checkpoint
 
     save_checkpoint(tmp_path / "square.pt", _trained_looking(UNetConfig(3, 4, 2, 64), 8))
@@ -379,7 +379,7 @@ def test_a_non_square_input_is_trained_and_detected_in_the_camera_frames_pixels(
     assert res.returncode == 0, res.stderr
     model, extra = load_checkpoint(tmp_path / "run" / "best.pt")
     assert model.config.input_shape == (64, 96) and extra["train_config"]["input_height"] == 64
-    det = CropRowDetector(tmp_path / "run" / "best.pt", threads=1)
+    det = CropRowDetector(DetectorConfig(model_path=tmp_path / "run" / "best.pt", threads=1))
     assert det.size == (96, 64)
     frame = np.random.default_rng(0).integers(0, 256, (360, 640, 3), dtype=np.uint8)
     x = det.prepare(frame)

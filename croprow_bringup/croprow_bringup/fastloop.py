@@ -26,7 +26,7 @@ from croprow_control.follower import LineFollower
 from croprow_control.law import ControlParams, SafetyParams, Stop, StopReason
 from croprow_control.mission import MissionParams, Pose
 from croprow_msgs_py.line import CropRowLine
-from croprow_perception.detector import CropRowDetector
+from croprow_perception.detector import CropRowDetector, DetectorConfig
 from croprow_perception.ground.ground import GroundCamera
 from croprow_perception.rowline.stream import RowStream
 from croprow_sim.field_metrics import Frame
@@ -76,8 +76,8 @@ class FastLoop:
                  control: ControlParams = ControlParams(), safety: SafetyParams = SafetyParams(rearm_after_s=0.0),
                  **detector_kwargs) -> None:
         # the node's defaults, one network thread (workers run beside each other) and no thread switching
-        self.detector = CropRowDetector(model_path, "cpu", threads=threads, adaptive_threads=False,
-                                        **detector_kwargs)
+        self.detector = CropRowDetector(DetectorConfig(model_path=model_path, device="cpu", threads=threads,
+                                                       adaptive_threads=False, **detector_kwargs))
         self.control, self.safety = control, safety
 
     def trial(self, scenario: Scenario, start_x: float, mission: MissionParams,

@@ -363,13 +363,14 @@ def iter_images(paths: list[Path]):
 
 
 def _load_detector(args: argparse.Namespace):
-    from .detector import CropRowDetector
+    from .detector import CropRowDetector, DetectorConfig
 
-    return CropRowDetector(args.model, args.device, from_flags(args, TSMParams, "tsm"), _checked_threads(args),
-                           from_flags(args, CurveParams, "curve"), from_flags(args, MountParams, "camera"),
-                           from_flags(args, RowEndParams, "row_end"), adaptive_threads=not args.fixed_threads,
-                           colour=from_flags(args, ColourParams, "colour"),
-                           network=from_flags(args, NetworkParams, "network"))
+    return CropRowDetector(DetectorConfig(
+        model_path=args.model, device=args.device, threads=_checked_threads(args),
+        adaptive_threads=not args.fixed_threads, tsm=from_flags(args, TSMParams, "tsm"),
+        curve=from_flags(args, CurveParams, "curve"), mount=from_flags(args, MountParams, "camera"),
+        row_end=from_flags(args, RowEndParams, "row_end"), colour=from_flags(args, ColourParams, "colour"),
+        network=from_flags(args, NetworkParams, "network")))
 
 
 def detect_files(detector, files, overlays: Path | None = None, progress: bool = True):
@@ -514,14 +515,14 @@ def cmd_bench_bag_detect(args: argparse.Namespace) -> int:
 
 
 def cmd_bag_detect(args: argparse.Namespace) -> int:
-    from .detector import CropRowDetector
+    from .detector import CropRowDetector, DetectorConfig
     from .ros.bag_detect import NETWORK_THREADS, OfflineParams, detect_bags
 
     offline = from_flags(args, OfflineParams, "offline")  # a bad flag before the model loads
-    detector = CropRowDetector(args.model, threads=_checked_threads(args) or NETWORK_THREADS,
-                               adaptive_threads=not args.fixed_threads,
-                               colour=from_flags(args, ColourParams, "colour"),
-                               network=from_flags(args, NetworkParams, "network"))
+    detector = CropRowDetector(DetectorConfig(
+        model_path=args.model, threads=_checked_threads(args) or NETWORK_THREADS,
+        adaptive_threads=not args.fixed_threads, colour=from_flags(args, ColourParams, "colour"),
+        network=from_flags(args, NetworkParams, "network")))
     s = detect_bags(args.bag, args.out, args.topic, args.overlays, detector, args.storage, track=args.track,
                     offline=offline)
     print(json.dumps(s, indent=1))

@@ -176,14 +176,33 @@ class NetworkParams:
             raise ValueError(f"invalid network parameter(s): flip_below={self.flip_below!r} (0 … 1)")
 
 
-class CropRowDetector:
-    """Loads the U-Net once and detects the central row in RGB frames."""
+@dataclass(frozen=True)
+class DetectorConfig:
+    """What a CropRowDetector is made from: the network file and how it runs, and each stage's parameters
+    (the perception node's parameter groups: ``tsm.*``, ``curve.*``, ``camera.*``, ``row_end.*``,
+    ``colour.*``, ``network.*``)."""
 
-    def __init__(self, model_path: str | Path | None = None, device: str = "cpu",
-                 tsm: TSMParams = TSMParams(), threads: int | None = None, curve: CurveParams = CurveParams(),
-                 mount: MountParams = MountParams(), row_end: RowEndParams = RowEndParams(),
-                 adaptive_threads: bool = False, colour: ColourParams = ColourParams(),
-                 network: NetworkParams = NetworkParams()) -> None:
+    model_path: str | Path | None = None  # None: the shipped default model
+    device: str = "cpu"
+    threads: int | None = None  # torch CPU threads (None: torch's default)
+    adaptive_threads: bool = False  # one thread instead of ``threads`` while one runs the network faster
+    tsm: TSMParams = TSMParams()
+    curve: CurveParams = CurveParams()
+    mount: MountParams = MountParams()
+    row_end: RowEndParams = RowEndParams()
+    colour: ColourParams = ColourParams()
+    network: NetworkParams = NetworkParams()
+
+
+class CropRowDetector:
+    """Loads the U-Net once and detects the central row in RGB frames; made from one DetectorConfig. The
+    stages' parameters (``tsm``, ``curve``, ``mount``, ``row_end``, ``colour``, ``network``) may be replaced
+    between frames (the node's live parameter updates)."""
+
+    def __init__(self, config: DetectorConfig = DetectorConfig()) -> None:
+        model_path, device, threads = config.model_path, config.device, config.threads
+        tsm, curve, mount, row_end = config.tsm, config.curve, config.mount, config.row_end
+        adaptive_threads, colour, network = config.adaptive_threads, config.colour, config.network
         if threads:
             torch.set_num_threads(threads)
         model, self.info = load_checkpoint(model_path, device)

@@ -13,7 +13,7 @@ import torch
 from croprow_msgs_py.codec import decode_compressed
 from croprow_msgs_py.errors import DataError
 
-from ..detector import CropRowDetector, NetworkParams
+from ..detector import CropRowDetector, DetectorConfig, NetworkParams
 from ..rowline.tsm import triangle_scan
 from .cpu import CpuMeter, describe
 from .synthetic import field_image
@@ -63,7 +63,7 @@ def path_stages(model: str | None, data: bytes, flip_average: bool = False,
     """The model's description, and the node's path for it and each of its stages alone, as callables;
     with ``stream``, also the path over those frames in turn (``stream``; ``about["stream_mirrored"]``: how
     many of them take the mirror pass)."""
-    detector = CropRowDetector(model, network=NetworkParams(flip_average=flip_average))
+    detector = CropRowDetector(DetectorConfig(model_path=model, network=NetworkParams(flip_average=flip_average)))
     rgb, size = decode_compressed(data, "jpeg", detector.size)
     about = detector.describe() | {"decoded": f"{rgb.shape[1]}x{rgb.shape[0]}"}
     about["model"] += " + flip average" if flip_average else ""

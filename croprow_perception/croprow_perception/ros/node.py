@@ -37,7 +37,7 @@ from croprow_msgs_py.line_msg import LINE_TYPE, encode_line, line_message_type
 from croprow_msgs_py.node_main import ManagedSteps, StartupError, bring_up, run_node
 from croprow_msgs_py.params import ParameterHandler
 
-from ..detector import BadImageError, CropRowDetector, NetworkParams, colour_notes
+from ..detector import BadImageError, CropRowDetector, DetectorConfig, NetworkParams, colour_notes
 from ..ground.curve import CurveParams
 from ..ground.ground import GroundCamera, MountParams
 from ..rowline.overlay import draw_detection
@@ -125,9 +125,11 @@ class PerceptionNode(ManagedSteps, LifecycleNode):
     def _configure(self) -> None:
         s: PerceptionSettings = self.params["node"]
         try:
-            self.detector = CropRowDetector(s.model_path or None, s.device, self.params["tsm"], s.threads,
-                                            self.params["curve"], self.params["camera"], self.params["row_end"],
-                                            s.adaptive_threads, self.params["colour"], self.params["network"])
+            self.detector = CropRowDetector(DetectorConfig(
+                model_path=s.model_path or None, device=s.device, threads=s.threads,
+                adaptive_threads=s.adaptive_threads, tsm=self.params["tsm"], curve=self.params["curve"],
+                mount=self.params["camera"], row_end=self.params["row_end"], colour=self.params["colour"],
+                network=self.params["network"]))
         except ModelLoadError as exc:
             raise StartupError(str(exc)) from None
         self.slot: LatestSlot = LatestSlot()

@@ -280,7 +280,7 @@ def adapt(source: Path, out: Path, model_path: str | Path | None = None, p: Adap
     """Self-train the model at ``model_path`` (default: the shipped default) on the frames of ``source`` and
     write it to ``out``, with its report beside it (``report_paths``); returns the report. Nothing is
     written when the frames are refused (NoRowsError)."""
-    from ..detector import CropRowDetector
+    from ..detector import CropRowDetector, DetectorConfig
 
     check_out(out, model_path)
     if threads:
@@ -293,7 +293,7 @@ def adapt(source: Path, out: Path, model_path: str | Path | None = None, p: Adap
     frames, read = read_frames(source, size, p.frames, image_topic, progress)
     if not frames:
         raise NoRowsError(f"no readable frames in {source} ({read['unreadable']} unreadable); nothing written")
-    detector = CropRowDetector(model_path, device, threads=threads)
+    detector = CropRowDetector(DetectorConfig(model_path=model_path, device=device, threads=threads))
     samples, records = pseudo_labels(detector, frames, p, progress, "pseudo-labels (round 1)")
     _refuse(records, p)
     before = summary(records)
@@ -312,7 +312,8 @@ def adapt(source: Path, out: Path, model_path: str | Path | None = None, p: Adap
                            "pseudo_labels": len(samples), "refused": summary(records)["refused"], "loss": losses})
             model.eval()
             save_checkpoint(Path(tmp) / "adapted.pt", model)
-            detector = CropRowDetector(Path(tmp) / "adapted.pt", device, threads=threads)
+            detector = CropRowDetector(DetectorConfig(model_path=Path(tmp) / "adapted.pt", device=device,
+                                                      threads=threads))
         _, records = pseudo_labels(detector, frames, p, progress, "the adapted model on the frames")
     after = summary(records)
     report = {"model": name, "out": str(out), **read, "frames_read": len(frames), "input_size": "{}x{}".format(*size),

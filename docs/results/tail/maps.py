@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from croprow_perception.detector import CropRowDetector
+from croprow_perception.detector import CropRowDetector, DetectorConfig
 from croprow_perception.evaluation.groundtruth import central_row_from_label
 from croprow_perception.segmentation.dataset import list_pairs, read_label, read_rgb
 from croprow_perception.segmentation.splits import UPRIGHT_DEG, list_images, split_stems
@@ -61,7 +61,7 @@ def main() -> None:
     ap.add_argument("--sets", default="val,valcrops,sim,v2", help="which sets to cache")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    det = CropRowDetector(args.model, threads=2)
+    det = CropRowDetector(DetectorConfig(model_path=args.model, threads=2))
     sets = args.sets.split(",")
     if "val" in sets:  # the whole frames of the validation part, as croprow eval --split val scores them
         cache(det, "val", frames(args.crdld / "train", split_stems(args.crdld / "train", "val", ("whole",))), args.out)

@@ -12,7 +12,7 @@ import argparse
 import numpy as np
 
 from croprow_msgs_py.codec import decode_compressed
-from croprow_perception.detector import CropRowDetector
+from croprow_perception.detector import CropRowDetector, DetectorConfig
 from croprow_perception.evaluation.bench import _times, bench_jpeg
 from croprow_perception.segmentation.colour import ColourParams
 
@@ -23,8 +23,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     data = bench_jpeg()
-    on = CropRowDetector(threads=args.threads)
-    off = CropRowDetector(threads=args.threads, colour=ColourParams(blue_floor=0.0))
+    on = CropRowDetector(DetectorConfig(threads=args.threads))
+    off = CropRowDetector(DetectorConfig(threads=args.threads, colour=ColourParams(blue_floor=0.0)))
     rgb, size = decode_compressed(data, "jpeg", on.size)
     on.prepare(rgb)
     print(f"blue gain on this frame: {on.blue_gain:.3f}")

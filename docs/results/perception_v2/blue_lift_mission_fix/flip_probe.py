@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 import torch
 
-from croprow_perception.detector import CropRowDetector
+from croprow_perception.detector import CropRowDetector, DetectorConfig
 from croprow_perception.evaluation.evaluate import labelled_frames
 from croprow_perception.evaluation.metrics import line_error
 from croprow_perception.rowline.tsm import triangle_scan
@@ -68,7 +68,7 @@ def main() -> None:
     ap.add_argument("--model", action="append", required=True, help="checkpoint; repeat")
     ap.add_argument("--shapes", action="store_true", help="also the first model at wider inputs")
     args = ap.parse_args()
-    dets = [CropRowDetector(m, threads=2) for m in args.model]
+    dets = [CropRowDetector(DetectorConfig(model_path=m, threads=2)) for m in args.model]
     for split, upright in (("test", False), ("train", True)):
         plain, mirrored, shaped, truths = [], [], [], []
         for rgb, truth in frames(args.data / split, upright):

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from croprow_perception.detector import CropRowDetector
+from croprow_perception.detector import CropRowDetector, DetectorConfig
 from croprow_perception.segmentation.colour import ColourParams, relative_chroma
 from croprow_perception.segmentation.dataset import list_pairs, read_rgb
 from croprow_perception.segmentation.model_io import MEAN_T, STD_T
@@ -35,7 +35,8 @@ def main() -> None:
     ap.add_argument("--data", type=Path, action="append", required=True, help="folder with image/ and label/")
     ap.add_argument("--model", default=None)
     args = ap.parse_args()
-    det = CropRowDetector(args.model, threads=2, colour=ColourParams(floor=0.0))  # the frames as they are
+    # the frames as they are
+    det = CropRowDetector(DetectorConfig(model_path=args.model, threads=2, colour=ColourParams(floor=0.0)))
     pooled = []
     for folder in args.data:
         v = chroma_of(det, folder)

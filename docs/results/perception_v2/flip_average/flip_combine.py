@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from croprow_perception.detector import CropRowDetector
+from croprow_perception.detector import CropRowDetector, DetectorConfig
 from croprow_perception.evaluation.corruptions import parse
 from croprow_perception.evaluation.evaluate import labelled_frames
 from croprow_perception.evaluation.metrics import line_error
@@ -54,7 +54,7 @@ def main() -> None:
     ap.add_argument("--data", type=Path, required=True, help="CRDLD folder with train/ and test/")
     ap.add_argument("--sim", type=Path, default=None, help="a rendered labelled set too")
     args = ap.parse_args()
-    det = CropRowDetector(threads=2)
+    det = CropRowDetector(DetectorConfig(threads=2))
     score(det, args.data / "test", "test")
     score(det, args.data / "train", "train (upright)", upright_only=True)
     for spec in ("jpeg:15", "saturation:0.2"):

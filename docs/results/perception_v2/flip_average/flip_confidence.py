@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from croprow_perception.detector import CropRowDetector, NetworkParams
+from croprow_perception.detector import CropRowDetector, DetectorConfig, NetworkParams
 from croprow_perception.evaluation.evaluate import labelled_frames
 from croprow_perception.evaluation.metrics import line_error
 from croprow_perception.rowline.tsm import line_support, triangle_scan
@@ -74,7 +74,7 @@ def main() -> None:
     ap.add_argument("--data", type=Path, required=True, help="CRDLD folder with train/ and test/")
     ap.add_argument("--sim", type=Path, default=None, help="a rendered labelled set too")
     args = ap.parse_args()
-    det = CropRowDetector(threads=2, network=NetworkParams(flip_average=True))
+    det = CropRowDetector(DetectorConfig(threads=2, network=NetworkParams(flip_average=True)))
     probe(det, args.data / "test", False)
     probe(det, args.data / "train", True)
     if args.sim:

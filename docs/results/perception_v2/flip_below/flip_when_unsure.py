@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from croprow_perception.detector import CropRowDetector
+from croprow_perception.detector import CropRowDetector, DetectorConfig
 from croprow_perception.evaluation.evaluate import labelled_frames
 from croprow_perception.evaluation.metrics import line_error
 
@@ -59,7 +59,7 @@ def main() -> None:
     ap.add_argument("--data", type=Path, required=True, help="CRDLD folder with train/ and test/")
     ap.add_argument("--save", type=Path, default=None, help="the per-frame numbers as .npz")
     args = ap.parse_args()
-    det = CropRowDetector(threads=2)
+    det = CropRowDetector(DetectorConfig(threads=2))
     train = frames(det, args.data / "train", True)
     test = frames(det, args.data / "test", False)
     if args.save:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from croprow_perception.detector import CropRowDetector
+from croprow_perception.detector import CropRowDetector, DetectorConfig
 from croprow_perception.evaluation.corruptions import parse
 from croprow_perception.evaluation.evaluate import labelled_frames
 from croprow_perception.evaluation.metrics import line_error
@@ -52,7 +52,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, required=True, help="CRDLD folder with train/ and test/")
     args = ap.parse_args()
-    det = CropRowDetector(threads=2)
+    det = CropRowDetector(DetectorConfig(threads=2))
     sets = {f"{split}{' ' + c if c else ''}": frames(det, args.data / split, c, split == "train") for split, c in SETS}
     rules = {"the network alone": lambda conf, turn: conf < 0,
              "mirror pass on every frame": lambda conf, turn: conf < 2,

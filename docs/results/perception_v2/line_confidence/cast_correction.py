@@ -63,7 +63,7 @@ def main() -> None:
     ap.add_argument("--ratios-only", action="store_true")
     ap.add_argument("--out", type=Path, default=Path("runs/cast_correction"))
     args = ap.parse_args()
-    plain = detector_module.CropRowDetector(None, threads=2, colour=ColourParams(floor=0.0))
+    plain = detector_module.CropRowDetector(detector_module.DetectorConfig(threads=2, colour=ColourParams(floor=0.0)))
     crdld, sim = casts(plain, args.crdld / "train"), casts(plain, args.sim)
     if args.ratios_only:
         training = np.concatenate([crdld, sim])
@@ -98,7 +98,7 @@ def main() -> None:
         return corrected(x, target)
 
     detector_module.lift_colour = lambda x, floor: (lambda y, g: (fix(y), g))(*lift_colour(x, floor))
-    det = detector_module.CropRowDetector(None, threads=2)
+    det = detector_module.CropRowDetector(detector_module.DetectorConfig(model_path=None, threads=2))
     if args.eval is not None:
         from croprow_perception.evaluation.evaluate import evaluate_folder
         res = evaluate_folder(args.eval, args.out, det, progress=False)

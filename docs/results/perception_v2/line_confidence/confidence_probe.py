@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from croprow_perception.detector import CropRowDetector
+from croprow_perception.detector import CropRowDetector, DetectorConfig
 from croprow_perception.evaluation.evaluate import labelled_frames
 from croprow_perception.evaluation.metrics import line_error
 
@@ -49,7 +49,7 @@ def main() -> None:
     ap.add_argument("--data", type=Path, action="append", required=True)
     ap.add_argument("--block", type=int, default=17, help="bootstrap runs of consecutive frames")
     args = ap.parse_args()
-    det = CropRowDetector(None, threads=2)
+    det = CropRowDetector(DetectorConfig(model_path=None, threads=2))
     rng = np.random.default_rng(0)
     for folder in args.data:
         rows = []
