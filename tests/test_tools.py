@@ -50,6 +50,23 @@ def test_a_refused_start_up_parameter_is_one_fatal_line(arg, says):
     assert code == 2 and "[FATAL] parameter refused" in text and says in text and "Traceback" not in text
 
 
+def test_a_respawned_controller_on_the_robot_comes_back_disarmed():
+    """--armed arms the controller at start only: one that crashed and is restarted by --respawn waits for an
+    operator's arm (and brings itself up: no lifecycle manager watches a restart)."""
+    from croprow_bringup.cli import build_parser
+    from croprow_bringup.commands import graph_nodes
+
+    args = build_parser().parse_args(["launch", "robot", "--armed", "--respawn", "2"])
+    (controller,) = [spec for spec in graph_nodes(args, []) if spec.name == "controller"]
+
+    def last(ros_args, name):  # rclpy takes the last -p of a name
+        return [a.split(":=")[1] for a in ros_args if a.startswith(f"{name}:=")][-1]
+
+    assert (last(controller.ros_args, "armed_on_start"), last(controller.ros_args, "managed")) == ("true", "true")
+    assert (last(controller.respawn_ros_args, "armed_on_start"), last(controller.respawn_ros_args, "managed")) == \
+        ("false", "false")
+
+
 @pytest.mark.graph
 def test_respawn_is_bounded(tmp_path):
     """A node that keeps dying is restarted --respawn times, then the graph stops with its exit code."""

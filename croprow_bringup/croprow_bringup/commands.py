@@ -238,8 +238,11 @@ def graph_nodes(args: argparse.Namespace, extra_ros: list[str]):
         # the simulator resumes after any outage (trials reset the robot, lockstep frames pause); the robot and a
         # replay keep the default latch: a long outage needs a new arm (croprow_control/law.py, SafetyParams)
         latch = ["-p", "rearm_after_s:=0.0"] if args.mode == "sim" else []
-        nodes.append(_managed(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
-                                   + latch + mission + odom + common, respawn=args.respawn)))
+        controller = _managed(node("controller", sim_time + ["-p", f"armed_on_start:={'true' if armed else 'false'}"]
+                                   + latch + mission + odom + common, respawn=args.respawn))
+        if args.mode != "sim":  # a controller that crashed and came back on a robot waits for an operator's arm
+            controller.respawn_ros_args += ["-p", "armed_on_start:=false"]
+        nodes.append(controller)
     managed = [MANAGED[spec.name] for spec in nodes if spec.name in MANAGED]
     # the lifecycle manager, stopped first: its Ctrl-C deactivates the controller (a zero) and perception
     nodes.append(NodeSpec(LIFECYCLE, "croprow_bringup.lifecycle_manager",

@@ -23,7 +23,7 @@
     cmd_vel_topic: /a200_0000/cmd_vel   # Clearpath's twist_mux input, geometry_msgs/TwistStamped
     stamped: true
     odom_topic: /a200_0000/platform/odom/filtered
-    estop_topic: platform/emergency_stop   # relative: /a200_0000/platform/emergency_stop in the namespace
+    estop_topic: /a200_0000/platform/emergency_stop   # absolute: the same under croprow launch (nodes in /)
     armed_on_start: false                  # arm with ~/enable (docs/user/robot.md, "Arm")
     min_publish_rate_hz: 10.0                 # twist_mux drops an external command after 0.5 s
     max_linear_mps: 1.0                        # the A200's top speed, m/s
