@@ -219,7 +219,9 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
     cats = by_category(errors, boot["block"])
     conf = confidence_report(errors)
     about = detector.describe() | {"mirrored_frames": mirrored} if detector is not None else None
-    md = (f"# croprow eval — {'/'.join(Path(data).resolve().parts[-3:])}\n\n" + markdown_table(cats)
+    # the data's last three folders, not its path on this machine (reports are shared and committed)
+    shown = "/".join(Path(data).resolve().parts[-3:])
+    md = (f"# croprow eval — {shown}\n\n" + markdown_table(cats)
           + _normaliser_line(overall) + (_bootstrap_line(boot) if overall["detected"] else ""))
     if about is not None:
         md += "\n" + detector_line(about) + (f"The mirror pass ran on {mirrored} of {len(errors)} images.\n"
@@ -236,7 +238,7 @@ def evaluate_folder(data: Path, out: Path, detector=None, pred_path: Path | None
         diff["baseline"] = baseline_name
         md += _baseline_line(diff, baseline_name)
     (out / "eval.md").write_text(md)
-    (out / "eval.json").write_text(json.dumps({"data": str(data), "detector": about, "overall": overall,
+    (out / "eval.json").write_text(json.dumps({"data": shown, "detector": about, "overall": overall,
                                                "confidence": conf,
                                                    "categories": cats, "baseline": diff, "bootstrap": boot}, indent=1))
     with open(out / "per_image.jsonl", "w") as fh:
