@@ -110,6 +110,6 @@ def check(path: Path, nodes: dict[str, list[tuple[str, type]]] | None = None) ->
         placements |= {(namespace, t) for t in targets}
     for namespace, name in sorted(placements):
         refused = _declare(path, namespace, name, nodes[name])
-        if refused:
+        if refused and "(units in the name)" not in refused:  # an earlier name is reported above, once
             problems.append(f"{path}: {refused}")
     return problems
